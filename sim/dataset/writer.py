@@ -55,7 +55,7 @@ def write_dataset(ds: Dataset, path, *, overwrite: bool = False) -> Path:
         raise DatasetFormatError(str(toml_path), None, "no existing data set at the target "
                                  "(pass overwrite=True)", "dataset.toml exists")
     try:
-        text = tomli_w.dumps(dataset_to_toml(ds))
+        text = _toml_text(dataset_to_toml(ds))
     except TypeError as e:
         raise DatasetFormatError(str(toml_path), "meta", "values TOML can hold (str, number, "
                                  "bool, date, list, table)", str(e)) from None
@@ -68,6 +68,25 @@ def write_dataset(ds: Dataset, path, *, overwrite: bool = False) -> Path:
         _write_modal(root / "modal.csv", ds.modal)
     toml_path.write_text(text, encoding="utf-8")
     return root
+
+
+def _flat(t: dict) -> bool:
+    return not any(isinstance(v, dict) or (isinstance(v, list) and any(isinstance(x, dict)
+                                                                      for x in v))
+                   for v in t.values())
+
+
+def _toml_text(doc: dict) -> str:
+    """TOML text with ``[[sensors]]`` / ``[[runs]]`` blocks as in the spec (tomli_w alone
+    would inline short tables); falls back to plain tomli_w for nested metadata tables."""
+    aot = [k for k in ("sensors", "runs") if doc[k]]
+    if not all(_flat(t) for k in aot for t in doc[k]):
+        return tomli_w.dumps(doc)
+    head = {k: v for k, v in doc.items() if k not in aot}
+    parts = [tomli_w.dumps(head)]
+    for k in aot:
+        parts += [f"\n[[{k}]]\n" + tomli_w.dumps(t) for t in doc[k]]
+    return "".join(parts)
 
 
 def _columns(run: Run) -> dict[str, np.ndarray]:
