@@ -238,11 +238,13 @@ def mdof_structure(rig: MdofRig, n_elements: int, *, mass: str | None = None,
         Tb = np.zeros(B + (nf, len(keep)))
         Tb[..., keep, np.arange(len(keep))] = 1.0
         if slaves:
-            try:
-                S = np.linalg.solve(_sub(Kf, slaves, slaves), _sub(Kf, slaves, keep))
+            Kss = _sub(Kf, slaves, slaves)
+            try:  # a free slave set (rigid-body motion with masters fixed) is singular
+                ok = np.all(np.linalg.cond(Kss) < 1e13)
+                S = np.linalg.solve(Kss, _sub(Kf, slaves, keep))
             except np.linalg.LinAlgError:
-                S = np.full(B + (len(slaves), len(keep)), np.nan)
-            if not np.all(np.isfinite(S)):
+                ok = False
+            if not ok or not np.all(np.isfinite(S)):
                 raise ParameterError("masters", "a master set that leaves the slave DOFs "
                                      "restrained (K_ss non-singular)", masters)
             Tb[..., slaves, :] = -S
