@@ -373,3 +373,32 @@ def test_bad_inputs_name_the_parameter():
     e = _raises("masters", fe.mdof_structure, rig(boundary="free-free"), 4,
                 reduction="guyan", masters=("w2",))
     assert "K_ss" in str(e)
+
+
+@pytest.mark.parametrize("kw", [{}, {"reduction": "rotations"}])
+def test_static_deflection_curve_between_nodes_is_exact(kw):
+    """Force on m1 = unit point load at a; Hermite cubics reproduce the exact piecewise-
+    cubic Euler-Bernoulli static deflection at any y (rotations recovered statically)."""
+    L = PAPER["L"]
+    a = 0.37 * L
+    r = rig(a=a, a2=0.8 * L)
+    s = fe.mdof_structure(r, 7, **kw)
+    _, _, K = fe.with_linear_isolator(s, 81e3)
+    x = np.linalg.solve(K, np.eye(s.n_dof)[0])
+    y = np.linspace(0.0, L, 23)
+
+    def cc(y, a):  # fixed-fixed, unit load at a, valid for y <= a
+        b = L - a
+        return b**2 * y**2 * (3 * a * L - (3 * a + b) * y) / (6 * r.EI * L**3)
+
+    exact = np.where(y <= a, cc(y, a), cc(L - y, L - a))
+    np.testing.assert_allclose(fe.deflection(s, x, y), exact, rtol=1e-9,
+                               atol=1e-12 * exact.max())
+
+    def dcc(y, a):  # d/dy of cc
+        b = L - a
+        return b**2 * (6 * a * L * y - 3 * (3 * a + b) * y**2) / (6 * r.EI * L**3)
+
+    slope = np.where(y <= a, dcc(y, a), -dcc(L - y, L - a))
+    np.testing.assert_allclose(fe.deflection(s, x, y, slope=True), slope, rtol=1e-8,
+                               atol=1e-10 * np.abs(slope).max())
