@@ -1,0 +1,189 @@
+"""Convergence diagnostics of ensemble MCMC, honest about what walkers are.
+
+Choices (documented for users):
+
+* **R-hat across independent ensembles.** Walkers of one emcee ensemble interact (the
+  stretch move uses the other walkers), so treating walkers as independent chains makes
+  R-hat meaningless (arviz #2156). We compute the rank-normalised split R-hat (Vehtari et
+  al. 2021, via ``arviz.rhat(method="rank")``) with one *chain per ensemble*, whose draws
+  are the ensemble's states in time order (draw-major over walkers). Between-ensemble
+  variance then detects ensembles stuck in different modes, the split halves detect
+  drift. With one ensemble only the within-ensemble split check remains (a warning says
+  so).
+* **ESS.** Bulk / tail ESS from arviz with walkers as chains (an approximation: it ignores
+  walker cross-correlation), and ``ess_tau = n_kept * n_walkers * n_ensembles / tau``,
+  emcee's estimate. Use the smaller (``ess``) for Monte-Carlo standard errors.
+* **tau** from ``emcee.autocorr.integrated_time`` on each ensemble's kept chain; an
+  ``AutocorrError`` (chain shorter than ``min_tau_multiple`` tau) is a *finding*: tau is
+  still reported, with N/tau and a warning.
+* **Acceptance** fraction per walker, warned outside [0.1, 0.7].
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import emcee
+import numpy as np
+
+__all__ = ["IsocalSamplingWarning", "Diagnostics", "check", "rhat_ensembles", "ess",
+           "import_arviz"]
+
+
+class IsocalSamplingWarning(UserWarning):
+    """A sampling run failed a convergence diagnostic (R-hat, N/tau, ESS, acceptance)."""
+
+
+def import_arviz():
+    """Import arviz 0.2x, silencing only its import-time refactor FutureWarning."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        import arviz as az
+    return az
+
+
+def rhat_ensembles(chain: np.ndarray) -> np.ndarray:
+    """Rank-normalised split R-hat with one chain per independent ensemble.
+
+    Args:
+        chain: (n_ensembles, n_draws, n_walkers, n_free) kept states.
+
+    Returns:
+        (n_free,) R-hat (NaN where undefined, e.g. a constant parameter).
+    """
+    az = import_arviz()
+    chain = np.asarray(chain, dtype=float)
+    e, d, w, p = chain.shape
+    x = chain.reshape(e, d * w, p)  # draw-major: the ensemble's states in time order
+    out = np.empty(p)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(p):
+            out[j] = float(az.rhat(x[..., j], method="rank"))
+    return out
+
+
+def ess(chain: np.ndarray, method: str = "bulk") -> np.ndarray:
+    """arviz ESS (``"bulk"`` or ``"tail"``) with walkers as chains.
+
+    Args:
+        chain: (n_ensembles, n_draws, n_walkers, n_free).
+
+    Returns:
+        (n_free,) effective sample sizes.
+    """
+    az = import_arviz()
+    chain = np.asarray(chain, dtype=float)
+    e, d, w, p = chain.shape
+    x = chain.transpose(0, 2, 1, 3).reshape(e * w, d, p)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.array([float(az.ess(x[..., j], method=method)) for j in range(p)])
+
+
+@dataclass
+class Diagnostics:
+    """Diagnostics of a :class:`calib.sampling.SamplingResult` (kept chain after burn).
+
+    Attributes:
+        names: free parameter names.
+        rhat: (n_free,) R-hat across ensembles.
+        ess_bulk, ess_tail: (n_free,) arviz ESS (walkers as chains).
+        ess_tau: (n_free,) n_kept n_walkers n_ensembles / tau.
+        ess: (n_free,) min(ess_bulk, ess_tau): use for MC standard errors.
+        tau: (n_ensembles, n_free) integrated autocorrelation times (steps).
+        n_over_tau: kept steps / max tau.
+        tau_reliable: False when emcee raised AutocorrError (N/tau < min multiple).
+        acceptance: (n_ensembles, n_walkers) acceptance fractions.
+        n_kept: steps per walker after burn-in.
+        n_evals, n_nan: parameter sets evaluated and NaN log-likelihoods neutralised.
+        warnings: human-readable list of failed checks (empty: all passed).
+    """
+
+    names: tuple[str, ...]
+    rhat: np.ndarray
+    ess_bulk: np.ndarray
+    ess_tail: np.ndarray
+    ess_tau: np.ndarray
+    tau: np.ndarray
+    n_over_tau: float
+    tau_reliable: bool
+    acceptance: np.ndarray
+    n_kept: int
+    n_evals: int = 0
+    n_nan: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ess(self) -> np.ndarray:
+        return np.minimum(self.ess_bulk, self.ess_tau)
+
+    @property
+    def ok(self) -> bool:
+        """True when every check passed."""
+        return not self.warnings
+
+
+def check(result, *, rhat_max: float = 1.01, min_tau_multiple: float = 50.0,
+          acceptance_range: tuple[float, float] = (0.1, 0.7), min_ess: float = 100.0,
+          warn: bool = True) -> Diagnostics:
+    """Compute diagnostics of ``result`` and warn (``IsocalSamplingWarning``) on failures.
+
+    Args:
+        result: a :class:`calib.sampling.SamplingResult`.
+        rhat_max: R-hat threshold (1.01, Vehtari et al. 2021).
+        min_tau_multiple: required kept length in units of tau.
+        acceptance_range: admissible mean acceptance fraction per walker.
+        min_ess: minimum ESS per parameter.
+        warn: emit one ``IsocalSamplingWarning`` listing all failures.
+    """
+    chain = result.get_chain()
+    n_ens, n_kept, n_walk, n_free = chain.shape
+    msgs: list[str] = []
+    if n_kept < 4:
+        raise ValueError(f"only {n_kept} kept steps after burn-in {result.burn}: too short "
+                         "for diagnostics")
+    tau = np.empty((n_ens, n_free))
+    reliable = True
+    for e in range(n_ens):
+        try:
+            tau[e] = emcee.autocorr.integrated_time(chain[e], tol=min_tau_multiple)
+        except emcee.autocorr.AutocorrError as err:
+            tau[e] = err.tau
+            reliable = False
+    tmax = float(np.nanmax(tau)) if np.any(np.isfinite(tau)) else float("nan")
+    n_over_tau = n_kept / tmax if tmax > 0 else float("nan")
+    if not reliable or not n_over_tau >= min_tau_multiple:
+        msgs.append(f"chain too short: N/tau = {n_over_tau:.1f} < {min_tau_multiple:g} "
+                    f"(tau_max = {tmax:.1f} steps, N = {n_kept} kept steps); run longer")
+    rhat = rhat_ensembles(chain)
+    if n_ens < 2:
+        msgs.append("one ensemble only: R-hat checks within-ensemble drift, not mixing "
+                    "between independent ensembles; use n_ensembles >= 2")
+    bad = [f"{n}={r:.3f}" for n, r in zip(result.names, rhat, strict=True) if not r < rhat_max]
+    if bad:
+        msgs.append(f"R-hat across ensembles >= {rhat_max}: {', '.join(bad)} (ensembles "
+                    "disagree: multimodality or non-convergence)")
+    eb, et = ess(chain, "bulk"), ess(chain, "tail")
+    ess_tau = n_kept * n_walk * n_ens / np.nanmax(tau, axis=0)
+    low = [f"{n}={v:.0f}" for n, v in zip(result.names, np.minimum(eb, ess_tau), strict=True)
+           if not v >= min_ess]
+    if low:
+        msgs.append(f"ESS < {min_ess:g}: {', '.join(low)}")
+    acc = result.acceptance_fraction
+    lo, hi = acceptance_range
+    n_out = int(np.sum((acc < lo) | (acc > hi)))
+    if n_out:
+        msgs.append(f"{n_out} of {acc.size} walkers have acceptance outside [{lo}, {hi}] "
+                    f"(mean {acc.mean():.2f})")
+    c = result.counts
+    if c.n_nan:
+        msgs.append(f"{c.n_nan} of {c.n_evals} parameter sets gave a NaN/+inf "
+                    "log-likelihood (treated as -inf): check the model's valid region")
+    d = Diagnostics(names=tuple(result.names), rhat=rhat, ess_bulk=eb, ess_tail=et,
+                    ess_tau=ess_tau, tau=tau, n_over_tau=n_over_tau, tau_reliable=reliable,
+                    acceptance=acc, n_kept=n_kept, n_evals=c.n_evals, n_nan=c.n_nan,
+                    warnings=msgs)
+    if warn and msgs:
+        warnings.warn("sampling diagnostics failed:\n  - " + "\n  - ".join(msgs),
+                      IsocalSamplingWarning, stacklevel=2)
+    return d

@@ -1,0 +1,202 @@
+"""``map`` adapters: one ``executor.map(fn, items) -> list`` interface for every backend.
+
+The same adapters parallelise the walkers of an emcee ensemble (``calib.sampling``
+splits each batch of walkers into chunks and maps the log-posterior over them) and
+studies that run many independent calibrations.
+
+* :class:`SerialExecutor` -- in-process ``map`` (the reference).
+* :class:`PoolExecutor` -- a ``multiprocessing`` pool (owned or borrowed).
+* :class:`FuturesExecutor` -- any ``concurrent.futures.Executor`` (threads or processes).
+* :class:`DaskExecutor` -- a Dask ``distributed.Client``: ``client.map`` + ``gather``.
+
+:func:`as_executor` adapts whatever the user passes (``None``, one of the above, a pool,
+a futures executor, a Dask client, or any object with ``map``). Results always come back
+as a list in the order of ``items``; ``fn`` and the items must be picklable for process
+and Dask backends (``LogPosterior`` is). Dask is imported lazily (extra ``isocal[dask]``).
+"""
+
+from __future__ import annotations
+
+import abc
+import concurrent.futures as cf
+import multiprocessing
+import multiprocessing.pool
+import os
+
+from sim.errors import ParameterError
+
+__all__ = [
+    "Executor",
+    "SerialExecutor",
+    "PoolExecutor",
+    "FuturesExecutor",
+    "DaskExecutor",
+    "as_executor",
+]
+
+
+class Executor(abc.ABC):
+    """A ``map`` that returns a list in input order; a context manager that closes what
+    it owns (never what it borrowed)."""
+
+    #: number of parallel workers (used to chunk batches of walkers)
+    n_workers: int = 1
+
+    @abc.abstractmethod
+    def map(self, fn, items) -> list:
+        """``[fn(x) for x in items]``, possibly in parallel, in input order."""
+
+    def close(self) -> None:
+        """Release owned resources (no-op for borrowed pools/clients)."""
+        return None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def __getstate__(self):
+        raise TypeError(f"{type(self).__name__} holds live workers and cannot be pickled")
+
+
+class SerialExecutor(Executor):
+    """In-process, sequential ``map``."""
+
+    n_workers = 1
+
+    def map(self, fn, items) -> list:
+        return [fn(x) for x in items]
+
+    def __getstate__(self):
+        return {}
+
+
+class PoolExecutor(Executor):
+    """A ``multiprocessing`` pool.
+
+    Args:
+        pool: an existing ``multiprocessing.pool.Pool`` (borrowed: not closed here), or
+            ``None`` to create one with ``processes`` workers (owned).
+        processes: number of worker processes of an owned pool (default ``os.cpu_count()``).
+        context: start method of an owned pool (``"spawn"`` default: safe with threads,
+            numba and HDF5).
+    """
+
+    def __init__(self, pool=None, processes: int | None = None, context: str = "spawn"):
+        if pool is not None and not isinstance(pool, multiprocessing.pool.Pool):
+            raise ParameterError("pool", "a multiprocessing.pool.Pool or None",
+                                 type(pool).__name__)
+        self._owned = pool is None
+        if pool is None:
+            processes = int(processes or os.cpu_count() or 1)
+            if processes < 1:
+                raise ParameterError("processes", "at least 1 worker process", processes)
+            pool = multiprocessing.get_context(context).Pool(processes)
+        self.pool = pool
+        self.n_workers = int(getattr(pool, "_processes", processes or 1))
+
+    def map(self, fn, items) -> list:
+        return list(self.pool.map(fn, list(items)))
+
+    def close(self) -> None:
+        if self._owned:
+            self.pool.close()
+            self.pool.join()
+
+
+class FuturesExecutor(Executor):
+    """A ``concurrent.futures`` executor.
+
+    Args:
+        executor: an existing ``concurrent.futures.Executor`` (borrowed), or ``None`` to
+            create one (owned) of ``kind`` ``"process"`` or ``"thread"``.
+        max_workers: workers of an owned executor.
+    """
+
+    def __init__(self, executor=None, kind: str = "process", max_workers: int | None = None):
+        if executor is not None and not isinstance(executor, cf.Executor):
+            raise ParameterError("executor", "a concurrent.futures.Executor or None",
+                                 type(executor).__name__)
+        self._owned = executor is None
+        if executor is None:
+            if kind == "process":
+                executor = cf.ProcessPoolExecutor(
+                    max_workers, mp_context=multiprocessing.get_context("spawn"))
+            elif kind == "thread":
+                executor = cf.ThreadPoolExecutor(max_workers)
+            else:
+                raise ParameterError("kind", "'process' or 'thread'", kind)
+        self.executor = executor
+        self.n_workers = int(getattr(executor, "_max_workers", max_workers or 1) or 1)
+
+    def map(self, fn, items) -> list:
+        return list(self.executor.map(fn, list(items)))
+
+    def close(self) -> None:
+        if self._owned:
+            self.executor.shutdown(wait=True)
+
+
+class DaskExecutor(Executor):
+    """A Dask ``distributed.Client``: ``client.map(fn, items, pure=False)`` then
+    ``client.gather`` (tasks are not de-duplicated, so stochastic ``fn`` stay correct).
+
+    Args:
+        client: a connected ``distributed.Client`` (borrowed, never closed here).
+    """
+
+    def __init__(self, client):
+        if not (hasattr(client, "map") and hasattr(client, "gather")):
+            raise ParameterError("client", "a dask distributed.Client (with map and gather)",
+                                 type(client).__name__)
+        self.client = client
+        try:
+            n = len(client.scheduler_info().get("workers", {}))
+        except Exception:  # noqa: BLE001 - a remote scheduler may not answer; 1 is safe
+            n = 1
+        self.n_workers = max(1, n)
+
+    def map(self, fn, items) -> list:
+        items = list(items)
+        if not items:
+            return []
+        futures = self.client.map(fn, items, pure=False)
+        return list(self.client.gather(futures))
+
+
+class _MapAdapter(Executor):
+    """Any object with a ``map(fn, iterable)`` method (borrowed)."""
+
+    def __init__(self, obj):
+        self.obj = obj
+        self.n_workers = int(getattr(obj, "n_workers", getattr(obj, "_processes", 1)) or 1)
+
+    def map(self, fn, items) -> list:
+        return list(self.obj.map(fn, list(items)))
+
+
+def as_executor(obj=None) -> Executor:
+    """Adapt ``obj`` to an :class:`Executor`.
+
+    ``None`` -> serial; an :class:`Executor` -> itself; a ``multiprocessing`` pool ->
+    :class:`PoolExecutor`; a ``concurrent.futures.Executor`` -> :class:`FuturesExecutor`;
+    a Dask ``Client`` (has ``gather`` and ``submit``) -> :class:`DaskExecutor`; any other
+    object with ``map`` -> a thin adapter. Adapted objects are borrowed (not closed).
+    """
+    if obj is None:
+        return SerialExecutor()
+    if isinstance(obj, Executor):
+        return obj
+    if isinstance(obj, multiprocessing.pool.Pool):
+        return PoolExecutor(obj)
+    if isinstance(obj, cf.Executor):
+        return FuturesExecutor(obj)
+    if hasattr(obj, "gather") and hasattr(obj, "submit") and hasattr(obj, "map"):
+        return DaskExecutor(obj)
+    if callable(getattr(obj, "map", None)):
+        return _MapAdapter(obj)
+    raise ParameterError("executor", "None, a calib.executors.Executor, a multiprocessing "
+                         "Pool, a concurrent.futures executor, a dask Client or an object "
+                         "with map(fn, items)", type(obj).__name__)
