@@ -1,0 +1,280 @@
+"""Compiled (numba) integrator of Eq. 7 with any composition of isolator effects.
+
+Scheme (per step h = 1 / (fs_hz * substeps)):
+
+* the linear structure plus the isolator's linear elements are advanced *exactly* by the
+  discrete state-space matrices of :mod:`sim.integrate.discrete` (matrix exponential; the
+  piecewise-linear force is exact) -- no stability limit from stiff k_d or from the beam's
+  high (rotational) modes, unlike the explicit RKF45 of the paper (§7);
+* the isolator's non-linear remainder r = G - k_lin dx - c_lin dv (the composite's
+  ``remainder_kernel``: every element but LinearSpring / ViscousDamper) is an input to that
+  exact map, interpolated over the step by the quadratic through r_{k-1}, r_k, r_{k+1}
+  (exponential Adams-Moulton 3). The implicit equation for r_{k+1} (a scalar, since the
+  isolator acts along one vector) is solved by one Newton step from a quadratic
+  extrapolation, with the tangent kernel: global error O(h^3);
+* internal states z (hysteresis, relaxation) are integrated alongside by the AB3/AM3
+  predictor-corrector in PECE mode (order 3; stable for h |dz'/dz| < 1.73).
+
+Each step costs one force-kernel and one tangent-kernel call for stateless isolators (two
+force-kernel calls with states). The static tangent from the same call gives the
+MULTIVALUED check (dG/d(dx) at dv = 0, Richards & Singh §7, Eq. 8).
+
+Batches loop over parameter sets in compiled code (``nogil``: the API runs chunks of sets on
+threads); every set writes only its own slice and the arithmetic is the same as a single
+call, so results are deterministic and identical to a loop of single calls. (A serial
+driver on Python threads compiles ~3x faster than a ``parallel=True`` prange driver.)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .status import Status
+
+__all__ = ["get_core", "Z_STIFFNESS_LIMIT", "Z_CHECK_EVERY", "NEWTON_MIN_DENOMINATOR"]
+
+#: h |dz'/dz| above this flags UNSTABLE_STEP (PECE AB3/AM3 real stability limit is 1.728).
+Z_STIFFNESS_LIMIT = 1.5
+#: the state stiffness is estimated by finite differences every this many steps.
+Z_CHECK_EVERY = 16
+#: the implicit remainder equation 1 - dR/dr must stay above this (else UNSTABLE_STEP).
+NEWTON_MIN_DENOMINATOR = 0.5
+
+_OK = int(Status.OK)
+_DIV = int(Status.DIVERGED)
+_MV = int(Status.MULTIVALUED)
+_UNST = int(Status.UNSTABLE_STEP)
+
+_CORES: dict = {}
+
+
+def get_core(kern, tan, n_states: int):
+    """The compiled batch driver for one isolator composition (cached per kernel pair)."""
+    key = (kern, tan, int(n_states))
+    core = _CORES.get(key)
+    if core is None:
+        core = _make_core(kern, tan, int(n_states))
+        _CORES[key] = core
+    return core
+
+
+def _make_core(kern, tan, n_states):  # noqa: C901 - one numerical loop, kept together
+    nz = n_states
+    nzb = max(nz, 1)
+    has_z = nz > 0
+    zlim = Z_STIFFNESS_LIMIT
+    zevery = Z_CHECK_EVERY
+    dmin = NEWTON_MIN_DENOMINATOR
+
+    @njit(cache=False, fastmath=False)
+    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
+                avec, kl, cl, force, m, h, s0, z0, max_x, max_dx,
+                rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z):
+        n = avec.shape[0]
+        S = 2 * n
+        N = force.shape[0]
+        s = s0.copy()
+        sn = np.empty(S)
+        z = np.zeros(nzb)
+        zp = np.zeros(nzb)
+        zd0 = np.zeros(nzb)
+        zd1 = np.zeros(nzb)
+        zd2 = np.zeros(nzb)
+        zdn = np.zeros(nzb)
+        zt = np.zeros(nzb)
+        zdt = np.zeros(nzb)
+        zscale = np.zeros(nzb)
+        for i in range(nz):
+            z[i] = z0[i]
+            zscale[i] = max(abs(z0[i]), 1e-300)
+        # scalar sensitivities of dx, dv to r_{k+1}
+        gxq = 0.0
+        gvq = 0.0
+        gxl = 0.0
+        gvl = 0.0
+        for i in range(n):
+            gxq += avec[i] * grn[i]
+            gvq += avec[i] * grn[n + i]
+            gxl += avec[i] * grn1[i]
+            gvl += avec[i] * grn1[n + i]
+        dx = 0.0
+        dv = 0.0
+        for i in range(n):
+            dx += avec[i] * s[i]
+            dv += avec[i] * s[n + i]
+        r0 = kern(theta, dx, dv, z, zd0)
+        r1 = 0.0
+        r2 = 0.0
+        status = _OK
+        kr, cr = tan(theta, dx, 0.0, z)
+        kt = kl + kr
+        if not (math.isfinite(r0) and math.isfinite(kt)):
+            status = _DIV
+        elif kt <= 0.0 or abs(dx) > max_dx:
+            status = _MV
+        nhist = 1
+        steps = 0
+        n_valid = 0
+        for k in range(N):
+            if k > 0:
+                fa0 = force[k - 1]
+                dfk = force[k] - fa0
+                for j in range(m):
+                    fa = fa0 + dfk * (j / m)
+                    fb = fa0 + dfk * ((j + 1) / m)
+                    df = fb - fa
+                    # exact linear part + known inputs
+                    if nhist >= 2:
+                        for i in range(S):
+                            acc = gf0[i] * fa + gf1[i] * df + grc[i] * r0 + grp[i] * r1
+                            for q in range(S):
+                                acc += Phi[i, q] * s[q]
+                            sn[i] = acc
+                        gx = gxq
+                        gv = gvq
+                        if nhist >= 3:
+                            rp = 3.0 * r0 - 3.0 * r1 + r2
+                        else:
+                            rp = 2.0 * r0 - r1
+                    else:
+                        for i in range(S):
+                            acc = gf0[i] * fa + gf1[i] * df + grc1[i] * r0
+                            for q in range(S):
+                                acc += Phi[i, q] * s[q]
+                            sn[i] = acc
+                        gx = gxl
+                        gv = gvl
+                        rp = r0
+                    dxs = 0.0
+                    dvs = 0.0
+                    for i in range(n):
+                        dxs += avec[i] * sn[i]
+                        dvs += avec[i] * sn[n + i]
+                    # predictor for the states (AB3 / AB2 / Euler)
+                    if has_z:
+                        for i in range(nz):
+                            if nhist >= 3:
+                                zp[i] = z[i] + h * (23.0 * zd0[i] - 16.0 * zd1[i]
+                                                    + 5.0 * zd2[i]) / 12.0
+                            elif nhist == 2:
+                                zp[i] = z[i] + h * (1.5 * zd0[i] - 0.5 * zd1[i])
+                            else:
+                                zp[i] = z[i] + h * zd0[i]
+                    dxp = dxs + gx * rp
+                    dvp = dvs + gv * rp
+                    Rp = kern(theta, dxp, dvp, zp, zdn)
+                    kr, cr = tan(theta, dxp, 0.0, zp)
+                    kt = kl + kr
+                    den = 1.0 - (kr * gx + cr * gv)
+                    steps += 1
+                    if not (math.isfinite(Rp) and math.isfinite(kr) and math.isfinite(cr)):
+                        status = _DIV
+                        break
+                    if kt <= 0.0 or abs(dxp) > max_dx:
+                        status = _MV
+                        break
+                    if den < dmin:
+                        status = _UNST
+                        break
+                    rn = rp + (Rp - rp) / den
+                    if has_z:
+                        # corrector (AM3 / trapezoid), then re-evaluate (PECE)
+                        for i in range(nz):
+                            if nhist >= 2:
+                                z[i] = z[i] + h * (5.0 * zdn[i] + 8.0 * zd0[i]
+                                                   - zd1[i]) / 12.0
+                            else:
+                                z[i] = z[i] + 0.5 * h * (zdn[i] + zd0[i])
+                        dxc = dxs + gx * rn
+                        dvc = dvs + gv * rn
+                        Rc = kern(theta, dxc, dvc, z, zdn)
+                        if steps % zevery == 1:
+                            # finite-difference diagonal state stiffness dz_i'/dz_i
+                            for i in range(nz):
+                                zscale[i] = max(zscale[i], abs(z[i]))
+                            for i in range(nz):
+                                for q in range(nz):
+                                    zt[q] = z[q]
+                                eps = 1.5e-8 * zscale[i]
+                                zt[i] = z[i] + eps
+                                kern(theta, dxc, dvc, zt, zdt)
+                                lam = (zdt[i] - zdn[i]) / eps
+                                if not (h * abs(lam) <= zlim):
+                                    status = _UNST
+                            if status != _OK:
+                                break
+                        rn = rn + (Rc - rn) / den
+                        for i in range(nz):
+                            zd2[i] = zd1[i]
+                            zd1[i] = zd0[i]
+                            zd0[i] = zdn[i]
+                    for i in range(S):
+                        s[i] = sn[i] + grn[i] * rn if nhist >= 2 else sn[i] + grn1[i] * rn
+                    r2 = r1
+                    r1 = r0
+                    r0 = rn
+                    if nhist < 3:
+                        nhist += 1
+                    bad = False
+                    for i in range(S):
+                        if not math.isfinite(s[i]):
+                            bad = True
+                    for i in range(n):
+                        if abs(s[i]) > max_x:
+                            bad = True
+                    for i in range(nz):
+                        if not math.isfinite(z[i]):
+                            bad = True
+                    if bad or not math.isfinite(rn):
+                        status = _DIV
+                        break
+            if status != _OK:
+                break
+            # record sample k
+            dx = 0.0
+            dv = 0.0
+            for i in range(n):
+                dx += avec[i] * s[i]
+                dv += avec[i] * s[n + i]
+            if abs(dx) > max_dx:
+                status = _MV
+                break
+            DX[k] = dx
+            GG[k] = kl * dx + cl * dv + r0
+            for i in range(nz):
+                Z[k, i] = z[i]
+            if rec_x:
+                for i in range(n):
+                    X[k, i] = s[i]
+            if rec_v:
+                for i in range(n):
+                    V[k, i] = s[n + i]
+            if rec_a:
+                for i in range(n):
+                    acc = bf[i] * force[k] + br[i] * r0
+                    for q in range(n):
+                        acc += Dx[i, q] * s[q] + Dv[i, q] * s[n + q]
+                    Acc[k, i] = acc
+            n_valid = k + 1
+        return status, n_valid, steps
+
+    @njit(nogil=True, cache=False)
+    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
+                  avec, kl, cl, force, m, h, s0, z0, max_x, max_dx,
+                  rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, status, n_valid, steps):
+        n_sets = thetas.shape[0]
+        for b in range(n_sets):
+            st, nv, ns = run_one(
+                thetas[b], Phi[b], gf0[b], gf1[b], grn[b], grc[b], grp[b], grn1[b],
+                grc1[b], Dx[b], Dv[b], bf[b], br[b], avec, kl[b], cl[b], force, m, h,
+                s0[b], z0[b], max_x, max_dx, rec_x, rec_v, rec_a,
+                X[b], V[b], Acc[b], DX[b], GG[b], Z[b])
+            status[b] = st
+            n_valid[b] = nv
+            steps[b] = ns
+
+    return run_batch
+

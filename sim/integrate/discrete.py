@@ -1,0 +1,113 @@
+"""Exact discretisation of the linear part of Eq. 7 over one step (first-order-hold input).
+
+The rig's linear structure (M, C, K of :class:`sim.structure.LinearStructure`) plus the
+isolator's *linear* elements (LinearSpring k_d, ViscousDamper c, placed along the isolator
+vector a with dx = a . x) form the state-space system, s = [x, v] of size 2n,
+
+    s' = A s + B u(t),   A = [[0, I], [-M^-1 K', -M^-1 C']],
+    K' = K + k_lin a a^T,  C' = C + c_lin a a^T,
+    B = [[0, 0], [M^-1 e_drive, -M^-1 a]],   u = [f1(t), r(t)],
+
+where r = G - k_lin dx - c_lin dv is the isolator's non-linear remainder (the summation of
+Eq. 7). Over one step of length h with each input a polynomial u(t_k + s h) = u0 + u1 s +
+u2 s^2 (0 <= s <= 1),
+
+    s_{k+1} = Phi s_k + Gamma0 u0 + Gamma1 u1 + Gamma2 u2,
+    Gamma_p = int_0^h exp(A (h - tau)) B (tau / h)^p d tau,
+
+all obtained at once from ``scipy.linalg.expm`` of the augmented matrix
+[[A h, B h, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0, 0, 0, 0]] (blocks of Phi, Gamma0,
+Gamma1, Gamma2/2). The external force is piecewise linear (u2 = 0): exact. The remainder
+is interpolated by the quadratic through r_{k-1}, r_k, r_{k+1} (an exponential
+Adams-Moulton-3 rule; see :mod:`sim.integrate.compiled`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+__all__ = ["Discretisation", "discretise"]
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """Step matrices of one parameter set (shapes for n DOFs; S = 2 n).
+
+    Attributes:
+        Phi: (S, S) state transition exp(A h).
+        g_f0, g_f1: (S,) response to the force's value / increment over the step.
+        g_rn, g_rc, g_rp: (S,) response to r_{k+1}, r_k, r_{k-1} (quadratic rule).
+        g_rn1, g_rc1: (S,) response to r_{k+1}, r_k (linear rule, first step).
+        Dx, Dv: (n, n) accelerations per unit x, v: a = Dx x + Dv v + b_f f + b_r r.
+        b_f, b_r: (n,).
+        h: step (s).
+    """
+
+    Phi: np.ndarray
+    g_f0: np.ndarray
+    g_f1: np.ndarray
+    g_rn: np.ndarray
+    g_rc: np.ndarray
+    g_rp: np.ndarray
+    g_rn1: np.ndarray
+    g_rc1: np.ndarray
+    Dx: np.ndarray
+    Dv: np.ndarray
+    b_f: np.ndarray
+    b_r: np.ndarray
+    h: float
+
+
+def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float):
+    """Build the :class:`Discretisation` of one unbatched structure.
+
+    Args:
+        M, C, K: (n, n) structure matrices (kg, N s/m, N/m), without the isolator.
+        a_vec: (n,) isolator vector (dx = a . x).
+        drive: DOF index of the external force.
+        k_lin: isolator linear stiffness moved into the exact part (N/m).
+        c_lin: isolator linear viscous damping moved into the exact part (N s/m).
+        h: step (s).
+    """
+    M = np.asarray(M, float)
+    n = M.shape[0]
+    a = np.asarray(a_vec, float)
+    Kt = np.asarray(K, float) + k_lin * np.outer(a, a)
+    Ct = np.asarray(C, float) + c_lin * np.outer(a, a)
+    Minv = np.linalg.inv(M)
+    Minv = 0.5 * (Minv + Minv.T)
+    S = 2 * n
+    A = np.zeros((S, S))
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -Minv @ Kt
+    A[n:, n:] = -Minv @ Ct
+    e = np.zeros(n)
+    e[drive] = 1.0
+    b_f = Minv @ e
+    b_r = -Minv @ a
+    B = np.zeros((S, 2))
+    B[n:, 0] = b_f
+    B[n:, 1] = b_r
+    m = 2
+    Z = np.zeros((S + 3 * m, S + 3 * m))
+    Z[:S, :S] = A * h
+    Z[:S, S:S + m] = B * h
+    Z[S:S + m, S + m:S + 2 * m] = np.eye(m)
+    Z[S + m:S + 2 * m, S + 2 * m:] = np.eye(m)
+    E = scipy.linalg.expm(Z)
+    Phi = E[:S, :S]
+    G0 = E[:S, S:S + m]
+    G1 = E[:S, S + m:S + 2 * m]
+    G2 = 2.0 * E[:S, S + 2 * m:]
+    # remainder r(s) = r_k + s (r_{k+1} - r_{k-1})/2 + s^2 (r_{k+1} - 2 r_k + r_{k-1})/2
+    r0, r1, r2 = G0[:, 1], G1[:, 1], G2[:, 1]
+    c = np.ascontiguousarray
+    return Discretisation(
+        Phi=c(Phi), g_f0=c(G0[:, 0]), g_f1=c(G1[:, 0]),
+        g_rn=c(0.5 * (r1 + r2)), g_rc=c(r0 - r2), g_rp=c(0.5 * (r2 - r1)),
+        g_rn1=c(r1), g_rc1=c(r0 - r1),
+        Dx=c(A[n:, :n]), Dv=c(A[n:, n:]), b_f=c(b_f), b_r=c(b_r), h=float(h),
+    )
