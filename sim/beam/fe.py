@@ -84,7 +84,7 @@ class FEStructure(LinearStructure):
         nodes: node positions y_k (m), shape B + (N_be + 1,).
         full_dofs: m1 and the free beam DOFs of the unreduced model.
         transform: T, shape B + (len(full_dofs), n_dof): unreduced DOFs = T @ model DOFs
-            (identity without reduction; static recovery of slaves otherwise).
+            (static recovery of the condensed DOFs); None without reduction (identity).
         mass, reduction, damping: the options used.
         includes_I2: False for ``reduction="rotations"`` (no rotational DOF for I2).
         rayleigh: (alpha 1/s, beta s), each of shape B, for ``damping="rayleigh"``.
@@ -113,24 +113,31 @@ def _sub(A, rows, cols):
     return A[..., rows, :][..., :, cols]
 
 
-def _bare_beam_damping(Mb, Kb, zeta, kind):
-    """Proportional damping of the bare beam (see module doc); returns (C_b, rayleigh)."""
+def _bare_beam_damping(Mb, Kb, zeta, kind, lam_scale):
+    """Proportional damping of the bare beam (see module doc); returns (C_b, rayleigh).
+
+    Modes with w^2 <= 1e-12 lam_scale (lam_scale = EI/(rhoA h_min^4), shape B, the
+    element eigenvalue scale) are rigid-body modes and are skipped by the Rayleigh fit.
+    """
     zeta = np.asarray(zeta, dtype=float)
     if kind == "modal":
         lam, phi = scipy.linalg.eigh(Kb, Mb)
         w = np.sqrt(np.clip(lam, 0.0, None))
         Mphi = Mb @ phi
         return (Mphi * (2 * zeta[..., None] * w)[..., None, :]) @ np.swapaxes(Mphi, -1, -2), None
-    if not np.any(zeta > 0):
+    if not np.any(zeta > 0) or Kb.shape[-1] == 0:
         return np.zeros_like(Kb), (np.zeros(zeta.shape), np.zeros(zeta.shape))
     lam = scipy.linalg.eigh(Kb, Mb, eigvals_only=True)
-    n_rigid = np.sum(lam <= 1e-12 * lam[..., -1:], axis=-1)
+    n_rigid = np.sum(lam <= 1e-12 * np.asarray(lam_scale)[..., None], axis=-1)
     n = lam.shape[-1]
+    lam = np.clip(lam, 0.0, None)
     w1 = np.sqrt(np.take_along_axis(lam, np.minimum(n_rigid, n - 1)[..., None], -1)[..., 0])
     w2 = np.sqrt(np.take_along_axis(lam, np.minimum(n_rigid + 1, n - 1)[..., None], -1)[..., 0])
     two = n_rigid + 1 < n
-    alpha = np.where(two, 2 * zeta * w1 * w2 / (w1 + w2), 0.0)
-    beta = np.where(two, 2 * zeta / (w1 + w2), 2 * zeta / w1)
+    one = n_rigid + 1 == n  # a single elastic mode: stiffness-proportional only
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = np.where(two, 2 * zeta * w1 * w2 / (w1 + w2), 0.0)
+        beta = np.where(two, 2 * zeta / (w1 + w2), np.where(one, 2 * zeta / w1, 0.0))
     return alpha[..., None, None] * Mb + beta[..., None, None] * Kb, (alpha, beta)
 
 
@@ -214,7 +221,7 @@ def mdof_structure(rig: MdofRig, n_elements: int, *, mass: str | None = None,
 
     if reduction is None:
         keep = list(range(nf))
-        Tb = np.broadcast_to(np.eye(nf), B + (nf, nf))
+        Tb = None
         Kr, Mr, Mar = Kf, Mf, Maf
     else:
         g_a = 2 * mesh.node_a
@@ -265,7 +272,8 @@ def mdof_structure(rig: MdofRig, n_elements: int, *, mass: str | None = None,
             Mr = Tt @ Mf @ Tb
             Mr = 0.5 * (Mr + np.swapaxes(Mr, -1, -2))
             Mar = Tt @ Maf @ Tb
-    Cr, ray = _bare_beam_damping(Mr, Kr, P["zeta_beam"], damping)
+    Cr, ray = _bare_beam_damping(Mr, Kr, P["zeta_beam"], damping,
+                                 EI / (rhoA * np.min(h, axis=-1) ** 4))
 
     nb = Kr.shape[-1]
     n = nb + 1
@@ -275,9 +283,11 @@ def mdof_structure(rig: MdofRig, n_elements: int, *, mass: str | None = None,
     C[..., 1:, 1:] = 0.5 * (Cr + np.swapaxes(Cr, -1, -2))
     K[..., 1:, 1:] = Kr
     dofs = ("m1",) + tuple(full_dofs[1 + i] for i in keep)
-    T = np.zeros(B + (nf + 1, n))
-    T[..., 0, 0] = 1.0
-    T[..., 1:, 1:] = Tb
+    T = None
+    if Tb is not None:
+        T = np.zeros(B + (nf + 1, n))
+        T[..., 0, 0] = 1.0
+        T[..., 1:, 1:] = Tb
     wa = _name(2 * mesh.node_a)
     iso = (0, dofs.index(wa) if wa in dofs else None)
     return FEStructure(M=M, C=C, K=K, dofs=dofs, isolator=iso, drive=0, nodes=mesh.nodes,
@@ -410,7 +420,8 @@ def frf(structure: LinearStructure, k_d, c, f_hz, response_dof, drive_dof=None, 
 
 def _nodal_field(structure: FEStructure, x):
     """(w, t) at every node, shape B + (N + 1, 2), from a model DOF vector x (B + (n,))."""
-    full = np.einsum("...ij,...j->...i", structure.transform, x)
+    T = structure.transform
+    full = x if T is None else np.einsum("...ij,...j->...i", T, x)
     nn = structure.nodes.shape[-1]
     q = np.zeros(full.shape[:-1] + (nn, 2))
     for i, name in enumerate(structure.full_dofs[1:], start=1):
@@ -493,7 +504,8 @@ def residual_frequency_bounds(approx: FEStructure, reference: FEStructure, k_d,
             raise ParameterError("reference", "an unbatched mesh (node positions shared)")
         y_ref = y_ref[(0,) * (y_ref.ndim - 1)]
     phi_m = np.moveaxis(phi, -1, -2)  # B + (m, n)
-    lifted = dataclasses.replace(approx, transform=approx.transform[..., None, :, :],
+    T = approx.transform
+    lifted = dataclasses.replace(approx, transform=None if T is None else T[..., None, :, :],
                                  nodes=approx.nodes[..., None, :])  # a mode axis
     w = deflection(lifted, phi_m, y_ref)
     t = deflection(lifted, phi_m, y_ref, slope=True)

@@ -252,13 +252,17 @@ def _damping_ratios(M, C, K):
     return -s.real / np.abs(s)
 
 
-def test_rayleigh_damping_gives_zeta_on_first_two_bare_beam_modes():
+@pytest.mark.parametrize("boundary", ["clamped-clamped", "free-free"])
+def test_rayleigh_damping_gives_zeta_on_first_two_bare_beam_modes(boundary):
+    """Free-free: the fit skips the two rigid-body modes (first two *elastic* modes)."""
     zeta = 0.02
-    s = fe.mdof_structure(rig(zeta_beam=zeta), 10)
+    s = fe.mdof_structure(rig(zeta_beam=zeta, boundary=boundary), 10)
     M, C, K = fe.with_linear_isolator(s, 0.0)
     z = _damping_ratios(M, C, K)
     np.testing.assert_allclose(z[:2], zeta, rtol=1e-8)
     assert np.all(z[2:6] > zeta)  # stiffness-proportional term grows with frequency
+    if boundary != "clamped-clamped":
+        return
     # coefficients come from the bare beam (without m2): check on analytic beta_n L
     r2 = rig(zeta_beam=zeta, m2=6.7, I2=0.03)
     alpha, beta = fe.mdof_structure(r2, 16).rayleigh
