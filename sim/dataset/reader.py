@@ -99,6 +99,8 @@ def _read(root: Path) -> Dataset:
 def _run_path(root: Path, name, where: str) -> Path:
     ck.text(ck.TOML, where + "file", name)
     rel = Path(name)
+    if rel.suffix.lower() not in (".csv", ".npz"):
+        raise DatasetFormatError(ck.TOML, where + "file", "a .csv or .npz run file", name)
     if rel.is_absolute() or ".." in rel.parts:
         raise DatasetFormatError(ck.TOML, where + "file", "a path relative to the data-set "
                                  "directory, inside it", name)
@@ -113,13 +115,10 @@ def _read_run(root: Path, d: dict, index: int, names: list[str]) -> Run:
     kw, meta = run_table_split(d, index)
     where = f'runs["{kw["file"]}"].'
     p = _run_path(root, kw["file"], where)
-    suffix = p.suffix.lower()
-    if suffix == ".csv":
+    if p.suffix.lower() == ".csv":
         cols = _read_run_csv(p, kw["file"])
-    elif suffix == ".npz":
-        cols = _read_npz(p, kw["file"])
     else:
-        raise DatasetFormatError(ck.TOML, where + "file", "a .csv or .npz run file", kw["file"])
+        cols = _read_npz(p, kw["file"])
     t = cols.pop("t", None)
     for n in names:
         if n not in cols:
@@ -225,7 +224,8 @@ def _table_columns(file, header, required, optional=()):
         if optional:
             exp += " and optionally " + ",".join(optional)
         field = (missing or unknown)[0]
-        got = ("missing " + ", ".join(missing) if missing else "unknown " + ", ".join(unknown))
+        got = "; ".join(([f"missing {', '.join(missing)}"] if missing else [])
+                        + ([f"unknown {', '.join(unknown)}"] if unknown else []))
         raise DatasetFormatError(file, field, exp, got)
 
 

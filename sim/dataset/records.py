@@ -271,7 +271,7 @@ def _check_time(file: str, t: np.ndarray, fs: float) -> None:
     i = int(np.argmax(np.abs(dev)))
     raise DatasetFormatError(file, "t", f"a uniformly spaced time column, t[k] = t[0] + k/"
                              f"{fs} within {T_TOLERANCE:g}/sample_rate_hz",
-                             f"t[{i}] = {t[i]!r}, off by {dev[i] / dt:.3g} sample intervals")
+                             f"t[{i}] = {float(t[i])!r}, off by {dev[i] / dt:.3g} sample intervals")
 
 
 @dataclass(frozen=True, eq=False)
