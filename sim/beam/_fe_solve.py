@@ -85,7 +85,7 @@ def _dof_index(structure, dof, name):
 
 
 def frf(structure: LinearStructure, k_d, c, f_hz, response_dof, drive_dof=None, *,
-        quantity: str = "receptance", eta=0.0, max_elements: int = 2**22):
+        quantity: str = "receptance", eta=0.0, max_elements: int = 2**18):
     """Frequency response of the rig with a linear isolator, by direct solution.
 
     For each frequency f (Hz), w = 2 pi f, solves
