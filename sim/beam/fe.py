@@ -18,15 +18,19 @@ DOFs. ``"m1"`` first, then the free beam DOFs node by node, ``"w{k}"`` (m) and `
 (rad) for node k = 0..N counted from y = 0. For a clamped-clamped beam of N_be elements
 the full model has N_T = 2 (N_be - 1) + 1 DOFs, as in the paper.
 
-Mass. ``"consistent"`` (the paper's symmetric non-diagonal M_L) or ``"lumped"``
-(diagonal HRZ lumping, rotary term rhoA h^3/78 per element end).
+Mass. ``"consistent"`` (the paper's symmetric non-diagonal M_L; frequencies converge from
+above at O(h^4)) or ``"lumped"`` (diagonal HRZ lumping, rotary term rhoA h^3/78 per element
+end; converges at O(h^2) because of that rotary term).
 
 Reductions.
 * ``"rotations"`` -- the paper's co-ordinate reduction (M_L^cr, N_T = (N_be - 1) + 1): the
   rotations are condensed out of K statically, K_tt - K_tr K_rr^-1 K_rt (exact for loads
   on the translations, so statics stay exact), and M is the diagonal lumped translational
   mass rhoA (h_left + h_right)/2 per node plus m2. I2 needs a rotational DOF, so it is NOT
-  in this model (as the paper says); ``FEStructure.includes_I2`` records it.
+  in this model (as the paper says); ``FEStructure.includes_I2`` records it. For the
+  paper's rig and isolators, N_be = 4 puts f1, f2 within 0.05 % of the converged model
+  (bounded a posteriori by :func:`residual_frequency_bounds`); its third frequency, the
+  I2 mode, is far too high, as the paper notes.
 * ``"guyan"`` -- Guyan (static) condensation of the (consistent or lumped) model onto
   master DOFs: by default all free translations, or the names in ``masters`` (m1 and the
   isolator's beam DOF are always masters; the default adds the rotation at a2 when I2 > 0,
@@ -118,12 +122,14 @@ def _bare_beam_damping(Mb, Kb, zeta, kind, lam_scale):
     element eigenvalue scale) are rigid-body modes and are skipped by the Rayleigh fit.
     """
     zeta = np.asarray(zeta, dtype=float)
+    if Kb.shape[-1] == 0:
+        return np.zeros_like(Kb), None
     if kind == "modal":
         lam, phi = scipy.linalg.eigh(Kb, Mb)
         w = np.sqrt(np.clip(lam, 0.0, None))
         Mphi = Mb @ phi
         return (Mphi * (2 * zeta[..., None] * w)[..., None, :]) @ np.swapaxes(Mphi, -1, -2), None
-    if not np.any(zeta > 0) or Kb.shape[-1] == 0:
+    if not np.any(zeta > 0):
         return np.zeros_like(Kb), (np.zeros(zeta.shape), np.zeros(zeta.shape))
     lam = scipy.linalg.eigh(Kb, Mb, eigvals_only=True)
     n_rigid = np.sum(lam <= 1e-12 * np.asarray(lam_scale)[..., None], axis=-1)

@@ -13,10 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.beam import fe
+from sim.beam import continuous, fe
 from sim.rigs import MdofRig
-
-continuous = pytest.importorskip("sim.beam.continuous")
 
 L = 0.670
 PAPER = dict(L=L, width=0.100, thickness=0.00956, E=70e9, rho=2700.0, m1=1.3, m2=6.7,
