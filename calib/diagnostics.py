@@ -16,7 +16,8 @@ Choices (documented for users):
 * **tau** from ``emcee.autocorr.integrated_time`` on each ensemble's kept chain; an
   ``AutocorrError`` (chain shorter than ``min_tau_multiple`` tau) is a *finding*: tau is
   still reported, with N/tau and a warning.
-* **Acceptance** fraction per walker, warned outside [0.1, 0.7].
+* **Acceptance** fraction per walker; the mean of each ensemble is warned outside
+  [0.1, 0.7].
 """
 
 from __future__ import annotations
@@ -171,10 +172,12 @@ def check(result, *, rhat_max: float = 1.01, min_tau_multiple: float = 50.0,
         msgs.append(f"ESS < {min_ess:g}: {', '.join(low)}")
     acc = result.acceptance_fraction
     lo, hi = acceptance_range
-    n_out = int(np.sum((acc < lo) | (acc > hi)))
-    if n_out:
-        msgs.append(f"{n_out} of {acc.size} walkers have acceptance outside [{lo}, {hi}] "
-                    f"(mean {acc.mean():.2f})")
+    acc_e = acc.mean(axis=1)
+    out = [f"ensemble {e}: {a:.2f}" for e, a in enumerate(acc_e) if not lo <= a <= hi]
+    if out:
+        msgs.append(f"mean acceptance outside [{lo}, {hi}]: {', '.join(out)} (low: poorly "
+                    "scaled or multimodal target; high: a flat, unidentified posterior -- "
+                    "though 1-2 free parameters give ~0.7-0.8 with the stretch move)")
     c = result.counts
     if c.n_nan:
         msgs.append(f"{c.n_nan} of {c.n_evals} parameter sets gave a NaN/+inf "

@@ -64,12 +64,14 @@ class Distribution:
         args: the kind's arguments, SI units of the parameter.
         bounds: (lo, hi) admissible window intersected with the kind's support
             (``-inf``/``inf`` allowed); ``None`` for no extra truncation.
+        strict: (lo excluded, hi excluded) for the ``bounds`` ends (``Param.strict``):
+            an excluded end has density -inf and is never drawn.
 
     Attributes:
         support: (lo, hi), the closed interval where ``logpdf`` is finite.
     """
 
-    def __init__(self, name: str, kind: str, args, bounds=None):
+    def __init__(self, name: str, kind: str, args, bounds=None, strict=(False, False)):
         self.name = name
         self.kind = kind
         self.args = tuple(float(a) for a in args)
@@ -85,6 +87,8 @@ class Distribution:
                     name, f"a prior support {nat} that overlaps the bounds {tuple(bounds)}"
                 )
         self.support = (lo, hi)
+        s_lo, s_hi = (bool(x) for x in strict) if bounds is not None else (False, False)
+        self._open = (s_lo and lo == float(bounds[0]), s_hi and hi == float(bounds[1]))
         self._cdf_lo = float(self._dist.cdf(lo)) if np.isfinite(lo) else 0.0
         self._cdf_hi = float(self._dist.cdf(hi)) if np.isfinite(hi) else 1.0
         mass = self._cdf_hi - self._cdf_lo
@@ -102,7 +106,9 @@ class Distribution:
         and for NaN inputs, never NaN."""
         x = np.asarray(x, dtype=float)
         out = np.full(x.shape, -np.inf)
-        inside = (x >= self.support[0]) & (x <= self.support[1])  # False for NaN
+        lo, hi = self.support
+        inside = ((x > lo) if self._open[0] else (x >= lo)) & (
+            (x < hi) if self._open[1] else (x <= hi))  # False for NaN
         if np.any(inside):
             with np.errstate(divide="ignore", invalid="ignore"):
                 vals = self._dist.logpdf(x[inside]) - self._log_mass
@@ -122,7 +128,10 @@ class Distribution:
         if np.any((u < 0) | (u > 1) | np.isnan(u)):
             raise ParameterError(f"{self.name} (ppf argument u)", "values in [0, 1]")
         p = self._cdf_lo + u * (self._cdf_hi - self._cdf_lo)
-        return np.clip(self._dist.ppf(p), *self.support)
+        lo, hi = self.support
+        lo = np.nextafter(lo, np.inf) if self._open[0] else lo
+        hi = np.nextafter(hi, -np.inf) if self._open[1] else hi
+        return np.clip(self._dist.ppf(p), lo, hi)
 
     def sample(self, n: int, rng=None) -> np.ndarray:
         """``n`` independent draws, shape (n,), by inverse CDF of ``rng.random``."""
@@ -149,13 +158,14 @@ class Distribution:
         return f"Distribution({self.name!r}, {self.kind!r}, {self.args}, support={self.support})"
 
 
-def make_prior(name: str, prior: Prior, bounds=None) -> Distribution:
+def make_prior(name: str, prior: Prior, bounds=None, strict=(False, False)) -> Distribution:
     """Build the :class:`Distribution` of parameter ``name`` from ``Prior(kind, args)``.
 
     Args:
         name: the parameter's flat name (``k_d``...), quoted in errors.
         prior: a ``sim.effects.base.Prior``.
         bounds: optional admissible window (lo, hi), e.g. ``Param.bounds``.
+        strict: which ends of ``bounds`` are excluded (``Param.strict``).
 
     Raises:
         ParameterError: unknown kind, wrong number of args, hi <= lo, sd <= 0, lo <= 0 for
@@ -167,7 +177,7 @@ def make_prior(name: str, prior: Prior, bounds=None) -> Distribution:
     if kind is None:
         raise ParameterError(f"{name} (prior kind)", f"one of {sorted(set(PRIOR_KINDS))}",
                              prior.kind)
-    return Distribution(name, kind, prior.args, bounds)
+    return Distribution(name, kind, prior.args, bounds, strict)
 
 
 def _frozen(name: str, kind: str, args: tuple[float, ...]):

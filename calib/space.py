@@ -200,13 +200,19 @@ class ParameterSpace:
 
 def _parse_free(item) -> tuple[str, str, Distribution]:
     if isinstance(item, Param):
-        return item.name, item.unit, make_prior(item.name, item.prior, item.bounds)
+        return item.name, item.unit, make_prior(item.name, item.prior, item.bounds,
+                                                _strict(item))
     if isinstance(item, tuple) and len(item) == 2 and isinstance(item[1], Prior):
         head, prior = item
         if isinstance(head, Param):
-            return head.name, head.unit, make_prior(head.name, prior, head.bounds)
+            return head.name, head.unit, make_prior(head.name, prior, head.bounds,
+                                                    _strict(head))
         if isinstance(head, str):
             return head, "", make_prior(head, prior)
     raise ParameterError(
         "free", "items Param, (Param, Prior) or (name, Prior)", repr(item)
     )
+
+
+def _strict(p: Param) -> tuple[bool, bool]:
+    return tuple(getattr(p, "strict", (False, False)))
