@@ -307,7 +307,8 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
     cl = np.ascontiguousarray(np.asarray(cl, float).reshape(n_sets))
     h = 1.0 / (fs * m)
     mats = _discretise_sets(M, C, K, avec, st.drive, kl, cl, h, st.batch_shape)
-    core = get_core(iso.remainder_kernel(), iso.remainder_tangent_kernel(), nz)
+    ev = iso.event_kernel() if getattr(iso, "has_events", False) else None
+    core = get_core(iso.remainder_kernel(), iso.remainder_tangent_kernel(), nz, n, ev)
     nr = N
     X = np.zeros((n_sets, nr if rec[0] else 0, n))
     V = np.zeros((n_sets, nr if rec[1] else 0, n))
@@ -396,11 +397,12 @@ def _progress_callback(progress, total):
 
 def _run_reference(iso, T, M, C, K, avec, drive, f, fs, s0, z0, mx, mdx, rtol, rec, t, cb):
     kern, tan = iso.kernel(), iso.tangent_kernel()
+    ev = iso.event_kernel() if getattr(iso, "has_events", False) else None
     res = []
     for b in range(T.shape[0]):
         res.append(integrate_reference(M[b], C[b], K[b], avec, drive, kern, tan,
                                        iso.n_states, T[b], f, fs, s0, z0, max_abs_x=mx,
-                                       max_abs_dx=mdx, rtol=rtol))
+                                       max_abs_dx=mdx, rtol=rtol, events=ev))
         if cb is not None:
             cb(b + 1, T.shape[0])
 

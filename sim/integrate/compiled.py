@@ -13,7 +13,9 @@ Scheme (per step h = 1 / (fs_hz * substeps)):
   isolator acts along one vector) is solved by one Newton step from a quadratic
   extrapolation, with the tangent kernel: global error O(h^3);
 * internal states z (hysteresis, relaxation) are integrated alongside by the AB3/AM3
-  predictor-corrector in PECE mode (order 3; stable for h |dz'/dz| < 1.73).
+  predictor-corrector in PECE mode (order 3; stable for h |dz'/dz| < 1.73);
+* elements with discrete events (``event_kernel``) update z after every step; when one
+  fires, the remainder is re-evaluated and the multistep history restarts.
 
 Each step costs one force-kernel and one tangent-kernel call for stateless isolators (two
 force-kernel calls with states). The static tangent from the same call gives the
@@ -51,30 +53,50 @@ _UNST = int(Status.UNSTABLE_STEP)
 _CORES: dict = {}
 
 
-def get_core(kern, tan, n_states: int):
-    """The compiled batch driver for one isolator composition (cached per kernel pair)."""
-    key = (kern, tan, int(n_states))
+@njit
+def _no_event(theta, dx, dv, z):
+    return False
+
+
+def get_core(kern, tan, n_states: int, n_dof: int, events=None):
+    """The compiled batch driver for one isolator composition and DOF count (cached).
+
+    Args:
+        kern, tan: the isolator's remainder force and tangent kernels (full theta, z).
+        n_states, n_dof: compile-time constants of the driver (fixed-length loops that
+            LLVM unrolls and vectorises).
+        events: the event kernel ``ev(theta, dx, dv, z) -> bool`` or None (no events).
+    """
+    key = (kern, tan, int(n_states), int(n_dof), events)
     core = _CORES.get(key)
     if core is None:
-        core = _make_core(kern, tan, int(n_states))
+        core = _make_core(kern, tan, int(n_states), int(n_dof), events)
         _CORES[key] = core
     return core
 
 
-def _make_core(kern, tan, n_states):  # noqa: C901 - one numerical loop, kept together
+#: fast-math flags that keep IEEE NaN/inf semantics (the status checks rely on them):
+#: fused multiply-add and reassociation (vectorised dot products). Deterministic for a
+#: given build; batch and single calls run the same machine code.
+_FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
+
+
+def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, kept together
+    has_ev = events is not None
+    ev = events if has_ev else _no_event
     nz = n_states
+    n = n_dof
+    S = 2 * n
     nzb = max(nz, 1)
     has_z = nz > 0
     zlim = Z_STIFFNESS_LIMIT
     zevery = Z_CHECK_EVERY
     dmin = NEWTON_MIN_DENOMINATOR
 
-    @njit(cache=False, fastmath=False)
+    @njit(cache=False, fastmath=_FASTMATH)
     def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
                 avec, kl, cl, force, m, h, s0, z0, max_x, max_dx,
                 rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z):
-        n = avec.shape[0]
-        S = 2 * n
         N = force.shape[0]
         s = s0.copy()
         sn = np.empty(S)
@@ -218,6 +240,17 @@ def _make_core(kern, tan, n_states):  # noqa: C901 - one numerical loop, kept to
                     r0 = rn
                     if nhist < 3:
                         nhist += 1
+                    if has_ev:
+                        # discrete events (e.g. friction reversal memory) update z at the
+                        # end of the step: re-evaluate and restart the multistep history
+                        dxe = 0.0
+                        dve = 0.0
+                        for i in range(n):
+                            dxe += avec[i] * s[i]
+                            dve += avec[i] * s[n + i]
+                        if ev(theta, dxe, dve, z):
+                            r0 = kern(theta, dxe, dve, z, zd0)
+                            nhist = 1
                     bad = False
                     for i in range(S):
                         if not math.isfinite(s[i]):
@@ -261,7 +294,7 @@ def _make_core(kern, tan, n_states):  # noqa: C901 - one numerical loop, kept to
             n_valid = k + 1
         return status, n_valid, steps
 
-    @njit(nogil=True, cache=False)
+    @njit(nogil=True, cache=False, fastmath=_FASTMATH)
     def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
                   avec, kl, cl, force, m, h, s0, z0, max_x, max_dx,
                   rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, status, n_valid, steps):

@@ -27,7 +27,7 @@ __all__ = ["integrate_reference"]
 
 def integrate_reference(M, C, K, a_vec, drive, kern, tan, n_states, theta, force, fs_hz,
                         s0, z0, *, max_abs_x=1.0, max_abs_dx=math.inf, rtol=1e-10,
-                        atol=None, solver="DOP853"):
+                        atol=None, solver="DOP853", events=None):
     """Integrate one parameter set; returns a dict of arrays (see ``sim.integrate.api``).
 
     Args:
@@ -39,6 +39,9 @@ def integrate_reference(M, C, K, a_vec, drive, kern, tan, n_states, theta, force
             default: 1e-3 * rtol * (running maximum of |y_i|) per component, floored at
             the motion one sample of the largest force gives a free mass (F dt^2/m, F dt/m).
         solver: a ``solve_ivp`` method name ("DOP853", "RK45", "Radau"...).
+        events: the isolator's event kernel ``ev(theta, dx, dv, z) -> bool`` or None;
+            applied at the end of every sample interval (the compiled path applies it
+            after every step: the two agree for substeps=1).
     """
     M = np.asarray(M, float)
     n = M.shape[0]
@@ -128,6 +131,11 @@ def integrate_reference(M, C, K, a_vec, drive, kern, tan, n_states, theta, force
             status = Status.DIVERGED
             nv = k + 1
             break
+        if events is not None and nz:
+            zbuf[:nz] = y[2 * n:]
+            if events(theta, float(a @ y[:n]), float(a @ y[n:2 * n]), zbuf):
+                y = y.copy()
+                y[2 * n:] = zbuf[:nz]
         Y[k + 1] = y
         np.maximum(run_max, np.abs(y), out=run_max)
     out["steps"] = steps
