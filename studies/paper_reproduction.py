@@ -22,6 +22,11 @@ Procedure (paper §6):
    Table 3's measured changes at the four m.d.o.f. levels (the first four s.d.o.f. levels
    are within 10 % of them; compared level by level, by index).
 
+Sensitivity: the worst lowest-level misfit is Isolator 2's f2 (under-predicted by ~0.9 Hz
+with either parameter). It depends on the dynamic mass: with m_d = 1.330 kg (implied by
+Table 2's k_d and c columns, docs/paper-data.md) all six peaks match within 0.92 Hz; with the
+caption's rounded 1.3 kg (k_d recomputed consistently) the worst misfit is 1.04 Hz.
+
 m2's rotary inertia I2 is unknown (docs/paper-data.md) and set to 0: peaks 1-2 are modes
 symmetric about the centre (zero slope at a = L/2), where I2 does no work, so they do not
 depend on it; the antisymmetric f3 (63 Hz measured) does and is not used.
@@ -61,6 +66,7 @@ class Reproduction:
     Attributes:
         param, value: the calibrated parameter ("k_r" N m/rad or "E" Pa) and its value.
         fits: {param: (value, rms misfit Hz, max |misfit| Hz)} for every candidate.
+        fixity: k_r L / EI of the nominal beam (dimensionless clamp fixity), k_r fits only.
         nominal_misfit_hz: (3, 2) predicted - measured lowest-level f1, f2 with the nominal
             beam (rigid clamps, E = 70 GPa).
         misfit_hz: (3, 2) the same with the calibrated beam.
@@ -82,6 +88,7 @@ class Reproduction:
     mdof_level_n: np.ndarray | None = None
     f_meas_hz: np.ndarray | None = None
     df_meas_hz: np.ndarray | None = None
+    fixity: float | None = None
 
     @property
     def max_misfit_hz(self) -> float:
@@ -156,6 +163,10 @@ def run(param: str = "k_r", out_dir=None, verbose: bool = True) -> Reproduction:
                        misfit_hz=f_pred[:, 0, :] - f0, sdof_level_n=level, k_d=k_d,
                        f_pred_hz=f_pred, df_pred_hz=f_pred - f_pred[:, :1, :],
                        mdof_level_n=mlevel, f_meas_hz=f_meas, df_meas_hz=df_meas)
+    if param == "k_r":
+        b = ds.rig.beam
+        EI = b.youngs_modulus_pa * b.width_m * b.thickness_m**3 / 12.0
+        rep.fixity = value * b.length_m / EI
     if verbose:
         print(report(rep))
     if out_dir is not None:
@@ -180,6 +191,8 @@ def report(rep: Reproduction) -> str:
         mark = "  <- used" if p == rep.param else ""
         lines.append(f"  {p:>4} = {v:.4g} {unit[p]:<8}  rms misfit {rms:.3f} Hz, "
                      f"max {mx:.3f} Hz{mark}")
+    if rep.param == "k_r" and rep.fixity is not None:
+        lines.append(f"  clamp fixity k_r L / EI = {rep.fixity:.1f} (0: pinned, inf: rigid)")
     lines.append(f"  nominal beam (rigid clamps, E = 70 GPa): max misfit "
                  f"{np.max(np.abs(rep.nominal_misfit_hz)):.3f} Hz")
     lines.append("")

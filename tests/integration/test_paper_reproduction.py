@@ -33,6 +33,7 @@ def test_nominal_beam_misses_and_one_clamp_parameter_fixes_it(rep):
     assert np.all(np.abs(rep.f_pred_hz[:, 0, :] - rep.f_meas_hz[:, 0, :]) <= 1.0)
     # a compliant clamp: between free rotation and rigid, in both candidate fits
     assert 1e2 < rep.value < 1e8
+    assert 1.0 < rep.fixity < 1e3  # k_r L / EI: much stiffer than the beam, not rigid
     assert rep.fits["E"][0] < 70e9  # E alone must drop to match: the clamp in disguise
     assert rep.fits["k_r"][2] <= 1.0
 
