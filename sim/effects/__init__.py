@@ -16,16 +16,23 @@ from .base import (
     Param,
     Prior,
     RigEffect,
+    no_events,
 )
 from .composite import Isolator
+from .custom import CompiledFallbackWarning, CustomElement
+from .damping import CubicDamping, PowerDamping, QuadraticDamping, equivalent_viscous
+from .friction import BergFriction, CoulombFriction, berg_branch
+from .hysteresis import BoucWen
 from .linear import LinearSpring, ViscousDamper
 from .registry import EFFECTS, get_effect, linear_model, paper_model
+from .rig_effects import ClampCompliance
 from .stiffness import (
     PolynomialStiffness,
     PowerLawStiffness,
     multivalued_displacement,
     single_valued_limit,
 )
+from .viscoelastic import FractionalKelvinVoigt, Maxwell, PronySeries
 
 __all__ = [
     "Prior",
@@ -38,7 +45,22 @@ __all__ = [
     "THETA_OUT_OF_BOUNDS",
     "THETA_CONSTRAINT",
     "THETA_STATUS_NAMES",
+    "no_events",
     "Isolator",
+    "CustomElement",
+    "CompiledFallbackWarning",
+    "QuadraticDamping",
+    "CubicDamping",
+    "PowerDamping",
+    "equivalent_viscous",
+    "CoulombFriction",
+    "BergFriction",
+    "berg_branch",
+    "BoucWen",
+    "Maxwell",
+    "PronySeries",
+    "FractionalKelvinVoigt",
+    "ClampCompliance",
     "LinearSpring",
     "ViscousDamper",
     "PowerLawStiffness",

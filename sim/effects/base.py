@@ -20,6 +20,16 @@ Kernel signatures (all arguments float64; arrays C-contiguous float64 1-D):
 ``theta`` holds exactly this element's parameters in the order of ``params``; ``z`` and
 ``zdot`` exactly its states. The composite (``Isolator``) slices them for each element.
 
+Elements with memory of discrete events (Berg friction: the force at the last velocity
+reversal) also have an *event kernel*, called by integrators after every accepted step
+with the end-of-step motion; it updates z in place and returns True when it changed it:
+
+    ev(theta, dx, dv, z) -> bool
+
+Elements without events return the shared no-op ``no_events`` (always False), so an
+integrator may call ``isolator.event_kernel()`` unconditionally (or skip it when
+``isolator.has_events`` is False).
+
 The tangent is the pair of *partial* derivatives of G at frozen internal state z (the
 kernel's own arguments): e.g. a Maxwell element G = k_m (dx - q) has tangent (k_m, 0) and
 a Berg friction element, whose force is its state, has (0, 0).
@@ -34,6 +44,7 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..errors import ParameterError
@@ -49,6 +60,7 @@ __all__ = [
     "THETA_OUT_OF_BOUNDS",
     "THETA_CONSTRAINT",
     "THETA_STATUS_NAMES",
+    "no_events",
 ]
 
 #: ``validate_theta`` status codes (an answer for samplers, never an exception).
@@ -62,6 +74,14 @@ THETA_STATUS_NAMES = {
     THETA_OUT_OF_BOUNDS: "OUT_OF_BOUNDS",
     THETA_CONSTRAINT: "CONSTRAINT",
 }
+
+
+
+@numba.njit
+def no_events(theta, dx, dv, z):
+    """The event kernel of elements without discrete events: never changes z."""
+    return False
+
 
 _PRIOR_NARGS = {"uniform": 2, "log-uniform": 2, "normal": 2, "truncnormal": 4,
                 "halfnormal": 1}
@@ -253,6 +273,7 @@ class Element(Effect):
     """
 
     n_states: int = 0
+    has_events: bool = False
     dissipative: bool = False
     linear: bool = False
     #: names of the internal states (length n_states) with units, for docs and outputs
@@ -281,6 +302,14 @@ class Element(Effect):
     def initial_state(self) -> np.ndarray:
         """z at rest (shape (n_states,)); zeros unless an element needs otherwise."""
         return np.zeros(self.n_states)
+
+    def event_kernel(self):
+        """The compiled event kernel ``ev(theta, dx, dv, z) -> bool`` (module docstring)."""
+        return no_events
+
+    def apply_events(self, theta, dx, dv, z):
+        """numpy face of the event kernel: the updated copy of z (..., n_states)."""
+        return None if z is None else np.array(z, dtype=float)
 
     def complex_stiffness(self, theta, f_hz):
         """Harmonic (complex) stiffness k* = k' + i k'' (N/m), shape B + (n_freq,).

@@ -27,12 +27,11 @@ import numba
 import numpy as np
 
 from ..errors import ParameterError
-from .base import THETA_OK, Element, Param, RigEffect
+from .base import THETA_OK, Element, Param, RigEffect, no_events
 
 __all__ = ["Isolator"]
 
-_KERNEL_CACHE: dict[tuple, object] = {}
-_TANGENT_CACHE: dict[tuple, object] = {}
+_CACHE: dict[tuple, object] = {}
 
 
 class Isolator(Element):
@@ -89,6 +88,7 @@ class Isolator(Element):
             snames.extend(_unique(f"{e.name}.{s}", used_s) for s in names)
         self.state_names = tuple(snames)
         self.dissipative = any(e.dissipative for e in self.elements)
+        self.has_events = any(e.has_events for e in self.elements)
         self.linear = all(e.linear for e in self.elements)
         self.equation = "; ".join(f"{e.name}: {e.equation}" for e in self.elements)
 
@@ -145,6 +145,18 @@ class Isolator(Element):
             if e.n_states:
                 out[..., zs] = e.state_rate(t[..., ps], dx, dv, z[..., zs])
         return out
+
+    def apply_events(self, theta, dx, dv, z):
+        """numpy event update of all states (see ``Element.apply_events``)."""
+        t = self._theta(theta)
+        if self.n_states == 0:
+            return np.zeros(np.shape(z))
+        z = np.array(self._state(z), dtype=float)
+        for e, ps, zs in zip(self.elements, self.param_slices, self.state_slices,
+                             strict=True):
+            if e.has_events:
+                z[..., zs] = e.apply_events(t[..., ps], dx, dv, z[..., zs])
+        return z
 
     def tangent(self, theta, dx, dv, z=None):
         """(dG/d(dx), dG/d(dv)) of the sum at frozen z."""
@@ -236,33 +248,41 @@ class Isolator(Element):
 
     def kernel(self):
         """The compiled total force kernel ``kern(theta, dx, dv, z, zdot) -> G``."""
-        return self._build(tangent=False, skip=set())
+        return self._build("force", skip=set())
 
     def tangent_kernel(self):
         """The compiled total tangent kernel ``tan(theta, dx, dv, z) -> (kx, kv)``."""
-        return self._build(tangent=True, skip=set())
+        return self._build("tangent", skip=set())
+
+    def event_kernel(self):
+        """The compiled event kernel ``ev(theta, dx, dv, z) -> bool`` of all elements
+        with events (the shared no-op ``no_events`` if there are none)."""
+        if not self.has_events:
+            return no_events
+        skip = {i for i, e in enumerate(self.elements) if not e.has_events}
+        return self._build("event", skip=skip)
 
     def remainder_kernel(self):
         """Compiled force of all elements except LinearSpring / ViscousDamper (full theta)."""
-        return self._build(tangent=False, skip=self._signature(True))
+        return self._build("force", skip=self._signature(True))
 
     def remainder_tangent_kernel(self):
         """Compiled tangent of all elements except LinearSpring / ViscousDamper."""
-        return self._build(tangent=True, skip=self._signature(True))
+        return self._build("tangent", skip=self._signature(True))
 
-    def _build(self, *, tangent: bool, skip: set):
+    def _build(self, kind: str, *, skip: set):
         parts = []
         for i, (e, ps, zs) in enumerate(zip(self.elements, self.param_slices,
                                             self.state_slices, strict=True)):
             if i in skip:
                 continue
-            fn = e.tangent_kernel() if tangent else e.kernel()
+            fn = {"force": e.kernel, "tangent": e.tangent_kernel,
+                  "event": e.event_kernel}[kind]()
             parts.append((fn, ps.start, ps.stop, zs.start, zs.stop))
-        key = tuple(parts)
-        cache = _TANGENT_CACHE if tangent else _KERNEL_CACHE
-        if key not in cache:
-            cache[key] = _generate(parts, tangent)
-        return cache[key]
+        key = (kind, tuple(parts))
+        if key not in _CACHE:
+            _CACHE[key] = _generate(parts, kind)
+        return _CACHE[key]
 
 
 def _unique(name: str, used: set[str]) -> str:
@@ -277,11 +297,20 @@ def _unique(name: str, used: set[str]) -> str:
     return new
 
 
-def _generate(parts, tangent: bool):
+def _generate(parts, kind: str):
     """Source-generate and njit the composite of ``parts`` (fn, p0, p1, z0, z1)."""
     ns = {}
     lines = []
-    if tangent:
+    if kind == "event":
+        lines.append("def _composite_event(theta, dx, dv, z):")
+        lines.append("    changed = False")
+        for i, (fn, p0, p1, z0, z1) in enumerate(parts):
+            ns[f"_f{i}"] = fn
+            lines.append(f"    if _f{i}(theta[{p0}:{p1}], dx, dv, z[{z0}:{z1}]):")
+            lines.append("        changed = True")
+        lines.append("    return changed")
+        fname = "_composite_event"
+    elif kind == "tangent":
         lines.append("def _composite_tangent(theta, dx, dv, z):")
         lines.append("    kx = 0.0")
         lines.append("    kv = 0.0")

@@ -8,8 +8,13 @@ from __future__ import annotations
 from ..errors import ParameterError
 from .base import Effect
 from .composite import Isolator
+from .damping import CubicDamping, PowerDamping, QuadraticDamping
+from .friction import BergFriction, CoulombFriction
+from .hysteresis import BoucWen
 from .linear import LinearSpring, ViscousDamper
+from .rig_effects import ClampCompliance
 from .stiffness import PolynomialStiffness, PowerLawStiffness
+from .viscoelastic import FractionalKelvinVoigt, Maxwell, PronySeries
 
 __all__ = ["EFFECTS", "get_effect", "paper_model", "linear_model"]
 
@@ -21,6 +26,16 @@ EFFECTS: dict[str, type[Effect]] = {
         ViscousDamper,
         PowerLawStiffness,
         PolynomialStiffness,
+        QuadraticDamping,
+        CubicDamping,
+        PowerDamping,
+        CoulombFriction,
+        BergFriction,
+        BoucWen,
+        Maxwell,
+        PronySeries,
+        FractionalKelvinVoigt,
+        ClampCompliance,
     )
 }
 

@@ -39,45 +39,65 @@ def harmonic(t, x_amp=X_AMP, f_hz=F_HZ):
     return x_amp * np.sin(w * t), x_amp * w * np.cos(w * t)
 
 
+def integrate_harmonic(e, theta, t_eval, x_amp=X_AMP, f_hz=F_HZ, rtol=1e-9, atol=1e-14):
+    """States z(t) and work W(t) = int G d(dx) under dx = X sin(w t), from rest.
+
+    Integrated with scipy solve_ivp piecewise between the velocity reversals
+    t_k = (2k + 1) / (4 f), where the element's events (Berg memory) are applied.
+    Returns (z (n_t, n_states), W (n_t,)).
+    """
+    ns = e.n_states
+    t_eval = np.asarray(t_eval, dtype=float)
+    t_end = t_eval[-1]
+
+    def rhs(t, y):
+        x, v = harmonic(t, x_amp, f_hz)
+        z = y[:ns]
+        out = np.empty(ns + 1)
+        if ns:
+            out[:ns] = e.state_rate(theta, x, v, z)
+        out[ns] = e.force(theta, x, v, z if ns else None) * v
+        return out
+
+    cuts = [0.0]
+    k = 0
+    while (2 * k + 1) / (4 * f_hz) < t_end:
+        cuts.append((2 * k + 1) / (4 * f_hz))
+        k += 1
+    cuts.append(t_end)
+    y = np.concatenate([e.initial_state(), [0.0]])
+    out = np.zeros((t_eval.size, ns + 1))
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        tm = 0.5 * (a + b)
+        x, v = harmonic(tm, x_amp, f_hz)  # direction of this segment
+        if ns:
+            y[:ns] = e.apply_events(theta, x, v, y[:ns])
+        sel = (t_eval > a) & (t_eval <= b) if a > 0 else (t_eval >= a) & (t_eval <= b)
+        te = np.append(t_eval[sel], b) if not (sel.any() and t_eval[sel][-1] == b) \
+            else t_eval[sel]
+        sol = solve_ivp(rhs, (a, b), y, method="LSODA", t_eval=te, rtol=rtol, atol=atol)
+        assert sol.success, sol.message
+        out[sel] = sol.y.T[: int(sel.sum())]
+        y = sol.y[:, -1].copy()
+    return out[:, :ns], out[:, ns]
+
+
 def cycle_states(e, theta, n_cycles=2.0, n_out=64, x_amp=X_AMP, f_hz=F_HZ):
     """Physically reachable (dx, dv, z) samples: integrate the states under harmonic motion."""
-    t_end = n_cycles / f_hz
-    ts = np.linspace(0.5 / f_hz, t_end, n_out)
+    ts = np.linspace(0.5 / f_hz, n_cycles / f_hz, n_out)
     dx, dv = harmonic(ts, x_amp, f_hz)
     if e.n_states == 0:
         return dx, dv, np.zeros((n_out, 0))
-
-    def rhs(t, z):
-        x, v = harmonic(t, x_amp, f_hz)
-        return e.state_rate(theta, x, v, z)
-
-    sol = solve_ivp(rhs, (0.0, t_end), e.initial_state(), method="LSODA", t_eval=ts,
-                    rtol=1e-8, atol=1e-14)
-    assert sol.success, sol.message
-    return dx, dv, sol.y.T.copy()
+    z, _ = integrate_harmonic(e, theta, ts, x_amp, f_hz, rtol=1e-8)
+    return dx, dv, z
 
 
 def energy_per_cycle(e, theta, n_cycles=4, x_amp=X_AMP, f_hz=F_HZ):
     """Work done on the element over the last of n_cycles cycles (J): W = oint G d(dx)."""
     period = 1.0 / f_hz
-    ns = e.n_states
-
-    def rhs(t, y):
-        x, v = harmonic(t, x_amp, f_hz)
-        z = y[:ns]
-        g = e.force(theta, x, v, z if ns else None)
-        out = np.empty(ns + 1)
-        if ns:
-            out[:ns] = e.state_rate(theta, x, v, z)
-        out[ns] = g * v
-        return out
-
-    y0 = np.concatenate([e.initial_state(), [0.0]])
-    sol = solve_ivp(rhs, (0.0, n_cycles * period), y0, method="LSODA",
-                    t_eval=[(n_cycles - 1) * period, n_cycles * period],
-                    rtol=1e-10, atol=1e-14)
-    assert sol.success, sol.message
-    return sol.y[ns, 1] - sol.y[ns, 0]
+    _, w = integrate_harmonic(e, theta, [(n_cycles - 1) * period, n_cycles * period],
+                              x_amp, f_hz, rtol=1e-10)
+    return w[1] - w[0]
 
 
 @pytest.mark.parametrize("e", ELEMENTS, ids=IDS)
