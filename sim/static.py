@@ -48,7 +48,7 @@ TABLE1_MODELS: tuple[tuple[int, int], ...] = ((1, 1), (0, 1), (1, 2), (0, 2), (1
 _B_MAX = 5
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StaticFit:
     """A least-squares static stiffness polynomial Xi_{a,b} (Eq. 3).
 
@@ -100,7 +100,7 @@ class StaticFit:
         return float(out) if out.ndim == 0 else out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Branch:
     """One monotone segment of a static test in load order.
 
@@ -179,8 +179,11 @@ def fit_static(x_m, f_n, a: int, b: int) -> StaticFit:
     else:
         se = np.full(p, np.nan)
     unscale = scale ** powers.astype(float)
-    return StaticFit(a=a, b=b, coefficients=beta / unscale, standard_errors=se / unscale,
-                     residual_sum=S, n=int(x.size))
+    coef, se = beta / unscale, se / unscale
+    coef.setflags(write=False)
+    se.setflags(write=False)
+    return StaticFit(a=a, b=b, coefficients=coef, standard_errors=se, residual_sum=S,
+                     n=int(x.size))
 
 
 def _residual_sum(fit: StaticFit, x, f) -> float:
