@@ -172,7 +172,8 @@ def test_dynamic_mass_recovered_from_noisy_accelerance():
     assert np.all(np.abs(fits / M - 1) < 0.01)
     band = np.linspace(0, 1024, 2049) >= 300.0
     bias = asymptote_bias(np.linspace(0, 1024, 2049)[band], FN, ZETA)
-    assert asym.mean() / M - 1 == pytest.approx(bias, abs=4 * asym.std(ddof=1) / M / 6.3)
+    sem_asym = asym.std(ddof=1) / np.sqrt(asym.size)
+    assert asym.mean() / M - 1 == pytest.approx(bias, abs=4 * sem_asym / M)
 
 
 def test_dynamic_mass_batched_and_validated():
