@@ -13,7 +13,9 @@ compliance (§5, Table 3) spectra, written out:
    within ``tol_frequency`` (relative, natural frequency) and ``tol_damping`` (relative,
    damping ratio). Stable poles are clustered across orders (distance |d lambda| /
    |lambda| < tol_frequency); clusters stable over many orders are the physical modes
-   (the n_modes most persistent if ``n_modes`` is given).
+   (the n_modes most persistent if ``n_modes`` is given; otherwise those stable in at
+   least ``min_stable_fraction`` of the orders whose peak response is at least
+   ``min_participation`` of the strongest mode's).
 3. **Residues and mode shapes** by least-squares frequency-domain (LSFD) fit of the
    pole-residue model with lower and upper residuals, in the quantity of the data
    (d = 0, 1, 2 for compliance, mobility, accelerance):
@@ -276,6 +278,17 @@ def _cluster(pole_sets, diagram, tol):
     return clusters
 
 
+def _participation(poles, coef, d):
+    """Peak FRF of each mode (max over outputs of |A| w^d / (2 zeta w^2)), relative to the
+    largest: a mode-selection measure independent of the fit band (n_modes,)."""
+    m = poles.size
+    A = 2j * poles.imag * (coef[:, :m] + 1j * coef[:, m:2 * m])
+    wn = np.abs(poles)
+    zeta = -poles.real / wn
+    peak = np.max(np.abs(A), axis=0) * wn ** (d - 2) / (2 * zeta)
+    return peak / peak.max()
+
+
 def _refine(s, H, W, poles, d, f_lo, f_hi, max_damping):
     wn0 = np.abs(poles)
     z0 = -poles.real / wn0
@@ -310,6 +323,7 @@ def fit_modes(
     tol_damping: float = 0.05,
     max_damping: float = 0.3,
     min_stable_fraction: float = 0.25,
+    min_participation: float = 0.01,
     refine: bool = True,
 ) -> ModalFit:
     """Curve-fit modes to FRFs of one drive point (LSCF + stabilisation + LSFD).
@@ -329,6 +343,10 @@ def fit_modes(
         tol_frequency, tol_damping: relative stability tolerances (1 %, 5 %).
         max_damping: poles with zeta >= max_damping are discarded as non-physical.
         min_stable_fraction: see n_modes.
+        min_participation: with n_modes None, modes whose peak FRF (|A| w^d /
+            (2 zeta w^2), max over outputs) is below this fraction of the largest mode's
+            are dropped: they are stable but carry no response (e.g. the ghost one step
+            away from a mode that too short a stepped-sine settle time leaves).
         refine: refine the poles by non-linear least squares on the LSFD residual.
 
     Returns:
@@ -387,6 +405,10 @@ def fit_modes(
 
     norm = np.linalg.norm(W * Hb)
     coef, res = _lsfd(s, Hb, W, poles, d)
+    if n_modes is None and poles.size > 1 and min_participation > 0:
+        keep = _participation(poles, coef, d) >= min_participation
+        poles, counts = poles[keep], counts[keep]
+        coef, res = _lsfd(s, Hb, W, poles, d)
     nres = float(np.linalg.norm(res) / norm)
     refined = False
     if refine and poles.size:

@@ -153,3 +153,22 @@ def test_no_mode_in_band_is_an_answer_and_bad_input_names_field():
     with pytest.raises(ParameterError) as ei:
         fit_modes(f, np.ones_like(f), band_hz=(50.0, 50.1))
     assert ei.value.name == "band_hz"
+
+
+def test_weak_mode_dropped_by_participation_unless_asked_for():
+    # a mode with 0.3 % of the main mode's peak (e.g. the stepped-sine "ghost" one step
+    # above a resonance when the settle time is too short) is stable but negligible
+    f = np.arange(5.0, 106.0, 1.0)
+    s = 2j * np.pi * f
+
+    def mode(fn, z, A):
+        w = 2 * np.pi * fn
+        return A / (s**2 + 2 * z * w * s + w**2)
+
+    Hc = mode(37.7, 0.016, 0.73) + mode(38.7, 0.016, 0.73 * 0.003)
+    auto = fit_modes(f, Hc, quantity="compliance")
+    assert auto.n_modes == 1 and auto.frequencies_hz[0] == pytest.approx(37.7, rel=1e-4)
+    both = fit_modes(f, Hc, quantity="compliance", min_participation=0.0)
+    assert both.n_modes == 2
+    assert np.allclose(both.frequencies_hz, [37.7, 38.7], rtol=1e-6)
+    assert np.allclose(both.modal_constants[0].real, [0.73, 0.73 * 0.003], rtol=1e-5)
