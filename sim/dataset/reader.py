@@ -130,8 +130,8 @@ def _read_run(root: Path, d: dict, index: int, names: list[str]) -> Run:
     return Run(data=data, extra=extra, t_column=t, meta=meta, **kw)
 
 
-def read_csv_table(path: Path, file: str) -> tuple[list[str], list[list[str]], list[int]]:
-    """Parse a CSV file: (header, columns of stripped cell strings, line number of each row)."""
+def _csv_lines(path: Path, file: str) -> tuple[list[str], list[str], list[int]]:
+    """(header cells, data lines, their 1-based line numbers); comments/blank lines out."""
     try:
         with open(path, encoding="utf-8-sig", newline="") as fh:
             lines = fh.read().splitlines()
@@ -141,59 +141,84 @@ def read_csv_table(path: Path, file: str) -> tuple[list[str], list[list[str]], l
             if ln.strip() and not ln.lstrip().startswith("#")]
     if not keep:
         raise DatasetFormatError(file, None, "a header row of column names", "an empty file")
-    rows = list(csv.reader([ln for _, ln in keep], skipinitialspace=True))
-    header = [c.strip() for c in rows[0]]
+    header = [c.strip() for c in next(csv.reader([keep[0][1]], skipinitialspace=True))]
     for j, h in enumerate(header):
         if not h:
             raise DatasetFormatError(file, f"column {j + 1}", "a column name in the header "
                                      "(check for a trailing comma)", "")
         if header.count(h) > 1:
             raise DatasetFormatError(file, h, "unique column names", "a repeated column")
+    return header, [ln for _, ln in keep[1:]], [n for n, _ in keep[1:]]
+
+
+def read_csv_table(path: Path, file: str) -> tuple[list[str], list[list[str]], list[int]]:
+    """Parse a CSV file: (header, columns of stripped cell strings, line number of each row)."""
+    header, lines, linenos = _csv_lines(path, file)
+    return header, _cells(file, header, lines, linenos), linenos
+
+
+def _cells(file, header, lines, linenos) -> list[list[str]]:
     ncol = len(header)
-    body, linenos = rows[1:], [n for n, _ in keep[1:]]
+    body = list(csv.reader(lines, skipinitialspace=True))
     for r, ln in zip(body, linenos, strict=True):
         if len(r) != ncol:
             raise DatasetFormatError(file, f"line {ln}", f"{ncol} comma-separated cells like "
                                      "the header", len(r))
-    cols = [[r[j].strip() for r in body] for j in range(ncol)]
-    return header, cols, linenos
+    return [[r[j].strip() for r in body] for j in range(ncol)]
+
+
+def _fast_numeric(lines: list[str], ncol: int) -> np.ndarray | None:
+    """All-numeric, all-finite body parsed by numpy's C reader, else None (then the slow
+    cell-by-cell path finds and reports the first bad cell with its line number)."""
+    if not lines:
+        return None
+    try:
+        m = np.loadtxt(lines, delimiter=",", ndmin=2, dtype=float, comments=None,
+                       quotechar='"')
+    except ValueError:
+        return None
+    if m.shape != (len(lines), ncol) or not np.isfinite(m).all():
+        return None
+    return m
+
+
+def _numeric_columns(p: Path, file: str):
+    header, lines, linenos = _csv_lines(p, file)
+    m = _fast_numeric(lines, len(header))
+    if m is not None:
+        return header, {h: m[:, j].copy() for j, h in enumerate(header)}, linenos
+    cols = _cells(file, header, lines, linenos)
+    return header, {h: _to_float(file, h, c, linenos) for h, c in zip(header, cols,
+                                                                        strict=True)}, linenos
 
 
 def _to_float(file, name, cells: list[str], linenos: list[int], *, empty_ok=False):
-    """Convert cell strings to floats; empty -> NaN only if empty_ok; NaN/inf text rejected."""
-    try:
-        a = np.array(cells, dtype=float) if not empty_ok else None
-    except ValueError:
-        a = None
-    if a is None:
-        a = np.empty(len(cells))
-        for i, c in enumerate(cells):
-            if c == "" and empty_ok:
-                a[i] = np.nan
-                continue
-            try:
-                a[i] = float(c)
-            except ValueError:
-                what = "a number (empty cells are not allowed here)" if c == "" else "a number"
-                raise DatasetFormatError(file, name, what, f"{c!r} at line {linenos[i]}") \
-                    from None
-            if empty_ok and not np.isfinite(a[i]):
-                raise DatasetFormatError(file, name, "a finite number or an empty cell for a "
-                                         "missing value", f"{c!r} at line {linenos[i]}")
-    bad = ~np.isfinite(a) if not empty_ok else np.zeros(a.size, bool)
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise DatasetFormatError(file, name, "finite samples (no NaN or infinite values)",
-                                 f"{cells[i]!r} at line {linenos[i]}")
+    """Cell strings to floats; empty -> NaN only if empty_ok; NaN/inf text is an error."""
+    a = np.empty(len(cells))
+    for i, c in enumerate(cells):
+        if c == "" and empty_ok:
+            a[i] = np.nan
+            continue
+        try:
+            if "_" in c:
+                raise ValueError(c)
+            a[i] = float(c)
+        except ValueError:
+            what = "a number (empty cells are not allowed here)" if c == "" else "a number"
+            raise DatasetFormatError(file, name, what, f"{c!r} at line {linenos[i]}") from None
+        if not np.isfinite(a[i]):
+            what = ("a finite number or an empty cell for a missing value" if empty_ok else
+                    "finite samples (no NaN or infinite values)")
+            raise DatasetFormatError(file, name, what, f"{c!r} at line {linenos[i]}")
     return a
 
 
 def _read_run_csv(p: Path, file: str) -> dict[str, np.ndarray]:
-    header, cols, linenos = read_csv_table(p, file)
+    header, cols, _ = _numeric_columns(p, file)
     if "t" in header and header.index("t") != 0:
         raise DatasetFormatError(file, "t", "the time column t as the first column",
                                  f"column {header.index('t') + 1}")
-    return {h: _to_float(file, h, c, linenos) for h, c in zip(header, cols, strict=True)}
+    return cols
 
 
 def _read_npz(p: Path, file: str) -> dict[str, np.ndarray]:
@@ -231,11 +256,10 @@ def _table_columns(file, header, required, optional=()):
 
 def _read_static(root: Path) -> StaticTest:
     file = "static.csv"
-    header, cols, linenos = read_csv_table(root / file, file)
+    header, _, _ = _csv_lines(root / file, file)
     _table_columns(file, header, STATIC_COLUMNS)
-    c = dict(zip(header, cols, strict=True))
-    x = _to_float(file, "displacement_m", c["displacement_m"], linenos)
-    f = _to_float(file, "force_n", c["force_n"], linenos)
+    _, c, _ = _numeric_columns(root / file, file)
+    x, f = c["displacement_m"], c["force_n"]
     if x.size == 0:
         raise DatasetFormatError(file, None, "at least one row after the header", 0)
     return StaticTest(displacement_m=x, force_n=f, file=file)
