@@ -151,9 +151,10 @@ def berg_branch(F_f_max, x_2, F_fs, u):
     reversal at force F_fs (u > 0 increasing, u < 0 decreasing dx). Broadcasts."""
     fm, x2, fs, u = (np.asarray(a, dtype=float) for a in (F_f_max, x_2, F_fs, u))
     a = fs / fm
-    up = fs + u * (fm - fs) / (x2 * (1.0 - a) + u)
-    dn = fs + u * (fm + fs) / (x2 * (1.0 + a) - u)
-    return np.where(u >= 0.0, up, dn)
+    pos = u >= 0.0
+    den = np.where(pos, x2 * (1.0 - a) + u, x2 * (1.0 + a) - u)
+    out = fs + u * np.where(pos, fm - fs, fm + fs) / den
+    return float(out) if out.ndim == 0 else out
 
 
 class BergFriction(Element):

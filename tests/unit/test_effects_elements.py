@@ -47,8 +47,8 @@ def integrate_harmonic(e, theta, t_eval, x_amp=X_AMP, f_hz=F_HZ, rtol=1e-9, atol
     Returns (z (n_t, n_states), W (n_t,)).
     """
     ns = e.n_states
-    t_eval = np.asarray(t_eval, dtype=float)
-    t_end = t_eval[-1]
+    t_u, inv = np.unique(np.asarray(t_eval, dtype=float), return_inverse=True)
+    t_end = t_u[-1]
 
     def rhs(t, y):
         x, v = harmonic(t, x_amp, f_hz)
@@ -66,19 +66,20 @@ def integrate_harmonic(e, theta, t_eval, x_amp=X_AMP, f_hz=F_HZ, rtol=1e-9, atol
         k += 1
     cuts.append(t_end)
     y = np.concatenate([e.initial_state(), [0.0]])
-    out = np.zeros((t_eval.size, ns + 1))
+    out = np.zeros((t_u.size, ns + 1))
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-        tm = 0.5 * (a + b)
-        x, v = harmonic(tm, x_amp, f_hz)  # direction of this segment
+        x, v = harmonic(0.5 * (a + b), x_amp, f_hz)  # direction of this segment
         if ns:
             y[:ns] = e.apply_events(theta, x, v, y[:ns])
-        sel = (t_eval > a) & (t_eval <= b) if a > 0 else (t_eval >= a) & (t_eval <= b)
-        te = np.append(t_eval[sel], b) if not (sel.any() and t_eval[sel][-1] == b) \
-            else t_eval[sel]
+        sel = (t_u > a) & (t_u <= b) if a > 0 else (t_u >= a) & (t_u <= b)
+        te = t_u[sel]
+        if te.size == 0 or te[-1] < b:
+            te = np.append(te, b)
         sol = solve_ivp(rhs, (a, b), y, method="LSODA", t_eval=te, rtol=rtol, atol=atol)
         assert sol.success, sol.message
         out[sel] = sol.y.T[: int(sel.sum())]
         y = sol.y[:, -1].copy()
+    out = out[inv]
     return out[:, :ns], out[:, ns]
 
 
