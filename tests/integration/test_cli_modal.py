@@ -39,9 +39,9 @@ def _time_response(force, fs):
     B = np.vstack([np.zeros((2, 1)), Mi[:, :1]])
     Cm = np.hstack([-Mi @ K, -Mi @ C])
     D = Mi[:, :1]
-    sysd = signal.cont2discrete((A, B, Cm, D), 1 / fs, method="foh")
-    _, y, _ = signal.dlsim(sysd[:4] + (1 / fs,), force)
-    return y.T
+    Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, Cm, D), 1 / fs, method="foh")
+    num, den = signal.ss2tf(Ad, Bd, Cd, Dd)
+    return np.stack([signal.lfilter(b, den, force) for b in num])
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def dataset_dir(tmp_path_factory):
     # dwell 2 s: the second half is steady to ~2 % of the step transient of mode 1
     st = stepped_sine(5.0, 105.0, 1.0, 2.0, fs_s, 0.4, direction="up")
     a_s = _time_response(st.f, fs_s)
-    runs.append(Run("sweep_up.csv", "sweep-up", fs_s, {"f1": st.f, "a1": a_s[0],
+    runs.append(Run("sweep_up.npz", "sweep-up", fs_s, {"f1": st.f, "a1": a_s[0],
                                                        "a2": -a_s[1]},
                     start_hz=5.0, stop_hz=105.0, step_hz=1.0, dwell_s=2.0))
     sn = fixed_sine(30.0, 4.0, fs_s, 0.4)
@@ -89,11 +89,11 @@ def test_modal_json_recovers_modes_of_every_run(dataset_dir, capsys):
     fn, zeta, phi = modes()
     assert doc["dataset"] == "lin-2dof"
     by_file = {r["file"]: r for r in doc["runs"]}
-    assert set(by_file) == {"random_300mN.npz", "sweep_up.csv", "sine_30Hz.csv"}
+    assert set(by_file) == {"random_300mN.npz", "sweep_up.npz", "sine_30Hz.csv"}
     rnd = by_file["random_300mN.npz"]
     assert rnd["method"] == "H1" and rnd["analysis_rate_hz"] == 256.0  # chain applied
     assert rnd["level_rms_n"] == pytest.approx(0.3, rel=0.01)
-    for name in ("random_300mN.npz", "sweep_up.csv"):
+    for name in ("random_300mN.npz", "sweep_up.npz"):
         r = by_file[name]
         f = np.array([m["frequency_hz"] for m in r["modes"]])
         z = np.array([m["damping_ratio"] for m in r["modes"]])

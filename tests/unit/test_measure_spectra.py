@@ -54,11 +54,9 @@ def test_h1_two_dof_accelerance():
     c = 2e-4 * k + 1.0 * m
 
     def H(f, row):
-        w = 2 * np.pi * f
-        out = np.empty(f.size, complex)
-        for i, wi in enumerate(w):
-            out[i] = -(wi**2) * np.linalg.solve(k - wi**2 * m + 1j * wi * c, [1.0, 0.0])[row]
-        return out
+        w = 2 * np.pi * np.asarray(f)[:, None, None]
+        e = np.broadcast_to(np.array([[1.0], [0.0]]), (w.shape[0], 2, 1))
+        return -(w[:, 0, 0] ** 2) * np.linalg.solve(k - w**2 * m + 1j * w * c, e)[:, row, 0]
 
     fs = 256.0
     e = random_force(512.0, fs, 1.0, band_hz=(0.0, 120.0), rng=4)
