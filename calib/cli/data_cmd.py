@@ -185,6 +185,11 @@ def summary_lines(ds) -> list[str]:
         lvl = run.level_rms_n
         exc.append("level unknown" if lvl is None else
                    f"level {_g(lvl)} N r.m.s. ({run.level_source})")
+        f = run.force_sensor
+        if run.level_source == "declared" and f is not None:
+            measured = run.rms(f.name)
+            exc.append(f"measured {f.name} r.m.s. {_g(measured)} N "
+                       f"({100 * (measured / lvl - 1):+.1f} % from declared)")
         out.append(f"  {run.file}: " + ", ".join(exc))
         out.append(f"    {run.n_samples} samples at {_g(run.sample_rate_hz)} Hz = "
                    f"{_g(run.duration_s)} s" + ("; t column present" if run.t_column is not

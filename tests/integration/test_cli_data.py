@@ -84,6 +84,11 @@ def test_check_valid_prints_summary_with_numpy_rms(mdof_dir, capsys):
         assert rms[("sine40.npz", "f1")] == pytest.approx(0.1 / np.sqrt(2), rel=1e-3)
     assert "4096 samples at 2048 Hz = 2 s" in out
     assert "level 0.0707 N r.m.s. (declared)" in out
+    # the declared level is compared with the measured force: 0.1/sqrt(2) vs 0.0707
+    m = re.search(r"measured f1 r\.m\.s\. (\S+) N \(([-+]\S+) % from declared\)", out)
+    assert m and float(m.group(2)) == pytest.approx(
+        100 * (float(m.group(1)) / 0.0707 - 1), abs=0.051)
+    assert abs(float(m.group(2))) < 0.5
     assert "(f1)" in out                                   # computed level names its sensor
     assert "static.csv: 9 points" in out and "modal.csv: 5 rows, modes 1, 2, 3" in out
     assert "kind mdof" in out and "mdof-isolator-1" in out
