@@ -128,6 +128,18 @@ def _run_kwargs(excitation: dict, file: str, fs: float) -> tuple[dict, dict]:
     return run_table_split(d, 1)
 
 
+def _make_run(kw: dict) -> Run:
+    """A Run; a bad excitation option is reported under its CLI name (--frequency-hz)."""
+    try:
+        return Run(**kw)
+    except DatasetFormatError as e:
+        if e.file != "dataset.toml" or not e.field:
+            raise
+        key = e.field.rsplit(".", 1)[-1]
+        key = {"level_rms_n_declared": "level_rms_n"}.get(key, key)
+        raise ParameterError("--" + key.replace("_", "-"), e.expected, e.got) from None
+
+
 def _finish(rig_in, sensors, runs, *, name, description, out, overwrite, default_name):
     rig, extra = _rig(rig_in)
     ds = Dataset(name=name or extra.get("name") or default_name, rig=rig,
@@ -296,7 +308,7 @@ def import_uff(paths, rig, nodes, *, excitation: dict, out=None, name=None, desc
         meta = {"source_file": p.name, **meta}
         if ignored:
             meta["uff_ignored_records"] = [f"type {a} function {b}" for a, b in ignored]
-        runs.append(Run(data=data, t_column=t, meta=meta, **kw))
+        runs.append(_make_run(dict(data=data, t_column=t, meta=meta, **kw)))
     return _finish(rig, sensors, runs, name=name, description=description, out=out,
                    overwrite=overwrite, default_name=paths[0].stem)
 
@@ -398,6 +410,6 @@ def import_mat(paths, rig, *, excitation: dict, sensors=None, fs: float | None =
         meta = {"source_file": p.name, **meta}
         if skipped:
             meta["mat_not_imported"] = sorted(skipped)
-        runs.append(Run(data=data, extra=extra, t_column=t, meta=meta, **kw))
+        runs.append(_make_run(dict(data=data, extra=extra, t_column=t, meta=meta, **kw)))
     return _finish(rig, sensor_list, runs, name=name, description=description, out=out,
                    overwrite=overwrite, default_name=paths[0].stem)

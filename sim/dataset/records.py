@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import PurePath
 from types import MappingProxyType
 
 import numpy as np
@@ -87,6 +88,9 @@ class Run:
         if not self.file.lower().endswith((".csv", ".npz")):
             raise DatasetFormatError(ck.TOML, where + "file", "a .csv or .npz file name",
                                      self.file)
+        if PurePath(self.file).is_absolute() or ".." in PurePath(self.file).parts:
+            raise DatasetFormatError(ck.TOML, where + "file", "a path relative to the "
+                                     "data-set directory, inside it", self.file)
         ck.choice(ck.TOML, where + "excitation", self.excitation, EXCITATIONS)
         fs = ck.number(ck.TOML, where + "sample_rate_hz", self.sample_rate_hz, unit="Hz")
         s(self, "sample_rate_hz", fs)

@@ -208,3 +208,15 @@ def test_rig_toml_errors_name_the_rig_file(tmp_path):
     with pytest.raises(DatasetFormatError) as info:
         load_rig_toml(p)
     assert info.value.file == str(p) and info.value.field == "rig.m1_kg"
+
+
+def test_excitation_option_errors_use_the_cli_name(tmp_path, rig_toml):
+    scipy.io.savemat(tmp_path / "r.mat", {"f1": np.ones(64), "fs": 64.0})
+    with pytest.raises(ParameterError) as info:
+        import_mat(tmp_path / "r.mat", rig_toml, sensors=["f1=force:m1"],
+                   excitation={"excitation": "random", "frequency_hz": 10.0})
+    assert info.value.name == "--frequency-hz"
+    with pytest.raises(ParameterError) as info:
+        import_mat(tmp_path / "r.mat", rig_toml, sensors=["f1=force:m1"],
+                   excitation={"excitation": "sine", "frequency_hz": 40.0})
+    assert info.value.name == "--frequency-hz" and "32" in info.value.expected  # Nyquist

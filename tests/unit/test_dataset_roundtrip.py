@@ -255,3 +255,6 @@ def test_programmatic_construction_validates():
     with pytest.raises(DatasetFormatError) as info:
         Run("r.csv", "random", 100.0, {"f1": [1.0, 2.0], "a1": [1.0]})
     assert info.value.field == "a1"
+    with pytest.raises(DatasetFormatError) as info:
+        Run("../outside.csv", "random", 100.0, {"f1": [1.0, 2.0]})
+    assert info.value.field == 'runs["../outside.csv"].file'
