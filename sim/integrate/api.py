@@ -214,7 +214,7 @@ def _record(record) -> tuple[bool, bool, bool]:
 
 def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method="compiled",
              x0=None, v0=None, z0=None, record=("x", "v", "a"), max_abs_dx=None,
-             max_abs_x=DEFAULT_MAX_ABS_X, rtol=1e-10) -> Simulation:
+             max_abs_x=DEFAULT_MAX_ABS_X, order=3, rtol=1e-10) -> Simulation:
     """Simulate one parameter set of an isolator in a rig (Eq. 7).
 
     Args:
@@ -231,6 +231,13 @@ def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method=
         max_abs_dx: |dx| (m) beyond which the record is MULTIVALUED (default: no bound;
             e.g. ``sim.effects.multivalued_displacement`` or a measured range).
         max_abs_x: |x_i| (m) beyond which the record is DIVERGED (default 1 m).
+        order: compiled scheme for the non-linear remainder and the states. 3 (default):
+            quadratic interpolation (exponential Adams-Moulton 3, AB3/AM3 for z), error
+            O(h^3); slightly dissipative for softening and slightly *anti*-dissipative
+            for hardening remainders (amplitude growth ~0.013 (w_r h)^4 per step, w_r^2 =
+            dG_r/d(dx) a.M^-1.a; harmless with physical damping). 2: linear
+            interpolation (exponential trapezoid), O(h^2), A-stable and energy-neutral --
+            for long, lightly damped records with strongly hardening isolators.
         rtol: relative tolerance of the reference method.
 
     Returns:
@@ -242,14 +249,14 @@ def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method=
     """
     batch = simulate_batch(structure, isolator, theta, force, fs_hz, substeps=substeps,
                            method=method, x0=x0, v0=v0, z0=z0, record=record,
-                           max_abs_dx=max_abs_dx, max_abs_x=max_abs_x, rtol=rtol,
-                           _single=True)
+                           max_abs_dx=max_abs_dx, max_abs_x=max_abs_x, order=order,
+                           rtol=rtol, _single=True)
     return batch[0]
 
 
 def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
                    method="compiled", x0=None, v0=None, z0=None, record=("x", "v", "a"),
-                   max_abs_dx=None, max_abs_x=DEFAULT_MAX_ABS_X, rtol=1e-10,
+                   max_abs_dx=None, max_abs_x=DEFAULT_MAX_ABS_X, order=3, rtol=1e-10,
                    progress: bool | Callable[[int, int], None] = False,
                    threads: int | None = None, _single=False) -> SimulationBatch:
     """Simulate many parameter sets (e.g. all walkers of an ensemble) at once.
@@ -277,6 +284,9 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
     fs = _positive("fs_hz", fs_hz, "Hz")
     if method not in ("compiled", "reference"):
         raise ParameterError("method", "'compiled' or 'reference'", method)
+    if order not in (2, 3) or isinstance(order, bool):
+        raise ParameterError("order", "2 (exponential trapezoid) or 3 (exponential "
+                             "Adams-Moulton 3)", order)
     m = 1 if substeps is None else substeps
     if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
         raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
@@ -329,7 +339,7 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
 
     def run(sl):
         core(T[sl], *(mm[sl] for mm in mats), avec, kl[sl], cl[sl], f, m, h, S0[sl],
-             Z0[sl], mx, mdx, rec[0], rec[1], rec[2], X[sl], V[sl], A[sl], DX[sl], GG[sl],
+             Z0[sl], mx, mdx, order, rec[0], rec[1], rec[2], X[sl], V[sl], A[sl], DX[sl], GG[sl],
              Z[sl], status[sl], n_valid[sl], steps[sl])
         return sl.stop - sl.start
 

@@ -9,9 +9,13 @@ Scheme (per step h = 1 / (fs_hz * substeps)):
 * the isolator's non-linear remainder r = G - k_lin dx - c_lin dv (the composite's
   ``remainder_kernel``: every element but LinearSpring / ViscousDamper) is an input to that
   exact map, interpolated over the step by the quadratic through r_{k-1}, r_k, r_{k+1}
-  (exponential Adams-Moulton 3). The implicit equation for r_{k+1} (a scalar, since the
-  isolator acts along one vector) is solved by one Newton step from a quadratic
-  extrapolation, with the tangent kernel: global error O(h^3);
+  (``order=3``, exponential Adams-Moulton 3, global error O(h^3)) or the line through
+  r_k, r_{k+1} (``order=2``, exponential trapezoid: A-stable, no energy drift, O(h^2)).
+  The implicit equation for r_{k+1} (a scalar, since the isolator acts along one vector)
+  is solved by one Newton step from a quadratic extrapolation, with the tangent kernel.
+  For ``order=3`` the step is UNSTABLE_STEP when h^2 |dG_r/d(dx)| a.M^-1.a > 1 (the
+  AM3 rule's growth for stiff hardening remainders, ~0.013 (w_r h)^4 per step, is no
+  longer negligible there);
 * internal states z (hysteresis, relaxation) are integrated alongside by the AB3/AM3
   predictor-corrector in PECE mode (order 3; stable for h |dz'/dz| < 1.73);
 * elements with discrete events (``event_kernel``) update z after every step; when one
@@ -95,7 +99,7 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
 
     @njit(cache=False, fastmath=_FASTMATH)
     def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
-                avec, kl, cl, force, m, h, s0, z0, max_x, max_dx,
+                avec, kl, cl, force, m, h, s0, z0, max_x, max_dx, order,
                 rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z):
         N = force.shape[0]
         s = s0.copy()
@@ -138,6 +142,10 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
         elif kt <= 0.0 or abs(dx) > max_dx:
             status = _MV
         nhist = 1
+        quad = order == 3
+        wr2 = 0.0  # a . M^-1 . a (1/kg): w_r^2 = |dG_r/d(dx)| wr2
+        for i in range(n):
+            wr2 -= avec[i] * br[i]
         steps = 0
         n_valid = 0
         for k in range(N):
@@ -149,7 +157,8 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
                     fb = fa0 + dfk * ((j + 1) / m)
                     df = fb - fa
                     # exact linear part + known inputs
-                    if nhist >= 2:
+                    use_q = quad and nhist >= 2
+                    if use_q:
                         for i in range(S):
                             acc = gf0[i] * fa + gf1[i] * df + grc[i] * r0 + grp[i] * r1
                             for q in range(S):
@@ -169,7 +178,12 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
                             sn[i] = acc
                         gx = gxl
                         gv = gvl
-                        rp = r0
+                        if nhist >= 3:
+                            rp = 3.0 * r0 - 3.0 * r1 + r2
+                        elif nhist == 2:
+                            rp = 2.0 * r0 - r1
+                        else:
+                            rp = r0
                     dxs = 0.0
                     dvs = 0.0
                     for i in range(n):
@@ -178,7 +192,7 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
                     # predictor for the states (AB3 / AB2 / Euler)
                     if has_z:
                         for i in range(nz):
-                            if nhist >= 3:
+                            if quad and nhist >= 3:
                                 zp[i] = z[i] + h * (23.0 * zd0[i] - 16.0 * zd1[i]
                                                     + 5.0 * zd2[i]) / 12.0
                             elif nhist == 2:
@@ -198,14 +212,14 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
                     if kt <= 0.0 or abs(dxp) > max_dx:
                         status = _MV
                         break
-                    if den < dmin:
+                    if den < dmin or (quad and h * h * abs(kr) * wr2 > 1.0):
                         status = _UNST
                         break
                     rn = rp + (Rp - rp) / den
                     if has_z:
                         # corrector (AM3 / trapezoid), then re-evaluate (PECE)
                         for i in range(nz):
-                            if nhist >= 2:
+                            if use_q:
                                 z[i] = z[i] + h * (5.0 * zdn[i] + 8.0 * zd0[i]
                                                    - zd1[i]) / 12.0
                             else:
@@ -234,7 +248,7 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
                             zd1[i] = zd0[i]
                             zd0[i] = zdn[i]
                     for i in range(S):
-                        s[i] = sn[i] + grn[i] * rn if nhist >= 2 else sn[i] + grn1[i] * rn
+                        s[i] = sn[i] + grn[i] * rn if use_q else sn[i] + grn1[i] * rn
                     r2 = r1
                     r1 = r0
                     r0 = rn
@@ -296,14 +310,14 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
 
     @njit(nogil=True, cache=False, fastmath=_FASTMATH)
     def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
-                  avec, kl, cl, force, m, h, s0, z0, max_x, max_dx,
+                  avec, kl, cl, force, m, h, s0, z0, max_x, max_dx, order,
                   rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, status, n_valid, steps):
         n_sets = thetas.shape[0]
         for b in range(n_sets):
             st, nv, ns = run_one(
                 thetas[b], Phi[b], gf0[b], gf1[b], grn[b], grc[b], grp[b], grn1[b],
                 grc1[b], Dx[b], Dv[b], bf[b], br[b], avec, kl[b], cl[b], force, m, h,
-                s0[b], z0[b], max_x, max_dx, rec_x, rec_v, rec_a,
+                s0[b], z0[b], max_x, max_dx, order, rec_x, rec_v, rec_a,
                 X[b], V[b], Acc[b], DX[b], GG[b], Z[b])
             status[b] = st
             n_valid[b] = nv
