@@ -42,6 +42,8 @@ compliance of the m.d.o.f. rig). Both share the parameter machinery of :class:`E
 from __future__ import annotations
 
 import abc
+import dataclasses
+import math
 from dataclasses import dataclass
 
 import numba
@@ -119,6 +121,8 @@ class Param:
             ``strict`` says an end is excluded.
         prior: the default prior a user can accept.
         strict: (lo excluded, hi excluded), e.g. (True, False) for alpha > 1.
+        allow_inf: whether +-inf is an admissible value (e.g. a rigid clamp k_r = inf);
+            otherwise an infinite bound means "unbounded" and the value must be finite.
     """
 
     name: str
@@ -128,22 +132,26 @@ class Param:
     bounds: tuple[float, float]
     prior: Prior
     strict: tuple[bool, bool] = (False, False)
+    allow_inf: bool = False
 
     def renamed(self, name: str) -> Param:
-        return Param(name, self.unit, self.doc, self.default, self.bounds, self.prior,
-                     self.strict)
+        return dataclasses.replace(self, name=name)
 
     def bounds_text(self) -> str:
         lo, hi = self.bounds
-        return f"{'(' if self.strict[0] else '['}{lo:g}, {hi:g}{')' if self.strict[1] else ']'}"
+        open_lo = self.strict[0] or (math.isinf(lo) and not self.allow_inf)
+        open_hi = self.strict[1] or (math.isinf(hi) and not self.allow_inf)
+        return f"{'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
 
     def inside(self, value) -> np.ndarray:
-        """Boolean array: value inside the admissible interval (NaN -> False)."""
+        """Boolean array: value inside the admissible interval (NaN, and inf unless
+        ``allow_inf``, -> False)."""
         v = np.asarray(value, dtype=float)
         lo, hi = self.bounds
         ok_lo = v > lo if self.strict[0] else v >= lo
         ok_hi = v < hi if self.strict[1] else v <= hi
-        return ok_lo & ok_hi
+        ok = ok_lo & ok_hi
+        return ok if self.allow_inf else ok & np.isfinite(v)
 
 
 class Effect(abc.ABC):  # noqa: B024 (abstract hooks live in the subclasses)
@@ -214,7 +222,11 @@ class Effect(abc.ABC):  # noqa: B024 (abstract hooks live in the subclasses)
         cons = self._constraint_ok(t)
         status[~cons] = THETA_CONSTRAINT
         status[~inb] = THETA_OUT_OF_BOUNDS
-        status[np.any(np.isnan(t), axis=-1)] = THETA_NONFINITE
+        fin = np.zeros(t.shape[:-1], dtype=bool)
+        for i, p in enumerate(self.params):
+            v = t[..., i]
+            fin |= np.isnan(v) | (np.isinf(v) & (not p.allow_inf))
+        status[fin] = THETA_NONFINITE
         return status
 
     def check_theta(self, theta) -> None:
@@ -224,6 +236,8 @@ class Effect(abc.ABC):  # noqa: B024 (abstract hooks live in the subclasses)
             v = t[..., i]
             if np.any(np.isnan(v)):
                 raise ParameterError(p.name, f"a real number in {p.unit}, not NaN")
+            if not p.allow_inf and np.any(np.isinf(v)):
+                raise ParameterError(p.name, f"a finite number in {p.unit}", "inf")
             bad = ~p.inside(v)
             if np.any(bad):
                 shown = v[bad][:3].tolist() if v.ndim else float(v)

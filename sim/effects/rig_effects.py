@@ -33,7 +33,7 @@ class ClampCompliance(RigEffect):
     equation = ("k_r0 = k_rL = k_r: rotational springs at the beam clamps "
                 "(Richards & Singh §6, compliance of boundary conditions 4a-d)")
     params = (Param("k_r", "N m/rad", "rotational stiffness of each beam clamp", 5.0e4,
-                    (0.0, math.inf), Prior("log-uniform", (1.0e2, 1.0e7))),)
+                    (0.0, math.inf), Prior("log-uniform", (1.0e2, 1.0e7)), allow_inf=True),)
 
     def apply(self, rig, theta=None):
         """Return ``rig`` with k_r0 = k_rL = k_r; theta (..., 1) (None: default).

@@ -106,3 +106,76 @@ def test_get_effect_unknown_lists_names():
 def test_composite_rejects_non_elements():
     with pytest.raises(ParameterError):
         Isolator(LinearSpring(), 3.0)
+
+
+def _stateful_model():
+    from sim.effects import BergFriction, BoucWen, FractionalKelvinVoigt, Maxwell, PronySeries
+
+    return (paper_model() + Maxwell() + BergFriction() + Maxwell() + BoucWen()
+            + PronySeries(2) + FractionalKelvinVoigt(per_decade=1.0))
+
+
+def test_stateful_composite_names_states_and_slices():
+    iso = _stateful_model()
+    names = iso.param_names
+    assert names[:4] == ("k_d", "c", "alpha", "gamma")
+    assert "k_m" in names and "k_m_2" in names and "c_m_2" in names
+    assert len(set(names)) == len(names) == iso.n_params
+    assert iso.n_states == sum(e.n_states for e in iso.elements)
+    assert iso.has_events and iso.dissipative and not iso.linear
+    assert len(iso.state_names) == iso.n_states
+
+
+def test_compiled_stateful_composite_equals_numpy_sum():
+    iso = _stateful_model()
+    rng = np.random.default_rng(21)
+    th = iso.default_theta()
+    kern, tan, ev = iso.kernel(), iso.tangent_kernel(), iso.event_kernel()
+    for _ in range(30):
+        x, v = rng.normal(0, 5e-4), rng.normal(0, 0.05)
+        z = rng.normal(0, 1e-4, iso.n_states)
+        # Berg states are forces (N) bounded by F_f_max, direction in {-1, 0, 1}
+        berg = [i for i, e in enumerate(iso.elements) if e.name == "berg_friction"][0]
+        zs = iso.state_slices[berg]
+        z[zs] = [rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5), rng.choice([-1.0, 0.0, 1.0])]
+        zdot = np.zeros(iso.n_states)
+        g = kern(th, x, v, z, zdot)
+        g_np = float(sum(e.force(iso.element_theta(th, k), x, v,
+                                 z[iso.state_slices[k]] if e.n_states else None)
+                         for k, e in enumerate(iso.elements)))
+        assert g == pytest.approx(g_np, rel=1e-11, abs=1e-12)
+        assert g == pytest.approx(float(iso.force(th, x, v, z)), rel=1e-11, abs=1e-12)
+        np.testing.assert_allclose(zdot, iso.state_rate(th, x, v, z), rtol=1e-11,
+                                   atol=1e-14)
+        kx, kv = tan(th, x, v, z)
+        kx_np, kv_np = iso.tangent(th, x, v, z)
+        assert (kx, kv) == pytest.approx((float(kx_np), float(kv_np)), rel=1e-11)
+        z_np = iso.apply_events(th, x, v, z)
+        ev(th, x, v, z)
+        np.testing.assert_array_equal(z, z_np)
+
+
+def test_numpy_composite_is_batched():
+    iso = paper_model()
+    th = np.tile(iso.default_theta(), (5, 1))
+    th[:, 3] = np.linspace(0, 5e7, 5)
+    g = iso.force(th, 2e-4, 0.01)
+    assert g.shape == (5,)
+    np.testing.assert_allclose(g, 81e3 * 2e-4 + th[:, 1] * 0.01 - th[:, 3] * (2e-4) ** 2)
+
+
+def test_linear_composite_complex_stiffness_is_sum():
+    from sim.effects import Maxwell
+
+    iso = linear_model() + Maxwell()
+    th = iso.default_theta()
+    f = np.array([5.0, 50.0])
+    expect = (th[0] + 2j * np.pi * f * th[1]
+              + Maxwell().complex_stiffness(th[2:], f))
+    np.testing.assert_allclose(iso.complex_stiffness(th, f), expect, rtol=1e-13)
+
+
+def test_generated_composite_source_slices_each_element():
+    iso = LinearSpring() + PowerLawStiffness() + ViscousDamper()
+    src = iso.kernel().__isocal_source__
+    assert "theta[0:1]" in src and "theta[1:3]" in src and "theta[3:4]" in src
