@@ -84,6 +84,12 @@ def anti_alias(x, fs: float, cutoff_hz: float = PAPER_CUTOFF_HZ, order: int = PA
     x = np.asarray(x, dtype=float)
     sos = anti_alias_sos(fs, cutoff_hz, order, ripple_db)
     if zero_phase:
+        # sosfiltfilt's default edge padding
+        padlen = 3 * (2 * len(sos) + 1 - min(int((sos[:, 2] == 0).sum()),
+                                             int((sos[:, 5] == 0).sum())))
+        if x.ndim == 0 or x.shape[axis] <= padlen:
+            raise ParameterError("x", f"more than {padlen} samples for the zero-phase filter",
+                                 np.shape(x))
         return signal.sosfiltfilt(sos, x, axis=axis)
     return signal.sosfilt(sos, x, axis=axis)
 

@@ -289,7 +289,7 @@ def _participation(poles, coef, d):
     return peak / peak.max()
 
 
-def _refine(s, H, W, poles, d, f_lo, f_hi, max_damping):
+def _refine(s, H, W, poles, d, max_damping):
     wn0 = np.abs(poles)
     z0 = -poles.real / wn0
 
@@ -412,7 +412,7 @@ def fit_modes(
     nres = float(np.linalg.norm(res) / norm)
     refined = False
     if refine and poles.size:
-        p2 = _refine(s, Hb, W, poles, d, fb.min(), fb.max(), max_damping)
+        p2 = _refine(s, Hb, W, poles, d, max_damping)
         c2, r2 = _lsfd(s, Hb, W, p2, d)
         n2 = float(np.linalg.norm(r2) / norm)
         sep = np.abs(p2[:, None] - p2[None, :])

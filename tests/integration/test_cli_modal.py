@@ -63,6 +63,11 @@ def dataset_dir(tmp_path_factory):
     runs.append(Run("sweep_up.npz", "sweep-up", fs_s, {"f1": st.f, "a1": a_s[0],
                                                        "a2": -a_s[1]},
                     start_hz=5.0, stop_hz=105.0, step_hz=1.0, dwell_s=2.0))
+    sd = stepped_sine(105.0, 5.0, 1.0, 2.0, fs_s, 0.4, direction="down")
+    a_d = _time_response(sd.f, fs_s)
+    runs.append(Run("sweep_down.npz", "sweep-down", fs_s, {"f1": sd.f, "a1": a_d[0],
+                                                           "a2": -a_d[1]},
+                    start_hz=105.0, stop_hz=5.0, step_hz=1.0, dwell_s=2.0))
     sn = fixed_sine(30.0, 4.0, fs_s, 0.4)
     a_n = _time_response(sn.f, fs_s)
     runs.append(Run("sine_30Hz.csv", "sine", fs_s, {"f1": sn.f, "a1": a_n[0], "a2": -a_n[1]},
@@ -89,16 +94,21 @@ def test_modal_json_recovers_modes_of_every_run(dataset_dir, capsys):
     fn, zeta, phi = modes()
     assert doc["dataset"] == "lin-2dof"
     by_file = {r["file"]: r for r in doc["runs"]}
-    assert set(by_file) == {"random_300mN.npz", "sweep_up.npz", "sine_30Hz.csv"}
+    assert set(by_file) == {"random_300mN.npz", "sweep_up.npz", "sweep_down.npz",
+                            "sine_30Hz.csv"}
     rnd = by_file["random_300mN.npz"]
     assert rnd["method"] == "H1" and rnd["analysis_rate_hz"] == 256.0  # chain applied
     assert rnd["level_rms_n"] == pytest.approx(0.3, rel=0.01)
-    for name in ("random_300mN.npz", "sweep_up.npz"):
+    # resolution check: the Hann noise bandwidth is <= 1/6 of the narrowest 2 zeta f_n,
+    # so the paper-rule segment (n/24 = 1024 samples, 0.25 Hz) was lengthened
+    assert 1.5 * 256.0 / rnd["nperseg"] <= np.min(2 * zeta * fn) / 6
+    assert rnd["n_averages"] >= 15
+    for name in ("random_300mN.npz", "sweep_up.npz", "sweep_down.npz"):
         r = by_file[name]
         f = np.array([m["frequency_hz"] for m in r["modes"]])
         z = np.array([m["damping_ratio"] for m in r["modes"]])
         assert np.allclose(f, fn, rtol=2e-3), name
-        assert np.allclose(z, zeta, rtol=0.03), name
+        assert np.allclose(z, zeta, rtol=0.015), name
         shapes = np.array([[complex(*m["shape"][s]) for m in r["modes"]]
                            for s in ("a1", "a2")])
         assert r["shape_normalisation"] == "mass"
@@ -109,6 +119,12 @@ def test_modal_json_recovers_modes_of_every_run(dataset_dir, capsys):
     sine = by_file["sine_30Hz.csv"]
     assert sine["modes"] == []
     assert max(sine["harmonics"]["a1"][1:]) < 1e-3  # linear rig: no super-harmonics
+    # linear rig: up and down sweeps agree (paper §4: "no significant differences")
+    (cmp,) = doc["sweep_comparisons"]
+    assert (cmp["up"], cmp["down"]) == ("sweep_up.npz", "sweep_down.npz")
+    for v in cmp["sensors"].values():
+        assert v["max_relative_difference"] < 0.05
+        assert abs(v["peak_ratio"]) < 0.02 and abs(v["peak_shift_hz"]) < 0.05
 
 
 def test_modal_text_output_and_automatic_mode_count(dataset_dir, capsys):
@@ -117,7 +133,26 @@ def test_modal_text_output_and_automatic_mode_count(dataset_dir, capsys):
     assert "random_300mN.npz" in out and "sweep-up" in out
     found = re.findall(r"mode (\d): f_n = ([\d.]+) Hz, zeta = ([\d.]+) %", out)
     # both runs, both modes, found without --n-modes from the stabilisation diagram
-    assert [int(k) for k, _, _ in found] == [1, 2, 1, 2]
-    f = np.array([float(v) for _, v, _ in found]).reshape(2, 2)
-    z = np.array([float(v) for _, _, v in found]).reshape(2, 2) / 100
+    assert [int(k) for k, _, _ in found] == [1, 2, 1, 2, 1, 2]
+    f = np.array([float(v) for _, v, _ in found]).reshape(3, 2)
+    z = np.array([float(v) for _, _, v in found]).reshape(3, 2) / 100
     assert np.allclose(f, fn, rtol=2e-3) and np.allclose(z, zeta, rtol=0.03, atol=5e-4)
+
+
+def test_registered_command_and_error_exit(dataset_dir, tmp_path, monkeypatch, capsys):
+    from calib import cli
+    from sim.dataset import read_dataset
+
+    monkeypatch.setattr(cli, "_COMMANDS", tuple(dict.fromkeys(cli._COMMANDS + ("modal_cmd",))))
+    assert cli.main(["modal", str(dataset_dir), "--n-modes", "1"]) == 0
+    assert capsys.readouterr().out.count("mode 2:") == 0
+    # a data set without any response sensor: exit 1 and a message naming the field
+    ds = read_dataset(dataset_dir)
+    only_force = [Run(r.file, r.excitation, r.sample_rate_hz, {"f1": r.data["f1"]},
+                      frequency_hz=r.frequency_hz, start_hz=r.start_hz, stop_hz=r.stop_hz,
+                      step_hz=r.step_hz, dwell_s=r.dwell_s) for r in ds.runs[:1]]
+    write_dataset(Dataset("force-only", ds.rig, ds.sensors[:1], tuple(only_force)),
+                  tmp_path / "bad")
+    assert cli.main(["modal", str(tmp_path / "bad")]) == 1
+    err = capsys.readouterr().err
+    assert "sensors" in err and "acceleration" in err
