@@ -8,9 +8,10 @@ DIVERGED        1     a DOF displacement left ``|x| <= max_abs_x`` or a value be
 MULTIVALUED     2     Eq. 8 regime of Richards & Singh §7: the isolator's static tangent
                       stiffness dG/d(dx) at dv = 0 became <= 0 (the restoring force is no
                       longer single-valued in dx; past |gamma|_m), or |dx| > ``max_abs_dx``
-UNSTABLE_STEP   3     the step violates a stability limit of an explicitly treated part
-                      (internal states: h |dz'/dz| > 1.5 for the AB3/AM3 PECE pair; isolator
-                      remainder: the implicit step equation lost its unique solution)
+UNSTABLE_STEP   3     the step violates a stability limit of an explicitly treated part:
+                      internal states h |dz'/dz| > 1.5 (PECE limits 1.73 AB3/AM3, 2.0
+                      AB2/AM2); isolator remainder: the implicit step equation lost its
+                      unique solution, or (order 3) h^2 |dG_r/d(dx)| a.M^-1.a > 1
 ==============  ====  =========================================================================
 
 On any status other than OK the integration stops at the failing sample; every output from
