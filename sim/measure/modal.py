@@ -362,7 +362,11 @@ def fit_modes(
                              H.shape)
     if not np.all(np.isfinite(H2)):
         raise ParameterError("H", "finite values")
-    lo, hi = (float(f[f > 0].min()), float(f.max())) if band_hz is None else band_hz
+    try:
+        lo, hi = ((float(f[f > 0].min()), float(f.max())) if band_hz is None
+                  else (float(band_hz[0]), float(band_hz[1])))
+    except (TypeError, ValueError, IndexError):
+        raise ParameterError("band_hz", "a pair (f_lo, f_hi) in Hz", band_hz) from None
     if not 0 <= lo < hi:
         raise ParameterError("band_hz", "0 <= f_lo < f_hi (Hz)", band_hz)
     sel = (f >= lo) & (f <= hi) & (f > 0)
@@ -383,7 +387,11 @@ def fit_modes(
         W = np.broadcast_to(np.asarray(weights, dtype=float), H2.shape)[:, sel].copy()
         if not np.all(np.isfinite(W)) or np.any(W < 0):
             raise ParameterError("weights", "finite non-negative values")
-    W /= np.sqrt(np.mean(np.abs(W * Hb) ** 2, axis=1, keepdims=True))
+    scale = np.sqrt(np.mean(np.abs(W * Hb) ** 2, axis=1, keepdims=True))
+    if np.any(scale == 0):
+        raise ParameterError("H", "no FRF (row) that is zero, or zero-weighted, over the "
+                             "whole band", f"rows {np.flatnonzero(scale[:, 0] == 0).tolist()}")
+    W /= scale
     d = QUANTITY_ORDER[quantity]
     omega = 2 * np.pi * fb
     s = 1j * omega

@@ -113,6 +113,9 @@ def test_chain_bad_input():
     with pytest.raises(ParameterError) as ei:
         decimate(np.zeros(10), 0)
     assert ei.value.name == "factor"
+    with pytest.raises(ParameterError) as ei:  # too short for filtfilt's edge padding
+        anti_alias(np.zeros(20), FS)
+    assert ei.value.name == "x"
 
 
 def test_sensor_noise_level_per_channel_and_seed():

@@ -153,6 +153,9 @@ def test_no_mode_in_band_is_an_answer_and_bad_input_names_field():
     with pytest.raises(ParameterError) as ei:
         fit_modes(f, np.ones_like(f), band_hz=(50.0, 50.1))
     assert ei.value.name == "band_hz"
+    with pytest.raises(ParameterError) as ei:  # a dead channel
+        fit_modes(f, np.stack([np.ones_like(f), np.zeros_like(f)]))
+    assert ei.value.name == "H" and "[1]" in str(ei.value)
 
 
 def test_weak_mode_dropped_by_participation_unless_asked_for():
