@@ -147,7 +147,8 @@ def check(result, *, rhat_max: float = 1.01, min_tau_multiple: float = 50.0,
     reliable = True
     for e in range(n_ens):
         try:
-            tau[e] = emcee.autocorr.integrated_time(chain[e], tol=min_tau_multiple)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                tau[e] = emcee.autocorr.integrated_time(chain[e], tol=min_tau_multiple)
         except emcee.autocorr.AutocorrError as err:
             tau[e] = err.tau
             reliable = False

@@ -99,6 +99,9 @@ class Distribution:
                 f"{kind}{self.args} with mass {mass:.3g}",
             )
         self._log_mass = math.log(mass)
+        # fast log density: the kind's kernel plus a constant calibrated against scipy
+        x0 = float(self.ppf(0.5))
+        self._const = float(self._dist.logpdf(x0)) - float(_KERNELS[kind](x0, self.args))
 
     # -- densities ---------------------------------------------------------------------
     def logpdf(self, x) -> np.ndarray:
@@ -111,7 +114,8 @@ class Distribution:
             (x < hi) if self._open[1] else (x <= hi))  # False for NaN
         if np.any(inside):
             with np.errstate(divide="ignore", invalid="ignore"):
-                vals = self._dist.logpdf(x[inside]) - self._log_mass
+                vals = _KERNELS[self.kind](x[inside], self.args) + (self._const
+                                                                   - self._log_mass)
             out[inside] = np.where(np.isnan(vals), -np.inf, vals)
         return out if out.ndim else out[()]
 
@@ -156,6 +160,15 @@ class Distribution:
 
     def __repr__(self) -> str:
         return f"Distribution({self.name!r}, {self.kind!r}, {self.args}, support={self.support})"
+
+
+_KERNELS = {  # log density up to a constant, on the support
+    "uniform": lambda x, a: np.zeros_like(x),
+    "log-uniform": lambda x, a: -np.log(x),
+    "normal": lambda x, a: -0.5 * ((x - a[0]) / a[1]) ** 2,
+    "truncnormal": lambda x, a: -0.5 * ((x - a[0]) / a[1]) ** 2,
+    "halfnormal": lambda x, a: -0.5 * (x / a[0]) ** 2,
+}
 
 
 def make_prior(name: str, prior: Prior, bounds=None, strict=(False, False)) -> Distribution:

@@ -6,11 +6,13 @@ Design (see also ``calib.diagnostics``):
 * ``n_ensembles`` *independent* emcee ensembles of ``n_walkers`` each run in lock-step.
   Walkers of one ensemble are coupled by the stretch move, so they are not independent
   chains (arviz #2156); R-hat is computed across ensembles.
-* Length: every ``check_every`` steps the integrated autocorrelation time tau is
-  estimated on the second half of each ensemble's chain (max over ensembles and
-  parameters). The run stops when the chain is ``min_tau_multiple`` tau past the burn-in
-  (``burn = ceil(burn_tau * tau)``), tau changed by less than ``tau_rtol`` since the last
+* Length: every ``check_every`` steps the integrated autocorrelation time tau (max over
+  ensembles and parameters) is estimated on the window the result will keep, i.e. after
+  a burn-in of ``burn_tau`` times the tau of the previous check (at most half the chain).
+  The run stops when that burn-in is >= ``burn_tau`` tau, the kept chain is
+  ``min_tau_multiple`` tau long, tau changed by less than ``tau_rtol`` since the last
   check and R-hat across ensembles < ``rhat_max``; or at ``max_steps`` (not converged).
+  ``calib.diagnostics.check`` then sees exactly the tau the rule used.
   With ``n_steps`` the length is fixed instead.
 * Randomness: ``seed`` (int, Generator or None) is adapted in ONE place
   (:func:`_seed_root`) to a ``SeedSequence``: child 0 drives initialisation (MAP starts,
@@ -119,6 +121,8 @@ class _Optimise:
                 continue
             if np.isfinite(r.fun) and r.fun <= best[1]:
                 best = (np.asarray(r.x, float), float(r.fun))
+            if r.success and best[1] < _BIG:
+                break  # Nelder-Mead only rescues failed / wall-bound gradient runs
         return best
 
 
@@ -126,9 +130,11 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
              n_starts: int = 8, executor=None) -> MapResult:
     """Maximum a posteriori point by multi-start optimisation from prior draws.
 
-    Each start runs L-BFGS-B then a Nelder-Mead polish on z = to_unconstrained(theta), so
-    bounds are respected and -inf regions are walls (+1e300). Starts are mapped over
-    ``executor`` (serial by default).
+    Starts are the first ``n_starts`` of ``20 n_starts`` prior draws with a finite log
+    posterior (invalid-region draws only fill up). Each start runs L-BFGS-B, and a
+    Nelder-Mead rescue when L-BFGS-B fails, on z = to_unconstrained(theta), so bounds are
+    respected and -inf regions are walls (+1e300). Starts are mapped over ``executor``
+    (serial by default).
 
     Args:
         log_post: the :class:`LogPosterior`.
@@ -144,7 +150,11 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
     if int(n_starts) < 1:
         raise ParameterError("n_starts", "at least 1 start", n_starts)
     rng = np.random.default_rng(rng)
-    starts = space.to_unconstrained(space.sample_prior(int(n_starts), rng))
+    n_starts = int(n_starts)
+    cand = space.sample_prior(20 * n_starts, rng)
+    finite = np.isfinite(log_post.evaluate(cand)[0])
+    pick = np.concatenate([np.flatnonzero(finite), np.flatnonzero(~finite)])[:n_starts]
+    starts = space.to_unconstrained(cand[pick])
     res = as_executor(executor).map(_Optimise(log_post), list(starts))
     z = np.array([r[0] for r in res])
     f = np.array([r[1] for r in res])
@@ -306,10 +316,11 @@ class SamplingResult:
 # --------------------------------------------------------------------------------------
 # The sampler
 # --------------------------------------------------------------------------------------
-def _tau(backend, tol=0.0):
-    it = backend.iteration
-    x = backend.get_chain(discard=it // 2)
-    return emcee.autocorr.integrated_time(x, c=5, tol=tol, quiet=True)
+def _tau(backend, discard: int) -> np.ndarray:
+    """(n_free,) integrated autocorrelation time (steps) of the chain after ``discard``."""
+    x = backend.get_chain(discard=discard)
+    with np.errstate(invalid="ignore", divide="ignore"):  # frozen walkers: NaN, not a crash
+        return emcee.autocorr.integrated_time(x, c=5, tol=0, quiet=True)
 
 
 def _read_attrs(path, *keys):
@@ -451,17 +462,18 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
             s.run_mcmc(states.pop(e, None), k, skip_initial_state_check=resumed,
                        progress=False)
 
-    tau, converged = np.full((n_ensembles, nd), np.nan), False
+    tau, converged, b = np.full((n_ensembles, nd), np.nan), False, 0
     cur = int(min(s.backend.iteration for s in samplers))
     while True:
         iters = {int(s.backend.iteration) for s in samplers}
         if len(iters) == 1 and cur > 0 and (cur % check_every == 0 or cur == target):
-            tau = np.array([_tau(s.backend) for s in samplers])
-            tmax = float(np.nanmax(tau))
             history = [h for h in history if h[0] < cur]
+            b = _window(cur, history, burn, burn_tau)
+            tau = np.array([_tau(s.backend, b) for s in samplers])
+            tmax = _nanmax(tau)
             if n_steps is None:
-                converged = _converged(samplers, cur, tmax, history, min_tau_multiple,
-                                       burn, burn_tau, tau_rtol, rhat_max)
+                converged = _converged(samplers, cur, b, tmax, history, min_tau_multiple,
+                                       burn is not None, burn_tau, tau_rtol, rhat_max)
             history.append((cur, tmax))
             if path is not None:
                 tot = EvalCounts(**vars(counts0))
@@ -470,8 +482,9 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
                                       _HISTORY_ATTR: history})
             if progress:
                 acc = np.mean([s.acceptance_fraction for s in samplers])
-                print(f"[isocal] step {cur}: tau_max={tmax:.1f} N/tau={cur / tmax:.1f} "
-                      f"acceptance={acc:.2f} converged={converged}", file=sys.stderr)
+                print(f"[isocal] step {cur}: burn={b} tau_max={tmax:.1f} "
+                      f"N/tau={(cur - b) / tmax:.1f} acceptance={acc:.2f} "
+                      f"converged={converged}", file=sys.stderr)
             if converged or cur >= target:
                 break
         nxt = min(target, (cur // check_every + 1) * check_every)
@@ -481,12 +494,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
 
     if n_steps is not None:
         converged = False
-    tmax = float(np.nanmax(tau)) if np.any(np.isfinite(tau)) else float("nan")
-    if burn is None:
-        b = int(math.ceil(burn_tau * tmax)) if math.isfinite(tmax) else cur // 2
-        burn_final = min(b, cur // 2)
-    else:
-        burn_final = int(burn)
+    burn_final = b
     counts = EvalCounts(**vars(counts0))
     counts.add(_diff(log_post.counts, counts_start))
     return SamplingResult(
@@ -500,14 +508,32 @@ def _diff(a: EvalCounts, b: EvalCounts) -> EvalCounts:
     return EvalCounts(**{k: getattr(a, k) - getattr(b, k) for k in vars(a)})
 
 
-def _converged(samplers, it, tmax, history, mult, burn, burn_tau, rtol, rhat_max) -> bool:
+def _nanmax(x) -> float:
+    x = np.asarray(x, dtype=float)
+    return float(np.max(x[np.isfinite(x)])) if np.any(np.isfinite(x)) else float("nan")
+
+
+def _window(cur, history, burn, burn_tau) -> int:
+    """Burn-in (steps) for the check at ``cur``: the user's, else burn_tau x the tau of
+    the previous check, capped at half the chain (the first check uses half)."""
+    if burn is not None:
+        return int(burn) if int(burn) < cur else cur // 2
+    if history and math.isfinite(history[-1][1]):
+        return int(min(cur // 2, math.ceil(burn_tau * history[-1][1])))
+    return cur // 2
+
+
+def _converged(samplers, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
+               rhat_max) -> bool:
+    """The stopping rule; tau was measured on the window [b, it) the result will keep."""
     if not math.isfinite(tmax) or not history:
         return False
-    b = int(burn) if burn is not None else int(math.ceil(burn_tau * tmax))
+    if not user_burn and b < burn_tau * tmax:
+        return False
     if it - b < mult * tmax:
         return False
     prev = history[-1][1]
-    if not abs(tmax - prev) / tmax < rtol:
+    if not (math.isfinite(prev) and abs(tmax - prev) / tmax < rtol):
         return False
     if rhat_max is not None and len(samplers) > 1:
         from .diagnostics import rhat_ensembles
