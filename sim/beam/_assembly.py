@@ -278,3 +278,36 @@ def _ldl_kernel(A):  # pragma: no cover - compiled
         neg[m] = cnt
         det[m] = d
     return neg, det
+
+
+def _blocks(EI, rhoA, l, w2):
+    """2x2 blocks (A, B, C) of a segment matrix [[A, B], [B^T, C]] (arrays (..., 2, 2))."""
+    f, _ = segment_terms(w2 * rhoA * l**4 / EI)
+    k3, k2, k1 = EI / l**3, EI / l**2, EI / l
+    A = np.stack([np.stack([k3 * f["f11"], k2 * f["f12"]], -1),
+                  np.stack([k2 * f["f12"], k1 * f["f22"]], -1)], -2)
+    Bm = np.stack([np.stack([k3 * f["f13"], k2 * f["f14"]], -1),
+                   np.stack([-k2 * f["f14"], k1 * f["f24"]], -1)], -2)
+    C = np.stack([np.stack([k3 * f["f11"], -k2 * f["f12"]], -1),
+                  np.stack([-k2 * f["f12"], k1 * f["f22"]], -1)], -2)
+    return A, Bm, C
+
+
+def interior_field(EI, rhoA, w2, l1, l2, q_left, q_right):
+    """Exact (w, dw/dy) inside a segment from its end values, by condensing an inner node.
+
+    The segment [y_s, y_s + l1 + l2] is cut at y = y_s + l1 into two exact sub-segments;
+    the inner node carries no load, so (C_1 + A_2) u = -(B_1^T q_left + B_2 q_right).
+
+    Args:
+        EI, rhoA, w2, l1, l2: broadcasting arrays (N m^2, kg/m, rad^2/s^2, m, m), l1, l2 > 0.
+        q_left, q_right: (..., 2) end values (w, theta).
+
+    Returns:
+        (..., 2) values (w, theta) at the inner point.
+    """
+    _, B1, C1 = _blocks(EI, rhoA, l1, w2)
+    A2, B2, _ = _blocks(EI, rhoA, l2, w2)
+    rhs = -(np.einsum("...ji,...j->...i", B1, q_left) + np.einsum("...ij,...j->...i", B2,
+                                                                    q_right))
+    return np.linalg.solve(C1 + A2, rhs[..., None])[..., 0]

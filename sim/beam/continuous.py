@@ -39,6 +39,7 @@ from ..errors import ParameterError
 from ._assembly import (
     assemble,
     flat_params,
+    interior_field,
     layouts,
     ldl_inertia,
     n_rigid_modes,
@@ -280,10 +281,12 @@ def _points(name, y, P) -> np.ndarray:
 def mode_shapes(rig, n_modes: int = 3, y=None) -> ModeShapes:
     """Exact undamped mode shapes at beam points ``y`` (default 101 points over [0, L]).
 
-    The points become nodes of the dynamic stiffness model, so phi(y) and phi'(y) are
-    exact: the mode is the null vector of D(omega_n) (paper Eq. 2a,b with 5-6). The modal
-    mass is q^T (-dD/d omega^2) q (exact: it equals the kinetic-energy integral for the
-    exact shape functions), evaluated by a central difference in omega^2.
+    The nodal mode (displacement and slope at 0, a, a2, L, and Phi of m1) is the null
+    vector of D(omega_n) (paper Eq. 2a,b with 5-6); the field at any y inside a segment
+    follows exactly from condensing an unloaded node at y (no interpolation error). The
+    modal mass is q^T (-dD/d omega^2) q, exact for the exact shape functions (it equals the
+    kinetic-energy integral), evaluated by a central difference in omega^2. Coincident
+    natural frequencies get mass-orthonormal shapes spanning their eigenspace.
 
     Args:
         rig: :class:`sim.rigs.MdofRig`, batch shape B.
@@ -303,39 +306,36 @@ def mode_shapes(rig, n_modes: int = 3, y=None) -> ModeShapes:
     beam = np.zeros((N, n_modes, ny))
     slope = np.zeros((N, n_modes, ny))
     m1 = np.zeros((N, n_modes))
-    for lay in layouts(P, ext):
+    for lay in layouts(P):
         Pg = subset(P, lay.idx)
+        G = lay.idx.size
         w2 = (_TWO_PI * freqs[lay.idx]) ** 2  # (G, n_modes)
-        D, _, _ = assemble(lay, Pg, w2)
-        scale2 = _scale(Pg)[:, None] ** 2
-        h = 1e-5 * np.where(w2 > 0, w2, scale2)
-        Dp, _, _ = assemble(lay, Pg, w2 + h)
-        Dm, _, _ = assemble(lay, Pg, w2 - h)
-        Mdyn = -(Dp - Dm) / (2.0 * h)[..., None, None]
-        lam, vec = np.linalg.eigh(D)
-        order = np.argsort(np.abs(lam), axis=-1)
-        q = np.zeros(D.shape[:-1])
-        for n in range(n_modes):
-            f = freqs[lay.idx, n]
-            # multiplicity rank of this root among the previous equal roots
-            r = np.zeros(lay.idx.size, dtype=np.int64)
-            for j in range(n):
-                r += np.abs(freqs[lay.idx, j] - f) <= 1e-9 * np.maximum(f, 1e-300)
-            pick = np.take_along_axis(order[:, n, :], r[:, None], axis=1)[:, 0]
-            v = np.take_along_axis(vec[:, n], pick[:, None, None], axis=2)[:, :, 0]
-            # mass-orthogonalise against previous modes of the same frequency
-            for j in range(n):
-                same = np.abs(freqs[lay.idx, j] - f) <= 1e-9 * np.maximum(f, 1e-300)
-                if np.any(same):
-                    proj = np.einsum("gi,gij,gj->g", q[:, j], Mdyn[:, n], v)
-                    v = v - np.where(same, proj, 0.0)[:, None] * q[:, j]
-            mm = np.einsum("gi,gij,gj->g", v, Mdyn[:, n], v)
-            q[:, n] = v / np.sqrt(mm)[:, None]
-        full = np.zeros(q.shape[:-1] + (2 * lay.n_nodes + 1,))
-        kept = np.nonzero(lay.kmap >= 0)[0]
-        full[..., kept] = q
-        wv = full[..., 2 * np.asarray(lay.node_extra)]
-        tv = full[..., 2 * np.asarray(lay.node_extra) + 1]
+        q = _nodal_modes(lay, Pg, w2, freqs[lay.idx])  # (G, n_modes, n_kept)
+        full = np.zeros((G, n_modes, 2 * lay.n_nodes + 1))
+        full[..., np.nonzero(lay.kmap >= 0)[0]] = q
+        # field at the points: locate each point's segment
+        npos = np.concatenate([np.zeros((G, 1)), np.cumsum(lay.seg_len, axis=1)], axis=1)
+        yp = ext[lay.idx]  # (G, ny)
+        seg = np.clip(np.sum(yp[:, :, None] >= npos[:, None, 1:-1], axis=2), 0,
+                      lay.n_nodes - 2)
+        y0 = np.take_along_axis(npos, seg, 1)
+        l1 = yp - y0
+        l2 = np.take_along_axis(npos, seg + 1, 1) - yp
+        tol = 1e-9 * Pg["L"][:, None]
+        at0, at1 = l1 <= tol, (l2 <= tol) & ~(l1 <= tol)
+        inner = ~(at0 | at1)
+        qn = full[..., : 2 * lay.n_nodes].reshape(G, n_modes, lay.n_nodes, 2)
+        segm = np.broadcast_to(seg[:, None, :], (G, n_modes, ny))
+        qL = np.take_along_axis(qn, segm[..., None], 2)
+        qR = np.take_along_axis(qn, segm[..., None] + 1, 2)
+        val = np.where(at0[:, None, :, None], qL, qR)
+        if np.any(inner):
+            gi, pi = np.nonzero(inner)
+            v = interior_field(Pg["EI"][gi][:, None], Pg["rhoA"][gi][:, None],
+                               w2[gi], l1[gi, pi][:, None], l2[gi, pi][:, None],
+                               qL[gi, :, pi], qR[gi, :, pi])
+            val[gi, :, pi] = v
+        wv, tv = val[..., 0], val[..., 1]
         pm1 = full[..., 2 * lay.n_nodes]
         big = np.take_along_axis(wv, np.argmax(np.abs(wv), axis=-1)[..., None], -1)[..., 0]
         ref = np.where(np.abs(pm1) >= 1e-9 * np.abs(wv).max(axis=-1), pm1, big)
@@ -346,6 +346,34 @@ def mode_shapes(rig, n_modes: int = 3, y=None) -> ModeShapes:
     return ModeShapes(freqs.reshape(B + (n_modes,)), y_out,
                       beam.reshape(B + (n_modes, ny)), slope.reshape(B + (n_modes, ny)),
                       m1.reshape(B + (n_modes,)))
+
+
+def _nodal_modes(lay, Pg, w2, f):
+    """Mass-normalised null vectors of D(omega_n), (G, n_modes, n_kept)."""
+    G, n_modes = w2.shape
+    D, _, _ = assemble(lay, Pg, w2, with_j0=False)
+    scale2 = _scale(Pg)[:, None] ** 2
+    h = 1e-5 * np.where(w2 > 0, w2, scale2)
+    Dp, _, _ = assemble(lay, Pg, w2 + h, with_j0=False)
+    Dm, _, _ = assemble(lay, Pg, w2 - h, with_j0=False)
+    Mdyn = -(Dp - Dm) / (2.0 * h)[..., None, None]
+    lam, vec = np.linalg.eigh(D)
+    order = np.argsort(np.abs(lam), axis=-1)
+    q = np.zeros(D.shape[:-1])
+    fs = np.maximum(f, 1e-300)
+    for n in range(n_modes):
+        # rank of this root among previous equal roots -> next null vector
+        same = [np.abs(f[:, j] - f[:, n]) <= 1e-9 * fs[:, n] for j in range(n)]
+        r = np.sum(same, axis=0).astype(np.int64) if same else np.zeros(G, dtype=np.int64)
+        pick = np.take_along_axis(order[:, n, :], r[:, None], axis=1)[:, 0]
+        v = np.take_along_axis(vec[:, n], pick[:, None, None], axis=2)[:, :, 0]
+        for j in range(n):
+            if np.any(same[j]):
+                proj = np.einsum("gi,gij,gj->g", q[:, j], Mdyn[:, n], v)
+                v = v - np.where(same[j], proj, 0.0)[:, None] * q[:, j]
+        mm = np.einsum("gi,gij,gj->g", v, Mdyn[:, n], v)
+        q[:, n] = v / np.sqrt(mm)[:, None]
+    return q
 
 
 _QUANTITIES = ("compliance", "mobility", "accelerance")
@@ -420,6 +448,7 @@ def frf(rig, f_hz, *, response="m1", drive="m1", quantity: str = "compliance"
                         x[g, i] = np.linalg.solve(D[g, i], rhs[g, i])[ir, 0]
                     except np.linalg.LinAlgError:
                         pass
+        x[(n_rigid_modes(Pg) > 0)[:, None] & (w == 0.0)[None, :]] = np.nan
         out[lay.idx] = x
     if quantity == "mobility":
         out = out * (1j * w)
