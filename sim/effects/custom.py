@@ -82,6 +82,12 @@ class CustomElement(Element):
         self._compiled = None
         self.compiled_mode = None  # "nopython" or "object" once compiled
 
+    def __getstate__(self):  # compiled kernels are rebuilt lazily after unpickling
+        state = dict(self.__dict__)
+        state["_compiled"] = None
+        state["compiled_mode"] = None
+        return state
+
     def __repr__(self) -> str:
         return f"CustomElement({getattr(self._force, '__name__', 'force')}, name={self.name!r})"
 

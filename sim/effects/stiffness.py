@@ -43,6 +43,10 @@ _INF = math.inf
 def _power_kernel(theta, dx, dv, z, zdot):
     alpha = theta[0]
     gamma = theta[1]
+    if alpha == 2.0:  # the paper's optimum: avoid pow() in the integrators' inner loop
+        return -gamma * dx * abs(dx)
+    if alpha == 3.0:
+        return -gamma * dx * dx * dx
     return -gamma * dx * abs(dx) ** (alpha - 1.0)
 
 
@@ -50,6 +54,10 @@ def _power_kernel(theta, dx, dv, z, zdot):
 def _power_tangent(theta, dx, dv, z):
     alpha = theta[0]
     gamma = theta[1]
+    if alpha == 2.0:
+        return -2.0 * gamma * abs(dx), 0.0
+    if alpha == 3.0:
+        return -3.0 * gamma * dx * dx, 0.0
     return -gamma * alpha * abs(dx) ** (alpha - 1.0), 0.0
 
 

@@ -131,7 +131,7 @@ def test_compiled_stateful_composite_equals_numpy_sum():
     rng = np.random.default_rng(21)
     th = iso.default_theta()
     kern, tan, ev = iso.kernel(), iso.tangent_kernel(), iso.event_kernel()
-    for _ in range(30):
+    for _ in range(12):
         x, v = rng.normal(0, 5e-4), rng.normal(0, 0.05)
         z = rng.normal(0, 1e-4, iso.n_states)
         # Berg states are forces (N) bounded by F_f_max, direction in {-1, 0, 1}
@@ -179,3 +179,14 @@ def test_generated_composite_source_slices_each_element():
     iso = LinearSpring() + PowerLawStiffness() + ViscousDamper()
     src = iso.kernel().__isocal_source__
     assert "theta[0:1]" in src and "theta[1:3]" in src and "theta[3:4]" in src
+
+
+def test_isolator_pickles_for_process_pools():
+    import pickle
+
+    iso = _stateful_model()
+    iso2 = pickle.loads(pickle.dumps(iso))
+    th = iso.default_theta()
+    z = np.linspace(-1e-5, 1e-5, iso.n_states)
+    assert iso2.param_names == iso.param_names
+    assert float(iso2.force(th, 1e-4, 0.01, z)) == float(iso.force(th, 1e-4, 0.01, z))

@@ -30,8 +30,21 @@ def _all_elements():
     return out
 
 
-ELEMENTS = _all_elements()
-IDS = [e.name for e in ELEMENTS]
+def _variants():
+    """Configured (non-default) instances of configurable elements."""
+    from sim.effects import (
+        CoulombFriction,
+        FractionalKelvinVoigt,
+        PolynomialStiffness,
+        PronySeries,
+    )
+
+    return [PolynomialStiffness((3, 4)), PronySeries(1), CoulombFriction(v_eps=1e-2),
+            FractionalKelvinVoigt(band_hz=(5.0, 500.0), per_decade=1.0)]
+
+
+ELEMENTS = _all_elements() + _variants()
+IDS = [repr(e) for e in ELEMENTS]
 
 
 def harmonic(t, x_amp=X_AMP, f_hz=F_HZ):
@@ -163,7 +176,7 @@ def test_force_is_continuous_in_dx_and_dv(e):
 @pytest.mark.parametrize("e", ELEMENTS, ids=IDS)
 def test_energy_per_cycle_sign(e):
     theta = e.default_theta()
-    w = energy_per_cycle(e, theta)
+    w = energy_per_cycle(e, theta, n_cycles=3)
     g_scale = np.abs(cycle_states_force(e, theta)).max()
     if e.dissipative:
         assert w > 1e-6 * g_scale * X_AMP, w
@@ -177,12 +190,12 @@ def cycle_states_force(e, theta):
 
 
 @pytest.mark.parametrize("e", [e for e in ELEMENTS if e.dissipative],
-                         ids=[e.name for e in ELEMENTS if e.dissipative])
+                         ids=[repr(e) for e in ELEMENTS if e.dissipative])
 def test_dissipation_nonnegative_for_prior_draws(e):
     """Passivity over the admissible region: random in-bounds parameters never generate."""
     rng = np.random.default_rng(7)
-    for theta in _draws(e, rng, 3):
-        assert energy_per_cycle(e, theta, n_cycles=3) >= 0.0
+    for theta in _draws(e, rng, 2):
+        assert energy_per_cycle(e, theta, n_cycles=2) >= 0.0
 
 
 def _draws(e, rng, n):

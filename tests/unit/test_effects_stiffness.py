@@ -125,3 +125,16 @@ def test_linear_complex_stiffness():
     with pytest.raises(ParameterError) as exc:
         paper_model().complex_stiffness(paper_model().default_theta(), f)
     assert exc.value.name == "power_law_stiffness"
+
+
+@pytest.mark.parametrize("alpha", [1.05, 1.3, 2.0, 2.7, 3.0, 4.5])
+def test_power_law_kernel_equals_numpy_for_any_real_alpha(alpha):
+    e = PowerLawStiffness()
+    th = np.array([alpha, -3e7])  # hardening sign too
+    k, t = e.kernel(), e.tangent_kernel()
+    z = np.zeros(0)
+    for x in np.linspace(-1.5e-3, 1.5e-3, 13):
+        assert k(th, x, 0.0, z, z) == pytest.approx(float(e.force(th, x, 0.0)), rel=1e-13,
+                                                    abs=1e-300)
+        assert t(th, x, 0.0, z)[0] == pytest.approx(float(e.tangent(th, x, 0.0)[0]),
+                                                    rel=1e-13, abs=1e-300)
