@@ -29,6 +29,7 @@ from .rig_effects import ClampCompliance
 from .stiffness import (
     PolynomialStiffness,
     PowerLawStiffness,
+    equivalent_stiffness,
     multivalued_displacement,
     single_valued_limit,
 )
@@ -67,6 +68,7 @@ __all__ = [
     "PolynomialStiffness",
     "single_valued_limit",
     "multivalued_displacement",
+    "equivalent_stiffness",
     "EFFECTS",
     "get_effect",
     "paper_model",

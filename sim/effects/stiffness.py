@@ -11,6 +11,13 @@
 * :func:`multivalued_displacement` -- the inverse: the |dx| where that tangent vanishes,
   x* = (k_d / (alpha gamma))^(1/(alpha-1)) (inf when gamma <= 0); beyond it Eq. 8 is
   multi-valued and integrators return a status.
+* :func:`equivalent_stiffness` -- the amplitude-dependent linear stiffness of Eq. 8 seen
+  by the quasi-linear models (the k_d of Table 2 that falls with the excitation level):
+  harmonic (describing function) k_eq = k_d - gamma X^(alpha-1) (2/sqrt(pi))
+  Gamma(alpha/2 + 1)/Gamma(alpha/2 + 3/2) at amplitude X; Gaussian (statistical
+  linearisation, random excitation as in §4-5) k_eq = k_d - gamma sigma^(alpha-1)
+  2^((alpha+1)/2) Gamma(alpha/2 + 1)/sqrt(pi) at r.m.s. sigma. For alpha = 3 these are the
+  classical Duffing results 3/4 gamma X^2 and 3 gamma sigma^2.
 * :class:`PolynomialStiffness` -- sum_j k_j dx^j, j >= 2 (the static forms Xi_{1,b} of
   Eq. 3 without the linear k_1 = k_d, which is the LinearSpring, and without the constant
   k_0 that the paper says to ignore physically). Even orders are asymmetric: they make
@@ -34,6 +41,7 @@ __all__ = [
     "PolynomialStiffness",
     "single_valued_limit",
     "multivalued_displacement",
+    "equivalent_stiffness",
 ]
 
 _INF = math.inf
@@ -138,6 +146,34 @@ def multivalued_displacement(k_d, alpha, gamma):
     pos = g > 0
     out[pos] = (k[pos] / (a[pos] * g[pos])) ** (1.0 / (a[pos] - 1.0))
     return float(out) if out.ndim == 0 else out
+
+
+def equivalent_stiffness(k_d, alpha, gamma, amplitude, excitation: str = "harmonic"):
+    """Equivalent linear stiffness (N/m) of f^e = k_d dx - gamma dx |dx|^(alpha-1) (Eq. 8).
+
+    Args:
+        k_d (N/m), alpha (> 1), gamma (N/m^alpha): Eq. 8 parameters (broadcast).
+        amplitude (m): harmonic amplitude X (``excitation="harmonic"``: first-harmonic
+            describing function) or r.m.s. sigma of a zero-mean Gaussian dx
+            (``"gaussian"``: statistical linearisation, k_eq = E[dx f^e] / E[dx^2]).
+
+    Returns:
+        k_eq, broadcast shape (see module docstring for the closed forms).
+    """
+    from scipy.special import gammaln
+
+    k = as_param("k_d", k_d, unit="N/m", allow_zero=True)
+    a = np.asarray(_alpha(alpha), dtype=float)
+    g = np.asarray(as_param("gamma", gamma, unit="N/m^alpha", positive=False), dtype=float)
+    x = np.asarray(as_param("amplitude", amplitude, unit="m", allow_zero=True), dtype=float)
+    if excitation == "harmonic":
+        c = 2.0 / math.sqrt(math.pi) * np.exp(gammaln(a / 2 + 1) - gammaln(a / 2 + 1.5))
+    elif excitation == "gaussian":
+        c = 2.0 ** ((a + 1) / 2) * np.exp(gammaln(a / 2 + 1)) / math.sqrt(math.pi)
+    else:
+        raise ParameterError("excitation", "'harmonic' or 'gaussian'", excitation)
+    out = k - g * x ** (a - 1.0) * c
+    return float(out) if np.ndim(out) == 0 else out
 
 
 def _alpha(alpha):

@@ -190,3 +190,20 @@ def test_isolator_pickles_for_process_pools():
     z = np.linspace(-1e-5, 1e-5, iso.n_states)
     assert iso2.param_names == iso.param_names
     assert float(iso2.force(th, 1e-4, 0.01, z)) == float(iso.force(th, 1e-4, 0.01, z))
+
+
+def test_check_theta_names_the_flat_parameter():
+    from sim.effects import Maxwell
+
+    iso = linear_model() + Maxwell() + Maxwell()
+    th = iso.default_theta()
+    th[iso.param_names.index("c_m_2")] = -1.0
+    with pytest.raises(ParameterError) as exc:
+        iso.check_theta(th)
+    assert exc.value.name == "c_m_2"
+    with pytest.raises(ParameterError) as exc:
+        iso.theta_from({**iso.as_dict(iso.default_theta()), "k_m_2": -5.0})
+    assert exc.value.name == "k_m_2"
+    with pytest.raises(ParameterError) as exc:
+        iso.force(np.zeros(3), 0.0, 0.0)
+    assert exc.value.name == "theta"

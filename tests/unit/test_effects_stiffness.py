@@ -10,6 +10,7 @@ from sim.effects import (
     PolynomialStiffness,
     PowerLawStiffness,
     ViscousDamper,
+    equivalent_stiffness,
     multivalued_displacement,
     paper_model,
     single_valued_limit,
@@ -138,3 +139,40 @@ def test_power_law_kernel_equals_numpy_for_any_real_alpha(alpha):
                                                     abs=1e-300)
         assert t(th, x, 0.0, z)[0] == pytest.approx(float(e.tangent(th, x, 0.0)[0]),
                                                     rel=1e-13, abs=1e-300)
+
+
+@pytest.mark.parametrize("alpha", [1.5, 2.0, 2.6, 3.0])
+def test_equivalent_stiffness_matches_numerical_linearisation(alpha):
+    from scipy.integrate import quad
+
+    k_d, gamma, amp = 81e3, 3e7 * 10 ** (3 * (2.0 - alpha)), 4e-4
+    elastic = LinearSpring() + PowerLawStiffness()
+    th = np.array([k_d, alpha, gamma])
+
+    def f(x):
+        return float(elastic.force(th, x, 0.0))
+
+    # harmonic: first Fourier sine coefficient of f(X sin t) divided by X
+    n = 4096
+    t = 2 * np.pi * np.arange(n) / n
+    k_h = 2 * np.mean(elastic.force(th, amp * np.sin(t), 0.0) * np.sin(t)) / amp
+    assert equivalent_stiffness(k_d, alpha, gamma, amp) == pytest.approx(k_h, rel=1e-10)
+    # Gaussian: E[x f(x)] / sigma^2 by quadrature
+    pdf = lambda x: np.exp(-0.5 * (x / amp) ** 2) / (amp * np.sqrt(2 * np.pi))  # noqa: E731
+    num = 2 * quad(lambda x: x * f(x) * pdf(x), 0, 12 * amp, epsabs=0, epsrel=1e-12)[0]
+    k_g = num / amp**2
+    assert equivalent_stiffness(k_d, alpha, gamma, amp, "gaussian") == pytest.approx(
+        k_g, rel=1e-9)
+    if alpha == 3.0:  # Duffing classics
+        assert k_h == pytest.approx(k_d - 0.75 * gamma * amp**2, rel=1e-12)
+        assert k_g == pytest.approx(k_d - 3 * gamma * amp**2, rel=1e-9)
+
+
+def test_equivalent_stiffness_softens_with_level_like_table_2():
+    """Paper Isolator 1 (alpha' = 2, gamma' = 50 MN/m^2): k_eq falls with the level."""
+    sig = np.array([1e-5, 5e-5, 1e-4, 2e-4])
+    k = equivalent_stiffness(81e3, 2.0, 50e6, sig, "gaussian")
+    assert np.all(np.diff(k) < 0) and k[0] == pytest.approx(81e3, rel=2e-2)
+    with pytest.raises(ParameterError) as exc:
+        equivalent_stiffness(81e3, 2.0, 50e6, 1e-4, "sine")
+    assert exc.value.name == "excitation"
