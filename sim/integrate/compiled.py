@@ -97,7 +97,7 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
     zevery = Z_CHECK_EVERY
     dmin = NEWTON_MIN_DENOMINATOR
 
-    @njit(cache=False, fastmath=_FASTMATH)
+    @njit(cache=False, fastmath=_FASTMATH, error_model="numpy")
     def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
                 avec, kl, cl, force, m, h, s0, z0, max_x, max_dx, order,
                 rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z):
@@ -308,7 +308,7 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
             n_valid = k + 1
         return status, n_valid, steps
 
-    @njit(nogil=True, cache=False, fastmath=_FASTMATH)
+    @njit(nogil=True, cache=False, fastmath=_FASTMATH, error_model="numpy")
     def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
                   avec, kl, cl, force, m, h, s0, z0, max_x, max_dx, order,
                   rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, status, n_valid, steps):
