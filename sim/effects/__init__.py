@@ -3,6 +3,12 @@
 See ``sim.effects.base`` for the interface (numpy and numba faces, kernel signatures) and
 ``sim.effects.composite`` for ``Isolator`` (``a + b``). ``EFFECTS`` lists every named
 effect; ``paper_model()`` is the Eq. 8 model of Richards & Singh.
+
+Families (one module each): ``linear`` (LinearSpring k_d, ViscousDamper c; §4),
+``stiffness`` (Eq. 8 PowerLawStiffness with |gamma|_m, Eq. 3 PolynomialStiffness),
+``damping`` (quadratic, cubic, power-law), ``friction`` (smoothed Coulomb, Berg 1998),
+``hysteresis`` (Bouc-Wen), ``viscoelastic`` (Maxwell, Prony series, fractional
+Kelvin-Voigt), ``custom`` (a user's callable), ``rig_effects`` (ClampCompliance).
 """
 
 from .base import (

@@ -15,6 +15,10 @@ functions, so the source of the composite is generated (one call per element on 
 of theta, z and zdot) and njit-compiled; the result is cached on the tuple of
 (element kernel, n_params, n_states), so equal compositions share one compiled function.
 
+Elements with discrete events (Berg friction) contribute to ``event_kernel()``
+(``ev(theta, dx, dv, z) -> bool``, updates z in place; call after every accepted step);
+``has_events`` says whether there are any.
+
 For integrators that treat the linear part of the isolator exactly,
 ``linear_indices()`` gives the theta indices of the LinearSpring (k_d) and ViscousDamper
 (c) parameters and ``remainder_kernel()`` / ``remainder_tangent_kernel()`` the compiled
@@ -173,10 +177,12 @@ class Isolator(Element):
         return (np.broadcast_to(np.asarray(kx, float), shape).copy(),
                 np.broadcast_to(np.asarray(kv, float), shape).copy())
 
-    def complex_stiffness(self, theta, f_hz):
+    def complex_stiffness(self, theta, f_hz, *, exact: bool = True):
         """Sum of the elements' complex stiffnesses (N/m), shape B + (n_freq,).
 
-        Raises ``ParameterError`` naming the first non-linear element.
+        ``exact`` is passed to fractional elements (True: the (i w)^q law; False: the
+        Prony approximation their time-domain model realises). Raises
+        ``ParameterError`` naming the first non-linear element.
         """
         t = self._theta(theta)
         total = 0.0
@@ -185,7 +191,10 @@ class Isolator(Element):
                 raise ParameterError(e.describe_name(), "a linear element for "
                                      "complex_stiffness (this one is non-linear; use "
                                      "equivalent linearisation or time simulation)")
-            total = total + e.complex_stiffness(t[..., ps], f_hz)
+            if getattr(e, "_has_exact_option", False):
+                total = total + e.complex_stiffness(t[..., ps], f_hz, exact=exact)
+            else:
+                total = total + e.complex_stiffness(t[..., ps], f_hz)
         return total
 
     def _constraint_ok(self, theta):

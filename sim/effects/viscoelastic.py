@@ -303,6 +303,7 @@ class FractionalKelvinVoigt(Element):
     )
     dissipative = True
     linear = True
+    _has_exact_option = True
 
     def __init__(self, band_hz=(1.0, 200.0), per_decade: float = 2.0,
                  margin_decades: float = 2.0):

@@ -141,3 +141,16 @@ def test_fractional_q_bounds():
     with pytest.raises(ParameterError) as exc:
         FractionalKelvinVoigt(band_hz=(100.0, 10.0))
     assert exc.value.name == "band_hz"
+
+
+def test_composite_complex_stiffness_forwards_exact_flag():
+    from sim.effects import LinearSpring
+
+    iso = LinearSpring() + FractionalKelvinVoigt()
+    th = iso.default_theta()
+    f = np.array([10.0, 100.0])
+    e = FractionalKelvinVoigt()
+    np.testing.assert_allclose(iso.complex_stiffness(th, f, exact=False),
+                               th[0] + e.complex_stiffness(th[1:], f, exact=False))
+    np.testing.assert_allclose(iso.complex_stiffness(th, f),
+                               th[0] + th[1] + th[2] * (2j * np.pi * f) ** th[3])
