@@ -248,6 +248,15 @@ def test_exact_double_root_is_returned_twice():
     np.testing.assert_allclose(f[1:], [f2, f2], rtol=1e-9)
     assert f[0] < 0.9 * f2
     np.testing.assert_array_equal(count_below(rig, [f2 * (1 - 1e-7), f2 * (1 + 1e-7)]), [1, 3])
+    # the double root's two shapes span its eigenspace mass-orthonormally (quadrature)
+    y = np.linspace(0, L, 2001)
+    ms = mode_shapes(rig, 3, y=y)
+    wts = np.full(y.size, 2.0)
+    wts[1:-1:2] = 4.0
+    wts[[0, -1]] = 1.0
+    wts *= (y[1] - y[0]) / 3
+    Mg = rhoA * np.einsum("my,ny,y->mn", ms.beam, ms.beam, wts) + 0.05 * np.outer(ms.m1, ms.m1)
+    np.testing.assert_allclose(Mg, np.eye(3), atol=1e-7)
     # detuned by 1e-3: the pair separates and FE sees the same two roots
     rig = MdofRig(k_d=kd * 1.001, **base)
     f = natural_frequencies(rig, 3)
@@ -439,6 +448,12 @@ def test_vectorised_equals_scalar_loop():
         np.testing.assert_array_equal(c[i], count_below(r, [40.0, 100.0]))
         np.testing.assert_allclose(h[i], frf(r, [5.0, 50.0], response=0.3), rtol=1e-12)
     assert len(layouts(flat_params(rig)[1])) > 1
+    ms = mode_shapes(rig, 2, y=[0.1, 0.3, 0.5])
+    for i in (0, 3, 5):
+        r = paper_rig(k_d=kd[i], E=E[i], a=a[i], a2=a2[i], I2=0.01)
+        mi = mode_shapes(r, 2, y=[0.1, 0.3, 0.5])
+        np.testing.assert_allclose(ms.beam[i], mi.beam, rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(ms.m1[i], mi.m1, rtol=1e-8, atol=1e-12)
     # 2-D batch keeps its shape
     f2 = natural_frequencies(paper_rig(k_d=kd.reshape(2, 3), E=E.reshape(2, 3)), 2)
     assert f2.shape == (2, 3, 2)
