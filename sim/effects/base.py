@@ -19,6 +19,9 @@ Kernel signatures (all arguments float64; arrays C-contiguous float64 1-D):
 
 ``theta`` holds exactly this element's parameters in the order of ``params``; ``z`` and
 ``zdot`` exactly its states. The composite (``Isolator``) slices them for each element.
+Kernels are compiled with ``error_model="numpy"``: parameters outside their bounds give
+inf/NaN, never an exception inside a compiled loop -- samplers screen theta with
+``validate_theta`` (a status) first.
 
 Elements with memory of discrete events (Berg friction: the force at the last velocity
 reversal) also have an *event kernel*, called by integrators after every accepted step
@@ -79,7 +82,7 @@ THETA_STATUS_NAMES = {
 
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def no_events(theta, dx, dv, z):
     """The event kernel of elements without discrete events: never changes z."""
     return False

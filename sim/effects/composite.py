@@ -341,6 +341,6 @@ def _generate(parts, kind: str):
         fname = "_composite_force"
     src = "\n".join(lines) + "\n"
     exec(compile(src, f"<isocal composite {fname}>", "exec"), ns)  # noqa: S102
-    fn = numba.njit(ns[fname])
+    fn = numba.njit(error_model="numpy")(ns[fname])
     fn.__isocal_source__ = src
     return fn

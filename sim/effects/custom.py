@@ -144,12 +144,12 @@ class CustomElement(Element):
         return ", ".join(f"theta[{i}]" for i in range(self.n_params))
 
     def _build_nopython(self):
-        ns = {"_uf": numba.njit(self._force), "_abs": abs, "_max": max}
+        ns = {"_uf": numba.njit(error_model="numpy")(self._force), "_abs": abs, "_max": max}
         a = self._args()
         sep = ", " if a else ""
         src = [f"def _k(theta, dx, dv, z, zdot):\n    return _uf(dx, dv{sep}{a})\n"]
         if self._tangent is not None:
-            ns["_ut"] = numba.njit(self._tangent)
+            ns["_ut"] = numba.njit(error_model="numpy")(self._tangent)
             src.append(f"def _t(theta, dx, dv, z):\n    a, b = _ut(dx, dv{sep}{a})\n"
                        f"    return float(a), float(b)\n")
         else:
@@ -161,7 +161,8 @@ class CustomElement(Element):
                 f"    kv = (_uf(dx, dv + hv{sep}{a}) - _uf(dx, dv - hv{sep}{a})) / (2 * hv)\n"
                 "    return kx, kv\n")
         exec(compile("\n".join(src), f"<isocal custom {self.name}>", "exec"), ns)  # noqa: S102
-        k, t = numba.njit(ns["_k"]), numba.njit(ns["_t"])
+        k = numba.njit(error_model="numpy")(ns["_k"])
+        t = numba.njit(error_model="numpy")(ns["_t"])
         th = np.ascontiguousarray(self.default_theta())
         z = np.zeros(0)
         k(th, 1e-4, 1e-2, z, z)  # trigger compilation now: failures surface here

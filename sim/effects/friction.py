@@ -53,11 +53,11 @@ _INF = math.inf
 # ---------------------------------------------------------------------------------------
 @functools.cache
 def _coulomb_kernels(v_eps: float):
-    @numba.njit
+    @numba.njit(error_model="numpy")
     def kern(theta, dx, dv, z, zdot):
         return theta[0] * math.tanh(dv / v_eps)
 
-    @numba.njit
+    @numba.njit(error_model="numpy")
     def tan(theta, dx, dv, z):
         t = math.tanh(dv / v_eps)
         return 0.0, theta[0] * (1.0 - t * t) / v_eps
@@ -105,7 +105,7 @@ class CoulombFriction(Element):
 
 
 # ---------------------------------------------------------------------------------------
-@numba.njit
+@numba.njit(error_model="numpy")
 def _berg_kernel(theta, dx, dv, z, zdot):
     fm = theta[0]
     x2 = theta[1]
@@ -128,12 +128,12 @@ def _berg_kernel(theta, dx, dv, z, zdot):
     return f
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _berg_tangent(theta, dx, dv, z):
     return 0.0, 0.0
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _berg_event(theta, dx, dv, z):
     if dv == 0.0:
         return False

@@ -20,22 +20,22 @@ __all__ = ["LinearSpring", "ViscousDamper"]
 _INF = math.inf
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _spring_kernel(theta, dx, dv, z, zdot):
     return theta[0] * dx
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _spring_tangent(theta, dx, dv, z):
     return theta[0], 0.0
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _damper_kernel(theta, dx, dv, z, zdot):
     return theta[0] * dv
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _damper_tangent(theta, dx, dv, z):
     return 0.0, theta[0]
 

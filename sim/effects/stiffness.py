@@ -47,7 +47,7 @@ __all__ = [
 _INF = math.inf
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _power_kernel(theta, dx, dv, z, zdot):
     alpha = theta[0]
     gamma = theta[1]
@@ -58,7 +58,7 @@ def _power_kernel(theta, dx, dv, z, zdot):
     return -gamma * dx * abs(dx) ** (alpha - 1.0)
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _power_tangent(theta, dx, dv, z):
     alpha = theta[0]
     gamma = theta[1]
@@ -193,14 +193,14 @@ _POLY_DEFAULTS = {2: -2.3e6, 3: 203.6e6}  # Table 1, Isolator 1, Xi_{1,3}: k2 N/
 def _poly_kernels(orders: tuple[int, ...]):
     n = len(orders)
 
-    @numba.njit
+    @numba.njit(error_model="numpy")
     def kern(theta, dx, dv, z, zdot):
         g = 0.0
         for i in range(n):
             g += theta[i] * dx ** orders[i]
         return g
 
-    @numba.njit
+    @numba.njit(error_model="numpy")
     def tan(theta, dx, dv, z):
         k = 0.0
         for i in range(n):

@@ -48,7 +48,7 @@ _INF = math.inf
 
 
 # ---------------------------------------------------------------------------------------
-@numba.njit
+@numba.njit(error_model="numpy")
 def _maxwell_kernel(theta, dx, dv, z, zdot):
     k = theta[0]
     c = theta[1]
@@ -57,7 +57,7 @@ def _maxwell_kernel(theta, dx, dv, z, zdot):
     return g
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _maxwell_tangent(theta, dx, dv, z):
     return theta[0], 0.0
 
@@ -113,7 +113,7 @@ class Maxwell(Element):
 
 
 # ---------------------------------------------------------------------------------------
-@numba.njit
+@numba.njit(error_model="numpy")
 def _prony_kernel(theta, dx, dv, z, zdot):
     n = z.shape[0]
     g = 0.0
@@ -124,7 +124,7 @@ def _prony_kernel(theta, dx, dv, z, zdot):
     return g
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _prony_tangent(theta, dx, dv, z):
     n = z.shape[0]
     k = 0.0
@@ -226,7 +226,7 @@ def _fkv_grid(band_hz, per_decade, margin_decades):
     return lo + 0.5 * h, h, n  # log of the first rate, step in ln r, number of branches
 
 
-@numba.njit
+@numba.njit(error_model="numpy")
 def _fkv_tails(q, lr0, h, n):
     """(first branch weight w_0, spring g0, dashpot ginf) per unit c_f for order q.
 
@@ -244,7 +244,7 @@ def _fkv_kernels(lr0: float, h: float, n: int):
     eh = math.exp(h)
     r0 = math.exp(lr0)
 
-    @numba.njit
+    @numba.njit(error_model="numpy")
     def kern(theta, dx, dv, z, zdot):
         kf = theta[0]
         cf = theta[1]
@@ -261,7 +261,7 @@ def _fkv_kernels(lr0: float, h: float, n: int):
             r *= eh
         return g
 
-    @numba.njit
+    @numba.njit(error_model="numpy")
     def tan(theta, dx, dv, z):
         kf = theta[0]
         cf = theta[1]
