@@ -24,7 +24,8 @@ Sensors at "base" are not responses to the force on m1 and are left out.
 
 Velocity and displacement responses are converted to accelerance ((i w) and (i w)^2), so
 all FRFs of a run are fitted together (:func:`sim.measure.fit_modes`: LSCF +
-stabilisation + LSFD, weighted by 1 / std|H1|). Mode shapes are mass-normalised
+stabilisation + LSFD, weighted by 1 / std|H1|), with standard errors of f_n and zeta
+(random error only: not leakage, not non-linearity). Mode shapes are mass-normalised
 (1/sqrt(kg)) when a response sensor sits at m1 (the driving point), otherwise scaled to 1
 at their largest component.
 """
@@ -192,7 +193,8 @@ def _harmonics(run, resp):
 def modal_report(ds, band_hz=None, n_modes=None, max_order: int = 32,
                  nperseg: int | None = None) -> dict:
     """The ``--json`` document: ``{"dataset", "runs": [{file, excitation, level_rms_n,
-    method, band_hz, modes: [{frequency_hz, damping_ratio, shape: {sensor: [re, im]}}],
+    method, band_hz, modes: [{frequency_hz, damping_ratio, frequency_sd_hz,
+    damping_ratio_sd, shape: {sensor: [re, im]}}],
     ...}], "sweep_comparisons": [{up, down, sensors: {sensor: {max_relative_difference,
     peak_ratio, peak_shift_hz}}}]}``; sine runs carry ``harmonics`` ({sensor: relative
     amplitudes}) and no modes.
@@ -217,11 +219,17 @@ def modal_report(ds, band_hz=None, n_modes=None, max_order: int = 32,
         entry["modes"] = [
             {"frequency_hz": float(fit.frequencies_hz[r]),
              "damping_ratio": float(fit.damping_ratios[r]),
+             "frequency_sd_hz": _num(fit.frequency_sd_hz[r]),
+             "damping_ratio_sd": _num(fit.damping_ratio_sd[r]),
              "shape": {sen.name: [float(shapes[i, r].real), float(shapes[i, r].imag)]
                        for i, sen in enumerate(resp)}}
             for r in range(fit.n_modes)]
         runs.append(entry)
     return {"dataset": ds.name, "runs": runs, "sweep_comparisons": _compare_sweeps(sweeps)}
+
+
+def _num(v) -> float | None:
+    return float(v) if np.isfinite(v) else None
 
 
 def _compare_sweeps(sweeps) -> list[dict]:
@@ -269,8 +277,12 @@ def _text(report: dict) -> list[str]:
             lines.append("  no stable mode found")
         for k, m in enumerate(r["modes"], 1):
             shape = "  ".join(f"{n}={complex(*v):.4g}" for n, v in m["shape"].items())
+            sd = ""
+            if m["frequency_sd_hz"] is not None:
+                sd = (f"  (s.e. {m['frequency_sd_hz']:.2g} Hz, "
+                      f"{100 * m['damping_ratio_sd']:.2g} %)")
             lines.append(f"  mode {k}: f_n = {m['frequency_hz']:.3f} Hz, zeta = "
-                         f"{100 * m['damping_ratio']:.2f} %   {shape}")
+                         f"{100 * m['damping_ratio']:.2f} %{sd}   {shape}")
     for c in report["sweep_comparisons"]:
         lines.append("")
         lines.append(f"sweep up {c['up']} vs down {c['down']}:")

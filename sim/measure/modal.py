@@ -82,6 +82,11 @@ class ModalFit:
         n_stable_orders: number of model orders in which each mode was stable.
         stabilisation: the stabilisation diagram, one entry per model order.
         refined: whether the non-linear pole refinement was accepted.
+        frequency_sd_hz, damping_ratio_sd: standard errors of f_n (Hz) and zeta, shape
+            (n_modes,), from the refinement's Jacobian with each output's noise variance
+            estimated from its residual (NaN without refinement). They are the random
+            error only -- no leakage bias, no non-linearity -- and assume independent
+            errors between frequency lines (true for H1 at 50 % Hann overlap, nearly).
     """
 
     poles: np.ndarray
@@ -95,6 +100,8 @@ class ModalFit:
     n_stable_orders: np.ndarray
     stabilisation: tuple[StabilisationOrder, ...]
     refined: bool
+    frequency_sd_hz: np.ndarray
+    damping_ratio_sd: np.ndarray
 
     @property
     def n_modes(self) -> int:
@@ -307,7 +314,25 @@ def _refine(s, H, W, poles, d, max_damping):
     x0 = np.clip(np.concatenate([np.zeros(poles.size), z0]), lo, hi)
     sol = least_squares(fun, x0, bounds=(lo, hi), x_scale="jac", xtol=1e-12, ftol=1e-12,
                         gtol=1e-12, max_nfev=200 * (poles.size + 1))
-    return to_poles(sol.x)
+    return to_poles(sol.x), _covariance(sol.jac, sol.fun, H.shape, poles.size)
+
+
+def _covariance(J, r, shape, m):
+    """Asymptotic covariance of x = (ln w_n, zeta) from the variable-projection Jacobian.
+
+    The residual is stacked [Re r; Im r] with r of shape (n_out, n_f); each output gets
+    its own noise variance s_o^2 = |r_o|^2 / (2 n_f - 2 m - 2) (its linear unknowns
+    removed), and cov = (J^T S^-1 J)^-1 (Golub & Pereyra: the projected Jacobian gives
+    the marginal covariance of the non-linear parameters).
+    """
+    n_out, n_f = shape
+    rr = r.reshape(2, n_out, n_f)
+    dof = max(2 * n_f - 2 * m - 2, 1)
+    s2 = np.sum(rr**2, axis=(0, 2)) / dof
+    w = 1.0 / np.sqrt(np.maximum(s2, np.finfo(float).tiny))
+    Jw = J.reshape(2, n_out, n_f, -1) * w[None, :, None, None]
+    Jw = Jw.reshape(-1, J.shape[1])
+    return np.linalg.pinv(Jw.T @ Jw)
 
 
 def fit_modes(
@@ -419,8 +444,9 @@ def fit_modes(
         coef, res = _lsfd(s, Hb, W, poles, d)
     nres = float(np.linalg.norm(res) / norm)
     refined = False
+    f_sd = z_sd = np.full(poles.size, np.nan)
     if refine and poles.size:
-        p2 = _refine(s, Hb, W, poles, d, max_damping)
+        p2, cov = _refine(s, Hb, W, poles, d, max_damping)
         c2, r2 = _lsfd(s, Hb, W, p2, d)
         n2 = float(np.linalg.norm(r2) / norm)
         sep = np.abs(p2[:, None] - p2[None, :])
@@ -429,6 +455,9 @@ def fit_modes(
             order_ = np.argsort(np.abs(p2))
             poles, counts, nres, refined = p2[order_], counts[order_], n2, True
             coef, _ = _lsfd(s, Hb, W, poles, d)
+            var = np.diag(cov).reshape(2, -1)[:, order_]
+            f_sd = np.abs(poles) / (2 * np.pi) * np.sqrt(var[0])
+            z_sd = np.sqrt(var[1])
     m = poles.size
     return ModalFit(
         poles=poles,
@@ -442,4 +471,6 @@ def fit_modes(
         n_stable_orders=counts,
         stabilisation=diagram,
         refined=refined,
+        frequency_sd_hz=f_sd,
+        damping_ratio_sd=z_sd,
     )

@@ -103,6 +103,10 @@ def test_modal_json_recovers_modes_of_every_run(dataset_dir, capsys):
     # so the paper-rule segment (n/24 = 1024 samples, 0.25 Hz) was lengthened
     assert 1.5 * 256.0 / rnd["nperseg"] <= np.min(2 * zeta * fn) / 6
     assert rnd["n_averages"] >= 15
+    # standard errors reported, and the frequency errors are within them (4 sigma)
+    f_rnd = np.array([m["frequency_hz"] for m in rnd["modes"]])
+    f_sd = np.array([m["frequency_sd_hz"] for m in rnd["modes"]])
+    assert np.all(f_sd > 0) and np.all(np.abs(f_rnd - fn) < 4 * f_sd)
     for name in ("random_300mN.npz", "sweep_up.npz", "sweep_down.npz"):
         r = by_file[name]
         f = np.array([m["frequency_hz"] for m in r["modes"]])

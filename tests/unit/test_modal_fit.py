@@ -175,3 +175,24 @@ def test_weak_mode_dropped_by_participation_unless_asked_for():
     assert both.n_modes == 2
     assert np.allclose(both.frequencies_hz, [37.7, 38.7], rtol=1e-6)
     assert np.allclose(both.modal_constants[0].real, [0.73, 0.73 * 0.003], rtol=1e-5)
+
+
+def test_standard_errors_match_scatter_over_noise_realisations():
+    """frequency_sd_hz / damping_ratio_sd vs the scatter of the estimates over 30 seeds,
+    with the weights a measured H1 would carry (1 / std of the noise)."""
+    fn, zeta = np.array([25.0, 50.0, 80.0]), np.array([0.02, 0.03, 0.05])
+    M, C, K, _ = modal_system(fn, zeta)
+    Ha = -((2 * np.pi * F) ** 2) * receptance_column(M, C, K, F)
+    W = np.zeros(Ha.shape)
+    W[:, 1:] = 1 / np.abs(Ha[:, 1:])
+    est, sd = [], []
+    for seed in range(30):
+        fit = fit_modes(F, with_noise(Ha, 0.01, 100 + seed), band_hz=(5.0, 110.0), n_modes=3,
+                        weights=W)
+        est.append(np.concatenate([fit.frequencies_hz, fit.damping_ratios]))
+        sd.append(np.concatenate([fit.frequency_sd_hz, fit.damping_ratio_sd]))
+    est, sd = np.array(est), np.mean(sd, axis=0)
+    ratio = np.std(est, axis=0, ddof=1) / sd
+    assert np.all((ratio > 0.6) & (ratio < 1.4)), ratio  # std of a 30-sample std: ~13 %
+    truth = np.concatenate([fn, zeta])
+    assert np.all(np.abs(est.mean(axis=0) - truth) < 4 * sd / np.sqrt(30))  # unbiased
