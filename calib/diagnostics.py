@@ -166,7 +166,9 @@ def check(result, *, rhat_max: float = 1.01, min_tau_multiple: float = 50.0,
         msgs.append(f"R-hat across ensembles >= {rhat_max}: {', '.join(bad)} (ensembles "
                     "disagree: multimodality or non-convergence)")
     eb, et = ess(chain, "bulk"), ess(chain, "tail")
-    ess_tau = n_kept * n_walk * n_ens / np.nanmax(tau, axis=0)
+    tcol = np.where(np.isfinite(tau), tau, -np.inf).max(axis=0)
+    ess_tau = np.where(tcol > 0, n_kept * n_walk * n_ens / np.where(tcol > 0, tcol, 1.0),
+                       np.nan)
     low = [f"{n}={v:.0f}" for n, v in zip(result.names, np.minimum(eb, ess_tau), strict=True)
            if not v >= min_ess]
     if low:

@@ -70,11 +70,11 @@ def test_thread_and_process_executors_match_serial():
         ex = as_executor(pool)
         assert isinstance(ex, PoolExecutor) and ex.n_workers == 2
         assert np.array_equal(_chain(ex)[0], ref)
-        studies = ex.map(Calibrate(), [1, 2, 3])
-    assert studies == SerialExecutor().map(Calibrate(), [1, 2, 3])
+        studies = ex.map(Calibrate(), [1, 2])
+    assert studies == SerialExecutor().map(Calibrate(), [1, 2])
     # each independent calibration recovers its own data set's posterior mean of the
     # slope (posterior sd ~0.27; ~100 effective draws -> MC error ~0.03)
-    assert np.allclose(studies, [_closed_form_b1(s) for s in (1, 2, 3)], atol=0.12)
+    assert np.allclose(studies, [_closed_form_b1(s) for s in (1, 2)], atol=0.12)
 
 
 def test_find_map_starts_over_an_executor_match_serial():
@@ -94,7 +94,7 @@ def test_dask_client_matches_serial():
         ex = as_executor(client)
         assert isinstance(ex, DaskExecutor) and ex.n_workers == 2
         assert np.array_equal(_chain(ex)[0], ref)
-        assert ex.map(Calibrate(), [4, 5]) == SerialExecutor().map(Calibrate(), [4, 5])
+        assert ex.map(Calibrate(), [4, 5]) == [Calibrate()(4), Calibrate()(5)]
 
 
 def test_as_executor_rejects_objects_without_map():

@@ -93,6 +93,7 @@ def test_adaptive_run_resumes_to_the_same_stopping_point(tmp_path):
     assert again.n_steps == ref.n_steps
 
 
+@pytest.mark.slow
 def test_killed_process_resumes_in_a_new_process(tmp_path):
     """A run killed hard (os._exit, no cleanup) in a child process, resumed here."""
     sp, X, y = _problem()

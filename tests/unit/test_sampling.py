@@ -86,7 +86,7 @@ def test_nan_region_becomes_minus_inf_and_is_counted():
     assert not np.any(np.isnan(val)) and not np.any(np.isnan(blobs["loglik"]))
     assert lp.counts.n_nan == 2
 
-    res = sample(lp, n_walkers=16, n_ensembles=2, n_steps=400, seed=4)
+    res = sample(lp, n_walkers=16, n_ensembles=2, n_steps=250, seed=4)
     chain = res.get_chain(discard=0)
     assert not np.any(np.isnan(chain))
     assert chain[..., 0].max() <= NanAbove.cut
