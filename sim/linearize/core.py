@@ -1,0 +1,362 @@
+"""``equivalent_linearization``: the self-consistent Gaussian linearisation (package doc)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from .._validate import as_param
+from ..effects import Element, Isolator
+from ..effects.linear import LinearSpring, ViscousDamper
+from ..errors import ParameterError
+from ..structure import LinearStructure
+from .quadrature import gaussian_moments, split_gauss_hermite, structure_of
+from .spectral import StateSpace, band_variance, modes
+
+__all__ = ["LinStatus", "LIN_STATUS_MESSAGES", "EquivalentLinear", "equivalent_linearization"]
+
+
+class LinStatus(IntEnum):
+    """Outcome per (parameter set, level); integer codes a sampler can read."""
+
+    OK = 0
+    NOT_CONVERGED = 1
+    NON_PHYSICAL = 2
+    MULTIVALUED = 3
+    INVALID_THETA = 4
+
+
+LIN_STATUS_MESSAGES = {
+    LinStatus.OK: "ok",
+    LinStatus.NOT_CONVERGED: "the fixed-point iteration did not reach tol in max_iter "
+    "(outputs are the last iterate)",
+    LinStatus.NON_PHYSICAL: "non-physical linearised system: isolator static stiffness "
+    "k_eq <= 0, an unstable (Re lambda >= 0) or non-finite system; sigma, f_n, zeta are 0",
+    LinStatus.MULTIVALUED: "converged, but the elastic law's tangent dG/d(dx) <= 0 within "
+    "multivalued_sigmas standard deviations of dx (Eq. 8 beyond |gamma|_m: a time "
+    "simulation would fail)",
+    LinStatus.INVALID_THETA: "theta outside the isolator's parameter bounds or NaN "
+    "(isolator.validate_theta); outputs are 0",
+}
+
+
+@dataclass(frozen=True)
+class EquivalentLinear:
+    """Result of :func:`equivalent_linearization`; batch shape B = B_sets + B_levels.
+
+    Attributes:
+        k_eq: (B) memoryless isolator stiffness (N/m): LinearSpring k_d plus
+            E[dx G_nl] / sigma_dx^2 of the stateless non-linear elements.
+        c_eq: (B) memoryless isolator damping (N s/m), likewise with dv.
+        k_static: (B) static isolator stiffness (N/m): k_eq plus the static stiffness of
+            the linear elements with states (Maxwell: 0, fractional KV: k_f + ...).
+        sigma_dx: (B) r.m.s. relative displacement across the isolator (m).
+        sigma_dv: (B) r.m.s. relative velocity (m/s).
+        f_n: (B + (n_modes,)) effective natural frequencies |lambda| / 2 pi (Hz).
+        zeta: (B + (n_modes,)) effective damping ratios -Re lambda / |lambda|.
+        residual_ratio: (B) r.m.s. of the linearisation residual G_nl - k_nl dx - c_nl dv
+            over the r.m.s. of the equivalent isolator force k_eq dx + c_eq dv, under the
+            Gaussian measure (0 for a linear isolator; a weak-non-linearity indicator).
+        status: (B) int8 :class:`LinStatus`; iterations: (B) fixed-point iterations.
+        level_rms_n: the force levels (N r.m.s.), shape B_levels; band_hz: (f_lo, f_hi).
+    """
+
+    k_eq: np.ndarray
+    c_eq: np.ndarray
+    k_static: np.ndarray
+    sigma_dx: np.ndarray
+    sigma_dv: np.ndarray
+    f_n: np.ndarray
+    zeta: np.ndarray
+    residual_ratio: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    level_rms_n: np.ndarray
+    band_hz: tuple[float, float]
+
+    @property
+    def ok(self) -> np.ndarray:
+        """True where status is OK."""
+        return self.status == LinStatus.OK
+
+    @property
+    def converged(self) -> np.ndarray:
+        """True where the iteration converged (OK or MULTIVALUED)."""
+        return (self.status == LinStatus.OK) | (self.status == LinStatus.MULTIVALUED)
+
+    def reliable(self, max_residual_ratio: float = 0.1) -> np.ndarray:
+        """Converged sets whose Gaussian linearisation residual is small (package doc,
+        limit 1): ``converged & (residual_ratio < max_residual_ratio)``, shape B."""
+        return self.converged & (self.residual_ratio < max_residual_ratio)
+
+    def status_names(self) -> np.ndarray:
+        """The status names as a string array of shape B."""
+        names = np.array([s.name for s in LinStatus])
+        return names[self.status.astype(int)]
+
+
+# ---------------------------------------------------------------------------------------
+def _classify(iso: Isolator):
+    """(memoryless non-linear parts, linear stateful parts); raise on unsupported ones."""
+    nl, ve = [], []
+    for e, ps, zs in zip(iso.elements, iso.param_slices, iso.state_slices, strict=True):
+        if type(e) in (LinearSpring, ViscousDamper):
+            continue
+        if e.n_states == 0:
+            nl.append((e, ps))
+        elif e.linear:
+            ve.append((e, ps, zs))
+        else:
+            raise ParameterError(
+                e.describe_name(), "a stateless or a linear element for the Gaussian "
+                "equivalent linearisation; non-linear elements with internal states "
+                "(Bouc-Wen, Berg friction) are not supported -- use the time simulation "
+                "(sim.integrate.simulate) for them")
+    return nl, ve
+
+
+def _viscoelastic(ve, theta):
+    """Probe the linear stateful elements: (g_x, g_v, g_q, A_qx, A_qv, A_qq, k_static)."""
+    N = theta.shape[0]
+    nq = sum(zs.stop - zs.start for _, _, zs in ve)
+    gx, gv = np.zeros(N), np.zeros(N)
+    gq, aqx, aqv = np.zeros((N, nq)), np.zeros((N, nq)), np.zeros((N, nq))
+    aqq = np.zeros((N, nq, nq))
+    off = 0
+    for e, ps, zs in ve:
+        m = zs.stop - zs.start
+        P = 2 + m
+        dx = np.zeros(P)
+        dv = np.zeros(P)
+        dx[0], dv[1] = 1.0, 1.0
+        z = np.zeros((P, m))
+        z[2:] = np.eye(m)
+        t = theta[:, None, ps]
+        F = np.broadcast_to(e.force(t, dx, dv, z), (N, P))
+        R = np.broadcast_to(e.state_rate(t, dx, dv, z), (N, P, m))
+        sl = slice(off, off + m)
+        gx += F[:, 0]
+        gv += F[:, 1]
+        gq[:, sl] = F[:, 2:]
+        aqx[:, sl] = R[:, 0]
+        aqv[:, sl] = R[:, 1]
+        aqq[:, sl, sl] = np.swapaxes(R[:, 2:], -1, -2)
+        off += m
+    with np.errstate(all="ignore"):
+        try:
+            qs = np.linalg.solve(aqq, aqx[..., None])[..., 0]  # static q = -A_qq^-1 A_qx
+            k_static = gx - np.sum(gq * qs, axis=-1)
+        except np.linalg.LinAlgError:
+            k_static = np.full(N, np.nan)
+    return (gx, gv, gq, aqx, aqv, aqq), k_static
+
+
+def _as_isolator(isolator) -> Isolator:
+    if isinstance(isolator, Isolator):
+        return isolator
+    if isinstance(isolator, Element):
+        return Isolator(isolator)
+    raise ParameterError("isolator", "a sim.effects Element or Isolator (e.g. paper_model())",
+                         type(isolator).__name__)
+
+
+def _band(band_hz):
+    try:
+        lo, hi = (float(b) for b in band_hz)
+    except (TypeError, ValueError):
+        raise ParameterError("band_hz", "a pair (f_lo, f_hi) in Hz", band_hz) from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
+        raise ParameterError("band_hz", "finite 0 <= f_lo < f_hi (Hz)", band_hz)
+    return lo, hi
+
+
+def _int_arg(name, value, lo, text):
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
+        raise ParameterError(name, text, value)
+    return int(value)
+
+
+def equivalent_linearization(structure: LinearStructure, isolator, theta, *, level_rms_n,
+                             band_hz=(0.0, 1024.0), tol: float = 1e-7, max_iter: int = 200,
+                             n_quad: int = 12, n_modes: int | None = None,
+                             multivalued_sigmas: float = 5.0) -> EquivalentLinear:
+    """Gaussian (statistical) equivalent linearisation of an isolator in a rig.
+
+    Solves, per parameter set and force level, the fixed point (package docstring)
+
+        k_eq = k_lin + E[dx G_nl]/sigma_dx^2,  c_eq = c_lin + E[dv G_nl]/sigma_dv^2,
+        sigma_dx^2 = int G0 |H_dx,F|^2 df,   sigma_dv^2 = int G0 |H_dv,F|^2 df,
+
+    with H from the structure + isolator (k_eq, c_eq, linear viscoelastic elements
+    exactly), G0 = level_rms_n^2 / (f_hi - f_lo) (one-sided N^2/Hz, flat on band_hz),
+    iterated from the linear part (k_lin, c_lin) until the relative change of sigma_dx
+    and sigma_dv is below ``tol``.
+
+    Args:
+        structure: :class:`sim.structure.LinearStructure` (``sdof_structure(rig)``, the FE
+            model ``sim.beam.fe.mdof_structure(...)``), batch shape () or broadcasting
+            with theta's batch shape; must be supported (no rigid-body mode).
+        isolator: ``sim.effects`` Element/Isolator: LinearSpring, ViscousDamper, any
+            stateless element (power law Eq. 8, polynomial, non-linear damping, Coulomb
+            friction, custom), and linear elements with states (Maxwell, Prony,
+            fractional Kelvin-Voigt). Bouc-Wen and Berg friction raise ParameterError.
+        theta: B_sets + (n_params,), in ``isolator.param_names`` order (SI).
+        level_rms_n: force r.m.s. (N), scalar or 1-D array of levels -> trailing axis.
+        band_hz: (f_lo, f_hi) of the flat force spectrum (Hz); the paper's (0, 1024).
+        tol: relative tolerance on sigma_dx and sigma_dv.
+        max_iter: maximum number of fixed-point iterations.
+        n_quad: Gauss nodes per half line of the split Gauss-Hermite rule (quadrature).
+        n_modes: number of modes reported (default: the structure's DOF count).
+        multivalued_sigmas: the MULTIVALUED check range in standard deviations of dx.
+
+    Returns:
+        :class:`EquivalentLinear` with batch shape B = broadcast(theta batch, structure
+        batch) + shape(level_rms_n). Never raises for parameter *values*: invalid or
+        non-physical sets get a status and finite outputs.
+
+    Raises:
+        ParameterError: wrong types/shapes, non-positive levels, an invalid band, an
+            unsupported element, an unsupported structure.
+    """
+    if not isinstance(structure, LinearStructure):
+        raise ParameterError("structure", "a sim.structure.LinearStructure (e.g. "
+                             "sdof_structure(SdofRig(...)) or mdof_structure(...))",
+                             type(structure).__name__)
+    iso = _as_isolator(isolator)
+    nl, ve = _classify(iso)
+    try:
+        th = np.asarray(theta, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError("theta", "real numbers", type(theta).__name__) from None
+    if th.ndim == 0 or th.shape[-1] != iso.n_params:
+        raise ParameterError("theta", f"shape B + ({iso.n_params},) for parameters "
+                             f"{iso.param_names}", th.shape)
+    lv = np.asarray(as_param("level_rms_n", level_rms_n, unit="N"), dtype=float)
+    if lv.ndim > 1:
+        raise ParameterError("level_rms_n", "a scalar or 1-D array of r.m.s. forces (N)",
+                             lv.shape)
+    lo, hi = _band(band_hz)
+    tol = float(as_param("tol", tol))
+    max_iter = _int_arg("max_iter", max_iter, 1, "an integer >= 1")
+    rule = split_gauss_hermite(n_quad)
+    n = structure.n_dof
+    nm = n if n_modes is None else _int_arg("n_modes", n_modes, 1, "an integer >= 1")
+    msig = float(as_param("multivalued_sigmas", multivalued_sigmas))
+
+    Bs = np.broadcast_shapes(th.shape[:-1], structure.batch_shape)
+    B = Bs + lv.shape
+    Ns = int(np.prod(Bs))
+    Nl = int(np.prod(lv.shape))
+    N = Ns * Nl
+    T = np.broadcast_to(th, Bs + (iso.n_params,)).reshape(Ns, iso.n_params)
+    T = np.repeat(T, Nl, axis=0)
+    mats = [np.repeat(np.broadcast_to(A, Bs + (n, n)).reshape(Ns, n, n), Nl, axis=0)
+            for A in (structure.M, structure.C, structure.K)]
+    levels = np.tile(lv.reshape(Nl), Ns)
+    G0 = levels**2 / (hi - lo)
+    flo, fhi = np.full(N, lo), np.full(N, hi)
+
+    status = np.zeros(N, dtype=np.int8)
+    with np.errstate(all="ignore"):
+        valid = iso.validate_theta(T) == 0
+    status[~valid] = LinStatus.INVALID_THETA
+    Tq = np.where(valid[:, None], T, iso.default_theta())  # finite stand-in for invalid sets
+    k_lin, c_lin = (np.asarray(a, float).reshape(N) for a in iso.linear_coefficients(Tq))
+    ve_blocks, k_ve = _viscoelastic(ve, Tq) if ve else (None, np.zeros(N))
+    ss = StateSpace(*mats, structure.isolator_vector(), structure.drive, ve_blocks)
+    outs = (ss.cx, ss.cv)
+
+    k = k_lin.copy()
+    c = c_lin.copy()
+    all_idx = np.arange(N)
+    var, lam, good = band_variance(ss.matrix(all_idx, k, c), ss.b, outs, G0, flo, fhi)
+    retry = ~good & valid
+    if nl and np.any(retry):  # start from the small-amplitude tangent of the whole law
+        idx = np.flatnonzero(retry)
+        k2, c2 = k[idx].copy(), c[idx].copy()
+        with np.errstate(all="ignore"):
+            for e, ps in nl:
+                tx, tv = e.tangent(Tq[idx][:, ps], np.zeros(idx.size), np.zeros(idx.size))
+                k2 += np.nan_to_num(tx, nan=0.0, posinf=0.0, neginf=0.0)
+                c2 += np.nan_to_num(tv, nan=0.0, posinf=0.0, neginf=0.0)
+        v2, l2, g2 = band_variance(ss.matrix(idx, k2, c2), ss.b[idx], outs, G0[idx],
+                                   flo[idx], fhi[idx])
+        var[idx], lam[idx], good[idx] = v2, l2, g2
+    status[(status == 0) & ~good] = LinStatus.NON_PHYSICAL
+    sig = np.sqrt(var)
+    iters = np.zeros(N, dtype=np.int64)
+    err2 = np.zeros(N)
+    if nl:
+        active = status == 0
+        sx_probe = np.where(active, sig[:, 0], 1.0)
+        sv_probe = np.where(active, sig[:, 1], 1.0)
+        shape_flags = structure_of(nl, Tq[active], sx_probe[active], sv_probe[active]) \
+            if np.any(active) else (True, True, True)
+        conv = np.zeros(N, dtype=bool)
+        for _ in range(max_iter):
+            idx = np.flatnonzero(active & ~conv)
+            if idx.size == 0:
+                break
+            iters[idx] += 1
+            with np.errstate(all="ignore"):
+                kn, cn, e2 = gaussian_moments(nl, Tq[idx], sig[idx, 0], sig[idx, 1], rule,
+                                              *shape_flags)
+            k[idx], c[idx], err2[idx] = k_lin[idx] + kn, c_lin[idx] + cn, e2
+            bad = ~(np.isfinite(kn) & np.isfinite(cn)) | (k[idx] + k_ve[idx] <= 0.0)
+            v, lm, g = band_variance(ss.matrix(idx, np.nan_to_num(k[idx]),
+                                               np.nan_to_num(c[idx])),
+                                     ss.b[idx], outs, G0[idx], flo[idx], fhi[idx])
+            bad |= ~g
+            s_new = np.sqrt(v)
+            with np.errstate(all="ignore"):
+                change = np.max(np.abs(np.log(s_new / sig[idx])), axis=-1)
+            conv[idx] = ~bad & (change < tol)
+            status[idx[bad]] = LinStatus.NON_PHYSICAL
+            active[idx[bad]] = False
+            ok = ~bad
+            sig[idx[ok]] = s_new[ok]
+            lam[idx[ok]] = lm[ok]
+        status[active & ~conv] = LinStatus.NOT_CONVERGED
+    else:
+        iters[status == 0] = 1
+        k_static_chk = k + k_ve
+        status[(status == 0) & (k_static_chk <= 0)] = LinStatus.NON_PHYSICAL
+
+    f_n, zeta = modes(lam, nm)
+    good = (status == LinStatus.OK) | (status == LinStatus.NOT_CONVERGED)
+    # diagnostics: residual ratio and the multivalued (negative tangent) check
+    resid = np.zeros(N)
+    with np.errstate(all="ignore"):
+        geq = np.sqrt(k**2 * sig[:, 0] ** 2 + c**2 * sig[:, 1] ** 2)
+        resid = np.where(good & (geq > 0), np.sqrt(np.clip(err2, 0, None)) / geq, 0.0)
+    if nl and np.any(good):
+        idx = np.flatnonzero(good)
+        u = np.linspace(-msig, msig, 8 * int(np.ceil(msig)) + 1)
+        x = sig[idx, 0][:, None] * u
+        kt = 0.0
+        with np.errstate(all="ignore"):
+            for e, ps in nl:
+                kt = kt + e.tangent(Tq[idx][:, None, ps], x, 0.0 * x)[0]
+            kt = k_lin[idx][:, None] + k_ve[idx][:, None] + kt
+            multi = np.any(~(kt > 0.0), axis=-1)
+        status[idx[multi & (status[idx] == LinStatus.OK)]] = LinStatus.MULTIVALUED
+    dead = (status == LinStatus.NON_PHYSICAL) | (status == LinStatus.INVALID_THETA)
+    sig[dead] = 0.0
+    f_n[dead] = 0.0
+    zeta[dead] = 0.0
+    resid[dead] = 0.0
+    k[status == LinStatus.INVALID_THETA] = 0.0
+    c[status == LinStatus.INVALID_THETA] = 0.0
+    k_static = k + k_ve
+
+    def fin(a):
+        return np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)
+
+    return EquivalentLinear(
+        k_eq=fin(k).reshape(B), c_eq=fin(c).reshape(B), k_static=fin(k_static).reshape(B),
+        sigma_dx=sig[:, 0].reshape(B), sigma_dv=sig[:, 1].reshape(B),
+        f_n=f_n.reshape(B + (nm,)), zeta=zeta.reshape(B + (nm,)),
+        residual_ratio=fin(resid).reshape(B), status=status.reshape(B),
+        iterations=iters.reshape(B), level_rms_n=lv, band_hz=(lo, hi))
