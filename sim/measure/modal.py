@@ -385,8 +385,6 @@ def fit_modes(
     if f.ndim != 1 or H2.ndim != 2 or H2.shape[1] != f.size:
         raise ParameterError("H", f"an array (n_f,) or (n_out, n_f) with n_f = {f.size}",
                              H.shape)
-    if not np.all(np.isfinite(H2)):
-        raise ParameterError("H", "finite values")
     try:
         lo, hi = ((float(f[f > 0].min()), float(f.max())) if band_hz is None
                   else (float(band_hz[0]), float(band_hz[1])))
@@ -406,6 +404,8 @@ def fit_modes(
         raise ParameterError("drive_index", f"an output index in [0, {H2.shape[0]})",
                              drive_index)
     fb, Hb = f[sel], H2[:, sel]
+    if not np.all(np.isfinite(Hb)):
+        raise ParameterError("H", f"finite values inside the band {lo}-{hi} Hz")
     if weights is None:
         W = np.ones(Hb.shape)
     else:

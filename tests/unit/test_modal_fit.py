@@ -153,6 +153,13 @@ def test_no_mode_in_band_is_an_answer_and_bad_input_names_field():
     with pytest.raises(ParameterError) as ei:
         fit_modes(f, np.ones_like(f), band_hz=(50.0, 50.1))
     assert ei.value.name == "band_hz"
+    H_nan = receptance_column(*modal_system([25.0, 50.0, 80.0], [0.02, 0.03, 0.05])[:3], F)
+    H_nan[:, 0] = np.nan  # e.g. 0/0 at DC: outside the band, ignored ...
+    assert fit_modes(F, H_nan, band_hz=(5.0, 110.0), quantity="compliance").n_modes == 3
+    H_nan[:, 100] = np.nan  # ... but not inside it
+    with pytest.raises(ParameterError) as ei:
+        fit_modes(F, H_nan, band_hz=(5.0, 110.0), quantity="compliance")
+    assert ei.value.name == "H"
     with pytest.raises(ParameterError) as ei:  # a dead channel
         fit_modes(f, np.stack([np.ones_like(f), np.zeros_like(f)]))
     assert ei.value.name == "H" and "[1]" in str(ei.value)
