@@ -43,8 +43,9 @@ class ParameterSpace:
 
     def __init__(self, free, fixed: Mapping[str, float] | None = None,
                  order: Sequence[str] | None = None):
-        if isinstance(free, (Param, tuple)) and not isinstance(free, list):
-            free = [free]
+        if isinstance(free, Param) or (isinstance(free, tuple) and len(free) == 2
+                                       and isinstance(free[1], Prior)):
+            free = [free]  # a single item
         names, units, priors = [], [], []
         for item in free:
             name, unit, dist = _parse_free(item)

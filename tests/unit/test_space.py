@@ -60,6 +60,12 @@ def test_unconstrained_round_trip_and_range():
     assert np.all(np.isfinite(sp.log_prior(wild)))
 
 
+def test_single_items_and_tuples_of_items():
+    assert ParameterSpace(K).names == ("k_d",)
+    assert ParameterSpace((C, Prior("uniform", (0.0, 1.0)))).priors[0].kind == "uniform"
+    assert ParameterSpace((K, C)).names == ("k_d", "c")
+
+
 def test_sample_prior_is_seeded():
     sp = ParameterSpace([K, C])
     assert np.array_equal(sp.sample_prior(10, 7), sp.sample_prior(10, 7))
