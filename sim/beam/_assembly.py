@@ -106,7 +106,10 @@ def layouts(P: dict[str, np.ndarray], extra: np.ndarray | None = None) -> list[L
     if extra is not None:
         cols += list(np.asarray(extra, dtype=float).T)
     pos = np.column_stack(cols)
-    order = np.argsort(pos, axis=1, kind="stable")
+    if np.all(pos == pos[:1] * (L / L[0])[:, None]):  # same relative layout in every set
+        order = np.broadcast_to(np.argsort(pos[0], kind="stable"), pos.shape)
+    else:
+        order = np.argsort(pos, axis=1, kind="stable")
     sp = np.take_along_axis(pos, order, axis=1)
     new = np.diff(sp, axis=1) > MERGE_TOL * L[:, None]
     rk_sorted = np.concatenate([np.zeros((N, 1), dtype=np.int64),
@@ -115,8 +118,11 @@ def layouts(P: dict[str, np.ndarray], extra: np.ndarray | None = None) -> list[L
     np.put_along_axis(rank, order, rk_sorted, axis=1)
     rig = np.column_stack([np.isinf(P[k]) for k in _SUPPORTS]).astype(np.int64)
     key = np.column_stack([rank, rig])
-    uniq, inv = np.unique(key, axis=0, return_inverse=True)
-    inv = np.ravel(inv)
+    if np.all(key == key[:1]):  # one layout (the usual case): skip the row sort
+        uniq, inv = key[:1], np.zeros(N, dtype=np.int64)
+    else:
+        uniq, inv = np.unique(key, axis=0, return_inverse=True)
+        inv = np.ravel(inv)
     out = []
     for g, row in enumerate(uniq):
         idx = np.nonzero(inv == g)[0]

@@ -45,6 +45,7 @@ from ._assembly import (
     n_rigid_modes,
     subset,
 )
+from ._fast import count_and_det
 
 __all__ = ["natural_frequencies", "count_below", "mode_shapes", "ModeShapes", "frf"]
 
@@ -64,14 +65,24 @@ def _check_freqs(name, f_hz) -> np.ndarray:
 
 
 def _count(lay, P, sel, w) -> np.ndarray:
-    """J(omega) for group rows ``sel`` at omega ``w`` (both (M,)) -> (M,) int."""
+    """J(omega) for group rows ``sel`` at omega ``w`` (both (M,)) -> (M,) int (compiled)."""
+    return count_and_det(lay, P, sel, w)[0]
+
+
+def _gfun(lay, P, sel, w) -> np.ndarray:
+    """Pole-free characteristic function det D(omega) * prod delta_s, (M,) (compiled)."""
+    return count_and_det(lay, P, sel, w, want_count=False)[1]
+
+
+def _count_np(lay, P, sel, w) -> np.ndarray:
+    """Reference numpy path of :func:`_count` (same numbers; used in tests)."""
     D, j0, _ = assemble(lay.take(sel), subset(P, sel), (w * w)[:, None])
     neg, _ = ldl_inertia(D)
     return (j0 + neg)[:, 0]
 
 
-def _gfun(lay, P, sel, w) -> np.ndarray:
-    """Pole-free characteristic function det D(omega) * prod delta_s, (M,)."""
+def _gfun_np(lay, P, sel, w) -> np.ndarray:
+    """Reference numpy path of :func:`_gfun`."""
     D, _, dh = assemble(lay.take(sel), subset(P, sel), (w * w)[:, None], with_j0=False)
     _, det = ldl_inertia(D)
     return (det * dh)[:, 0]

@@ -138,6 +138,24 @@ def test_segment_j0_counts_clamped_clamped_roots():
     np.testing.assert_array_equal(segment_j0(lam**4), expect)
 
 
+def test_compiled_kernel_equals_numpy_reference():
+    """The fused numba count/det kernel reproduces the numpy assembly + LDL path."""
+    from sim.beam._assembly import subset
+    from sim.beam.continuous import _count, _count_np, _gfun, _gfun_np
+
+    rng = np.random.default_rng(7)
+    rig = paper_rig(k_d=rng.uniform(1e4, 2e5, 40), a=rng.choice([0.0, 0.2, 0.335], 40),
+                    a2=rng.choice([0.335, 0.5, 0.67], 40), I2=0.01, k_r0=rng.uniform(1e3, 1e5, 40))
+    _, P = flat_params(rig)
+    for lay in layouts(P):
+        Pg = subset(P, lay.idx)
+        sel = np.repeat(np.arange(lay.idx.size), 25)
+        w = 2 * np.pi * rng.uniform(0.0, 3000.0, sel.size)
+        np.testing.assert_array_equal(_count(lay, Pg, sel, w), _count_np(lay, Pg, sel, w))
+        np.testing.assert_allclose(_gfun(lay, Pg, sel, w), _gfun_np(lay, Pg, sel, w),
+                                   rtol=1e-9)
+
+
 # --------------------------------------------------------------------------- bare beam
 @pytest.mark.parametrize("boundary,a", [("clamped-clamped", 0.31), ("pinned-pinned", 0.29),
                                         ("clamped-free", 0.23), ("clamped-pinned", 0.4)])
