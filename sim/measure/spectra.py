@@ -3,7 +3,7 @@
 * Welch-averaged auto/cross spectra, the H1 and H2 FRF estimators and the coherence
   (Bendat & Piersol, *Random Data*, ch. 9; the paper's refs [28, 29]): from a force x
   (the input, N) and responses y (output, e.g. m/s^2 -> accelerance in m/(s^2 N)).
-* The random error of |H1| (Bendat & Piersol Eq. 9.90):
+* The random error of |H1| (Bendat & Piersol, *Random Data*, ch. 9, gain-factor estimates):
   std |H1| = |H1| sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d)), with n_d the number of
   *independent* averages -- for overlapped segments we use Welch's effective number.
 * :func:`harmonics`: amplitudes of the fundamental and harmonics of a fixed-sine test by
@@ -191,7 +191,7 @@ def coherence(x, y, fs, nperseg=None, window="hann", overlap=0.5) -> Spectrum:
 
 
 def h1_std(h, coh, n_averages: float) -> np.ndarray:
-    """Random error of |H1|: |H| sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d)) (B&P Eq. 9.90).
+    """Random error of |H1|: |H| sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d)) (B&P, ch. 9).
 
     Args:
         h: the H1 estimate, shape (..., n_f).

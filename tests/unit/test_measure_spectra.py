@@ -108,7 +108,7 @@ def test_h1_h2_bias_with_input_noise():
 
 
 def test_h1_random_error_matches_bendat_piersol():
-    """std of |H1| across seeds vs |H| sqrt(1-g^2) / (|g| sqrt(2 n_d)) (B&P Eq. 9.90)."""
+    """std of |H1| over seeds vs |H| sqrt(1-g^2) / (|g| sqrt(2 n_d)) (Bendat & Piersol)."""
     mags, preds = [], []
     for seed in range(60):
         est = _noisy_runs("output", 1.0, seed=seed)
