@@ -88,24 +88,18 @@ def no_events(theta, dx, dv, z):
     return False
 
 
-_PRIOR_NARGS = {"uniform": 2, "log-uniform": 2, "normal": 2, "truncnormal": 4,
-                "halfnormal": 1}
 
 
 @dataclass(frozen=True)
 class Prior:
     """A prior distribution: kind in {"uniform", "log-uniform", "normal", "truncnormal",
-    "halfnormal"}; args are (lo, hi), (lo, hi), (mu, sd), (mu, sd, lo, hi), (sd,)."""
+    "halfnormal"}; args are (lo, hi), (lo, hi), (mu, sd), (mu, sd, lo, hi), (sd,).
+
+    A plain value: ``calib.priors.make_prior`` validates it (and accepts spellings such
+    as "gaussian") when a distribution is built."""
 
     kind: str
     args: tuple[float, ...]
-
-    def __post_init__(self):
-        if self.kind not in _PRIOR_NARGS:
-            raise ParameterError("prior.kind", "one of " + ", ".join(_PRIOR_NARGS), self.kind)
-        if len(self.args) != _PRIOR_NARGS[self.kind]:
-            raise ParameterError("prior.args", f"{_PRIOR_NARGS[self.kind]} numbers for a "
-                                 f"{self.kind} prior", self.args)
 
     def __str__(self) -> str:
         return f"{self.kind}({', '.join(f'{a:g}' for a in self.args)})"

@@ -215,3 +215,16 @@ def test_every_element_documents_equation_units_and_priors():
             assert p.unit and p.doc, (e.name, p.name)
             assert p.inside(p.default), (e.name, p.name, p.default)
             assert e.validate_theta(e.default_theta()) == 0, e.name
+
+
+def test_default_priors_are_proper_and_support_the_defaults():
+    """Every default prior builds a calib distribution whose support holds the default."""
+    from calib.priors import make_prior
+
+    for name in EFFECTS:
+        e = get_effect(name)
+        for p in e.params:
+            d = make_prior(p.name, p.prior, p.bounds, p.strict)
+            lo, hi = d.support
+            assert lo <= p.default <= hi, (name, p.name)
+            assert np.isfinite(d.logpdf(p.default)), (name, p.name)
