@@ -198,6 +198,26 @@ class Effect(abc.ABC):  # noqa: B024 (abstract hooks live in the subclasses)
         self.check_theta(theta)
         return theta
 
+    def with_defaults(self, **values):
+        """A copy whose parameter defaults are ``values`` (e.g. ``LinearSpring()
+        .with_defaults(k_d=63.5e3)``); names and bounds are checked (ParameterError)."""
+        import copy
+
+        names = self.param_names
+        params = list(self.params)
+        for k, v in values.items():
+            if k not in names:
+                raise ParameterError(k, f"a parameter of {self.describe_name()}: one of "
+                                     + ", ".join(names))
+            p = params[names.index(k)]
+            v = float(v)
+            if not p.inside(v):
+                raise ParameterError(k, f"a value in {p.bounds_text()} {p.unit}", v)
+            params[names.index(k)] = dataclasses.replace(p, default=v)
+        new = copy.copy(self)
+        new.params = tuple(params)
+        return new
+
     def as_dict(self, theta) -> dict[str, float | np.ndarray]:
         """``{name: theta[..., i]}`` (scalars for a single set)."""
         t = self._theta(theta)

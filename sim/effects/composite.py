@@ -114,6 +114,22 @@ class Isolator(Element):
     def __repr__(self) -> str:
         return " + ".join(repr(e) for e in self.elements)
 
+    def with_defaults(self, **values):
+        """A copy whose defaults (by flat name) are ``values``; carried by the elements,
+        so the defaults survive further composition."""
+        names = self.param_names
+        per: list[dict] = [{} for _ in self.elements]
+        for k, v in values.items():
+            if k not in names:
+                raise ParameterError(k, "a parameter of this isolator: one of "
+                                     + ", ".join(names))
+            i = names.index(k)
+            j = next(j for j, ps in enumerate(self.param_slices) if ps.start <= i < ps.stop)
+            local = self.elements[j].param_names[i - self.param_slices[j].start]
+            per[j][local] = v
+        return Isolator(*(e.with_defaults(**d) if d else e
+                          for e, d in zip(self.elements, per, strict=True)))
+
     def element_theta(self, theta, k: int) -> np.ndarray:
         """theta[..., slice of element k] (the element's own parameter vector)."""
         return self._theta(theta)[..., self.param_slices[k]]

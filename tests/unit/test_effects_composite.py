@@ -207,3 +207,22 @@ def test_check_theta_names_the_flat_parameter():
     with pytest.raises(ParameterError) as exc:
         iso.force(np.zeros(3), 0.0, 0.0)
     assert exc.value.name == "theta"
+
+
+def test_with_defaults_by_flat_name_survives_composition():
+    from sim.effects import Maxwell
+
+    iso = (linear_model() + Maxwell() + Maxwell()).with_defaults(k_d=63.5e3, c_m_2=5.0)
+    th = iso.default_theta()
+    assert th[0] == 63.5e3 and th[iso.param_names.index("c_m_2")] == 5.0
+    assert th[iso.param_names.index("c_m")] == Maxwell().default_theta()[1]
+    bigger = iso + PowerLawStiffness().with_defaults(alpha=2.5)
+    assert bigger.default_theta()[0] == 63.5e3
+    assert bigger.default_theta()[-2] == 2.5
+    assert LinearSpring().default_theta()[0] == 81e3  # original untouched
+    with pytest.raises(ParameterError) as exc:
+        PowerLawStiffness().with_defaults(alpha=0.5)
+    assert exc.value.name == "alpha"
+    with pytest.raises(ParameterError) as exc:
+        iso.with_defaults(k_x=1.0)
+    assert exc.value.name == "k_x"
