@@ -45,7 +45,7 @@ Limits of validity (read before trusting a prediction):
    f_n are then biased at second order in the non-linearity. ``residual_ratio``
    (r.m.s. linearisation residual / r.m.s. equivalent force under the Gaussian measure)
    is a cheap indicator: at the Table 2 levels with a 2.5 Hz Eq. 8 shift (residual_ratio
-   <= 0.04) the predicted f_n agree with simulated H1 + modal-fit values within 0.1 Hz
+   <= 0.06) the predicted f_n agree with simulated H1 + modal-fit values within 0.1 Hz
    (tests/integration/test_linearize_vs_simulation.py).
 2. *Friction and hysteresis.* Dry friction with a friction force comparable to the
    isolator's elastic force r.m.s. makes the response strongly non-Gaussian (stick-slip:
