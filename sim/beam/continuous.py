@@ -18,8 +18,12 @@ by Sylvester's inertia of an LDL^T factorisation), so no root can be missed, how
 two roots are. Each root is isolated by vectorised bisection on J, then refined by the
 Chandrupatla method (bracketing inverse-quadratic interpolation,
 scipy.optimize.elementwise.find_root) on the pole-free function
-det D(omega) * prod_segments(delta_s), to 1e-12 relative. Everything runs on stacks of
-small dense matrices for the whole batch.
+det D(omega) * prod_segments(delta_s), to 1e-12 relative. The count and det of all
+(parameter set, frequency) pairs are evaluated by one compiled kernel (:mod:`sim.beam._fast`);
+FRFs and modes use batched numpy linear algebra. Nodes closer than 1e-9 L are merged.
+
+Input validation: the rig validates its parameters (ParameterError naming them); the
+functions here validate frequencies, points, n_modes and quantity the same way.
 
 Damping for FRFs: beam E (1 + 2 i zeta_beam) (hysteretic: zeta_beam is the modal damping
 ratio at resonance), isolator k* = k_d (1 + i eta) + i omega c. Natural frequencies and mode
