@@ -79,6 +79,8 @@ def test_outside_support_and_nan_give_minus_inf_never_nan(prior, bounds):
     (Prior("truncnormal", (0.0, 1.0, 2.0, 1.0)), "hi > lo"),
     (Prior("halfnormal", (-1.0,)), "sd > 0"),
     (Prior("uniform", (0.0, float("nan"))), "NaN"),
+    (Prior("halfnormal", (1.0, 2.0)), "1 arguments"),
+    (Prior("gamma", (1.0, 2.0)), "one of"),
     (Prior("normal", (float("inf"), 1.0)), "finite mean"),
 ])
 def test_bad_arguments_name_the_parameter(prior, match):
@@ -92,6 +94,13 @@ def test_prior_without_mass_in_bounds_is_an_error():
         make_prior("eta", Prior("uniform", (0.0, 1.0)), (2.0, 3.0))
     with pytest.raises(ParameterError, match="mass"):
         make_prior("eta", Prior("normal", (0.0, 1e-3)), (1.0, 2.0))
+
+
+def test_accepted_spellings():
+    a = make_prior("k", Prior("loguniform", (1.0, 10.0)))
+    b = make_prior("k", Prior("Log-Uniform", (1.0, 10.0)))
+    assert a.kind == b.kind == "log-uniform" and a.logpdf(2.0) == b.logpdf(2.0)
+    assert make_prior("s", Prior("half-normal", (1.0,))).support == (0.0, math.inf)
 
 
 def test_not_a_prior_and_strict_bounds():
