@@ -6,11 +6,14 @@ integration of the linear part) and a scipy reference. See :mod:`sim.integrate.a
 """
 
 from .api import DEFAULT_MAX_ABS_X, Simulation, SimulationBatch, simulate, simulate_batch
+from .component import ComponentSimulation, simulate_component
 from .status import STATUS_MESSAGES, Status, status_name
 
 __all__ = [
     "simulate",
     "simulate_batch",
+    "simulate_component",
+    "ComponentSimulation",
     "Simulation",
     "SimulationBatch",
     "Status",

@@ -1,0 +1,285 @@
+"""Component test: the isolator force for an *imposed* relative displacement dx(t).
+
+The non-resonant (component) test of an isolator drives dx directly and measures G; this
+is the forward model for it. The input model (both methods):
+
+* dx samples at fs_hz are joined by a C^2 cubic spline (``scipy.interpolate.CubicSpline``,
+  not-a-knot ends) and the velocity is its *analytic derivative* dv(t) = d(dx)/dt -- a
+  smooth, third-order-accurate velocity for band-limited signals, unlike the piecewise
+  constant slope of a linear interpolant;
+* or, when ``dv`` is supplied (e.g. a measured velocity), a cubic Hermite interpolant
+  through (dx_k, dv_k) -- dx(t) and dv(t) then honour both at every sample.
+
+Stateless isolators: G_k = G(dx_k, dv_k) exactly (no integration). With internal states z
+the state equations z' = zdot(dx(t), dv(t), z) are integrated along the interpolant:
+compiled, classical RK4 with ``substeps`` steps per sample (stable for h |dz'/dz| < 2.78;
+UNSTABLE_STEP above 2.5, checked by finite differences every 16 steps); reference,
+``solve_ivp`` (DOP853, rtol 1e-10) per sample interval. Event kernels (friction memory)
+run after every step. MULTIVALUED (static tangent dG/d(dx) <= 0 at dv = 0, or |dx| >
+max_abs_dx) and DIVERGED (non-finite force or state) stop the record as in
+:func:`sim.integrate.simulate`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
+from ..errors import ParameterError
+from .api import _force, _isolator, _positive, _thetas, _vector
+from .status import STATUS_MESSAGES, Status
+
+__all__ = ["ComponentSimulation", "simulate_component"]
+
+_OK, _DIV, _MV, _UNST = (int(s) for s in (Status.OK, Status.DIVERGED, Status.MULTIVALUED,
+                                          Status.UNSTABLE_STEP))
+_RK4_LIMIT = 2.5
+_CHECK_EVERY = 16
+_CORES: dict = {}
+
+
+@dataclass(frozen=True)
+class ComponentSimulation:
+    """Isolator force under an imposed motion (N samples, n_z states; SI).
+
+    Attributes:
+        t: (N,) s; dx: (N,) m (the input); dv: (N,) m/s (spline derivative or input);
+        G: (N,) force (N); z: (N, n_z) states; status, message, n_valid, steps, method:
+        as :class:`sim.integrate.Simulation`.
+    """
+
+    t: np.ndarray
+    dx: np.ndarray
+    dv: np.ndarray
+    G: np.ndarray
+    z: np.ndarray
+    status: int
+    message: str
+    n_valid: int
+    steps: int
+    method: str
+
+    @property
+    def ok(self) -> bool:
+        return self.status == Status.OK
+
+
+def simulate_component(isolator, theta, dx, fs_hz, *, dv=None, substeps=None,
+                       method="compiled", z0=None, max_abs_dx=None,
+                       rtol=1e-10) -> ComponentSimulation:
+    """Force of ``isolator`` for the imposed relative displacement ``dx`` (component test).
+
+    Args:
+        isolator: ``sim.effects`` Element or Isolator.
+        theta: (n_params,) parameters in ``isolator.param_names`` order (SI).
+        dx: (N,) imposed relative displacement (m) at fs_hz.
+        fs_hz: sample rate (Hz).
+        dv: optional (N,) relative velocity (m/s); default: derivative of the cubic spline
+            through dx (module docstring).
+        substeps: RK4 steps per sample for the states (compiled; default 4).
+        method: "compiled" or "reference".
+        z0: (n_states,) initial states (default ``isolator.initial_state()``).
+        max_abs_dx: |dx| bound (m) beyond which the record is MULTIVALUED (default none).
+        rtol: reference tolerance.
+
+    Returns:
+        :class:`ComponentSimulation`.
+    """
+    iso = _isolator(isolator)
+    th = _thetas(iso, theta, True)[0]
+    x = _force_like("dx", dx)
+    fs = _positive("fs_hz", fs_hz, "Hz")
+    if method not in ("compiled", "reference"):
+        raise ParameterError("method", "'compiled' or 'reference'", method)
+    m = 4 if substeps is None else substeps
+    if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
+        raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
+    nz = iso.n_states
+    z0 = iso.initial_state() if z0 is None else _vector("z0", z0, nz, "state units")
+    z0 = np.ascontiguousarray(np.asarray(z0, float).reshape(nz))
+    mdx = math.inf if max_abs_dx is None else _positive("max_abs_dx", max_abs_dx, "m",
+                                                        allow_inf=True)
+    N = x.size
+    t = np.arange(N) / fs
+    if dv is None:
+        pp = CubicSpline(t, x, bc_type="not-a-knot")
+    else:
+        v = _force_like("dv", dv)
+        if v.size != N:
+            raise ParameterError("dv", f"the same length as dx ({N})", v.size)
+        pp = CubicHermiteSpline(t, x, v)
+    v = pp(t, 1)
+    coef = np.ascontiguousarray(pp.c.T)  # (N-1, 4): c3 s^3 + c2 s^2 + c1 s + c0, s = t-t_k
+    kern, tan = iso.kernel(), iso.tangent_kernel()
+    ev = iso.event_kernel() if getattr(iso, "has_events", False) else None
+    G = np.zeros(N)
+    Z = np.zeros((N, nz))
+    if method == "compiled":
+        core = _CORES.get((kern, tan, nz, ev))
+        if core is None:
+            core = _CORES[(kern, tan, nz, ev)] = _make_core(kern, tan, nz, ev)
+        status, n_valid, steps = core(th, x, v, coef, 1.0 / fs, int(m), z0, mdx, G, Z)
+    else:
+        status, n_valid, steps = _reference(kern, tan, ev, nz, th, x, v, pp, t, z0, mdx,
+                                            rtol, G, Z)
+    status, n_valid = int(status), int(n_valid)
+    xo = x.copy()
+    vo = v.copy()
+    xo[n_valid:] = 0.0
+    vo[n_valid:] = 0.0
+    return ComponentSimulation(t=t, dx=xo, dv=vo, G=G, z=Z, status=status,
+                               message=STATUS_MESSAGES[status], n_valid=n_valid,
+                               steps=int(steps), method=method)
+
+
+def _force_like(name, value):
+    try:
+        return _force(value)
+    except ParameterError as exc:
+        raise ParameterError(name, exc.expected.replace("(N)", "").replace("in N", ""),
+                             exc.got) from None
+
+
+def _make_core(kern, tan, nz, events):
+    nzb = max(nz, 1)
+    has_ev = events is not None
+    ev = events if has_ev else _no_event
+
+    @njit(cache=False, error_model="numpy")
+    def run(theta, x, v, coef, dt, m, z0, max_dx, G, Z):
+        N = x.shape[0]
+        h = dt / m
+        z = np.zeros(nzb)
+        zt = np.zeros(nzb)
+        zd = np.zeros(nzb)
+        k1 = np.zeros(nzb)
+        k2 = np.zeros(nzb)
+        k3 = np.zeros(nzb)
+        k4 = np.zeros(nzb)
+        zscale = np.zeros(nzb)
+        for i in range(nz):
+            z[i] = z0[i]
+            zscale[i] = max(abs(z0[i]), 1e-300)
+        steps = 0
+        for k in range(N):
+            if k > 0 and nz > 0:
+                c3 = coef[k - 1, 0]
+                c2 = coef[k - 1, 1]
+                c1 = coef[k - 1, 2]
+                c0 = coef[k - 1, 3]
+                for j in range(m):
+                    s0 = j * h
+                    for stage in range(4):
+                        if stage == 0:
+                            s = s0
+                        elif stage == 3:
+                            s = s0 + h
+                        else:
+                            s = s0 + 0.5 * h
+                        xs = ((c3 * s + c2) * s + c1) * s + c0
+                        vs = (3.0 * c3 * s + 2.0 * c2) * s + c1
+                        for i in range(nz):
+                            if stage == 0:
+                                zt[i] = z[i]
+                            elif stage == 1:
+                                zt[i] = z[i] + 0.5 * h * k1[i]
+                            elif stage == 2:
+                                zt[i] = z[i] + 0.5 * h * k2[i]
+                            else:
+                                zt[i] = z[i] + h * k3[i]
+                        kern(theta, xs, vs, zt, zd)
+                        for i in range(nz):
+                            if stage == 0:
+                                k1[i] = zd[i]
+                            elif stage == 1:
+                                k2[i] = zd[i]
+                            elif stage == 2:
+                                k3[i] = zd[i]
+                            else:
+                                k4[i] = zd[i]
+                    if steps % _CHECK_EVERY == 0:
+                        xs = ((c3 * s0 + c2) * s0 + c1) * s0 + c0
+                        vs = (3.0 * c3 * s0 + 2.0 * c2) * s0 + c1
+                        for i in range(nz):
+                            zscale[i] = max(zscale[i], abs(z[i]))
+                        for i in range(nz):
+                            for q in range(nz):
+                                zt[q] = z[q]
+                            eps = 1.5e-8 * zscale[i]
+                            zt[i] = z[i] + eps
+                            kern(theta, xs, vs, zt, zd)
+                            lam = (zd[i] - k1[i]) / eps
+                            if not (h * abs(lam) <= _RK4_LIMIT):
+                                return _UNST, k, steps
+                    for i in range(nz):
+                        z[i] += h * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0
+                    steps += 1
+                    if has_ev:
+                        s = s0 + h
+                        ev(theta, ((c3 * s + c2) * s + c1) * s + c0,
+                           (3.0 * c3 * s + 2.0 * c2) * s + c1, z)
+            g = kern(theta, x[k], v[k], z, zd)
+            kt, ct = tan(theta, x[k], 0.0, z)
+            bad = not (math.isfinite(g) and math.isfinite(kt))
+            for i in range(nz):
+                if not math.isfinite(z[i]):
+                    bad = True
+            if bad:
+                return _DIV, k, steps
+            if kt <= 0.0 or abs(x[k]) > max_dx:
+                return _MV, k, steps
+            G[k] = g
+            for i in range(nz):
+                Z[k, i] = z[i]
+        return _OK, N, steps
+
+    return run
+
+
+@njit
+def _no_event(theta, dx, dv, z):
+    return False
+
+
+def _reference(kern, tan, ev, nz, theta, x, v, pp, t, z0, max_dx, rtol, G, Z):
+    zb = np.zeros(max(nz, 1))
+    zd = np.zeros(max(nz, 1))
+    dpp = pp.derivative()
+    N = x.size
+
+    def rhs(tt, z):
+        zb[:nz] = z
+        kern(theta, float(pp(tt)), float(dpp(tt)), zb, zd)
+        return zd[:nz].copy()
+
+    z = z0.copy()
+    steps = 0
+    run_max = np.maximum(np.abs(z0), 1e-6 * max(float(np.max(np.abs(x))), 1e-300))
+    for k in range(N):
+        if k > 0 and nz:
+            sol = solve_ivp(rhs, (t[k - 1], t[k]), z, method="DOP853", rtol=rtol,
+                            atol=1e-3 * rtol * run_max)
+            steps += len(sol.t) - 1
+            if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+                return _DIV, k, steps
+            z = sol.y[:, -1].copy()
+            if ev is not None:
+                zb[:nz] = z
+                if ev(theta, float(x[k]), float(v[k]), zb):
+                    z = zb[:nz].copy()
+            np.maximum(run_max, np.abs(z), out=run_max)
+        zb[:nz] = z
+        g = kern(theta, float(x[k]), float(v[k]), zb, zd)
+        kt = tan(theta, float(x[k]), 0.0, zb)[0]
+        if not (math.isfinite(g) and math.isfinite(kt)):
+            return _DIV, k, steps
+        if kt <= 0.0 or abs(x[k]) > max_dx:
+            return _MV, k, steps
+        G[k] = g
+        Z[k] = z
+    return _OK, N, steps
