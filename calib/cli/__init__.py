@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from sim.errors import IsocalError
@@ -39,3 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     except IsocalError as exc:
         print(f"isocal {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except BrokenPipeError:
+        # output piped into e.g. `head`: the reader has gone, which is not an error of ours
+        sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - silence the final flush
+        return 0
