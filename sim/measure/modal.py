@@ -39,6 +39,7 @@ response) the returned mode shapes are mass-normalised, phi_o = A_o / sqrt(A_p)
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -335,6 +336,21 @@ def _covariance(J, r, shape, m):
     return np.linalg.pinv(Jw.T @ Jw)
 
 
+def _one_blas_thread():
+    """Limit BLAS to one thread while fitting, when threadpoolctl is available.
+
+    The fit makes many small dense products and least-squares solves; multi-threaded
+    OpenBLAS spends more time synchronising threads than computing on these, and on a
+    loaded machine it is 10-20 times slower. threadpoolctl comes with scikit-learn
+    (a pysindy dependency); without it this is a no-op.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional speed-up only
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def fit_modes(
     f_hz,
     H,
@@ -377,6 +393,15 @@ def fit_modes(
     Returns:
         ModalFit (possibly with zero modes, when no pole is stable).
     """
+    with _one_blas_thread():
+        return _fit_modes(f_hz, H, band_hz, n_modes, max_order, quantity, weights,
+                          drive_index, tol_frequency, tol_damping, max_damping,
+                          min_stable_fraction, min_participation, refine)
+
+
+def _fit_modes(f_hz, H, band_hz, n_modes, max_order, quantity, weights, drive_index,
+               tol_frequency, tol_damping, max_damping, min_stable_fraction,
+               min_participation, refine) -> ModalFit:
     if quantity not in QUANTITY_ORDER:
         raise ParameterError("quantity", "one of " + ", ".join(QUANTITY_ORDER), quantity)
     f = np.asarray(f_hz, dtype=float)
