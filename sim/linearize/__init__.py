@@ -46,7 +46,10 @@ Limits of validity (read before trusting a prediction):
    (r.m.s. linearisation residual / r.m.s. equivalent force under the Gaussian measure)
    is a cheap indicator: at the Table 2 levels with a 2.5 Hz Eq. 8 shift (residual_ratio
    <= 0.06) the predicted f_n agree with simulated H1 + modal-fit values within 0.1 Hz
-   (tests/integration/test_linearize_vs_simulation.py).
+   (tests/integration/test_linearize_vs_simulation.py). Damping is predicted less well:
+   the H1 peak of a softening rig is broadened by its amplitude-dependent stiffness,
+   so the simulated test's zeta exceeds the predicted one (7.6 % vs 7.3 % at the top
+   level there) -- part of the Delta zeta of Table 2 may be this, not non-linear damping.
 2. *Friction and hysteresis.* Dry friction with a friction force comparable to the
    isolator's elastic force r.m.s. makes the response strongly non-Gaussian (stick-slip:
    kurtosis of dx well above 3). Statistical linearisation turns friction into pure
