@@ -1,0 +1,358 @@
+"""Model specifications: which isolator, which rig values, which parameters are free.
+
+A :class:`ModelSpec` (frozen) is what ``isocal calibrate --model`` takes: either a
+built-in name or a TOML file (format in docs/model-spec.md).
+
+Built-in models (:data:`BUILTIN_MODELS`):
+
+* ``linear`` -- the quasi-linear isolator of §4-6: LinearSpring + ViscousDamper, free
+  (k_d N/m, c N s/m) with the effects library's default priors;
+* ``paper`` -- Eq. 8 with viscous damping (§7): k_d x - gamma x|x|^(alpha-1) + c x', free
+  (k_d, c, alpha, gamma). gamma's prior is normal(0, 1e10) N/m^alpha (wider than the
+  effects default 1e8: at the micrometre r.m.s. deflections of the paper's force levels a
+  gamma of order 1e9 N/m^2 is needed to move f_n at all, see studies/paper_posteriors.py);
+  alpha uniform(1.2, 3.5).
+
+Both include the free model-error scales ``sigma_f_model`` ~ halfnormal(1 Hz) and
+``sigma_zeta_model`` ~ halfnormal(0.01) (``model_error=False`` drops them; see
+:mod:`calib.likelihood.modal_table` for why they are on by default).
+
+Parameter names: the isolator's flat parameter names (``Isolator.param_names``), the rig's
+flat names (``sim.rigs.PARAMETER_UNITS``, minus the isolator's k_d, c, eta) plus the alias
+``k_r`` (N m/rad: k_r0 = k_rL, the clamp stiffness of §6), and the two error scales.
+Every isolator parameter must be free or fixed; rig parameters not named come from the data
+set (``sim.dataset.rig_from_dataset``).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+
+from sim.effects import EFFECTS, Element, Isolator, Param, Prior, linear_model, paper_model
+from sim.errors import ParameterError
+from sim.rigs import PARAMETER_UNITS
+
+from .likelihood.modal_table import ERROR_PARAMS, RIG_ALIASES
+from .space import ParameterSpace
+
+__all__ = ["ModelSpec", "FreeParam", "BUILTIN_MODELS", "builtin_spec", "load_model_spec",
+           "parse_model_spec", "resolve_model", "RIG_PARAMETERS", "DEFAULT_ERROR_PRIORS"]
+
+#: rig parameters a spec may fix or free (name -> unit); the isolator owns k_d, c, eta
+RIG_PARAMETERS: dict[str, str] = {
+    **{k: u for k, u in PARAMETER_UNITS.items() if k not in ("k_d", "c", "eta")},
+    "k_r": "N m/rad",
+}
+DEFAULT_ERROR_PRIORS = {"f": Prior("halfnormal", (1.0,)), "zeta": Prior("halfnormal", (0.01,))}
+BUILTIN_MODELS = {
+    "linear": "LinearSpring + ViscousDamper (quasi-linear, §4-6): free k_d, c",
+    "paper": "Eq. 8 + viscous damping (§7): free k_d, c, alpha, gamma",
+}
+_LIK_KEYS = {"modes": list, "n_elements": int, "band_hz": list, "use_damping": bool,
+             "resolution_hz": float, "resolution_zeta": float}
+
+
+@dataclass(frozen=True)
+class FreeParam:
+    """A free parameter: its ``Param`` (bounds already intersected with the user's) and
+    prior. ``role`` is "isolator", "rig" or "error"."""
+
+    param: Param
+    role: str
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A parsed model specification (immutable).
+
+    Attributes:
+        name: model name; source: the TOML path or "builtin:<name>".
+        isolator: the isolator composition (``sim.effects.Isolator``).
+        free: tuple of :class:`FreeParam` (isolator, rig and error parameters).
+        fixed_isolator: ``{name: value}`` fixed isolator parameters (SI).
+        rig_overrides: ``{name: value}`` fixed rig parameters (SI), applied to the data
+            set's rig (``k_r`` sets k_r0 and k_rL).
+        model_error: whether the error scales are in the model.
+        likelihood: options of the likelihood (modes, n_elements, band_hz, ...).
+    """
+
+    name: str
+    isolator: Isolator
+    free: tuple[FreeParam, ...]
+    fixed_isolator: Mapping[str, float] = field(default_factory=dict)
+    rig_overrides: Mapping[str, float] = field(default_factory=dict)
+    model_error: bool = True
+    likelihood: Mapping[str, object] = field(default_factory=dict)
+    source: str = ""
+
+    def __post_init__(self):
+        for n in ("fixed_isolator", "rig_overrides", "likelihood"):
+            object.__setattr__(self, n, MappingProxyType(dict(getattr(self, n))))
+        object.__setattr__(self, "free", tuple(self.free))
+        names = [f.param.name for f in self.free]
+        for n in self.isolator.param_names:
+            if n not in names and n not in self.fixed_isolator:
+                raise ParameterError(n, f"isolator parameter '{n}' of model '{self.name}' "
+                                     "free or fixed")
+
+    @property
+    def free_names(self) -> tuple[str, ...]:
+        return tuple(f.param.name for f in self.free)
+
+    @property
+    def rig_free(self) -> tuple[str, ...]:
+        """Free rig parameter names, in spec order."""
+        return tuple(f.param.name for f in self.free if f.role == "rig")
+
+    def param_order(self) -> tuple[str, ...]:
+        """The model's parameter order: isolator parameters, free rig parameters, error
+        scales (the ``ModalTableLikelihood.param_names``)."""
+        err = tuple(f.param.name for f in self.free if f.role == "error")
+        return tuple(self.isolator.param_names) + self.rig_free + err
+
+    def space(self, error_names=None) -> ParameterSpace:
+        """The :class:`ParameterSpace`; ``error_names`` restricts the error scales to
+        those the likelihood uses (e.g. no ``sigma_zeta_model`` without damping data)."""
+        free = [f.param for f in self.free
+                if f.role != "error" or error_names is None or f.param.name in error_names]
+        order = [n for n in self.param_order() if n in {p.name for p in free}
+                 or n in self.fixed_isolator]
+        return ParameterSpace(free, fixed=dict(self.fixed_isolator), order=order)
+
+    def describe(self) -> dict:
+        """JSON-able description (for summary.json)."""
+        return {"name": self.name, "source": self.source, "isolator": repr(self.isolator),
+                "equation": self.isolator.equation,
+                "free": {f.param.name: {"role": f.role, "unit": f.param.unit,
+                                        "prior": str(f.param.prior),
+                                        "bounds": [str(b) for b in f.param.bounds]}
+                         for f in self.free},
+                "fixed_isolator": dict(self.fixed_isolator),
+                "rig_overrides": dict(self.rig_overrides), "model_error": self.model_error,
+                "likelihood": {k: v for k, v in self.likelihood.items()}}
+
+
+def _error_params(priors=None) -> list[FreeParam]:
+    out = []
+    for k, (name, unit) in ERROR_PARAMS.items():
+        pr = (priors or {}).get(k, DEFAULT_ERROR_PRIORS[k])
+        doc = "model-error sd added in quadrature to the measurement sd"
+        out.append(FreeParam(Param(name, unit, doc, pr.args[0], (0.0, math.inf), pr),
+                             "error"))
+    return out
+
+
+def builtin_spec(name: str, *, model_error: bool = True, **likelihood) -> ModelSpec:
+    """The built-in :class:`ModelSpec` ``"linear"`` or ``"paper"`` (module docstring)."""
+    if name == "linear":
+        iso = linear_model()
+        free = [FreeParam(p, "isolator") for p in iso.params]
+    elif name == "paper":
+        iso = paper_model()
+        free = []
+        for p in iso.params:
+            if p.name == "gamma":
+                p = Param(p.name, p.unit, p.doc, p.default, p.bounds,
+                          Prior("normal", (0.0, 1e10)), p.strict, p.allow_inf)
+            free.append(FreeParam(p, "isolator"))
+    else:
+        raise ParameterError("--model", "a built-in model (" + ", ".join(BUILTIN_MODELS)
+                             + ") or a TOML model-spec file", name)
+    if model_error:
+        free += _error_params()
+    return ModelSpec(name=name, isolator=iso, free=tuple(free), model_error=model_error,
+                     likelihood=likelihood, source=f"builtin:{name}")
+
+
+# TOML -------------------------------------------------------------------------------------
+def load_model_spec(path) -> ModelSpec:
+    """Read and parse a model-spec TOML file (errors name the file and key)."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ParameterError("--model", "a built-in model name or an existing TOML file",
+                             str(path)) from None
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(f"{path}", f"valid TOML ({e})") from None
+    return parse_model_spec(doc, source=str(path))
+
+
+def resolve_model(spec) -> ModelSpec:
+    """A ModelSpec, a built-in name, or a path to a TOML file -> :class:`ModelSpec`."""
+    if isinstance(spec, ModelSpec):
+        return spec
+    s = str(spec)
+    if s in BUILTIN_MODELS:
+        return builtin_spec(s)
+    return load_model_spec(s)
+
+
+def _key(src, k):
+    return f"{src}: [{k}]" if src else k
+
+
+def _prior(src, where, d) -> Prior:
+    if not isinstance(d, Mapping) or "prior" not in d:
+        raise ParameterError(_key(src, where), "a table with 'prior' (kind) and 'args'", d)
+    args = d.get("args", [])
+    if not isinstance(args, list) or not all(isinstance(a, int | float) for a in args):
+        raise ParameterError(_key(src, where) + ".args", "a list of numbers", args)
+    try:
+        return Prior(str(d["prior"]).replace("_", "-").replace("loguniform", "log-uniform")
+                     .replace("half-normal", "halfnormal"), tuple(float(a) for a in args))
+    except ParameterError as e:
+        raise ParameterError(_key(src, where), e.expected, e.got) from None
+
+
+def _bounds(src, where, d, default):
+    b = d.get("bounds") if isinstance(d, Mapping) else None
+    if b is None:
+        return default
+    if not (isinstance(b, list) and len(b) == 2):
+        raise ParameterError(_key(src, where) + ".bounds", "[lo, hi]", b)
+    lo, hi = (float(x) for x in b)
+    lo, hi = max(lo, default[0]), min(hi, default[1])
+    if not lo < hi:
+        raise ParameterError(_key(src, where) + ".bounds", f"an interval overlapping the "
+                             f"admissible bounds {default}", b)
+    return (lo, hi)
+
+
+def _effects(src, doc) -> Isolator:
+    items = doc.get("effects")
+    if not isinstance(items, list) or not items:
+        raise ParameterError(_key(src, "model") + ".effects", "a non-empty list of effect "
+                             "names (" + ", ".join(EFFECTS) + ") or tables {name=..., ...}",
+                             items)
+    elems = []
+    for i, it in enumerate(items):
+        if isinstance(it, str):
+            name, cfg = it, {}
+        elif isinstance(it, Mapping) and "name" in it:
+            cfg = {k: v for k, v in it.items() if k != "name"}
+            name = it["name"]
+        else:
+            raise ParameterError(f"{_key(src, 'model')}.effects[{i}]", "an effect name or "
+                                 "{name = ..., <options>}", it)
+        cls = EFFECTS.get(name)
+        if cls is None:
+            raise ParameterError(f"{_key(src, 'model')}.effects[{i}]",
+                                 "one of " + ", ".join(EFFECTS), name)
+        try:
+            e = cls(**cfg)
+        except TypeError as err:
+            raise ParameterError(f"{_key(src, 'model')}.effects[{i}] ({name})",
+                                 f"valid options ({err})", cfg) from None
+        if not isinstance(e, Element):
+            raise ParameterError(f"{_key(src, 'model')}.effects[{i}]", "an isolator force "
+                                 "element; rig effects (clamp compliance) are rig "
+                                 "parameters here, e.g. [free.k_r]", name)
+        elems.append(e)
+    return Isolator(*elems)
+
+
+def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
+    """Parse the TOML document of a model spec (see docs/model-spec.md)."""
+    src = source
+    known = {"model", "free", "fixed", "model_error", "likelihood"}
+    for k in doc:
+        if k not in known:
+            raise ParameterError(_key(src, k), "one of the tables " + ", ".join(sorted(known)))
+    model = doc.get("model", {})
+    if not isinstance(model, Mapping):
+        raise ParameterError(_key(src, "model"), "a table")
+    if "builtin" in model:
+        base = builtin_spec(str(model["builtin"]), model_error=False)
+        iso = base.isolator
+        defaults = {f.param.name: f.param for f in base.free}
+    else:
+        iso = _effects(src, model)
+        defaults = {}
+    iso_params = {p.name: defaults.get(p.name, p) for p in iso.params}
+    free_doc = doc.get("free", {})
+    fixed_doc = doc.get("fixed", {})
+    if not isinstance(free_doc, Mapping) or not isinstance(fixed_doc, Mapping):
+        raise ParameterError(_key(src, "free/fixed"), "tables")
+    free: list[FreeParam] = []
+    for n, d in free_doc.items():
+        where = f"free.{n}"
+        if n in fixed_doc:
+            raise ParameterError(_key(src, where), "a parameter either free or fixed")
+        if n in iso_params:
+            p = iso_params[n]
+            pr = _prior(src, where, d) if isinstance(d, Mapping) and d else p.prior
+            free.append(FreeParam(Param(n, p.unit, p.doc, p.default,
+                                        _bounds(src, where, d, p.bounds), pr, p.strict,
+                                        p.allow_inf), "isolator"))
+        elif n in RIG_PARAMETERS:
+            pr = _prior(src, where, d)
+            b = _bounds(src, where, d, (0.0, math.inf))
+            free.append(FreeParam(Param(n, RIG_PARAMETERS[n], f"rig parameter {n}",
+                                        pr.args[0], b, pr, (True, False)), "rig"))
+        else:
+            raise ParameterError(_key(src, where), "an isolator parameter ("
+                                 + ", ".join(iso_params) + ") or a rig parameter ("
+                                 + ", ".join(RIG_PARAMETERS) + ")")
+    fixed_iso, rig = {}, {}
+    for n, v in fixed_doc.items():
+        where = f"fixed.{n}"
+        if isinstance(v, bool) or not isinstance(v, int | float) and v != "inf":
+            raise ParameterError(_key(src, where), "a number (SI units) or \"inf\"", v)
+        v = float(v)
+        if n in iso_params:
+            if not iso_params[n].inside(v):
+                raise ParameterError(_key(src, where), f"a value in {iso_params[n].bounds_text()}"
+                                     f" {iso_params[n].unit}", v)
+            fixed_iso[n] = v
+        elif n in RIG_PARAMETERS:
+            rig[n] = v
+        else:
+            raise ParameterError(_key(src, where), "an isolator parameter ("
+                                 + ", ".join(iso_params) + ") or a rig parameter ("
+                                 + ", ".join(RIG_PARAMETERS) + ")")
+    missing = [n for n in iso_params if n not in fixed_iso
+               and n not in {f.param.name for f in free}]
+    if missing:
+        if "builtin" in model:  # built-in defaults fill in
+            free += [FreeParam(iso_params[n], "isolator") for n in missing]
+        else:
+            raise ParameterError(_key(src, "free/fixed"), "every isolator parameter free "
+                                 "(with a prior, or {} for the default) or fixed; missing: "
+                                 + ", ".join(missing))
+    me = doc.get("model_error", {"enabled": True})
+    if not isinstance(me, Mapping):
+        raise ParameterError(_key(src, "model_error"), "a table {enabled, f_hz, zeta}", me)
+    enabled = bool(me.get("enabled", True))
+    if enabled:
+        pri = {}
+        for k, key in (("f", "f_hz"), ("zeta", "zeta")):
+            if key in me:
+                pri[k] = _prior(src, f"model_error.{key}", me[key])
+        free += _error_params(pri)
+    lik = dict(doc.get("likelihood", {}))
+    for k, v in lik.items():
+        t = _LIK_KEYS.get(k)
+        if t is None:
+            raise ParameterError(_key(src, f"likelihood.{k}"), "one of "
+                                 + ", ".join(_LIK_KEYS))
+        if t is float and isinstance(v, int):
+            v = float(v)
+        if not isinstance(v, t) or isinstance(v, bool) and t is not bool:
+            raise ParameterError(_key(src, f"likelihood.{k}"), f"a {t.__name__}", v)
+    if "band_hz" in lik and len(lik["band_hz"]) != 2:
+        raise ParameterError(_key(src, "likelihood.band_hz"), "[f_lo, f_hi] in Hz",
+                             lik["band_hz"])
+    for n in rig:
+        if n in RIG_ALIASES and any(t in rig for t in RIG_ALIASES[n]):
+            raise ParameterError(_key(src, f"fixed.{n}"), f"either {n} or "
+                                 + "/".join(RIG_ALIASES[n]))
+    name = str(model.get("name", Path(source).stem if source else "model"))
+    return ModelSpec(name=name, isolator=iso, free=tuple(free), fixed_isolator=fixed_iso,
+                     rig_overrides=rig, model_error=enabled, likelihood=lik,
+                     source=source or "toml")

@@ -1,0 +1,304 @@
+"""A calibration problem (data set + model spec + likelihood) and ``calibrate``.
+
+``CalibrationProblem(dataset, model_spec, likelihood="modal-table")`` builds the rig of the
+data set with the spec's fixed rig values, the likelihood, the :class:`ParameterSpace` and
+the :class:`LogPosterior`. :func:`calibrate` runs, in order:
+
+1. MAP by multi-start optimisation (``calib.sampling.find_map``);
+2. identifiability at the MAP (``calib.identifiability``: warning + summary.json);
+3. ensemble MCMC from a ball around the MAP of 0.1 x the local (Fisher + prior) posterior
+   sd, ``n_ensembles`` independent ensembles, adaptive length (``calib.sampling.sample``);
+4. diagnostics (``calib.diagnostics.check``: R-hat across ensembles, ESS, tau,
+   acceptance; a warning when any fails);
+5. ``posterior.nc`` (arviz InferenceData), ``summary.json`` and ``report.html`` in out_dir.
+
+summary.json per-parameter numbers are computed from the *saved* posterior (thinned,
+post-burn-in draws): median, mean, sd, 5 % and 95 % quantiles by arviz (``az.summary``
+with ``stat_focus="median"`` for median/quantiles and ``"mean"`` for mean/sd), R-hat across
+ensembles (:func:`calib.results.ensemble_rhat`) and bulk ESS (arviz, walkers as chains);
+the ``diagnostics`` block holds the sampler-level check on the full kept chain.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sim.dataset import Dataset, read_dataset, rig_from_dataset
+from sim.errors import ParameterError
+from sim.rigs import MdofRig
+
+from .diagnostics import check, import_arviz
+from .identifiability import fisher_identifiability
+from .likelihood.modal_table import (
+    RIG_ALIASES,
+    ModalObservations,
+    ModalPredictor,
+    ModalTableLikelihood,
+    mdof_needs_beam_damping,
+)
+from .models import ModelSpec, resolve_model
+from .posterior import LogPosterior
+from .results import ensemble_rhat, save, to_inference_data
+from .sampling import find_map, initial_ball, sample
+
+__all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS",
+           "load_dataset", "parameter_summary"]
+
+LIKELIHOODS = ("modal-table",)
+
+
+def load_dataset(dataset) -> Dataset:
+    """A :class:`Dataset`, a data-set path, or the name of a bundled set -> Dataset."""
+    if isinstance(dataset, Dataset):
+        return dataset
+    p = Path(str(dataset))
+    if not p.exists():
+        from .paper import load_bundled
+        try:
+            return load_bundled(str(dataset))
+        except Exception:  # noqa: BLE001 - report the user's argument, not the lookup
+            raise ParameterError("dataset", "a data-set directory, its dataset.toml, or a "
+                                 "bundled data-set name (e.g. sdof-isolator-1)",
+                                 str(dataset)) from None
+    return read_dataset(p)
+
+
+class CalibrationProblem:
+    """Data set + model + likelihood: everything a sampler needs.
+
+    Args:
+        dataset: :class:`sim.dataset.Dataset`, path or bundled name.
+        model_spec: :class:`calib.models.ModelSpec`, built-in name or TOML path.
+        likelihood: ``"modal-table"`` (the only one so far).
+        **options: likelihood options overriding the spec's ``[likelihood]`` table:
+            ``modes`` (mode numbers used), ``n_elements`` (FE elements of the m.d.o.f.
+            beam, default 4), ``band_hz`` (white-force band, default the paper's
+            (0, 1024) Hz), ``use_damping`` (default True), ``resolution_hz``,
+            ``resolution_zeta``.
+
+    Attributes:
+        dataset, spec, rig (base rig), likelihood, space, log_post.
+    """
+
+    def __init__(self, dataset, model_spec, likelihood: str = "modal-table", **options):
+        if likelihood not in LIKELIHOODS:
+            raise ParameterError("likelihood", "one of " + ", ".join(LIKELIHOODS), likelihood)
+        self.dataset = load_dataset(dataset)
+        self.spec: ModelSpec = resolve_model(model_spec)
+        self.likelihood_name = likelihood
+        opts = {**dict(self.spec.likelihood), **options}
+        self.options = opts
+        over = {}
+        for n, v in self.spec.rig_overrides.items():
+            for t in RIG_ALIASES.get(n, (n,)):
+                over[t] = v
+        kind = self.dataset.rig.kind
+        if kind == "sdof":
+            for k in over:
+                if k != "m1":
+                    _reject(k, kind)
+        iso_kd = self.spec.fixed_isolator.get("k_d")
+        try:
+            self.rig = rig_from_dataset(self.dataset, **({"k_d": iso_kd} if iso_kd else {}),
+                                        **over)
+        except ParameterError as e:
+            if e.got is None and "does not give it" in e.expected:
+                raise ParameterError(e.name, f"a value for {e.name}: the data set does not "
+                                     f"give it; add it to the model spec's [fixed] table "
+                                     f"(or [free.{e.name}] with a prior)") from None
+            raise
+        for n in self.spec.rig_free:
+            for t in RIG_ALIASES.get(n, (n,)):
+                if t not in type(self.rig).parameter_names():
+                    raise ParameterError(n, f"a parameter of the {kind} rig", n)
+        modes = opts.get("modes")
+        self.observations = ModalObservations.from_table(
+            self.dataset.modal, kind_sdof=kind == "sdof", modes=modes,
+            resolution_hz=opts.get("resolution_hz"),
+            resolution_zeta=opts.get("resolution_zeta"),
+            use_damping=bool(opts.get("use_damping", True)))
+        iso = self.spec.isolator
+        linear = iso.linear
+        if isinstance(self.rig, MdofRig) and not linear and mdof_needs_beam_damping(self.rig):
+            raise ParameterError("zeta_beam", "a beam damping ratio > 0 (model spec [fixed] "
+                                 "or [free]) for a non-linear isolator on the m.d.o.f. rig: "
+                                 "the white-noise variance of an undamped beam mode is "
+                                 "infinite")
+        band = tuple(opts.get("band_hz", (0.0, 1024.0)))
+        pnames = tuple(iso.param_names) + self.spec.rig_free
+        self.predictor = ModalPredictor(
+            self.rig, iso, pnames, self.spec.rig_free, levels=self.observations.levels,
+            band_hz=band, n_modes=self.observations.n_modes,
+            n_elements=int(opts.get("n_elements", 4)))
+        self.likelihood = ModalTableLikelihood(self.observations, self.predictor,
+                                               model_error=self.spec.model_error)
+        self.space = self.spec.space(self.likelihood.error_names)
+        self.log_post = LogPosterior(self.space, self.likelihood)
+
+    def describe(self) -> dict:
+        return {"dataset": self.dataset.name, "rig_kind": self.dataset.rig.kind,
+                "likelihood": self.likelihood_name, "prediction": self.predictor.method,
+                "levels_rms_n": self.observations.levels.tolist(),
+                "band_hz": list(self.predictor.band),
+                "observations": list(self.observations.names),
+                "measurement_sd": dict(zip(self.observations.names,
+                                           self.observations.sd.tolist(), strict=True)),
+                "sd_source": dict(zip(self.observations.names, self.observations.sd_source,
+                                      strict=True)),
+                "model": self.spec.describe(),
+                "rig": {k: (float(v) if np.ndim(v) == 0 else np.asarray(v).tolist())
+                        for k, v in self.rig.parameters().items()}}
+
+
+def _reject(name, kind):
+    raise ParameterError(name, f"a parameter of the {kind} rig (m1 only; the isolator owns "
+                         "k_d and c)")
+
+
+@dataclass
+class CalibrationResult:
+    """What :func:`calibrate` produced: the InferenceData, summary dict and file paths."""
+
+    idata: object
+    summary: dict
+    paths: dict
+    sampling: object
+    diagnostics: object
+    identifiability: object
+
+
+def parameter_summary(idata) -> dict:
+    """Per free parameter of ``idata.posterior``: median, mean, sd, q05, q95 (arviz),
+    R-hat across ensembles and bulk ESS (arviz, walkers as chains)."""
+    az = import_arviz()
+    names = list(idata.posterior.data_vars)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sm = az.summary(idata, var_names=names, kind="stats", stat_focus="mean",
+                        round_to="none")
+        med = az.summary(idata, var_names=names, kind="stats", stat_focus="median",
+                         hdi_prob=0.9, round_to="none")
+        ess = az.ess(idata, var_names=names, method="bulk")
+    rh = ensemble_rhat(idata)
+    q = {}
+    for n in names:
+        x = idata.posterior[n].values.ravel()
+        q[n] = (float(np.quantile(x, 0.05)), float(np.quantile(x, 0.95)))
+    out = {}
+    for n in names:
+        out[n] = {"unit": idata.posterior[n].attrs.get("units", ""),
+                  "median": float(med.loc[n, "median"]), "mean": float(sm.loc[n, "mean"]),
+                  "sd": float(sm.loc[n, "sd"]), "q05": q[n][0], "q95": q[n][1],
+                  "r_hat": float(rh[n]), "ess_bulk": float(ess[n].values)}
+    return out
+
+
+def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
+              n_ensembles: int = 4, max_steps: int = 20000, n_steps=None,
+              min_tau_multiple: float = 50.0, check_every: int = 100, n_starts: int = 8,
+              executor=None, progress: bool = False, report: bool = True,
+              checkpoint: bool = False, max_predictive: int = 400) -> CalibrationResult:
+    """Calibrate: MAP, identifiability, MCMC, diagnostics, posterior.nc + summary.json +
+    report.html in ``out_dir`` (module docstring).
+
+    Args:
+        problem: the :class:`CalibrationProblem`; out_dir: output directory (created).
+        seed: seed of everything random (same seed, same files).
+        n_walkers, n_ensembles, max_steps, n_steps, min_tau_multiple, check_every:
+            sampler settings (``calib.sampling.sample``).
+        n_starts: MAP starts; executor: ``calib.executors`` executor for walker batches.
+        progress: one status line per check on stderr.
+        report: write report.html; checkpoint: HDF5 chain file ``chain.h5`` (resumable).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    root = np.random.SeedSequence(int(seed) if seed is not None else None)
+    s_map, s_ball, s_run = (np.random.default_rng(s) for s in root.spawn(3))
+    lp, space = problem.log_post, problem.space
+    m = find_map(lp, space, s_map, n_starts=n_starts, executor=executor)
+    with warnings.catch_warnings(record=True) as wlist:
+        warnings.simplefilter("always")
+        ident = fisher_identifiability(problem.likelihood, space, m.theta)
+    for w in wlist:
+        warnings.warn_explicit(w.message, w.category, __file__, 0)
+    psd = np.array([p.std for p in space.priors])
+    scale = 1e-3 * psd
+    for n, r in zip(ident.names, ident.relative_sd, strict=True):
+        j = space.index(n)
+        scale[j] = min(scale[j], 0.1 * r * psd[j])
+    scale = np.where(scale > 0, scale, 1e-6 * np.maximum(np.abs(m.theta), 1.0))
+    nw = n_walkers or max(32, 4 * space.n_free)
+    nw += nw % 2
+    init = np.stack([initial_ball(m.theta, scale, nw, s_ball, space, lp)
+                     for _ in range(int(n_ensembles))])
+    res = sample(lp, space, n_walkers=nw, n_ensembles=n_ensembles, n_steps=n_steps,
+                 max_steps=max_steps, min_tau_multiple=min_tau_multiple,
+                 check_every=check_every, init=init, seed=s_run, executor=executor,
+                 progress=progress,
+                 backend_path=str(out / "chain.h5") if checkpoint else None)
+    res.map = m
+    diag = check(res, min_tau_multiple=min_tau_multiple)
+    idata = to_inference_data(res, problem.likelihood, space, max_predictive=max_predictive,
+                              seed=int(root.generate_state(1)[0]))
+    nc = out / "posterior.nc"
+    if nc.exists():
+        os.remove(nc)
+    save(idata, nc)
+    from .results import load
+    idata = load(nc)
+    summary = {
+        "format": "isocal-summary/1",
+        "problem": problem.describe(),
+        "parameters": parameter_summary(idata),
+        "map": {n: float(v) for n, v in zip(space.names, m.theta, strict=True)},
+        "map_log_posterior": float(m.log_prob),
+        "fixed": dict(space.fixed),
+        "identifiability": ident.to_dict(),
+        "diagnostics": _diag_dict(diag, res),
+        "seed": None if seed is None else int(seed),
+        "wall_time_s": time.perf_counter() - t0,
+        "files": {"posterior": "posterior.nc", "summary": "summary.json"},
+    }
+    paths = {"posterior": str(nc), "summary": str(out / "summary.json")}
+    if report:
+        from .report import write_report
+        paths["report"] = str(write_report(idata, summary, problem, out / "report.html"))
+        summary["files"]["report"] = "report.html"
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    return CalibrationResult(idata=idata, summary=summary, paths=paths, sampling=res,
+                             diagnostics=diag, identifiability=ident)
+
+
+def _diag_dict(d, res) -> dict:
+    return {"ok": d.ok, "warnings": list(d.warnings), "converged": bool(res.converged),
+            "n_steps": int(res.n_steps), "burn": int(res.burn), "n_kept": int(d.n_kept),
+            "n_ensembles": int(res.n_ensembles), "n_walkers": int(res.n_walkers),
+            "r_hat": dict(zip(d.names, map(float, d.rhat), strict=True)),
+            "ess": dict(zip(d.names, map(float, d.ess), strict=True)),
+            "tau_max": float(np.nanmax(d.tau)), "n_over_tau": float(d.n_over_tau),
+            "acceptance_mean": float(np.mean(d.acceptance)),
+            "n_evals": int(d.n_evals), "n_nan": int(d.n_nan)}
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, float | np.floating):
+        v = float(x)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
