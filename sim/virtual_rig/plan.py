@@ -1,0 +1,587 @@
+"""The virtual-rig test plan (``plan.toml``): schema and validation, :class:`Plan`.
+
+A plan describes a complete virtual test campaign: the rig exactly as in dataset.toml
+(``[rig]``, isolator-dataset/1), the model options of the m.d.o.f. FE beam (``[model]``),
+the true isolator -- a composition of ``sim.effects`` with its true parameter values
+(``[isolator]``) --, the sensors with their known noise (``[[sensors]]``), the excitation
+runs (``[[runs]]``) and a seed. The user documentation, with an example, is
+docs/rig-plan.md; :mod:`sim.virtual_rig.runner` turns a plan into a data set.
+
+Every error is a :class:`sim.errors.DatasetFormatError` whose ``file`` is the plan file
+(``"plan.toml"`` for a plan given as a dict) and whose ``field`` is the TOML path of the
+offending key, e.g. ``isolator.params.alpha`` or ``runs[2].sample_rate_hz`` (runs and
+sensors by their 1-based position in the plan).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..dataset.schema import Rig, Sensor
+from ..effects import EFFECTS, Isolator, RigEffect, get_effect
+from ..errors import DatasetFormatError, ParameterError
+
+__all__ = [
+    "PLAN_FORMAT",
+    "PLAN_FILE",
+    "EXCITATION_TYPES",
+    "PASSBAND_FRACTION",
+    "ModelOptions",
+    "SimulationOptions",
+    "RunPlan",
+    "Plan",
+    "load_plan",
+]
+
+PLAN_FORMAT = "isocal-rig-plan/1"
+#: the file name used in errors for a plan given as a dict
+PLAN_FILE = "plan.toml"
+EXCITATION_TYPES = ("random", "sweep-up", "sweep-down", "sine")
+#: sine and sweep drive frequencies must lie in the flat pass band of the virtual
+#: anti-alias filter, 0 .. PASSBAND_FRACTION * sample_rate_hz / 2 (see runner)
+PASSBAND_FRACTION = 0.8
+
+_TOP = ("format", "name", "description", "seed", "rig", "model", "isolator", "simulation",
+        "sensors", "runs")
+_MODEL = ("n_elements", "reduction", "mass", "zeta_beam", "damping")
+_SIM = ("oversample", "substeps", "preroll_s", "max_abs_dx_m", "max_abs_x_m", "run_format")
+_RUN_COMMON = ("file", "type", "excitation", "level", "levels", "sample_rate_hz", "seed",
+               "preroll_s")
+_RUN_KEYS = {
+    "random": ("duration_s", "band_hz", "amplitudes", "periods"),
+    "sine": ("duration_s", "frequency_hz"),
+    "sweep": ("start_hz", "stop_hz", "rate_hz_per_s", "law", "step_hz", "dwell_s",
+              "settle_s"),
+}
+
+
+def _err(file, field_, expected, got=None):
+    return DatasetFormatError(file, field_, expected, got)
+
+
+def _num(file, where, v, *, unit="", allow_zero=False, positive=True):
+    u = f" in {unit}" if unit else ""
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise _err(file, where, f"a finite number{u}", v)
+    v = float(v)
+    if positive and (v < 0 or (v == 0 and not allow_zero)):
+        raise _err(file, where, f"a {'non-negative' if allow_zero else 'positive'} "
+                   f"number{u}", v)
+    return v
+
+
+def _int(file, where, v, lo):
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise _err(file, where, f"an integer >= {lo}", v)
+    return int(v)
+
+
+def _table(file, where, v):
+    if not isinstance(v, dict):
+        raise _err(file, where, "a table", v)
+    return v
+
+
+def _only(file, prefix, d, allowed):
+    for k in d:
+        if k not in allowed:
+            raise _err(file, prefix + k, "one of the keys " + ", ".join(allowed), k)
+
+
+def _need(file, prefix, d, key):
+    if key not in d:
+        raise _err(file, prefix + key, "this required key")
+    return d[key]
+
+
+def _refile(e: DatasetFormatError, file: str, prefix: str = "") -> DatasetFormatError:
+    """A schema error (file dataset.toml) re-addressed to the plan file."""
+    fld = e.field if e.field is None else prefix + e.field
+    return DatasetFormatError(file, fld, e.expected, e.got)
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """``[model]`` (mdof): FE beam model of ``sim.beam.fe.mdof_structure`` (paper §7).
+
+    Attributes:
+        n_elements: number of beam elements N_be (the paper: N_be = 4), >= 1.
+        reduction: None, "rotations" (the paper's co-ordinate reduction M_L^cr) or "guyan".
+        mass: None (mdof_structure's default), "consistent" or "lumped".
+        zeta_beam: modal damping ratio of the bare beam (1), >= 0.
+        damping: "rayleigh" or "modal" proportional beam damping.
+    """
+
+    n_elements: int
+    zeta_beam: float
+    reduction: str | None = None
+    mass: str | None = None
+    damping: str = "rayleigh"
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """``[simulation]``: integration and acquisition settings (all optional).
+
+    Attributes:
+        oversample: integration rate / sample rate r (integer >= 1, default 4): the
+            excitation is band-limited-interpolated to r * fs, integrated there and
+            anti-aliased back to fs.
+        substeps: integrator steps per oversampled sample (default 1).
+        preroll_s: settling time simulated before random and sine records (s); None:
+            automatic (runner docs).
+        max_abs_dx_m: |dx| beyond which a run is MULTIVALUED (m), None: no bound.
+        max_abs_x_m: |x| beyond which a run is DIVERGED (m), default 1 m.
+        run_format: "npz" (default) or "csv" run files.
+    """
+
+    oversample: int = 4
+    substeps: int = 1
+    preroll_s: float | None = None
+    max_abs_dx_m: float | None = None
+    max_abs_x_m: float = 1.0
+    run_format: str = "npz"
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """One planned run (after ``levels`` expansion), SI units.
+
+    ``level``: r.m.s. force (N) of a random run, peak force (N) of a sine or sweep; for
+    a ``component`` rig the imposed displacement's r.m.s. / peak (m). ``source`` is the
+    1-based position of the ``[[runs]]`` entry it came from. ``periods`` (random): the
+    record is ``periods`` repetitions of one random period (periodic "pseudo-random"
+    excitation; 1 = one period over the whole record).
+    """
+
+    file: str
+    excitation: str
+    level: float
+    sample_rate_hz: float
+    source: int
+    duration_s: float | None = None
+    band_hz: tuple[float, float] | None = None
+    amplitudes: str = "gaussian"
+    periods: int = 1
+    frequency_hz: float | None = None
+    start_hz: float | None = None
+    stop_hz: float | None = None
+    rate_hz_per_s: float | None = None
+    law: str = "linear"
+    step_hz: float | None = None
+    dwell_s: float | None = None
+    settle_s: float | None = None
+    seed: int | None = None
+    preroll_s: float | None = None
+
+    @property
+    def where(self) -> str:
+        return f"runs[{self.source}]."
+
+    @property
+    def stepped(self) -> bool:
+        return self.step_hz is not None
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A validated virtual-rig plan (build with :meth:`from_dict` / :func:`load_plan`).
+
+    Attributes:
+        name, description: the data set's name and description.
+        seed: master seed (int >= 0); per-run seeds derive from it (runner docs).
+        rig: :class:`sim.dataset.schema.Rig`, written unchanged as dataset.toml's [rig].
+        model: :class:`ModelOptions` (mdof) or None.
+        isolator: the true force composition (``sim.effects.Isolator``).
+        theta: its true parameters, shape (n_params,), order ``isolator.param_names``.
+        rig_effects: tuple of (RigEffect, theta (n,)) acting on the structure (mdof).
+        sensors: tuple of :class:`sim.dataset.schema.Sensor` (``noise_rms`` set).
+        runs: tuple of :class:`RunPlan`.
+        simulation: :class:`SimulationOptions`.
+        source: the plan document as given (echoed into truth.json).
+        file: the plan file name used in errors.
+    """
+
+    name: str
+    seed: int
+    rig: Rig
+    isolator: Isolator
+    theta: np.ndarray
+    sensors: tuple
+    runs: tuple
+    description: str | None = None
+    model: ModelOptions | None = None
+    rig_effects: tuple = ()
+    simulation: SimulationOptions = field(default_factory=SimulationOptions)
+    source: dict = field(default_factory=dict, repr=False)
+    file: str = PLAN_FILE
+
+    def __post_init__(self):
+        f = self.file
+        kind = self.rig.kind
+        if kind in ("sdof", "mdof") and self.rig.m1_kg is None:
+            raise _err(f, "rig.m1_kg", f"the true isolated mass (kg) for a virtual {kind} rig")
+        if kind == "mdof" and self.model is None:
+            raise _err(f, "model", "a [model] table (n_elements, zeta_beam) for kind mdof")
+        if self.rig_effects and kind != "mdof":
+            raise _err(f, "isolator.effects", "rig effects (e.g. clamp_compliance) only for "
+                       "kind mdof", [e.name for e, _ in self.rig_effects])
+        theta = np.array(self.theta, dtype=float).reshape(-1)
+        theta.setflags(write=False)
+        object.__setattr__(self, "theta", theta)
+        self._check_sensors()
+        files = set()
+        for r in self.runs:
+            if r.file in files:
+                raise _err(f, r.where + "file", "a run file name used once", r.file)
+            files.add(r.file)
+        if not self.runs:
+            raise _err(f, "runs", "at least one [[runs]] entry", [])
+
+    def _check_sensors(self):
+        f, kind = self.file, self.rig.kind
+        if not self.sensors:
+            raise _err(f, "sensors", "at least one [[sensors]] entry", [])
+        seen = set()
+        for i, s in enumerate(self.sensors, start=1):
+            w = f"sensors[{i}]."
+            if s.name in seen:
+                raise _err(f, w + "name", "unique sensor names", s.name)
+            seen.add(s.name)
+            if s.noise_rms is None:
+                raise _err(f, w + "noise_rms", "the known sensor noise r.m.s. (>= 0, in "
+                           f"{s.unit})")
+            if s.quantity == "force" and s.at != "m1":
+                raise _err(f, w + "at", '"m1" for a force sensor (the excitation f1, or the '
+                           'blocked force cell of a component test)', s.at)
+            if s.at == "beam":
+                if kind != "mdof":
+                    raise _err(f, w + "at", '"m1" (no beam in a ' + kind + " rig)", s.at)
+                self.rig.check_on_beam(f, w + "location_m", s.location_m)
+            if s.at == "base" and kind != "component":
+                raise _err(f, w + "at", '"m1"' + (' or "beam"' if kind == "mdof" else "")
+                           + f" (the {kind} virtual rig has a rigid base: its motion is 0)",
+                           s.at)
+            if kind == "component" and s.at == "m1" and s.quantity != "force":
+                raise _err(f, w + "quantity", '"force" at "m1" for a component test (the '
+                           'force-cell side is blocked; motion sensors go at "base")',
+                           s.quantity)
+        have = {(s.quantity, s.at) for s in self.sensors}
+        if kind == "component":
+            for q, a in (("displacement", "base"), ("force", "m1")):
+                if (q, a) not in have:
+                    raise _err(f, "sensors", f'a {q} sensor at "{a}" for kind component')
+        elif ("force", "m1") not in have:
+            raise _err(f, "sensors", f'a force sensor at "m1" for kind {kind} (the '
+                       "excitation f1 of Eq. 1)")
+
+    # construction ----------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, doc: dict, file: str = PLAN_FILE) -> Plan:
+        """Validate a plan document (as parsed from TOML) and build the :class:`Plan`."""
+        f = str(file)
+        _table(f, None, doc)
+        _only(f, "", doc, _TOP)
+        if "format" in doc and doc["format"] != PLAN_FORMAT:
+            raise _err(f, "format", f'"{PLAN_FORMAT}" (or no format key)', doc["format"])
+        name = _need(f, "", doc, "name")
+        if not isinstance(name, str) or not name.strip():
+            raise _err(f, "name", "a non-empty string", name)
+        desc = doc.get("description")
+        if desc is not None and not isinstance(desc, str):
+            raise _err(f, "description", "a string", desc)
+        seed = _int(f, "seed", _need(f, "", doc, "seed"), 0)
+        try:
+            rig = Rig.from_table(_table(f, "rig", _need(f, "", doc, "rig")))
+        except DatasetFormatError as e:
+            raise _refile(e, f) from None
+        model = _model(f, doc.get("model"), rig.kind)
+        iso, theta, rig_eff = _isolator(f, _table(f, "isolator", _need(f, "", doc,
+                                                                     "isolator")))
+        sim = _simulation(f, doc.get("simulation", {}))
+        sensors = _sensors(f, _need(f, "", doc, "sensors"))
+        runs = _runs(f, _need(f, "", doc, "runs"), rig.kind, sim.run_format)
+        return cls(name=name, seed=seed, rig=rig, isolator=iso, theta=theta,
+                   sensors=sensors, runs=runs, description=desc, model=model,
+                   rig_effects=rig_eff, simulation=sim, source=doc, file=f)
+
+    @property
+    def params(self) -> dict[str, float]:
+        """True parameters {flat name: value (SI)}: isolator elements, then rig effects."""
+        out = dict(zip(self.isolator.param_names, self.theta.tolist(), strict=True))
+        for e, t in self.rig_effects:
+            out.update(zip(e.param_names, np.asarray(t, float).tolist(), strict=True))
+        return out
+
+
+def load_plan(plan) -> Plan:
+    """A :class:`Plan` from a Plan, a dict, or the path of a TOML plan file."""
+    if isinstance(plan, Plan):
+        return plan
+    if isinstance(plan, dict):
+        return Plan.from_dict(plan)
+    p = Path(plan)
+    if not p.is_file():
+        raise DatasetFormatError(str(p), None, "a plan TOML file", "no such file")
+    try:
+        with open(p, "rb") as fh:
+            doc = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as e:
+        raise DatasetFormatError(str(p), None, "valid TOML", str(e)) from None
+    return Plan.from_dict(doc, file=str(p))
+
+
+# ---------------------------------------------------------------------------------------
+# sections
+
+def _model(f, d, kind):
+    if d is None:
+        return None
+    if kind != "mdof":
+        raise _err(f, "model", "no [model] table for kind " + kind + " (FE beam options "
+                   "are for mdof)")
+    _table(f, "model", d)
+    _only(f, "model.", d, _MODEL)
+    n = _int(f, "model.n_elements", _need(f, "model.", d, "n_elements"), 1)
+    z = _num(f, "model.zeta_beam", _need(f, "model.", d, "zeta_beam"), allow_zero=True)
+    red = d.get("reduction")
+    if red not in (None, "none", "rotations", "guyan"):
+        raise _err(f, "model.reduction", '"none", "rotations" or "guyan"', red)
+    mass = d.get("mass")
+    if mass not in (None, "consistent", "lumped"):
+        raise _err(f, "model.mass", '"consistent" or "lumped"', mass)
+    damp = d.get("damping", "rayleigh")
+    if damp not in ("rayleigh", "modal"):
+        raise _err(f, "model.damping", '"rayleigh" or "modal"', damp)
+    return ModelOptions(n_elements=n, zeta_beam=z, reduction=None if red == "none" else red,
+                        mass=mass, damping=damp)
+
+
+def _isolator(f, d):
+    _only(f, "isolator.", d, ("effects", "params"))
+    effs = _need(f, "isolator.", d, "effects")
+    if not isinstance(effs, list) or not effs:
+        raise _err(f, "isolator.effects", "a non-empty list of effect names (one of "
+                   + ", ".join(EFFECTS) + ")", effs)
+    elements, rig_effects = [], []
+    for i, item in enumerate(effs, start=1):
+        w = f"isolator.effects[{i}]"
+        cfg = {}
+        if isinstance(item, dict):
+            cfg = dict(item)
+            name = cfg.pop("name", None)
+        else:
+            name = item
+        if name not in EFFECTS:
+            raise _err(f, w, "an effect name, one of " + ", ".join(EFFECTS), name)
+        try:
+            e = get_effect(name, **cfg)
+        except (ParameterError, TypeError) as exc:
+            raise _err(f, w, f"valid options for effect {name}", str(exc)) from None
+        (rig_effects if isinstance(e, RigEffect) else elements).append(e)
+    if not elements:
+        raise _err(f, "isolator.effects", "at least one isolator force element (e.g. "
+                   "linear_spring)", effs)
+    iso = Isolator(*elements)
+    params = _table(f, "isolator.params", _need(f, "isolator.", d, "params"))
+    names = list(iso.param_names)
+    rig_names = [p for e in rig_effects for p in e.param_names]
+    valid = names + rig_names
+    for k in params:
+        if k not in valid:
+            raise _err(f, "isolator.params." + k, "a parameter of the effects: one of "
+                       + ", ".join(valid), k)
+    for k in valid:
+        if k not in params:
+            raise _err(f, "isolator.params." + k, "the true value of this parameter "
+                       "(parameters of the effects: " + ", ".join(valid) + ")")
+        _num(f, "isolator.params." + k, params[k], positive=False)
+    try:
+        theta = iso.theta_from({k: float(params[k]) for k in names})
+        rig_eff = []
+        for e in rig_effects:
+            t = e.theta_from({k: float(params[k]) for k in e.param_names})
+            rig_eff.append((e, t))
+    except ParameterError as exc:
+        raise _err(f, "isolator.params." + str(exc.name), exc.expected,
+                   params.get(exc.name, exc.got)) from None
+    return iso, theta, tuple(rig_eff)
+
+
+def _simulation(f, d):
+    _table(f, "simulation", d)
+    _only(f, "simulation.", d, _SIM)
+    kw = {}
+    for k in ("oversample", "substeps"):
+        if k in d:
+            kw[k] = _int(f, "simulation." + k, d[k], 1)
+    if "preroll_s" in d:
+        kw["preroll_s"] = _num(f, "simulation.preroll_s", d["preroll_s"], unit="s",
+                               allow_zero=True)
+    for k in ("max_abs_dx_m", "max_abs_x_m"):
+        if k in d:
+            kw[k] = _num(f, "simulation." + k, d[k], unit="m")
+    if "run_format" in d:
+        if d["run_format"] not in ("npz", "csv"):
+            raise _err(f, "simulation.run_format", '"npz" or "csv"', d["run_format"])
+        kw["run_format"] = d["run_format"]
+    return SimulationOptions(**kw)
+
+
+def _sensors(f, lst):
+    if not isinstance(lst, list):
+        raise _err(f, "sensors", "an array of tables [[sensors]]", lst)
+    out = []
+    for i, d in enumerate(lst, start=1):
+        _table(f, f"sensors[{i}]", d)
+        _only(f, f"sensors[{i}].", d, Sensor.KEYS)
+        try:
+            s = Sensor.from_table(d, i)
+        except DatasetFormatError as e:
+            fld = e.field or ""
+            if fld.startswith("sensors["):
+                fld = f"sensors[{i}]." + fld.split("].", 1)[-1]
+            raise DatasetFormatError(f, fld, e.expected, e.got) from None
+        out.append(s)
+    return tuple(out)
+
+
+def _runs(f, lst, kind, fmt):
+    if not isinstance(lst, list):
+        raise _err(f, "runs", "an array of tables [[runs]]", lst)
+    out = []
+    for i, d in enumerate(lst, start=1):
+        out.extend(_run(f, i, _table(f, f"runs[{i}]", d), kind, fmt, len(out)))
+    return tuple(out)
+
+
+def _run(f, i, d, kind, fmt, n_before):
+    w = f"runs[{i}]."
+    if "type" in d and "excitation" in d:
+        raise _err(f, w + "excitation", "either type or excitation (the same key), not both")
+    exc = d.get("type", d.get("excitation"))
+    if exc is None:
+        raise _err(f, w + "type", "this required key: one of " + ", ".join(EXCITATION_TYPES))
+    if exc not in EXCITATION_TYPES:
+        raise _err(f, w + "type", "one of " + ", ".join(EXCITATION_TYPES), exc)
+    family = "sweep" if exc.startswith("sweep") else exc
+    _only(f, w, d, _RUN_COMMON + _RUN_KEYS[family])
+    unit = "m" if kind == "component" else "N"
+    if ("level" in d) == ("levels" in d):
+        raise _err(f, w + "level", f"exactly one of level ({unit}) or levels = [...]")
+    if "levels" in d:
+        lv = d["levels"]
+        if not isinstance(lv, list) or not lv:
+            raise _err(f, w + "levels", f"a non-empty list of levels in {unit}", lv)
+        levels = [_num(f, f"{w}levels[{j}]", v, unit=unit) for j, v in enumerate(lv, 1)]
+        if "file" in d:
+            raise _err(f, w + "file", "no file name with levels = [...] (one run per level: "
+                       "names are generated)")
+    else:
+        levels = [_num(f, w + "level", d["level"], unit=unit)]
+    fs = _num(f, w + "sample_rate_hz", _need(f, w, d, "sample_rate_hz"), unit="Hz")
+    nyq = fs / 2.0
+    kw = {"excitation": exc, "sample_rate_hz": fs, "source": i}
+    if "seed" in d:
+        kw["seed"] = _int(f, w + "seed", d["seed"], 0)
+    if "preroll_s" in d:
+        kw["preroll_s"] = _num(f, w + "preroll_s", d["preroll_s"], unit="s", allow_zero=True)
+    if family in ("random", "sine"):
+        kw["duration_s"] = _num(f, w + "duration_s", _need(f, w, d, "duration_s"), unit="s")
+        if kw["duration_s"] * fs < 16:
+            raise _err(f, w + "duration_s", "a record of at least 16 samples",
+                       kw["duration_s"])
+    if family == "random":
+        band = d.get("band_hz", [0.0, nyq])
+        if not isinstance(band, list) or len(band) != 2:
+            raise _err(f, w + "band_hz", "[low, high] in Hz", band)
+        lo = _num(f, w + "band_hz", band[0], unit="Hz", allow_zero=True)
+        hi = _num(f, w + "band_hz", band[1], unit="Hz")
+        if not lo < hi:
+            raise _err(f, w + "band_hz", "low < high (Hz)", band)
+        if hi > nyq:
+            raise _err(f, w + "sample_rate_hz", f"at least twice the band's upper edge "
+                       f"band_hz[1] = {hi} Hz (Nyquist), i.e. >= {2 * hi} Hz", fs)
+        kw["band_hz"] = (lo, hi)
+        amp = d.get("amplitudes", "gaussian")
+        if amp not in ("gaussian", "flat"):
+            raise _err(f, w + "amplitudes", '"gaussian" or "flat"', amp)
+        kw["amplitudes"] = amp
+        if "periods" in d:
+            per = _int(f, w + "periods", d["periods"], 1)
+            ns = kw["duration_s"] * fs / per
+            if abs(ns - round(ns)) > 1e-6 or round(ns) < 16:
+                raise _err(f, w + "periods", "a divisor of the record's sample count "
+                           f"duration_s * sample_rate_hz = {kw['duration_s'] * fs:g} leaving "
+                           ">= 16 samples per period", per)
+            kw["periods"] = per
+    elif family == "sine":
+        fr = _num(f, w + "frequency_hz", _need(f, w, d, "frequency_hz"), unit="Hz")
+        _passband(f, w, "frequency_hz", fr, fs)
+        kw["frequency_hz"] = fr
+    else:
+        a = _num(f, w + "start_hz", _need(f, w, d, "start_hz"), unit="Hz")
+        b = _num(f, w + "stop_hz", _need(f, w, d, "stop_hz"), unit="Hz")
+        up = exc == "sweep-up"
+        if (b > a) != up or a == b:
+            raise _err(f, w + "stop_hz", f"stop_hz {'>' if up else '<'} start_hz = {a} Hz "
+                       f"for {exc}", b)
+        for k, v in (("start_hz", a), ("stop_hz", b)):
+            _passband(f, w, k, v, fs)
+        kw.update(start_hz=a, stop_hz=b)
+        stepped = "step_hz" in d or "dwell_s" in d
+        if stepped == ("rate_hz_per_s" in d):
+            raise _err(f, w + "rate_hz_per_s", "either rate_hz_per_s (continuous sweep) or "
+                       "step_hz + dwell_s (stepped sweep)")
+        if stepped:
+            kw["step_hz"] = _num(f, w + "step_hz", _need(f, w, d, "step_hz"), unit="Hz")
+            dwell = _num(f, w + "dwell_s", _need(f, w, d, "dwell_s"), unit="s")
+            if abs(dwell * fs - round(dwell * fs)) > 1e-6 or round(dwell * fs) < 4:
+                raise _err(f, w + "dwell_s", "a whole number (>= 4) of sample intervals "
+                           f"1/sample_rate_hz = {1 / fs} s", dwell)
+            kw["dwell_s"] = dwell
+            if "settle_s" in d:
+                st = _num(f, w + "settle_s", d["settle_s"], unit="s", allow_zero=True)
+                if not st < dwell:
+                    raise _err(f, w + "settle_s", f"less than dwell_s = {dwell} s", st)
+                kw["settle_s"] = st
+            if "law" in d:
+                raise _err(f, w + "law", "no law for a stepped sweep (it is for "
+                           "rate_hz_per_s sweeps)")
+        else:
+            if "settle_s" in d:
+                raise _err(f, w + "settle_s", "no settle_s for a continuous sweep")
+            kw["rate_hz_per_s"] = _num(f, w + "rate_hz_per_s", d["rate_hz_per_s"],
+                                       unit="Hz/s")
+            law = d.get("law", "linear")
+            if law not in ("linear", "log"):
+                raise _err(f, w + "law", '"linear" or "log"', law)
+            kw["law"] = law
+    runs = []
+    for j, lev in enumerate(levels):
+        name = d.get("file") or _run_name(n_before + j + 1, exc, lev, kind, fmt)
+        if not isinstance(name, str) or not name.lower().endswith((".csv", ".npz")):
+            raise _err(f, w + "file", "a run file name ending in .csv or .npz", name)
+        runs.append(RunPlan(file=name, level=lev, **kw))
+    return runs
+
+
+def _passband(f, w, key, v, fs):
+    lim = PASSBAND_FRACTION * fs / 2.0
+    if v > lim:
+        raise _err(f, w + key, f"a drive frequency <= {PASSBAND_FRACTION} x sample_rate_hz/2 "
+                   f"= {lim} Hz (flat pass band of the virtual anti-alias filter; raise "
+                   "sample_rate_hz)", v)
+
+
+def _run_name(k, exc, level, kind, fmt):
+    if kind == "component":
+        lev = f"{level * 1e3:.6g}mm"
+    else:
+        lev = f"{level * 1e3:.6g}mN"
+    return f"{k:02d}_{exc}_{lev}.{fmt}"
