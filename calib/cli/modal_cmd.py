@@ -261,6 +261,9 @@ def _compare_sweeps(sweeps) -> list[dict]:
 
 def _text(report: dict) -> list[str]:
     lines = [f"data set {report['dataset']}"]
+    if not report["runs"]:
+        lines.append("  no time-series runs (nothing to curve-fit; tabulated modal estimates "
+                     "are shown by 'isocal data check')")
     for r in report["runs"]:
         lvl = "?" if r["level_rms_n"] is None else f"{r['level_rms_n']:.4g} N rms"
         lines.append("")
