@@ -25,6 +25,7 @@ value -- a failing set stops at the failing sample, the rest of its outputs are 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -371,7 +372,32 @@ def _n_threads(threads, n_sets):
     return int(min(threads, n_sets))
 
 
+def _blas_single_thread():
+    """Context limiting BLAS to one thread: the step matrices are tiny (2n + 6 square) and
+    a multi-threaded OpenBLAS spends ~10x longer synchronising than computing them.
+    Uses threadpoolctl when installed (optional), else does nothing."""
+    global _TPC
+    if _TPC is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+
+            _TPC = ThreadpoolController()
+        except ImportError:  # pragma: no cover - optional
+            _TPC = False
+    if _TPC is False:
+        return contextlib.nullcontext()
+    return _TPC.limit(limits=1, user_api="blas")
+
+
+_TPC = None
+
+
 def _discretise_sets(M, C, K, avec, drive, kl, cl, h, B):
+    with _blas_single_thread():
+        return _discretise_sets_inner(M, C, K, avec, drive, kl, cl, h, B)
+
+
+def _discretise_sets_inner(M, C, K, avec, drive, kl, cl, h, B):
     n_sets = kl.shape[0]
     cache = {}
     out = []

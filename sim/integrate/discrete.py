@@ -17,9 +17,10 @@ u2 s^2 (0 <= s <= 1),
 
 all obtained at once from ``scipy.linalg.expm`` of the augmented matrix
 [[A h, B h, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0, 0, 0, 0]] (blocks of Phi, Gamma0,
-Gamma1, Gamma2/2). The external force is piecewise linear (u2 = 0): exact. The remainder
-is interpolated by the quadratic through r_{k-1}, r_k, r_{k+1} (an exponential
-Adams-Moulton-3 rule; see :mod:`sim.integrate.compiled`).
+Gamma1, Gamma2/2), computed in the balanced co-ordinates (x, h v). The external force
+is piecewise linear (u2 = 0): exact. The remainder is interpolated by the quadratic
+through r_{k-1}, r_k, r_{k+1} (exponential Adams-Moulton 3) or the line through r_k,
+r_{k+1} (exponential trapezoid); see :mod:`sim.integrate.compiled`.
 """
 
 from __future__ import annotations
@@ -92,16 +93,19 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float)
     B[n:, 0] = b_f
     B[n:, 1] = b_r
     m = 2
+    # balanced form: with v~ = h v the blocks of A h are O(1) (I, -M^-1 K' h^2, -M^-1 C' h)
+    # instead of spanning h ... (w h)^2 / h, so expm needs few squarings and stays accurate
+    D = np.concatenate([np.ones(n), np.full(n, h)])
     Z = np.zeros((S + 3 * m, S + 3 * m))
-    Z[:S, :S] = A * h
-    Z[:S, S:S + m] = B * h
+    Z[:S, :S] = (D[:, None] * A / D[None, :]) * h
+    Z[:S, S:S + m] = D[:, None] * B * h
     Z[S:S + m, S + m:S + 2 * m] = np.eye(m)
     Z[S + m:S + 2 * m, S + 2 * m:] = np.eye(m)
     E = scipy.linalg.expm(Z)
-    Phi = E[:S, :S]
-    G0 = E[:S, S:S + m]
-    G1 = E[:S, S + m:S + 2 * m]
-    G2 = 2.0 * E[:S, S + 2 * m:]
+    Phi = E[:S, :S] * D[None, :] / D[:, None]
+    G0 = E[:S, S:S + m] / D[:, None]
+    G1 = E[:S, S + m:S + 2 * m] / D[:, None]
+    G2 = 2.0 * E[:S, S + 2 * m:] / D[:, None]
     # remainder r(s) = r_k + s (r_{k+1} - r_{k-1})/2 + s^2 (r_{k+1} - 2 r_k + r_{k-1})/2
     r0, r1, r2 = G0[:, 1], G1[:, 1], G2[:, 1]
     c = np.ascontiguousarray
