@@ -38,6 +38,7 @@ from sim.errors import ParameterError
 from sim.rigs import PARAMETER_UNITS
 
 from .likelihood.modal_table import ERROR_PARAMS, RIG_ALIASES
+from .priors import PRIOR_KINDS, make_prior
 from .space import ParameterSpace
 
 __all__ = ["ModelSpec", "FreeParam", "BUILTIN_MODELS", "builtin_spec", "load_model_spec",
@@ -120,6 +121,8 @@ class ModelSpec:
         those the likelihood uses (e.g. no ``sigma_zeta_model`` without damping data)."""
         free = [f.param for f in self.free
                 if f.role != "error" or error_names is None or f.param.name in error_names]
+        po = self.param_order()
+        free.sort(key=lambda p: po.index(p.name))
         order = [n for n in self.param_order() if n in {p.name for p in free}
                  or n in self.fixed_isolator]
         return ParameterSpace(free, fixed=dict(self.fixed_isolator), order=order)
@@ -203,11 +206,16 @@ def _prior(src, where, d) -> Prior:
     args = d.get("args", [])
     if not isinstance(args, list) or not all(isinstance(a, int | float) for a in args):
         raise ParameterError(_key(src, where) + ".args", "a list of numbers", args)
+    kind = PRIOR_KINDS.get(str(d["prior"]).lower())
+    if kind is None:
+        raise ParameterError(_key(src, where) + ".prior", "one of "
+                             + ", ".join(sorted(set(PRIOR_KINDS))), d["prior"])
     try:
-        return Prior(str(d["prior"]).replace("_", "-").replace("loguniform", "log-uniform")
-                     .replace("half-normal", "halfnormal"), tuple(float(a) for a in args))
+        pr = Prior(kind, tuple(float(a) for a in args))
+        make_prior(where, pr)
     except ParameterError as e:
         raise ParameterError(_key(src, where), e.expected, e.got) from None
+    return pr
 
 
 def _bounds(src, where, d, default):
@@ -353,6 +361,11 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
             raise ParameterError(_key(src, f"fixed.{n}"), f"either {n} or "
                                  + "/".join(RIG_ALIASES[n]))
     name = str(model.get("name", Path(source).stem if source else "model"))
-    return ModelSpec(name=name, isolator=iso, free=tuple(free), fixed_isolator=fixed_iso,
+    spec = ModelSpec(name=name, isolator=iso, free=tuple(free), fixed_isolator=fixed_iso,
                      rig_overrides=rig, model_error=enabled, likelihood=lik,
                      source=source or "toml")
+    try:
+        spec.space()
+    except ParameterError as e:  # prior vs bounds, say which file
+        raise ParameterError(_key(src, f"free.{e.name}"), e.expected, e.got) from None
+    return spec
