@@ -26,10 +26,12 @@ value -- a failing set stops at the failing sample, the rest of its outputs are 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -188,8 +190,8 @@ def _thetas(iso: Isolator, thetas, single: bool) -> np.ndarray:
     if not ok:
         raise ParameterError(name, f"shape {want} for parameters {iso.param_names}",
                              t.shape)
-    if not np.all(np.isfinite(t)):
-        raise ParameterError(name, f"finite values of {iso.param_names}")
+    # non-finite *values* are an answer (status DIVERGED), not an exception: a sampler
+    # may propose them through a transform
     return np.ascontiguousarray(t.reshape(-1, p))
 
 
@@ -405,13 +407,34 @@ def _discretise_sets_inner(M, C, K, avec, drive, kl, cl, h, B):
         key = (float(kl[b]), float(cl[b])) if B in ((), (1,)) else None
         d = cache.get(key) if key is not None else None
         if d is None:
-            d = discretise(M[b], C[b], K[b], avec, drive, kl[b], cl[b], h)
+            d = _discretise_safe(M[b], C[b], K[b], avec, drive, kl[b], cl[b], h)
             if key is not None:
                 cache[key] = d
         out.append(d)
     names = ("Phi", "g_f0", "g_f1", "g_rn", "g_rc", "g_rp", "g_rn1", "g_rc1", "Dx", "Dv",
              "b_f", "b_r")
     return [np.ascontiguousarray(np.stack([getattr(d, nm) for d in out])) for nm in names]
+
+
+def _discretise_safe(M, C, K, avec, drive, kl, cl, h):
+    """discretise(), or NaN matrices (-> DIVERGED at the first step, no exception, no
+    warning) for non-finite isolator coefficients or an overflowing exponential."""
+    try:
+        np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        raise ParameterError("structure.M", "a symmetric positive definite mass matrix "
+                             "(every DOF needs mass or rotary inertia)") from None
+    if np.isfinite(kl) and np.isfinite(cl):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                d = discretise(M, C, K, avec, drive, kl, cl, h)
+                if np.all(np.isfinite(d.Phi)):
+                    return d
+            except (ValueError, np.linalg.LinAlgError, OverflowError):
+                pass
+    d = discretise(M, C, K, avec, drive, 0.0, 0.0, h)
+    return dataclasses.replace(d, Phi=np.full_like(d.Phi, np.nan))
 
 
 def _progress_callback(progress, total):

@@ -141,6 +141,13 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
             status = _DIV
         elif kt <= 0.0 or abs(dx) > max_dx:
             status = _MV
+        for i in range(S):
+            for q in range(S):
+                if not math.isfinite(Phi[i, q]):
+                    return _DIV, 0, 0
+        for i in range(theta.shape[0]):
+            if not math.isfinite(theta[i]):
+                return _DIV, 0, 0
         nhist = 1
         quad = order == 3
         wr2 = 0.0  # a . M^-1 . a (1/kg): w_r^2 = |dG_r/d(dx)| wr2

@@ -76,6 +76,14 @@ def test_progress_callback_reports_completion():
     assert all(a <= b for (a, _), (b, _) in zip(calls, calls[1:], strict=False))
 
 
+def test_non_finite_parameters_are_a_status_not_an_exception():
+    T = np.array([[KD, C], [np.nan, C], [KD, np.inf], [1e300, C]])
+    b = simulate_batch(_sdof(), linear_model(), T, np.ones(64), FS)
+    assert b.status[0] == Status.OK
+    assert np.all(b.status[1:] == Status.DIVERGED)
+    assert np.all(np.isfinite(b.x)) and not np.any(b.x[1:])
+
+
 def test_record_subset_returns_none_for_unrecorded():
     s = simulate(_sdof(), linear_model(), [KD, C], np.ones(32), FS, record=("x",))
     assert s.v is None and s.a is None and s.x.shape == (32, 1)
@@ -87,7 +95,6 @@ def test_record_subset_returns_none_for_unrecorded():
     ({"force": np.array([0.0, np.nan, 1.0])}, "force"),
     ({"force": np.ones((4, 2))}, "force"),
     ({"theta": [KD]}, "theta"),
-    ({"theta": [KD, np.inf]}, "theta"),
     ({"method": "rk4"}, "method"),
     ({"substeps": 0}, "substeps"),
     ({"record": ("x", "jerk")}, "record"),
