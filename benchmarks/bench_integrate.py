@@ -36,12 +36,15 @@ def _rig():
                    k_d=81.0e3, m2=6.7, zeta_beam=0.02)
 
 
-def _best(fn, repeat):
+def _best(fn, repeat, clock=time.process_time):
+    """(best, median) of ``repeat`` runs. The default clock is this process's CPU time:
+    on a shared machine it measures the cost on one core without the time spent waiting
+    for it (use perf_counter for wall time of multi-threaded runs)."""
     ts = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return min(ts), float(np.median(ts))
 
 
@@ -60,6 +63,7 @@ def main(quick: bool = False) -> None:
     rep = 3 if quick else 7
     t_full, t_full_med = _best(lambda: simulate(st, iso, THETA, f, FS), rep)
     t_min, t_min_med = _best(lambda: simulate(st, iso, THETA, f, FS, record=()), rep)
+    print("times below: CPU time of this process (one core) unless marked wall")
     print(f"compiled, per record (x, v, a recorded): best {t_full * 1e3:.1f} ms, "
           f"median {t_full_med * 1e3:.1f} ms ({t_full / N_PAPER * 1e9:.0f} ns/sample)")
     print(f"compiled, per record (dx, G only):       best {t_min * 1e3:.1f} ms, "
@@ -72,10 +76,10 @@ def main(quick: bool = False) -> None:
     kern, tan = iso.kernel(), iso.tangent_kernel()
     for label, solver, rtol in (("scipy RK45, rtol 1e-6", "RK45", 1e-6),
                                 ("reference DOP853, rtol 1e-10", "DOP853", 1e-10)):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         integrate_reference(M, C, K, a, st.drive, kern, tan, 0, THETA, f[:n_short], FS, s0,
                             np.zeros(0), rtol=rtol, solver=solver)
-        t_ref = (time.perf_counter() - t0) * N_PAPER / n_short
+        t_ref = (time.process_time() - t0) * N_PAPER / n_short
         print(f"{label}: {n_short} samples scaled to 192 s: {t_ref:.0f} s -> ratio "
               f"{t_ref / t_full:,.0f}x (recorded) / {t_ref / t_min:,.0f}x (dx, G only)")
 
@@ -88,11 +92,14 @@ def main(quick: bool = False) -> None:
     simulate_batch(st, iso, T[:2], fe[:64], FS)
     t_single, _ = _best(lambda: [simulate(st, iso, T[i], fe, FS) for i in range(n_ens)], 2)
     t_b1, _ = _best(lambda: simulate_batch(st, iso, T, fe, FS, threads=1), 2)
-    t_bn, _ = _best(lambda: simulate_batch(st, iso, T, fe, FS), 2)
-    print(f"ensemble of {n_ens} sets, {n_rec} samples: per set {t_single / n_ens * 1e3:.2f} ms "
-          f"(32 single calls), {t_b1 / n_ens * 1e3:.2f} ms (batch, 1 thread), "
-          f"{t_bn / n_ens * 1e3:.2f} ms (batch, {min(os.cpu_count() or 1, n_ens)} threads); "
-          f"batch/singles = {t_bn / t_single:.2f}")
+    t_bn, _ = _best(lambda: simulate_batch(st, iso, T, fe, FS), 2, clock=time.perf_counter)
+    t_sw, _ = _best(lambda: [simulate(st, iso, T[i], fe, FS) for i in range(n_ens)], 2,
+                    clock=time.perf_counter)
+    print(f"ensemble of {n_ens} sets, {n_rec} samples, per set: CPU {t_single / n_ens * 1e3:.2f}"
+          f" ms (32 single calls) vs {t_b1 / n_ens * 1e3:.2f} ms (batch, 1 thread); wall "
+          f"{t_sw / n_ens * 1e3:.2f} ms (singles) vs {t_bn / n_ens * 1e3:.2f} ms (batch, "
+          f"{min(os.cpu_count() or 1, n_ens)} threads): batch/singles wall = "
+          f"{t_bn / t_sw:.2f}")
 
     # record length --------------------------------------------------------------------
     print("record length -> compiled time (dx, G only):")
