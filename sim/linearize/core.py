@@ -13,7 +13,7 @@ from ..effects.linear import LinearSpring, ViscousDamper
 from ..errors import ParameterError
 from ..structure import LinearStructure
 from .quadrature import gaussian_moments, split_gauss_hermite, structure_of
-from .spectral import StateSpace, band_variance, modes
+from .spectral import RankOneVariance, StateSpace, band_variance, modes
 
 __all__ = ["LinStatus", "LIN_STATUS_MESSAGES", "EquivalentLinear", "equivalent_linearization"]
 
@@ -271,7 +271,14 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
     k = k_lin.copy()
     c = c_lin.copy()
     all_idx = np.arange(N)
-    var, lam, good = band_variance(ss.matrix(all_idx, k, c), ss.b, outs, G0, flo, fhi)
+    # S > 2 with non-linear elements: rank-one pole updates (spectral.RankOneVariance)
+    r1 = None
+    if nl and ss.S > 2:
+        r1 = RankOneVariance(ss.matrix(all_idx, k, c), ss.p, ss.b, outs)
+        var, lam, good = r1.variance(all_idx, np.zeros(N), np.zeros(N), G0, flo, fhi)
+    else:
+        var, lam, good = band_variance(ss.matrix(all_idx, k, c), ss.b, outs, G0, flo, fhi)
+    k_base, c_base = k.copy(), c.copy()
     retry = ~good & valid
     if nl and np.any(retry):  # start from the small-amplitude tangent of the whole law
         idx = np.flatnonzero(retry)
@@ -281,9 +288,12 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
                 tx, tv = e.tangent(Tq[idx][:, ps], np.zeros(idx.size), np.zeros(idx.size))
                 k2 += np.nan_to_num(tx, nan=0.0, posinf=0.0, neginf=0.0)
                 c2 += np.nan_to_num(tv, nan=0.0, posinf=0.0, neginf=0.0)
-        v2, l2, g2 = band_variance(ss.matrix(idx, k2, c2), ss.b[idx], outs, G0[idx],
-                                   flo[idx], fhi[idx])
+        A2 = ss.matrix(idx, k2, c2)
+        v2, l2, g2 = band_variance(A2, ss.b[idx], outs, G0[idx], flo[idx], fhi[idx])
         var[idx], lam[idx], good[idx] = v2, l2, g2
+        k_base[idx], c_base[idx] = k2, c2
+        if r1 is not None:
+            r1.rebase(idx, A2)
     status[(status == 0) & ~good] = LinStatus.NON_PHYSICAL
     sig = np.sqrt(var)
     iters = np.zeros(N, dtype=np.int64)
@@ -305,9 +315,18 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
                                               *shape_flags)
             k[idx], c[idx], err2[idx] = k_lin[idx] + kn, c_lin[idx] + cn, e2
             bad = ~(np.isfinite(kn) & np.isfinite(cn)) | (k[idx] + k_ve[idx] <= 0.0)
-            v, lm, g = band_variance(ss.matrix(idx, np.nan_to_num(k[idx]),
-                                               np.nan_to_num(c[idx])),
-                                     ss.b[idx], outs, G0[idx], flo[idx], fhi[idx])
+            kk, cc = np.nan_to_num(k[idx]), np.nan_to_num(c[idx])
+            if r1 is not None:
+                v, lm, g = r1.variance(idx, kk - k_base[idx], cc - c_base[idx], G0[idx],
+                                       flo[idx], fhi[idx], mu0=lam[idx])
+                fb = np.flatnonzero(~g & ~bad)
+                if fb.size:
+                    v[fb], lm[fb], g[fb] = band_variance(
+                        ss.matrix(idx[fb], kk[fb], cc[fb]), ss.b[idx[fb]], outs,
+                        G0[idx[fb]], flo[idx[fb]], fhi[idx[fb]])
+            else:
+                v, lm, g = band_variance(ss.matrix(idx, kk, cc), ss.b[idx], outs, G0[idx],
+                                         flo[idx], fhi[idx])
             bad |= ~g
             s_new = np.sqrt(v)
             with np.errstate(all="ignore"):

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["StateSpace", "band_variance", "modes"]
+__all__ = ["StateSpace", "band_variance", "RankOneVariance", "modes"]
 
 
 class StateSpace:
@@ -77,6 +77,8 @@ class StateSpace:
         self.gv = np.broadcast_to(np.asarray(gv, float), (N,))
         b = np.zeros((N, S))
         b[:, n:2 * n] = Minv[:, :, drive]
+        self.p = np.zeros((N, S))  # dA/dk = -p c_x^T, dA/dc = -p c_v^T
+        self.p[:, n:2 * n] = self.Minv_a
         self.b = b
         cx = np.zeros(S)
         cx[:n] = avec
@@ -153,17 +155,116 @@ def band_variance(A, b, outputs, G0, f_lo, f_hi):
         scale = np.max(np.abs(lam), axis=-1) + 1e-300
         stable = finite & np.all(lam.real < -1e-12 * scale[:, None], axis=-1)
         beta = np.einsum("mrs,ms->mr", Vinv, b)
-        w_lo, w_hi = 2 * np.pi * f_lo, 2 * np.pi * f_hi
-        I1 = _log_integral(lam, w_lo, w_hi)  # (m, S)
-        D = -1.0 / (lam[:, :, None] + np.conj(lam)[:, None, :])
-        T = D * (I1[:, :, None] + np.conj(I1)[:, None, :])
-        for j, cvec in enumerate(outputs):
-            R = (cvec @ V) * beta  # (m, S)
-            s2 = np.real(np.einsum("mr,mrq,mq->m", R, T, np.conj(R)))
-            out[:, j] = G0 / (2 * np.pi) * s2
+        Rs = [(cvec @ V) * beta for cvec in outputs]
+        out = _pole_variances(lam, Rs, G0, f_lo, f_hi)
         good = stable & np.all(np.isfinite(out), axis=-1) & np.all(out > 0, axis=-1)
     out[~good] = 0.0
     return out, lam, good
+
+
+def _pole_variances(lam, Rs, G0, f_lo, f_hi):
+    """G0/(2 pi) int |sum_r R_r/(i w - lam_r)|^2 dw over the band, per output (m, n_out)."""
+    w_lo, w_hi = 2 * np.pi * f_lo, 2 * np.pi * f_hi
+    I1 = _log_integral(lam, w_lo, w_hi)  # (m, S)
+    D = -1.0 / (lam[:, :, None] + np.conj(lam)[:, None, :])
+    T = D * (I1[:, :, None] + np.conj(I1)[:, None, :])
+    out = np.empty((lam.shape[0], len(Rs)))
+    for j, R in enumerate(Rs):
+        out[:, j] = G0 / (2 * np.pi) * np.real(np.einsum("mr,mrq,mq->m", R, T, np.conj(R)))
+    return out
+
+
+class RankOneVariance:
+    """Fast variances when only the isolator's (k, c) change: rank-one pole updates.
+
+    With A(k, c) = A_b - p q^T, p = d s'/d G (the isolator force's column, -M^-1 a in the
+    velocity rows), q = dk c_x + dc c_v and A_b = V diag(lambda) V^-1 decomposed once, the
+    poles mu of A are the roots of the secular equation 1 + sum_r g_r / (s - lambda_r) = 0,
+    g_r = (q^T V)_r (V^-1 p)_r, found by Newton's method on (s - lambda_j) f(s) from the
+    previous poles; by Sherman-Morrison the residues of H_y are
+    -[sum_r e_r u_r/(mu - lambda_r)][sum_r w_r beta_r/(mu - lambda_r)] / f'(mu). O(S^2) per
+    set instead of the O(S^3) eigen-decomposition. Sets whose roots fail the checks
+    (Newton converged, distinct, sum mu = trace A) are returned with ok = False so the
+    caller can fall back to :func:`band_variance`.
+    """
+
+    def __init__(self, A_base, p, b, outputs):
+        self.p, self.b, self.outputs = p, b, outputs
+        with np.errstate(all="ignore"):
+            self.lam, V, Vinv = _eig(A_base)
+            self.u = np.einsum("mrs,ms->mr", Vinv, p)
+            self.beta = np.einsum("mrs,ms->mr", Vinv, b)
+            self.e = [c @ V for c in outputs]
+
+    def rebase(self, idx, A_base):
+        """Decompose a new base system for the sets idx."""
+        with np.errstate(all="ignore"):
+            lam, V, Vinv = _eig(A_base)
+            self.lam[idx] = lam
+            self.u[idx] = np.einsum("mrs,ms->mr", Vinv, self.p[idx])
+            self.beta[idx] = np.einsum("mrs,ms->mr", Vinv, self.b[idx])
+            for e, c in zip(self.e, self.outputs, strict=True):
+                e[idx] = c @ V
+
+    def variance(self, idx, dk, dc, G0, f_lo, f_hi, mu0=None):
+        """(variances (m, n_out), poles (m, S), ok (m,)) for sets idx and increments."""
+        lam, u, beta = self.lam[idx], self.u[idx], self.beta[idx]
+        w = dk[:, None] * self.e[0][idx] + dc[:, None] * self.e[1][idx]
+        g = w * u
+        S = lam.shape[1]
+        if not np.any(w):  # the base system itself
+            with np.errstate(all="ignore"):
+                out = _pole_variances(lam, [e[idx] * beta for e in self.e], G0, f_lo, f_hi)
+                ok = np.all(lam.real < -1e-12 * np.max(np.abs(lam), -1)[:, None], axis=-1)
+                ok &= np.all(np.isfinite(out), -1) & np.all(out > 0, -1)
+            out[~ok] = 0.0
+            return out, lam.copy(), ok
+        off = ~np.eye(S, dtype=bool)
+        s = lam.copy() if mu0 is None else mu0.copy()
+        with np.errstate(all="ignore"):
+            act = np.arange(s.shape[0])
+            for _ in range(40):  # Newton on g_j(s) = (s - lambda_j) f(s), unconverged sets
+                sa, la, gg = s[act], lam[act], g[act]
+                inv = np.where(off, 1.0 / (sa[:, :, None] - la[:, None, :]), 0.0)
+                ig = inv * gg[:, None, :]
+                t1 = ig.sum(-1)
+                dj = sa - la
+                step = (dj * (1.0 + t1) + gg) / (1.0 + t1 - dj * (ig * inv).sum(-1))
+                s[act] = sa - step
+                done = np.all(~(np.abs(step) > 1e-12 * np.abs(sa)), axis=-1)
+                act = act[~done]
+                if act.size == 0:
+                    break
+            conv = np.ones(s.shape[0], dtype=bool)
+            conv[act] = False
+            d = s[:, :, None] - lam[:, None, :]
+            d = np.where(d == 0, 1e-300, d)
+            inv = 1.0 / d
+            fp = -np.einsum("mjr,mr->mj", inv**2, g)
+            wb = np.einsum("mjr,mr->mj", inv, w * beta)
+            Rs = [-np.einsum("mjr,mr->mj", inv, e[idx] * u) * wb / fp for e in self.e]
+            # poles the isolator does not couple to (g_j = 0, e.g. a mode with a node at
+            # the isolator) keep lambda_j and their base residue when u_j and w_j vanish
+            ga = np.abs(g)
+            unc = ga <= 1e-13 * np.sum(ga, -1, keepdims=True)
+            wa, ua = np.abs(w), np.abs(u)
+            wmax = np.max(wa, -1, keepdims=True)
+            unc_ok = (wa <= 1e-10 * wmax) & ((ua <= 1e-10 * np.max(ua, -1, keepdims=True))
+                                             | (wmax == 0))
+            s = np.where(unc, lam, s)
+            Rs = [np.where(unc, e[idx] * beta, R) for e, R in zip(self.e, Rs, strict=True)]
+            conv &= np.all(~unc | unc_ok, axis=-1)
+            scale = np.sum(np.abs(lam), axis=-1)
+            trace_ok = np.abs(np.sum(s, -1) - (np.sum(lam, -1) - np.sum(g, -1))) \
+                <= 1e-9 * scale
+            sep = np.where(np.eye(S, dtype=bool), np.inf, np.abs(s[:, :, None] - s[:, None, :]))
+            distinct = np.all(sep > 1e-9 * scale[:, None, None], axis=(-2, -1))
+            stable = np.all(s.real < -1e-12 * np.max(np.abs(s), -1)[:, None], axis=-1)
+            out = _pole_variances(s, Rs, G0, f_lo, f_hi)
+            ok = conv & trace_ok & distinct & stable & np.all(np.isfinite(out), -1) & \
+                np.all(out > 0, -1)
+        out[~ok] = 0.0
+        return out, s, ok
 
 
 def modes(lam, n_modes):

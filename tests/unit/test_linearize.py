@@ -254,6 +254,27 @@ def test_mdof_eq8_softening_shifts_both_isolator_modes(mdof4):
     assert np.all(np.diff(r.f_n[..., 0]) < 0) and np.all(np.diff(r.f_n[..., 1]) < 0)
 
 
+@pytest.mark.parametrize("a_frac", [0.5, 0.27])
+def test_mdof_fixed_point_is_self_consistent_with_the_full_eigen_solution(mdof4, a_frac):
+    """The iteration's rank-one pole updates (RankOneVariance) against a fresh eigen-
+    decomposition of the linear rig at the converged (k_eq, c_eq); a = L/2 has a mode with
+    a node at the isolator (uncoupled), a = 0.27 L couples every mode."""
+    rig = MdofRig(L=0.670, width=0.100, thickness=0.00956, E=70e9, rho=2700.0, m1=1.3,
+                  m2=6.7, I2=0.03, k_d=KD, zeta_beam=0.02, a=a_frac * 0.670)
+    st = fe.mdof_structure(rig, 4, reduction="rotations")
+    th = np.array([[KD, C, 2.0, 6.0e8], [KD, C, 2.5, 3.0e8 * 1e-5 ** -0.5],
+                   [KD, C, 3.0, 1.0e13]])
+    r = equivalent_linearization(st, paper_model(), th, level_rms_n=LEVELS, tol=1e-12)
+    assert np.all(r.status == LinStatus.OK)
+    ref = equivalent_linearization(st, linear_model(), np.stack([r.k_eq, r.c_eq], -1),
+                                   level_rms_n=LEVELS[-1])
+    np.testing.assert_allclose(r.sigma_dx[:, -1], ref.sigma_dx[:, -1], rtol=1e-9)
+    np.testing.assert_allclose(r.sigma_dv[:, -1], ref.sigma_dv[:, -1], rtol=1e-9)
+    np.testing.assert_allclose(r.f_n[:, -1], ref.f_n[:, -1], rtol=1e-10)
+    np.testing.assert_allclose(r.zeta[:, -1], ref.zeta[:, -1], rtol=1e-8)
+    assert np.all(r.k_eq[:, -1] < 0.99 * KD)  # a real shift, not the base system
+
+
 # --- batching, reproducibility, statuses -------------------------------------------------
 def test_batch_equals_loop_and_is_reproducible(sdof):
     rng = np.random.default_rng(7)
