@@ -1,0 +1,427 @@
+"""Time-domain (output-error) likelihood: simulate the rig with the measured force.
+
+Model (paper §7, the procedure after Eq. 8: "the excitation f1(t) on m1 of the non-linear
+model is set equal to the measured f1(t)"). For every parameter set the rig (Eq. 7, the
+isolator's composition of effects) is integrated by the compiled exponential integrator
+(:func:`sim.integrate.simulate_batch`, all walkers of a call at once) driven by the
+measured force of each run, and the simulated responses of the response channels are
+compared with the measured ones:
+
+    y_c[k] = yhat_c[k; theta] + e_c[k],   e_c[k] ~ N(0, sigma_c^2) i.i.d.,
+
+with one free noise sd ``sigma_<channel>`` per channel (unit of the channel; give it a
+half-normal prior, :meth:`TimeDomainLikelihood.noise_params`).
+
+Discretisation (:class:`RigSimulator`). The measured force, sampled at fs, is interpolated
+to the integration rate r fs (``oversample`` r, default 4 like the virtual rig): by
+zero-padding its DFT for periodic records (exact band-limited interpolation of one period
+of a periodic excitation, e.g. ``sim.excitation.random_force``), otherwise by a polyphase
+FIR (``scipy.signal.resample_poly``). The integrator treats the input as piecewise linear
+between fine samples (relative FRF error ~ (pi f / (r fs))^2 / 3 at worst, 0.5 % at 50 Hz for
+r fs = 1024 Hz; raise ``oversample`` for high-SNR data). Periodic records pre-roll with the
+record's own end (``preroll_s``, default ln(1e6) / slowest decay rate of the linear part at
+a reference parameter set, 0.5-20 s), so the simulated record is in the same steady state
+as the measured one; non-periodic records start at rest (skip the transient with
+``skip_s``). The fine response is low-passed and decimated back to fs (ideal DFT brick wall
+for periodic records, polyphase FIR otherwise).
+
+Optional decimation (``decimate`` q): measured and simulated responses are low-passed at
+fs / (2 q) by the same ideal DFT brick wall (periodic records) or FIR, then decimated.
+White sensor noise stays white at fs / q (its DFT bins are independent), with variance
+noise_rms^2 / q: the sigma parameters are the noise sd *at the compared rate*. Fewer samples,
+the same information in the band below fs / (2 q) (the response of the rigs above ~100 Hz
+carries almost none).
+
+Per-observation log-likelihood per *block*: the record (after ``skip_s``) is cut into
+blocks of ``block_s`` seconds (default 1 s; a trailing partial block is dropped) and each
+block's Gaussian log density is one pointwise term. Per-sample terms would be ~10^4-10^5
+columns per walker and step (gigabytes of emcee blobs, useless for LOO); per-block sums
+keep LOO / WAIC meaningful for time-localised misfit (a transient, a drift, a clipped
+block) at a few hundred columns.
+
+Invalid sets (isolator parameters out of bounds, a free rig parameter <= 0, sigma <= 0,
+any integration status other than OK -- DIVERGED, MULTIVALUED, UNSTABLE_STEP) give a row
+of -inf, never NaN.
+
+Cost: one integration step per fine sample, per set and run (~0.1-0.2 us per step on the
+s.d.o.f. and 4-element m.d.o.f. rigs, 2 threads): 32 walkers x 5 levels x 32 s at 1024 Hz
+are ~5 M steps, ~0.6 s per log-posterior call.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy import signal
+
+from sim.effects import Param, Prior
+from sim.errors import ParameterError
+from sim.integrate import Status, simulate_batch
+from sim.structure import LinearStructure
+
+from .base import Likelihood
+from .spectral import (
+    RigStructure,
+    RunData,
+    _as_iso,
+    _Columns,
+    channels_from_dataset,
+    rig_of_dataset,
+    runs_from_dataset,
+)
+
+__all__ = ["RigSimulator", "TimeDomainLikelihood"]
+
+_LOG_2PI = math.log(2.0 * math.pi)
+_PREROLL_MIN_S, _PREROLL_MAX_S = 0.5, 20.0
+
+
+def _brickwall(y, q: int, n_out: int):
+    """Ideal low-pass at fs_out / 2 and decimation of periodic records y (..., q n_out)."""
+    if q == 1:
+        return np.array(y[..., :n_out], dtype=float)
+    Y = np.fft.rfft(y, axis=-1)[..., : n_out // 2 + 1] / q
+    if n_out % 2 == 0:
+        Y[..., -1] = Y[..., -1].real
+    return np.fft.irfft(Y, n_out, axis=-1)
+
+
+def _fir_down(y, q: int, n_out: int):
+    if q == 1:
+        return np.array(y[..., :n_out], dtype=float)
+    return signal.resample_poly(y, 1, q, axis=-1)[..., :n_out]
+
+
+def _upsample(f, r: int, periodic: bool):
+    """Band-limited interpolation of f (n,) to r n samples (see module doc)."""
+    if r == 1:
+        return np.array(f, dtype=float)
+    n = f.size
+    if periodic:
+        F = np.fft.rfft(f)
+        Fp = np.zeros(r * n // 2 + 1, dtype=complex)
+        Fp[:F.size] = F * r
+        if n % 2 == 0:
+            Fp[n // 2] = 0.0
+        return np.fft.irfft(Fp, r * n)
+    return signal.resample_poly(f, r, 1)[: r * n]
+
+
+class RigSimulator:
+    """Responses of rig + isolator to the runs' measured forces, batched over theta.
+
+    Args:
+        structure: :class:`LinearStructure` or :class:`RigStructure` builder.
+        isolator: ``sim.effects`` Element / Isolator.
+        channels: :class:`calib.likelihood.spectral.ResponseChannel` sequence.
+        runs: :class:`RunData` sequence.
+        rig_params: free rig parameter names (columns after the isolator's).
+        oversample: integration rate / sample rate r (integer >= 1).
+        substeps, order, max_abs_dx, max_abs_x: passed to ``simulate_batch``.
+        preroll_s: pre-roll of periodic records (s); default from ``reference_theta``.
+        reference_theta: isolator parameters for the default pre-roll (default
+            ``isolator.default_theta()``).
+        threads: integrator threads (default: all cores).
+
+    ``simulate_run(theta_full (N, P), r) -> (y (N, n_channels, n) at fs, ok (N,))``.
+    """
+
+    def __init__(self, structure, isolator, channels, runs, *, rig_params=(),
+                 oversample: int = 4, substeps=None, order: int = 3, max_abs_dx=None,
+                 max_abs_x: float = 1.0, preroll_s=None, reference_theta=None, threads=None):
+        self.iso = _as_iso(isolator)
+        self.cols = _Columns(self.iso, rig_params)
+        if isinstance(structure, LinearStructure):
+            if rig_params:
+                raise ParameterError("structure", "a builder (RigStructure) when rig "
+                                     "parameters are free", type(structure).__name__)
+            self._st, self.builder = structure, None
+        elif callable(structure):
+            self.builder = structure
+            self._st = None if rig_params else structure({})
+        else:
+            raise ParameterError("structure", "a LinearStructure or a RigStructure builder",
+                                 type(structure).__name__)
+        if isinstance(oversample, bool) or int(oversample) != oversample or oversample < 1:
+            raise ParameterError("oversample", "an integer >= 1 (integration rate / fs)",
+                                 oversample)
+        self.r = int(oversample)
+        self.channels, self.runs = tuple(channels), tuple(runs)
+        self.kw = dict(substeps=substeps, order=order, max_abs_dx=max_abs_dx,
+                       max_abs_x=max_abs_x, threads=threads)
+        orders = {ch.order for ch in self.channels}
+        self.record = tuple(k for k, o in (("x", 0), ("v", 1), ("a", 2)) if o in orders)
+        self.preroll_s = self._default_preroll(reference_theta) if preroll_s is None \
+            else float(preroll_s)
+        self._fine = []
+        for run in self.runs:
+            u = _upsample(run.force, self.r, run.periodic)
+            n_pre = int(round(self.preroll_s * self.r * run.fs_hz)) if run.periodic else 0
+            if n_pre:
+                reps = -(-n_pre // u.size)
+                u = np.concatenate([np.tile(u, reps)[-n_pre:], u])
+            self._fine.append((np.ascontiguousarray(u), n_pre))
+        if self._st is not None:
+            self._w = [np.asarray(ch.weights(self._st)) for ch in self.channels]
+
+    def _default_preroll(self, theta):
+        st = self._st if self._st is not None else self.builder({})
+        th = self.iso.default_theta() if theta is None else np.asarray(theta, float)
+        k, c = (float(np.asarray(a).reshape(-1)[0]) for a in
+                self.iso.linear_coefficients(th[None, :]))
+        n = st.n_dof
+        a = st.isolator_vector()
+        M = np.asarray(st.M).reshape(-1, n, n)[0]
+        K = np.asarray(st.K).reshape(-1, n, n)[0] + k * np.outer(a, a)
+        C = np.asarray(st.C).reshape(-1, n, n)[0] + c * np.outer(a, a)
+        A = np.block([[np.zeros((n, n)), np.eye(n)],
+                      [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+        rates = -np.linalg.eigvals(A).real
+        rates = rates[rates > 1e-9]
+        t = math.log(1e6) / rates.min() if rates.size else _PREROLL_MAX_S
+        return float(min(max(t, _PREROLL_MIN_S), _PREROLL_MAX_S))
+
+    def structure(self, t):
+        return self._st if self._st is not None else self.builder(self.cols.rig_values(t))
+
+    def simulate_run(self, t, r: int):
+        """Simulated channel records of run ``r`` at its sample rate; see class doc."""
+        t = np.asarray(t, float)
+        run = self.runs[r]
+        N, n = t.shape[0], run.n_samples
+        y = np.zeros((N, len(self.channels), n))
+        ok = self.cols.valid(t)
+        idx = np.flatnonzero(ok)
+        if idx.size == 0:
+            return y, ok
+        sub = t[idx]
+        st = self.structure(sub)
+        u, n_pre = self._fine[r]
+        b = simulate_batch(st, self.iso, sub[:, :self.cols.n_iso], u, self.r * run.fs_hz,
+                           record=self.record, **self.kw)
+        good = b.status == Status.OK
+        arrays = {0: b.x, 1: b.v, 2: b.a}
+        W = self._w if st is self._st else [np.asarray(ch.weights(st))
+                                            for ch in self.channels]
+        for c, (ch, w) in enumerate(zip(self.channels, W, strict=True)):
+            A = arrays[ch.order][:, n_pre:n_pre + self.r * n]
+            yf = A @ w if w.ndim == 1 else np.einsum("nkd,nd->nk", A, w)
+            ys = _brickwall(yf, self.r, n) if run.periodic else _fir_down(yf, self.r, n)
+            y[idx, c] = np.where(good[:, None], ys, 0.0)
+        ok[idx] = good & np.all(np.isfinite(y[idx]), axis=(1, 2))
+        y[~ok] = 0.0
+        return y, ok
+
+
+class TimeDomainLikelihood(Likelihood):
+    """Output-error Gaussian likelihood of measured responses (module doc).
+
+    Args:
+        runs: :class:`RunData` sequence (one per force level or test).
+        structure: :class:`LinearStructure` or :class:`RigStructure` builder.
+        isolator: ``sim.effects`` Element / Isolator.
+        channels: :class:`ResponseChannel` sequence (keys of ``RunData.responses``).
+        rig_params: free rig parameter names.
+        noise_names: names of the noise sd parameters, one per channel (default
+            ``sigma_<channel>``; a name may be shared by channels of one unit).
+        block_s: block length of the pointwise terms (s).
+        decimate: compare at fs / decimate (module doc).
+        skip_s: seconds dropped at the start of every record (transients of
+            non-periodic records).
+        **simulator: options of :class:`RigSimulator` (oversample, preroll_s, ...).
+
+    ``param_names``: isolator parameters, ``rig_params``, then the noise sds.
+    """
+
+    def __init__(self, runs: Sequence[RunData], structure, isolator, channels, *,
+                 rig_params=(), noise_names=None, block_s: float = 1.0, decimate: int = 1,
+                 skip_s: float = 0.0, **simulator):
+        runs = list(runs)
+        if not runs or not all(isinstance(r, RunData) for r in runs):
+            raise ParameterError("runs", "a non-empty sequence of RunData", runs)
+        channels = list(channels)
+        for ch in channels:
+            for r in runs:
+                if ch.name not in r.responses:
+                    raise ParameterError(f"runs[{r.label}].responses", f"a record of channel "
+                                         f"'{ch.name}'", sorted(r.responses))
+        if isinstance(decimate, bool) or int(decimate) != decimate or decimate < 1:
+            raise ParameterError("decimate", "an integer >= 1", decimate)
+        self.q = int(decimate)
+        noise_names = [f"sigma_{ch.name}" for ch in channels] if noise_names is None \
+            else list(noise_names)
+        if len(noise_names) != len(channels):
+            raise ParameterError("noise_names", f"{len(channels)} names (one per channel)",
+                                 noise_names)
+        self.noise_names = tuple(noise_names)
+        uniq = tuple(dict.fromkeys(noise_names))
+        self.runs, self.channels = tuple(runs), tuple(channels)
+        self.sim = RigSimulator(structure, isolator, channels, runs, rig_params=rig_params,
+                                **simulator)
+        iso_rig = self.sim.cols.names
+        clash = [n for n in uniq if n in iso_rig]
+        if clash:
+            raise ParameterError(clash[0], "a noise sd name distinct from the model "
+                                 "parameters")
+        self.param_names = iso_rig + uniq
+        self._sig_col = [self.param_names.index(n) for n in noise_names]
+        self.skip_s, self.block_s = float(skip_s), float(block_s)
+        self._layout, self._obs = [], []
+        for run in self.runs:
+            fs = run.fs_hz / self.q
+            skip = int(round(self.skip_s * fs))
+            L = int(round(self.block_s * fs))
+            n_dec = run.n_samples // self.q
+            nb = (n_dec - skip) // L if L >= 1 else 0
+            if nb < 1:
+                raise ParameterError("block_s", f"blocks of >= 1 sample fitting at least once "
+                                     f"in run '{run.label}' ({(n_dec - skip) / fs:g} s after "
+                                     f"skip_s at {fs:g} Hz)", block_s)
+            self._layout.append((skip, L, nb, fs))
+            ys = np.stack([run.responses[ch.name] for ch in self.channels])
+            self._obs.append(self._reduce(ys, run, skip, L, nb))  # (C, nb, L)
+        self._names = [[f"y_{ch.name}_{r.label}" for ch in self.channels] for r in self.runs]
+
+    @classmethod
+    def from_dataset(cls, dataset, isolator, *, rig=None, rig_overrides=None, rig_params=(),
+                     runs=None, channels=None, n_elements: int = 4, reduction="rotations",
+                     periodic=None, **options):
+        """Build from a :class:`sim.dataset.Dataset` (its random runs, motion sensors);
+        ``rig`` defaults to :func:`calib.likelihood.spectral.rig_of_dataset`."""
+        rig = rig_of_dataset(dataset, rig_overrides) if rig is None else rig
+        chans = channels_from_dataset(dataset, channels)
+        rd = runs_from_dataset(dataset, runs, [c.name for c in chans], periodic=periodic)
+        st = RigStructure(rig, rig_params, n_elements=n_elements, reduction=reduction)
+        return cls(rd, st if rig_params else st.fixed(), isolator, chans,
+                   rig_params=rig_params, **options)
+
+    def _reduce(self, y, run, skip, L, nb):
+        """(..., n) at fs -> (..., nb, L) at fs / q after skip."""
+        n_dec = run.n_samples // self.q
+        if self.q > 1:
+            y = _brickwall(y[..., :n_dec * self.q], self.q, n_dec) if run.periodic else \
+                _fir_down(y, self.q, n_dec)
+        y = y[..., skip:skip + nb * L]
+        return y.reshape(y.shape[:-1] + (nb, L))
+
+    def noise_params(self, scale=None) -> list[Param]:
+        """Half-normal prior ``Param`` of every noise sd, scale = the r.m.s. of the channel's
+        measured signal (a weakly informative bound) unless ``scale`` is given."""
+        out = []
+        for j, n in enumerate(dict.fromkeys(self.noise_names)):
+            c = self.noise_names.index(n)
+            rms = float(np.sqrt(np.mean([np.mean(o[c] ** 2) for o in self._obs])))
+            s = float(scale) if scale is not None else rms
+            unit = {0: "m", 1: "m/s", 2: "m/s^2"}[self.channels[c].order]
+            out.append(Param(n, unit, f"noise sd of channel {self.channels[c].name} at the "
+                             f"compared rate", s / 10, (0.0, math.inf),
+                             Prior("halfnormal", (s,)), (True, False)))
+            del j
+        return out
+
+    # model -------------------------------------------------------------------------------
+    def simulate(self, theta_full):
+        """Simulated channel blocks per run ``[(N, C, nb, L)]`` and ok (N,)."""
+        t = self._check_theta(theta_full)
+        out = []
+        ok = np.ones(t.shape[0], bool)
+        for r, run in enumerate(self.runs):
+            y, okr = self.sim.simulate_run(t, r)
+            ok &= okr
+            skip, L, nb, _ = self._layout[r]
+            out.append(self._reduce(y, run, skip, L, nb))
+        return out, ok
+
+    def log_likelihood_pointwise(self, theta_full):
+        """(N, P) -> (N, n_obs): one Gaussian log density per block and channel."""
+        t = self._check_theta(theta_full)
+        sims, ok = self.simulate(t)
+        sig = t[:, self._sig_col]  # (N, C)
+        ok &= np.all(np.isfinite(sig) & (sig > 0), axis=1)
+        blocks = []
+        with np.errstate(all="ignore"):
+            ls = np.log(sig)
+            for r, ys in enumerate(sims):
+                L = self._layout[r][1]
+                d = self._obs[r][None] - ys  # (N, C, nb, L)
+                ss = np.sum(d * d, axis=-1)
+                ll = (-0.5 * ss / sig[:, :, None] ** 2 - L * ls[:, :, None]
+                      - 0.5 * L * _LOG_2PI)
+                blocks.append(ll.reshape(t.shape[0], -1))
+        out = np.concatenate(blocks, axis=1)
+        out[~ok] = -np.inf
+        out[np.isnan(out)] = -np.inf
+        return out
+
+    def predict(self, theta_full, rng=None):
+        """``y_<ch>_<run>``: per-block r.m.s. (N, nb); ``y_<ch>_<run>_series``: the record
+        (N, nb, L) -- simulated (rng None) or with N(0, sigma^2) noise (posterior
+        predictive). NaN rows where invalid."""
+        t = self._check_theta(theta_full)
+        sims, ok = self.simulate(t)
+        g = None if rng is None else np.random.default_rng(rng)
+        out = {}
+        for r, ys in enumerate(sims):
+            for c in range(len(self.channels)):
+                y = ys[:, c]
+                if g is not None:
+                    y = y + np.abs(t[:, self._sig_col[c]])[:, None, None] * \
+                        g.standard_normal(y.shape)
+                y = np.where(ok[:, None, None], y, np.nan)
+                n = self._names[r][c]
+                out[n] = np.sqrt(np.mean(y * y, axis=-1))
+                out[n + "_series"] = y
+        return out
+
+    # data / layout -------------------------------------------------------------------------
+    def obs_shapes(self):
+        return {self._names[r][c]: (self._layout[r][2],)
+                for r in range(len(self.runs)) for c in range(len(self.channels))}
+
+    def observed(self):
+        out = {}
+        for r in range(len(self.runs)):
+            for c in range(len(self.channels)):
+                y = self._obs[r][c]
+                out[self._names[r][c]] = np.sqrt(np.mean(y * y, axis=-1))
+                out[self._names[r][c] + "_series"] = y
+        return out
+
+    def obs_dims(self):
+        d = {}
+        for r, run in enumerate(self.runs):
+            for c in range(len(self.channels)):
+                n = self._names[r][c]
+                d[n] = [f"block_{run.label}"]
+                d[n + "_series"] = [f"block_{run.label}", f"sample_{run.label}"]
+        return d
+
+    def coords(self):
+        out = {}
+        for run, (skip, L, nb, fs) in zip(self.runs, self._layout, strict=True):
+            out[f"block_{run.label}"] = (skip + L * np.arange(nb)) / fs
+            out[f"sample_{run.label}"] = np.arange(L) / fs
+        return out
+
+    def constant_data(self):
+        out = {}
+        for run, (skip, L, nb, _) in zip(self.runs, self._layout, strict=True):
+            f = self._reduce(run.force, run, skip, L, nb)
+            out[f"force_{run.label}"] = f
+            out[f"level_rms_n_{run.label}"] = np.array(run.level_rms_n)
+        return out
+
+    def constant_dims(self):
+        d = {}
+        for run in self.runs:
+            d[f"force_{run.label}"] = [f"block_{run.label}", f"sample_{run.label}"]
+            d[f"level_rms_n_{run.label}"] = []
+        return d
+
+    def residuals(self, theta_full):
+        """Measured minus simulated records per observable, (N, nb, L)."""
+        sims, _ = self.simulate(theta_full)
+        return {self._names[r][c]: self._obs[r][c][None] - ys[:, c]
+                for r, ys in enumerate(sims) for c in range(len(self.channels))}
