@@ -30,7 +30,14 @@ self-consistently by fixed-point iteration. Element by element:
   the rig's state-space model, so k*(w) enters the FRF exactly
   (:mod:`sim.linearize.spectral`). ``k_eq``/``c_eq`` report the memoryless part only;
   ``k_static`` adds their static stiffness.
-* Non-linear elements with internal states (BoucWen, BergFriction): not supported, a
+* BoucWen: Wen's statistical linearisation (Y.-K. Wen, "Equivalent linearization for
+  hysteretic systems under random excitation", J. Appl. Mech. 47, 1980, 150-154): the
+  state equation becomes q' = C_e dv + K_e q with C_e = E[d q'/d dv], K_e = E[d q'/d q]
+  over the jointly Gaussian (dv, q) (closed form for n = 1, a conditional-expectation
+  quadrature for any n >= 1, :func:`sim.linearize.quadrature.wen_coefficients`), iterated
+  with sigma_q and E[dv q] from the state-space model. The element then acts as the
+  complex stiffness k_bw C_e i w / (i w - K_e): it is not part of ``k_eq``/``c_eq``.
+* Other non-linear elements with internal states (BergFriction): not supported, a
   ParameterError says so (use the time simulation, :func:`sim.integrate.simulate`).
 
 Variances are computed in closed form from the eigen-decomposition of the state matrix
@@ -58,8 +65,12 @@ Limits of validity (read before trusting a prediction):
    frequency: for F_c = 0.2 N on the Table 2 rig (zeta 2 %, 884 mN r.m.s.) the simulated
    test's f_n is ~0.8 Hz below the predicted one (residual_ratio 0.37, kurtosis of dx
    ~4.4; tests/integration/test_linearize_vs_simulation.py). Use
-   ``EquivalentLinear.reliable()`` (residual_ratio < 0.1) to screen such sets. Memory
-   (hysteresis: Bouc-Wen, Berg) is not handled at all.
+   ``EquivalentLinear.reliable()`` (residual_ratio < 0.1) to screen such sets; note that
+   residual_ratio measures the memoryless elements only. Hysteresis by Wen's method is
+   good for moderate hysteresis (Bouc-Wen with half of the stiffness hysteretic and a
+   0.25 Hz shift: f_n within 0.1 Hz and sigma_dx within 5 % of the simulation) and
+   degrades as the loops saturate (a 1.6 Hz shift is predicted 0.35 Hz too small).
+   Berg friction is not handled.
 3. *Multi-valued laws.* Eq. 8 with gamma > 0 is single-valued only for
    |dx| < x* (``sim.effects.multivalued_displacement``); a Gaussian response always has
    tails beyond x*. Sets whose tangent stiffness vanishes within ``multivalued_sigmas``

@@ -8,11 +8,11 @@ from enum import IntEnum
 import numpy as np
 
 from .._validate import as_param
-from ..effects import Element, Isolator
+from ..effects import BoucWen, Element, Isolator
 from ..effects.linear import LinearSpring, ViscousDamper
 from ..errors import ParameterError
 from ..structure import LinearStructure
-from .quadrature import gaussian_moments, split_gauss_hermite, structure_of
+from .quadrature import gaussian_moments, split_gauss_hermite, structure_of, wen_coefficients
 from .spectral import RankOneVariance, StateSpace, band_variance, modes
 
 __all__ = ["LinStatus", "LIN_STATUS_MESSAGES", "EquivalentLinear", "equivalent_linearization"]
@@ -99,8 +99,8 @@ class EquivalentLinear:
 
 # ---------------------------------------------------------------------------------------
 def _classify(iso: Isolator):
-    """(memoryless non-linear parts, linear stateful parts); raise on unsupported ones."""
-    nl, ve = [], []
+    """(memoryless non-linear, linear stateful, Bouc-Wen parts); raise on unsupported."""
+    nl, ve, bw = [], [], []
     for e, ps, zs in zip(iso.elements, iso.param_slices, iso.state_slices, strict=True):
         if type(e) in (LinearSpring, ViscousDamper):
             continue
@@ -108,13 +108,34 @@ def _classify(iso: Isolator):
             nl.append((e, ps))
         elif e.linear:
             ve.append((e, ps, zs))
+        elif type(e) is BoucWen:
+            bw.append((e, ps, zs))
         else:
             raise ParameterError(
-                e.describe_name(), "a stateless or a linear element for the Gaussian "
-                "equivalent linearisation; non-linear elements with internal states "
-                "(Bouc-Wen, Berg friction) are not supported -- use the time simulation "
-                "(sim.integrate.simulate) for them")
-    return nl, ve
+                e.describe_name(), "a stateless, a linear or a Bouc-Wen element for the "
+                "Gaussian equivalent linearisation; other non-linear elements with "
+                "internal states (Berg friction) are not supported -- use the time "
+                "simulation (sim.integrate.simulate) for them")
+    return nl, ve, bw
+
+
+def _with_hysteresis(ve_blocks, bw, theta):
+    """Append one linearised state q' = C_e dv + K_e q per Bouc-Wen element (G = k_bw q);
+    C_e = 1, K_e = -1 1/s to start (a spring k_bw above ~0.2 Hz)."""
+    N = theta.shape[0]
+    kb = np.stack([theta[:, ps][:, 0] for _, ps, _ in bw], axis=-1)  # (N, n_h)
+    nh = kb.shape[1]
+    if ve_blocks is None:
+        z = np.zeros((N, 0))
+        ve_blocks = (np.zeros(N), np.zeros(N), z, z, z, np.zeros((N, 0, 0)))
+    gx, gv, gq, aqx, aqv, aqq = ve_blocks
+    nq = gq.shape[1]
+    aqq2 = np.zeros((N, nq + nh, nq + nh))
+    aqq2[:, :nq, :nq] = aqq
+    aqq2[:, np.arange(nq, nq + nh), np.arange(nq, nq + nh)] = -1.0
+    blocks = (gx, gv, np.concatenate([gq, kb], 1), np.concatenate([aqx, np.zeros((N, nh))], 1),
+              np.concatenate([aqv, np.ones((N, nh))], 1), aqq2)
+    return blocks, tuple(range(nq, nq + nh))
 
 
 def _viscoelastic(ve, theta):
@@ -201,7 +222,8 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
         isolator: ``sim.effects`` Element/Isolator: LinearSpring, ViscousDamper, any
             stateless element (power law Eq. 8, polynomial, non-linear damping, Coulomb
             friction, custom), and linear elements with states (Maxwell, Prony,
-            fractional Kelvin-Voigt). Bouc-Wen and Berg friction raise ParameterError.
+            fractional Kelvin-Voigt), Bouc-Wen (Wen's method). Berg friction raises
+            ParameterError.
         theta: B_sets + (n_params,), in ``isolator.param_names`` order (SI).
         level_rms_n: force r.m.s. (N), scalar or 1-D array of levels -> trailing axis.
         band_hz: (f_lo, f_hi) of the flat force spectrum (Hz); the paper's (0, 1024).
@@ -225,7 +247,7 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
                              "sdof_structure(SdofRig(...)) or mdof_structure(...))",
                              type(structure).__name__)
     iso = _as_isolator(isolator)
-    nl, ve = _classify(iso)
+    nl, ve, bw = _classify(iso)
     try:
         th = np.asarray(theta, dtype=float)
     except (TypeError, ValueError):
@@ -265,19 +287,36 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
     Tq = np.where(valid[:, None], T, iso.default_theta())  # finite stand-in for invalid sets
     k_lin, c_lin = (np.asarray(a, float).reshape(N) for a in iso.linear_coefficients(Tq))
     ve_blocks, k_ve = _viscoelastic(ve, Tq) if ve else (None, np.zeros(N))
+    hq = ()
+    if bw:
+        ve_blocks, hq = _with_hysteresis(ve_blocks, bw, Tq)
+        bw_par = [(Tq[:, ps][:, 1], Tq[:, ps][:, 2], Tq[:, ps][:, 3]) for _, ps, _ in bw]
+        k_bw = sum(Tq[:, ps][:, 0] for _, ps, _ in bw)
     ss = StateSpace(*mats, structure.isolator_vector(), structure.drive, ve_blocks)
-    outs = (ss.cx, ss.cv)
+    outs = (ss.cx, ss.cv) + tuple(ss.state_output(q) for q in hq)
+    nh = len(hq)
+    cross = tuple((1, 2 + h) for h in range(nh))  # E[dv q_h]
+    C_e, K_e = np.ones((N, nh)), -np.ones((N, nh))
+
+    def solve(idx, kk, cc, Ce=None, Ke=None):
+        """(variances (m, 2 + nh), poles, ok, E[dv q] (m, nh)) by eigen-decomposition."""
+        hy = None if not nh else (hq, C_e[idx] if Ce is None else Ce,
+                                  K_e[idx] if Ke is None else Ke)
+        res = band_variance(ss.matrix(idx, kk, cc, hy), ss.b[idx], outs, G0[idx],
+                            flo[idx], fhi[idx], cross)
+        return res if nh else res + (np.zeros((idx.size, 0)),)
 
     k = k_lin.copy()
     c = c_lin.copy()
     all_idx = np.arange(N)
     # S > 2 with non-linear elements: rank-one pole updates (spectral.RankOneVariance)
     r1 = None
-    if nl and ss.S > 2:
+    if nl and ss.S > 2 and not nh:
         r1 = RankOneVariance(ss.matrix(all_idx, k, c), ss.p, ss.b, outs)
         var, lam, good = r1.variance(all_idx, np.zeros(N), np.zeros(N), G0, flo, fhi)
+        rvq = np.zeros((N, 0))
     else:
-        var, lam, good = band_variance(ss.matrix(all_idx, k, c), ss.b, outs, G0, flo, fhi)
+        var, lam, good, rvq = solve(all_idx, k, c)
     k_base, c_base = k.copy(), c.copy()
     retry = ~good & valid
     if nl and np.any(retry):  # start from the small-amplitude tangent of the whole law
@@ -288,22 +327,21 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
                 tx, tv = e.tangent(Tq[idx][:, ps], np.zeros(idx.size), np.zeros(idx.size))
                 k2 += np.nan_to_num(tx, nan=0.0, posinf=0.0, neginf=0.0)
                 c2 += np.nan_to_num(tv, nan=0.0, posinf=0.0, neginf=0.0)
-        A2 = ss.matrix(idx, k2, c2)
-        v2, l2, g2 = band_variance(A2, ss.b[idx], outs, G0[idx], flo[idx], fhi[idx])
-        var[idx], lam[idx], good[idx] = v2, l2, g2
+        v2, l2, g2, q2 = solve(idx, k2, c2)
+        var[idx], lam[idx], good[idx], rvq[idx] = v2, l2, g2, q2
         k_base[idx], c_base[idx] = k2, c2
         if r1 is not None:
-            r1.rebase(idx, A2)
+            r1.rebase(idx, ss.matrix(idx, k2, c2))
     status[(status == 0) & ~good] = LinStatus.NON_PHYSICAL
     sig = np.sqrt(var)
     iters = np.zeros(N, dtype=np.int64)
     err2 = np.zeros(N)
-    if nl:
+    if nl or nh:
         active = status == 0
         sx_probe = np.where(active, sig[:, 0], 1.0)
         sv_probe = np.where(active, sig[:, 1], 1.0)
         shape_flags = structure_of(nl, Tq[active], sx_probe[active], sv_probe[active]) \
-            if np.any(active) else (True, True, True)
+            if (nl and np.any(active)) else (True, True, True)
         conv = np.zeros(N, dtype=bool)
         for _ in range(max_iter):
             idx = np.flatnonzero(active & ~conv)
@@ -311,12 +349,26 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
                 break
             iters[idx] += 1
             with np.errstate(all="ignore"):
-                kn, cn, e2 = gaussian_moments(nl, Tq[idx], sig[idx, 0], sig[idx, 1], rule,
-                                              *shape_flags)
+                if nl:
+                    kn, cn, e2 = gaussian_moments(nl, Tq[idx], sig[idx, 0], sig[idx, 1],
+                                                  rule, *shape_flags)
+                else:
+                    kn = cn = e2 = np.zeros(idx.size)
+                for h, (bb, gg, nn) in enumerate(bw_par if nh else ()):
+                    C_e[idx, h], K_e[idx, h] = wen_coefficients(
+                        bb[idx], gg[idx], nn[idx], sig[idx, 1], sig[idx, 2 + h],
+                        rvq[idx, h], rule)
             k[idx], c[idx], err2[idx] = k_lin[idx] + kn, c_lin[idx] + cn, e2
-            bad = ~(np.isfinite(kn) & np.isfinite(cn)) | (k[idx] + k_ve[idx] <= 0.0)
+            k_chk = k[idx] + k_ve[idx] + (k_bw[idx] if nh else 0.0)
+            bad = ~(np.isfinite(kn) & np.isfinite(cn)) | (k_chk <= 0.0)
+            if nh:
+                bad |= ~np.all(np.isfinite(C_e[idx]) & np.isfinite(K_e[idx]), axis=-1)
             kk, cc = np.nan_to_num(k[idx]), np.nan_to_num(c[idx])
-            if r1 is not None:
+            q_new = np.zeros((idx.size, nh))
+            if nh:
+                v, lm, g, q_new = solve(idx, kk, cc, np.nan_to_num(C_e[idx]),
+                                        np.nan_to_num(K_e[idx]))
+            elif r1 is not None:
                 v, lm, g = r1.variance(idx, kk - k_base[idx], cc - c_base[idx], G0[idx],
                                        flo[idx], fhi[idx], mu0=lam[idx])
                 fb = np.flatnonzero(~g & ~bad)
@@ -331,11 +383,15 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
             s_new = np.sqrt(v)
             with np.errstate(all="ignore"):
                 change = np.max(np.abs(np.log(s_new / sig[idx])), axis=-1)
+                if nh:  # correlation E[dv q] / (sigma_v sigma_q)
+                    dq = np.abs(q_new - rvq[idx]) / (s_new[:, 1:2] * s_new[:, 2:])
+                    change = np.maximum(change, np.max(dq, axis=-1))
             conv[idx] = ~bad & (change < tol)
             status[idx[bad]] = LinStatus.NON_PHYSICAL
             active[idx[bad]] = False
             ok = ~bad
             sig[idx[ok]] = s_new[ok]
+            rvq[idx[ok]] = q_new[ok]
             lam[idx[ok]] = lm[ok]
         status[active & ~conv] = LinStatus.NOT_CONVERGED
     else:

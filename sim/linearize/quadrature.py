@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["split_gauss_hermite", "gaussian_moments", "structure_of"]
+__all__ = ["split_gauss_hermite", "gaussian_moments", "structure_of", "wen_coefficients"]
 
 
 @functools.cache
@@ -156,3 +156,38 @@ def gaussian_moments(parts, theta, sigma_x, sigma_v, rule, additive: bool = Fals
     c = np.sum(W * u[None, :] * g, axis=(-2, -1)) / sigma_v
     r = g - k[:, None, None] * x - c[:, None, None] * v
     return k, c, np.sum(W * r**2, axis=(-2, -1))
+
+
+def wen_coefficients(beta, gamma_bw, n, sigma_v, sigma_z, r_vz, rule):
+    """Wen's (1980) statistical linearisation of the Bouc-Wen state equation (A = 1).
+
+    dz/dt = dv - beta |dv| |z|^(n-1) z - gamma_bw dv |z|^n  ~  C_e dv + K_e z with
+    C_e = E[d(dz/dt)/d(dv)], K_e = E[d(dz/dt)/dz] for jointly Gaussian zero-mean (dv, z)
+    (Atalik-Utku). The inner expectation over dv given z is closed-form
+    (dv | z ~ N(mu, s^2), mu = rho sigma_v z / sigma_z, s = sigma_v sqrt(1 - rho^2):
+    E[sign dv | z] = erf(mu / (s sqrt 2)), E[|dv| | z] = s sqrt(2/pi) exp(-mu^2/2s^2) +
+    mu erf(mu / (s sqrt 2))); the outer one over z uses the split rule (kink of |z|^n at
+    z = 0). For n = 1 this reproduces Wen's closed form
+    C_e = 1 - sqrt(2/pi) (beta E[dv z]/sigma_v + gamma_bw sigma_z),
+    K_e = -sqrt(2/pi) (beta sigma_v + gamma_bw E[dv z]/sigma_z).
+
+    Args: arrays of shape (N,): beta, gamma_bw (m^-n), n (1), sigma_v (m/s), sigma_z (m),
+    r_vz = E[dv z] (m^2/s); rule from :func:`split_gauss_hermite`.
+    Returns: (C_e (1), K_e (1/s)), shape (N,).
+    """
+    from scipy.special import erf
+
+    u, w = rule
+    rho = np.clip(r_vz / (sigma_v * sigma_z), -1.0 + 1e-12, 1.0 - 1e-12)
+    z = sigma_z[:, None] * u
+    mu = (rho * sigma_v / sigma_z)[:, None] * z
+    s = (sigma_v * np.sqrt(1.0 - rho**2))[:, None]
+    ef = erf(mu / (s * np.sqrt(2.0)))
+    e_abs = s * np.sqrt(2.0 / np.pi) * np.exp(-0.5 * (mu / s) ** 2) + mu * ef
+    nn = n[:, None]
+    az = np.abs(z)
+    azn1 = az ** (nn - 1.0)
+    C_e = 1.0 - beta * np.sum(w * ef * azn1 * z, -1) - gamma_bw * np.sum(w * az**nn, -1)
+    K_e = -nn[:, 0] * (beta * np.sum(w * e_abs * azn1, -1)
+                       + gamma_bw * np.sum(w * mu * azn1 * np.sign(z), -1))
+    return C_e, K_e

@@ -86,10 +86,24 @@ class StateSpace:
         cv[n:2 * n] = avec
         self.cx, self.cv = cx, cv
 
-    def matrix(self, idx, k, c):
-        """A for sets ``idx`` with memoryless isolator stiffness k (N/m), damping c."""
+    def state_output(self, q):
+        """Output vector (S,) reading the element state q (index among the q states)."""
+        e = np.zeros(self.S)
+        e[2 * self.n + q] = 1.0
+        return e
+
+    def matrix(self, idx, k, c, hyst=None):
+        """A for sets ``idx`` with memoryless isolator stiffness k (N/m), damping c.
+
+        hyst: None or (q indices (n_h,), C_e (m, n_h), K_e (m, n_h)): linearised
+        hysteretic states q' = C_e dv + K_e q (Wen's method for Bouc-Wen).
+        """
         n = self.n
         A = self.A0[idx].copy()
+        if hyst is not None:
+            for h, q in enumerate(hyst[0]):
+                A[:, 2 * n + q, n:2 * n] = hyst[1][:, h, None] * self.avec
+                A[:, 2 * n + q, 2 * n + q] = hyst[2][:, h]
         Ma = self.Minv_a[idx]  # (m, n)
         kk = k + self.gx[idx]
         cc = c + self.gv[idx]
@@ -133,7 +147,7 @@ def _log_integral(lam, w_lo, w_hi):
     return -1j * (np.log(1j * w_hi[:, None] - lam) - np.log(1j * w_lo[:, None] - lam))
 
 
-def band_variance(A, b, outputs, G0, f_lo, f_hi):
+def band_variance(A, b, outputs, G0, f_lo, f_hi, cross=()):
     """Exact variances of outputs for a flat force PSD on a band (module docstring).
 
     Args:
@@ -158,19 +172,31 @@ def band_variance(A, b, outputs, G0, f_lo, f_hi):
         Rs = [(cvec @ V) * beta for cvec in outputs]
         out = _pole_variances(lam, Rs, G0, f_lo, f_hi)
         good = stable & np.all(np.isfinite(out), axis=-1) & np.all(out > 0, axis=-1)
+        if cross:
+            cov = _pole_variances(lam, Rs, G0, f_lo, f_hi, cross)
+            good &= np.all(np.isfinite(cov), axis=-1)
+            cov[~good] = 0.0
     out[~good] = 0.0
+    if cross:
+        return out, lam, good, cov
     return out, lam, good
 
 
-def _pole_variances(lam, Rs, G0, f_lo, f_hi):
-    """G0/(2 pi) int |sum_r R_r/(i w - lam_r)|^2 dw over the band, per output (m, n_out)."""
+def _pole_variances(lam, Rs, G0, f_lo, f_hi, pairs=None):
+    """G0/(2 pi) Re int H_a conj(H_b) dw over the band, H = sum_r R_r/(i w - lam_r).
+
+    Per output a = b (variances, (m, n_out)) or, with ``pairs`` [(a, b), ...], the
+    covariances E[y_a y_b] (m, n_pairs).
+    """
     w_lo, w_hi = 2 * np.pi * f_lo, 2 * np.pi * f_hi
     I1 = _log_integral(lam, w_lo, w_hi)  # (m, S)
     D = -1.0 / (lam[:, :, None] + np.conj(lam)[:, None, :])
     T = D * (I1[:, :, None] + np.conj(I1)[:, None, :])
-    out = np.empty((lam.shape[0], len(Rs)))
-    for j, R in enumerate(Rs):
-        out[:, j] = G0 / (2 * np.pi) * np.real(np.einsum("mr,mrq,mq->m", R, T, np.conj(R)))
+    pairs = [(j, j) for j in range(len(Rs))] if pairs is None else list(pairs)
+    out = np.empty((lam.shape[0], len(pairs)))
+    for j, (a, b) in enumerate(pairs):
+        out[:, j] = G0 / (2 * np.pi) * np.real(np.einsum("mr,mrq,mq->m", Rs[a], T,
+                                                         np.conj(Rs[b])))
     return out
 
 

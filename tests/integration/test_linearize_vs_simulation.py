@@ -24,7 +24,13 @@ import numpy as np
 import pytest
 
 from sim.beam import fe
-from sim.effects import CoulombFriction, linear_model, paper_model, single_valued_limit
+from sim.effects import (
+    BoucWen,
+    CoulombFriction,
+    linear_model,
+    paper_model,
+    single_valued_limit,
+)
 from sim.excitation import random_force
 from sim.integrate import simulate
 from sim.linearize import LinStatus, equivalent_linearization
@@ -130,3 +136,21 @@ def test_strong_friction_breaks_the_gaussian_linearisation_and_is_flagged():
     assert kurtosis(dx_s) > 4.0  # far from the Gaussian 3
     assert kurtosis(dx_s) > kurtosis(dx_w)
     assert lin.reliable()[0] and not lin.reliable()[1]
+
+
+def test_bouc_wen_hysteresis_wen_linearisation_within_0p1_hz():
+    """Wen's method for a moderately hysteretic isolator: half of k_d hysteretic
+    (k_bw = 40 kN/m saturating at F_y = k_bw / (beta + gamma_bw) = 2.7 N)."""
+    st = sdof_structure(SdofRig(m1=M1, k_d=KD))
+    iso = linear_model() + BoucWen()
+    c = 2 * 0.05 * math.sqrt(KD * M1)
+    theta = np.array([41.0e3, c, 40.0e3, 1.0e4, 0.5e4, 1.0])
+    levels = LEVELS[[0, 4]]
+    lin = equivalent_linearization(st, iso, theta, level_rms_n=levels)
+    assert np.all(lin.status == LinStatus.OK)
+    assert lin.f_n[0, 0] - lin.f_n[1, 0] > 0.2  # hysteresis softens at the top level
+    for i, lv in enumerate(levels):
+        f, _, dx = simulated_modes(st, iso, theta, lv, seed=41 + i, n_modes=1,
+                                   quantity="accelerance", substeps=4)
+        assert abs(f[0] - lin.f_n[i, 0]) < 0.1
+        assert np.std(dx) == pytest.approx(lin.sigma_dx[i], rel=0.05)

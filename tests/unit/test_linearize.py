@@ -18,6 +18,7 @@ from scipy.special import gamma as Gamma
 
 from sim.beam import fe
 from sim.effects import (
+    BergFriction,
     BoucWen,
     CoulombFriction,
     CubicDamping,
@@ -211,6 +212,56 @@ def test_maxwell_element_enters_frf_exactly(sdof):
     assert r.zeta[0] == pytest.approx(-osc.real / abs(osc), rel=1e-10)
 
 
+# --- Bouc-Wen hysteresis (Wen's statistical linearisation) ---------------------------
+def test_wen_coefficients_closed_form_n1_and_brute_force_n2():
+    from sim.linearize.quadrature import wen_coefficients
+
+    rule = split_gauss_hermite(12)
+    beta, gam = np.array([1e4, 2e4]), np.array([1e4, -5e3])
+    sv, sz = np.array([1e-3, 2e-3]), np.array([3e-5, 5e-5])
+    r = np.array([0.4, -0.2]) * sv * sz
+    Ce, Ke = wen_coefficients(beta, gam, np.ones(2), sv, sz, r, rule)
+    q = math.sqrt(2 / math.pi)  # Wen (1980), n = 1
+    np.testing.assert_allclose(Ce, 1 - q * (beta * r / sv + gam * sz), rtol=1e-13)
+    np.testing.assert_allclose(Ke, -q * (beta * sv + gam * r / sz), rtol=1e-13)
+    # n = 2: E[d zdot / d v], E[d zdot / d z] by brute-force 2-D quadrature (scipy)
+    b2, g2, s_v, s_z, rho = 2e8, 1e8, 1e-3, 4e-5, 0.3
+    Ce2, Ke2 = wen_coefficients(np.array([b2]), np.array([g2]), np.array([2.0]),
+                                np.array([s_v]), np.array([s_z]),
+                                np.array([rho * s_v * s_z]), split_gauss_hermite(16))
+
+    def expect(h):
+        def dens(z1, z2):  # standard bivariate normal in (v, z) with correlation rho
+            return math.exp(-(z1**2 - 2 * rho * z1 * z2 + z2**2) / (2 * (1 - rho**2))) / (
+                2 * math.pi * math.sqrt(1 - rho**2))
+        tot = 0.0
+        for lo1, hi1 in ((-9, 0), (0, 9)):
+            for lo2, hi2 in ((-9, 0), (0, 9)):
+                tot += scipy.integrate.dblquad(lambda z2, z1: h(s_v * z1, s_z * z2)
+                                               * dens(z1, z2), lo1, hi1, lo2, hi2,
+                                               epsabs=1e-12, epsrel=1e-10)[0]
+        return tot
+
+    ce_ref = expect(lambda v, z: 1 - b2 * math.copysign(1, v) * abs(z) * z - g2 * z * z)
+    ke_ref = expect(lambda v, z: -2 * b2 * abs(v) * abs(z) - 2 * g2 * v * z)
+    assert Ce2[0] == pytest.approx(ce_ref, rel=1e-8)
+    assert Ke2[0] == pytest.approx(ke_ref, rel=1e-8)
+
+
+def test_bouc_wen_small_amplitude_is_a_spring_and_hysteresis_softens_and_damps(sdof):
+    iso = linear_model() + BoucWen()
+    kb, beta = 4.0e4, 1.0e4  # z_max = 1/(beta + gamma) = 67 um
+    th = np.array([KD, C, kb, beta, 0.5 * beta, 1.0])
+    r = equivalent_linearization(sdof, iso, th, level_rms_n=np.array([1e-5, 0.3, 0.8842]))
+    assert np.all(r.status == LinStatus.OK)
+    # sigma_z << z_max: z follows dx, the element is a spring k_bw (Bouc-Wen, A = 1)
+    f_small = math.sqrt((KD + kb) / M1) / (2 * math.pi)
+    assert r.f_n[0, 0] == pytest.approx(f_small, rel=1e-3)
+    assert r.zeta[0, 0] == pytest.approx(C / (2 * math.sqrt((KD + kb) * M1)), rel=1e-2)
+    assert np.all(np.diff(r.f_n[:, 0]) < 0) and np.all(np.diff(r.zeta[:, 0]) > 0)
+    assert r.k_static[0] == pytest.approx(KD)  # linearised hysteresis: no static part
+
+
 # --- m.d.o.f. (FE) structure ----------------------------------------------------------
 @pytest.fixture(scope="module")
 def mdof4():
@@ -338,8 +389,8 @@ def test_residual_ratio_separates_weak_from_strong_nonlinearity(sdof):
 
 # --- input errors ------------------------------------------------------------------------
 def test_input_errors_name_the_parameter(sdof):
-    with pytest.raises(ParameterError, match="bouc_wen"):
-        equivalent_linearization(sdof, linear_model() + BoucWen(), [KD, C, 4e4, 1e4, 1e4, 1.0],
+    with pytest.raises(ParameterError, match="berg_friction"):
+        equivalent_linearization(sdof, linear_model() + BergFriction(), [KD, C, 2.0, 2e-5],
                                  level_rms_n=0.1)
     with pytest.raises(ParameterError, match="level_rms_n"):
         equivalent_linearization(sdof, linear_model(), [KD, C], level_rms_n=-1.0)
