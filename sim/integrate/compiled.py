@@ -62,7 +62,7 @@ def _no_event(theta, dx, dv, z):
     return False
 
 
-def get_core(kern, tan, n_states: int, n_dof: int, events=None):
+def get_core(kern, tan, n_states: int, n_dof: int, events=None, n_lin_states: int = 0):
     """The compiled batch driver for one isolator composition and DOF count (cached).
 
     Args:
@@ -70,11 +70,12 @@ def get_core(kern, tan, n_states: int, n_dof: int, events=None):
         n_states, n_dof: compile-time constants of the driver (fixed-length loops that
             LLVM unrolls and vectorises).
         events: the event kernel ``ev(theta, dx, dv, z) -> bool`` or None (no events).
+        n_lin_states: linear internal states carried in the exact part (s = [x, v, z_lin]).
     """
-    key = (kern, tan, int(n_states), int(n_dof), events)
+    key = (kern, tan, int(n_states), int(n_dof), events, int(n_lin_states))
     core = _CORES.get(key)
     if core is None:
-        core = _make_core(kern, tan, int(n_states), int(n_dof), events)
+        core = _make_core(kern, tan, int(n_states), int(n_dof), events, int(n_lin_states))
         _CORES[key] = core
     return core
 
@@ -85,12 +86,13 @@ def get_core(kern, tan, n_states: int, n_dof: int, events=None):
 _FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
 
 
-def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, kept together
+def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one loop
     has_ev = events is not None
     ev = events if has_ev else _no_event
     nz = n_states
     n = n_dof
-    S = 2 * n
+    nzl = n_lin
+    S = 2 * n + nzl
     nzb = max(nz, 1)
     has_z = nz > 0
     zlim = Z_STIFFNESS_LIMIT
@@ -98,9 +100,9 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
     dmin = NEWTON_MIN_DENOMINATOR
 
     @njit(cache=False, fastmath=_FASTMATH, error_model="numpy")
-    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
-                avec, kl, cl, force, m, h, s0, z0, max_x, max_dx, order,
-                rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z):
+    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Ds, gs, bf, br,
+                avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
+                rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL):
         N = force.shape[0]
         s = s0.copy()
         sn = np.empty(S)
@@ -297,9 +299,14 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
                 status = _MV
                 break
             DX[k] = dx
-            GG[k] = kl * dx + cl * dv + r0
+            g = r0
+            for q in range(S):
+                g += gs[q] * s[q]
+            GG[k] = g
             for i in range(nz):
                 Z[k, i] = z[i]
+            for i in range(nzl):
+                ZL[k, i] = s[2 * n + i]
             if rec_x:
                 for i in range(n):
                     X[k, i] = s[i]
@@ -309,23 +316,23 @@ def _make_core(kern, tan, n_states, n_dof, events):  # noqa: C901 - one loop, ke
             if rec_a:
                 for i in range(n):
                     acc = bf[i] * force[k] + br[i] * r0
-                    for q in range(n):
-                        acc += Dx[i, q] * s[q] + Dv[i, q] * s[n + q]
+                    for q in range(S):
+                        acc += Ds[i, q] * s[q]
                     Acc[k, i] = acc
             n_valid = k + 1
         return status, n_valid, steps
 
     @njit(nogil=True, cache=False, fastmath=_FASTMATH, error_model="numpy")
-    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Dx, Dv, bf, br,
-                  avec, kl, cl, force, m, h, s0, z0, max_x, max_dx, order,
-                  rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, status, n_valid, steps):
+    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Ds, gs, bf, br,
+                  avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
+                  rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL, status, n_valid, steps):
         n_sets = thetas.shape[0]
         for b in range(n_sets):
             st, nv, ns = run_one(
                 thetas[b], Phi[b], gf0[b], gf1[b], grn[b], grc[b], grp[b], grn1[b],
-                grc1[b], Dx[b], Dv[b], bf[b], br[b], avec, kl[b], cl[b], force, m, h,
+                grc1[b], Ds[b], gs[b], bf[b], br[b], avec, kl[b], force, m, h,
                 s0[b], z0[b], max_x, max_dx, order, rec_x, rec_v, rec_a,
-                X[b], V[b], Acc[b], DX[b], GG[b], Z[b])
+                X[b], V[b], Acc[b], DX[b], GG[b], Z[b], ZL[b])
             status[b] = st
             n_valid[b] = nv
             steps[b] = ns

@@ -42,9 +42,12 @@ class Discretisation:
         g_f0, g_f1: (S,) response to the force's value / increment over the step.
         g_rn, g_rc, g_rp: (S,) response to r_{k+1}, r_k, r_{k-1} (quadratic rule).
         g_rn1, g_rc1: (S,) response to r_{k+1}, r_k (linear rule, first step).
-        Dx, Dv: (n, n) accelerations per unit x, v: a = Dx x + Dv v + b_f f + b_r r.
+        Ds: (n, S) accelerations per unit state: a = Ds s + b_f f + b_r r.
+        gs: (S,) linear isolator force per unit state: G = gs . s + r.
         b_f, b_r: (n,).
         h: step (s).
+
+    With linear internal states (``lin_states``) S = 2 n + n_zl: s = [x, v, z_lin].
     """
 
     Phi: np.ndarray
@@ -55,14 +58,15 @@ class Discretisation:
     g_rp: np.ndarray
     g_rn1: np.ndarray
     g_rc1: np.ndarray
-    Dx: np.ndarray
-    Dv: np.ndarray
+    Ds: np.ndarray
+    gs: np.ndarray
     b_f: np.ndarray
     b_r: np.ndarray
     h: float
 
 
-def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float):
+def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float,
+               lin_states=None):
     """Build the :class:`Discretisation` of one unbatched structure.
 
     Args:
@@ -72,6 +76,11 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float)
         k_lin: isolator linear stiffness moved into the exact part (N/m).
         c_lin: isolator linear viscous damping moved into the exact part (N s/m).
         h: step (s).
+        lin_states: None, or the linear internal states of the isolator's linear
+            elements with memory (Maxwell, Prony, fractional Kelvin-Voigt), moved into
+            the exact part: (g_z (n_zl,), A_x (n_zl,), A_v (n_zl,), A_z (n_zl, n_zl)) with
+            G_lin += g_z . z, z' = A_x dx + A_v dv + A_z z (their dx, dv terms belong in
+            k_lin, c_lin).
     """
     M = np.asarray(M, float)
     n = M.shape[0]
@@ -80,22 +89,34 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float)
     Ct = np.asarray(C, float) + c_lin * np.outer(a, a)
     Minv = np.linalg.inv(M)
     Minv = 0.5 * (Minv + Minv.T)
-    S = 2 * n
+    if lin_states is None:
+        gz = Ax = Av = np.zeros(0)
+        Az = np.zeros((0, 0))
+    else:
+        gz, Ax, Av, Az = (np.asarray(v, float) for v in lin_states)
+    nzl = gz.size
+    S = 2 * n + nzl
     A = np.zeros((S, S))
-    A[:n, n:] = np.eye(n)
-    A[n:, :n] = -Minv @ Kt
-    A[n:, n:] = -Minv @ Ct
+    A[:n, n:2 * n] = np.eye(n)
+    A[n:2 * n, :n] = -Minv @ Kt
+    A[n:2 * n, n:2 * n] = -Minv @ Ct
+    if nzl:
+        A[n:2 * n, 2 * n:] = -np.outer(Minv @ a, gz)
+        A[2 * n:, :n] = np.outer(Ax, a)
+        A[2 * n:, n:2 * n] = np.outer(Av, a)
+        A[2 * n:, 2 * n:] = Az
     e = np.zeros(n)
     e[drive] = 1.0
     b_f = Minv @ e
     b_r = -Minv @ a
     B = np.zeros((S, 2))
-    B[n:, 0] = b_f
-    B[n:, 1] = b_r
+    B[n:2 * n, 0] = b_f
+    B[n:2 * n, 1] = b_r
+    gs = np.concatenate([k_lin * a, c_lin * a, gz])
     m = 2
     # balanced form: with v~ = h v the blocks of A h are O(1) (I, -M^-1 K' h^2, -M^-1 C' h)
     # instead of spanning h ... (w h)^2 / h, so expm needs few squarings and stays accurate
-    D = np.concatenate([np.ones(n), np.full(n, h)])
+    D = np.concatenate([np.ones(n), np.full(n, h), np.ones(nzl)])
     Z = np.zeros((S + 3 * m, S + 3 * m))
     Z[:S, :S] = (D[:, None] * A / D[None, :]) * h
     Z[:S, S:S + m] = D[:, None] * B * h
@@ -113,5 +134,5 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float)
         Phi=c(Phi), g_f0=c(G0[:, 0]), g_f1=c(G1[:, 0]),
         g_rn=c(0.5 * (r1 + r2)), g_rc=c(r0 - r2), g_rp=c(0.5 * (r2 - r1)),
         g_rn1=c(r1), g_rc1=c(r0 - r1),
-        Dx=c(A[n:, :n]), Dv=c(A[n:, n:]), b_f=c(b_f), b_r=c(b_r), h=float(h),
+        Ds=c(A[n:2 * n, :]), gs=c(gs), b_f=c(b_f), b_r=c(b_r), h=float(h),
     )

@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.effects import Maxwell, linear_model, multivalued_displacement, paper_model
+from sim.effects import (
+    BoucWen,
+    FractionalKelvinVoigt,
+    Maxwell,
+    linear_model,
+    multivalued_displacement,
+    paper_model,
+)
 from sim.integrate import Status, simulate
 from sim.rigs import SdofRig
 from sim.structure import sdof_structure
@@ -83,39 +90,71 @@ def test_negative_stiffness_is_multivalued_at_start():
     assert not np.any(s.x)
 
 
-def test_maxwell_state_harmonic_matches_complex_stiffness():
-    """k_d + c + Maxwell (state q): steady state equals the FRF with the element's complex
-    stiffness k_m i w c_m / (k_m + i w c_m); the state path converges at order ~3."""
-    iso = linear_model() + Maxwell()
-    km, cm = 3.0e4, 15.0  # tau = 0.5 ms: h / tau ~ 1
-    th = [KD, C, km, cm]
-    F, f_hz = 1.0, 32.0
-    N = 3 * 2048
-    t = np.arange(N) / FS
+def _image_sum_response(kstar_fn, F, f_hz, t):
+    """Steady state at the samples of a sampled sine held piecewise linear (images of the
+    hold summed, see test_integrate_linear) for an s.d.o.f. with complex stiffness k*."""
     js = np.arange(-300, 301)
-    w = 2 * np.pi * (f_hz + js * FS)
-    kstar = KD + 1j * w * C + km * cm * 1j * w / (km + 1j * w * cm)
-    amp = F * np.sum(np.sinc(f_hz / FS + js) ** 2 / (kstar - w**2 * M1))
-    exact = np.imag(amp * np.exp(2j * np.pi * f_hz * t))
-    keep = t > 2.5
-    errs = []
-    for m in (1, 2):
-        s = simulate(_sdof(), iso, th, F * np.sin(2 * np.pi * f_hz * t), FS, substeps=m)
-        assert s.ok
-        errs.append(np.max(np.abs(s.x[keep, 0] - exact[keep])) / np.max(np.abs(exact)))
-        # G includes the Maxwell force k_m (dx - q)
-        np.testing.assert_allclose(s.G, KD * s.dx + C * s.v[:, 0] + km * (s.dx - s.z[:, 0]),
-                                   rtol=1e-12, atol=1e-12 * np.max(np.abs(s.G)))
-    assert errs[0] < 1e-4
-    assert errs[0] / errs[1] > 5.0
+    fr = f_hz + js * FS
+    w = 2 * np.pi * fr
+    amp = F * np.sum(np.sinc(f_hz / FS + js) ** 2 / (kstar_fn(fr) - w**2 * M1))
+    return np.imag(amp * np.exp(2j * np.pi * f_hz * t))
 
 
-def test_stiff_state_is_unstable_step_and_substeps_cure_it():
+def test_maxwell_state_is_exact_in_the_linear_part():
+    """k_d + c + Maxwell (state q, tau = 0.5 ms ~ h): a linear element with memory joins the
+    exact linear part, so the steady state equals the FRF with k* = k_d + i w c +
+    k_m i w c_m / (k_m + i w c_m) to rounding, and z records q."""
     iso = linear_model() + Maxwell()
-    th = [KD, C, 3.0e4, 3.0]  # tau = 0.1 ms: h / tau = 4.9 > 1.5
+    km, cm = 3.0e4, 15.0
+    F, f_hz = 1.0, 32.0
+    t = np.arange(3 * 2048) / FS
+
+    def kstar(fr):
+        iw = 2j * np.pi * fr
+        return KD + iw * C + km * cm * iw / (km + iw * cm)
+
+    exact = _image_sum_response(kstar, F, f_hz, t)
+    s = simulate(_sdof(), iso, [KD, C, km, cm], F * np.sin(2 * np.pi * f_hz * t), FS)
+    keep = t > 2.5
+    assert s.ok
+    assert np.max(np.abs(s.x[keep, 0] - exact[keep])) / np.max(np.abs(exact)) < 1e-8
+    # G includes the Maxwell force k_m (dx - q) with q the recorded state
+    np.testing.assert_allclose(s.G, KD * s.dx + C * s.v[:, 0] + km * (s.dx - s.z[:, 0]),
+                               rtol=0, atol=1e-10 * np.max(np.abs(s.G)))
+
+
+def test_fractional_kelvin_voigt_stiff_states_exact_at_one_step_per_sample():
+    """7 relaxation states with rates up to 1.8e4 1/s (h r = 8.8, far beyond any explicit
+    limit) integrate at fs = 2048 Hz, substeps = 1, matching the realised k*."""
+    fkv = FractionalKelvinVoigt(band_hz=(20.0, 500.0), margin_decades=1.0)
+    assert fkv.rates.max() / FS > 5.0
+    iso = linear_model() + fkv
+    th_f = fkv.default_theta()
+    F, f_hz = 1.0, 32.0
+    t = np.arange(3 * 2048) / FS
+
+    def kstar(fr):
+        k = fkv.complex_stiffness(th_f, np.abs(fr), exact=False)
+        return KD + 2j * np.pi * fr * C + np.where(fr < 0, np.conj(k), k)
+
+    exact = _image_sum_response(kstar, F, f_hz, t)
+    s = simulate(_sdof(), iso, np.r_[KD, C, th_f], F * np.sin(2 * np.pi * f_hz * t), FS)
+    keep = t > 2.5  # slowest branch rate ~ 40 1/s: transient < 1e-40
+    assert s.ok
+    assert np.max(np.abs(s.x[keep, 0] - exact[keep])) / np.max(np.abs(exact)) < 1e-8
+
+
+def test_stiff_nonlinear_state_is_unstable_step_and_substeps_cure_it():
+    """Bouc-Wen (non-linear state, integrated by AB3/AM3 PECE): dz'/dz ~ -(beta + gamma)
+    |dv| is stiff for beta = gamma = 1e6 m^-1 at |dv| ~ 5 mm/s: h |dz'/dz| > 1.5."""
+    iso = linear_model() + BoucWen()
+    th = [KD, C, 4.0e4, 1.0e6, 1.0e6, 1.0]
     f = np.random.default_rng(6).normal(0.0, 1.0, 512)
     s = simulate(_sdof(), iso, th, f, FS)
     assert s.status == Status.UNSTABLE_STEP
     assert np.all(np.isfinite(s.x)) and not np.any(s.x[s.n_valid:])
-    s4 = simulate(_sdof(), iso, th, f, FS, substeps=4)  # h / tau = 1.2
+    s4 = simulate(_sdof(), iso, th, f, FS, substeps=4)
     assert s4.ok and np.all(np.isfinite(s4.x))
+    # and the cured run is converged: 4 vs 16 substeps agree
+    s16 = simulate(_sdof(), iso, th, f, FS, substeps=16)
+    assert np.max(np.abs(s4.x - s16.x)) < 1e-3 * np.max(np.abs(s16.x))
