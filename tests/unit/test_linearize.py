@@ -344,6 +344,16 @@ def test_batch_equals_loop_and_is_reproducible(sdof):
     r2 = equivalent_linearization(sdof, iso, th, level_rms_n=LEVELS)
     for name in ("k_eq", "sigma_dx", "f_n", "zeta", "iterations"):
         np.testing.assert_array_equal(getattr(r, name), getattr(r2, name))
+    # a batched structure (one m1 per set) broadcasts with theta's batch
+    m1 = np.linspace(1.0, 2.0, 6)
+    rb = equivalent_linearization(sdof_structure(SdofRig(m1=m1, k_d=KD)), iso, th,
+                                  level_rms_n=LEVELS[-1])
+    for i in (0, 5):
+        s = equivalent_linearization(sdof_structure(SdofRig(m1=m1[i], k_d=KD)), iso, th[i],
+                                     level_rms_n=LEVELS[-1])
+        assert rb.f_n[i, 0] == pytest.approx(s.f_n[0], rel=1e-12)
+    empty = equivalent_linearization(sdof, iso, np.zeros((0, 4)), level_rms_n=LEVELS)
+    assert empty.f_n.shape == (0, 5, 1)
 
 
 def test_non_physical_and_invalid_sets_are_statuses_without_nan(sdof):
