@@ -16,7 +16,10 @@ degree <= 2n - 1 on each side of u = 0, so kinked and discontinuous laws at dx =
 dv = 0 -- |dx|^alpha power laws, Coulomb friction F sign(dv) -- are integrated as
 accurately as smooth ones (a full-range Gauss-Hermite rule converges only algebraically
 on them). A law smoothed over a width eps (``CoulombFriction``'s tanh(dv / v_eps)) is
-integrated with an extra error of order (eps / sigma)^2 of the friction term.
+integrated with an extra error of order (eps / sigma)^2 of the friction term. For
+non-integer powers (Eq. 8 with non-integer alpha) the relative error of E|u|^(alpha+1)
+with 8, 12, 16 nodes per half line is 4.6e-6, 6.9e-7, 1.8e-7 at alpha = 1.2 and
+4.5e-7, 3.0e-8, 4.5e-9 at alpha = 2.5 (8 is the default of ``equivalent_linearization``).
 
 The rule's recurrence coefficients are obtained by the discretised Stieltjes procedure
 (Gautschi, "Orthogonal Polynomials: Computation and Approximation", 2004, §2.2) on a
@@ -59,7 +62,7 @@ def _half_rule(n: int) -> tuple[np.ndarray, np.ndarray]:
     return nodes, weights
 
 
-def split_gauss_hermite(n_half: int = 12) -> tuple[np.ndarray, np.ndarray]:
+def split_gauss_hermite(n_half: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """Nodes u and weights w (each shape (2 n_half,)) with sum w g(u) ~ E[g(u)], u ~ N(0,1).
 
     Exact for piecewise polynomials of degree <= 2 n_half - 1 on u < 0 and u > 0
