@@ -15,9 +15,19 @@ noise *and* non-linear distortion). It is estimated from the data as
 
 std(|H1|) = |H1| sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d)) (:func:`sim.measure.h1_std`);
 (n_d - 1) instead of n_d makes the residual-spectrum estimate unbiased (one complex degree
-of freedom per bin goes into H1). Each bin contributes two real Gaussian terms (real and
-imaginary part, variance s^2 / 2 each): log p = -log(pi s^2) - |H1 - H_model|^2 / s^2.
-A relative floor ``min_rel_sd`` keeps s > 0 for noise-free synthetic data.
+of freedom per bin goes into H1). s^2 is itself an estimate with m = n_d - 1 complex
+degrees of freedom (a scaled Gamma(m) variable, independent of the H1 error), so with few
+averages a Gaussian with s^2 plugged in is overconfident: E|H1 - H|^2 / s^2 = m / (m - 1)
+(1.2 for 32 s records of 4 s segments). ``noise="student-t"`` (default) marginalises the
+true variance (precision ~ Gamma(m, rate m s^2)):
+
+    log p = -log(pi s^2) - (m + 1) log(1 + |H1 - H_model|^2 / (m s^2)),
+
+the complex Student-t; ``noise="gaussian"`` uses log p = -log(pi s^2) - |H1 - H|^2 / s^2
+(the limit m -> inf). Each bin's log density is split equally over its two pointwise terms
+(real and imaginary part; exact per part for the Gaussian): sum over ``part`` for per-bin
+values (LOO per bin). A relative floor ``min_rel_sd`` keeps s > 0 for noise-free
+synthetic data.
 
 Independence between bins. Hann-windowed DFT values of a locally white signal at bins k
 and k + j are correlated by -2/3 (j = 1), 1/6 (j = 2) and 0 (j >= 3); the H1 errors, being
@@ -507,6 +517,7 @@ class SpectralLikelihood(Likelihood):
             (e.g. ``{"factor": 8}``) applied to raw records before the spectra.
         frf_method: "linearized" (default) or "simulated" for non-linear isolators.
         min_rel_sd: floor of s / |H1| (default 1e-4).
+        noise: "student-t" (default) or "gaussian" (module doc).
         simulator_options: options of :class:`calib.likelihood.timedomain.RigSimulator`
             for ``frf_method="simulated"``.
 
@@ -517,7 +528,7 @@ class SpectralLikelihood(Likelihood):
                  rig_params=(), band_hz=(5.0, 100.0), nperseg: int | None = None,
                  overlap: float = 0.5, window="hann", bin_stride: int = 2, chain=None,
                  frf_method: str = "linearized", min_rel_sd: float = 1e-4, n_quad: int = 12,
-                 tol: float = 1e-9, simulator_options=None):
+                 tol: float = 1e-9, simulator_options=None, noise: str = "student-t"):
         runs = list(runs)
         if not runs or not all(isinstance(r, RunData) for r in runs):
             raise ParameterError("runs", "a non-empty sequence of RunData", runs)
@@ -527,6 +538,9 @@ class SpectralLikelihood(Likelihood):
                 if ch.name not in r.responses:
                     raise ParameterError(f"runs[{r.label}].responses", f"a record of channel "
                                          f"'{ch.name}'", sorted(r.responses))
+        if noise not in ("student-t", "gaussian"):
+            raise ParameterError("noise", "'student-t' or 'gaussian'", noise)
+        self.noise = noise
         if int(bin_stride) != bin_stride or bin_stride < 1:
             raise ParameterError("bin_stride", "an integer >= 1", bin_stride)
         lo, hi = (float(b) for b in band_hz)
@@ -613,33 +627,44 @@ class SpectralLikelihood(Likelihood):
         return out, ok
 
     def log_likelihood_pointwise(self, theta_full):
-        """(N, P) -> (N, n_obs): per bin two terms (real, imaginary), -inf rows if invalid."""
+        """(N, P) -> (N, n_obs): per bin two terms (real, imaginary part; each half of the
+        bin's log density), -inf rows where invalid."""
         t = self._check_theta(theta_full)
         Hm, ok = self.predict_frf(t)
         blocks = []
         for r, sp in enumerate(self.spectra):
+            m = sp.n_effective - 1.0
             for c in range(len(self.channels)):
                 d = sp.h1[c][None, :] - Hm[self._names[r][c]]
                 v = sp.var[c][None, :]
-                base = -0.5 * (_LOG_PI + np.log(v))  # -0.5 log(pi s^2) per part
-                ll = np.stack([base - d.real**2 / v, base - d.imag**2 / v], axis=-1)
+                if self.noise == "gaussian":
+                    base = -0.5 * (_LOG_PI + np.log(v))  # -0.5 log(pi s^2) per part
+                    ll = np.stack([base - d.real**2 / v, base - d.imag**2 / v], axis=-1)
+                else:
+                    lb = -_LOG_PI - np.log(v) - (m + 1.0) * np.log1p(
+                        (d.real**2 + d.imag**2) / (m * v))
+                    ll = np.repeat(0.5 * lb[..., None], 2, axis=-1)
                 blocks.append(ll.reshape(t.shape[0], -1))
         out = np.concatenate(blocks, axis=1)
         out[~ok] = -np.inf
         return out
 
     def predict(self, theta_full, rng=None):
-        """``{H_<ch>_<run>: (N, n_bins, 2)}``: model FRF (rng None) or a replicated H1 with
-        the Bendat-Piersol noise (posterior predictive); NaN rows where invalid."""
+        """``{H_<ch>_<run>: (N, n_bins, 2)}``: model FRF (rng None) or a replicated H1 drawn
+        from the noise model (posterior predictive); NaN rows where invalid."""
         Hm, ok = self.predict_frf(theta_full)
         g = None if rng is None else np.random.default_rng(rng)
         out = {}
         for r, sp in enumerate(self.spectra):
+            m = sp.n_effective - 1.0
             for c in range(len(self.channels)):
                 n = self._names[r][c]
                 h = Hm[n]
                 if g is not None:
-                    s = np.sqrt(sp.var[c] / 2.0)
+                    v = np.broadcast_to(sp.var[c], h.shape)
+                    if self.noise == "student-t":
+                        v = v * m / g.gamma(m, 1.0, size=h.shape)
+                    s = np.sqrt(v / 2.0)
                     h = h + s * (g.standard_normal(h.shape) + 1j * g.standard_normal(h.shape))
                 v = np.stack([h.real, h.imag], axis=-1)
                 v[~ok] = np.nan
