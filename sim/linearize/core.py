@@ -227,7 +227,8 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
         theta: B_sets + (n_params,), in ``isolator.param_names`` order (SI).
         level_rms_n: force r.m.s. (N), scalar or 1-D array of levels -> trailing axis.
         band_hz: (f_lo, f_hi) of the flat force spectrum (Hz); the paper's (0, 1024).
-        tol: relative tolerance on sigma_dx and sigma_dv.
+        tol: relative tolerance on sigma_dx and sigma_dv (and on the correlation of dv
+            with each Bouc-Wen state).
         max_iter: maximum number of fixed-point iterations.
         n_quad: Gauss nodes per half line of the split Gauss-Hermite rule (quadrature);
             the default 8 is exact for piecewise polynomial laws up to degree 15 and
@@ -295,7 +296,11 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
         ve_blocks, hq = _with_hysteresis(ve_blocks, bw, Tq)
         bw_par = [(Tq[:, ps][:, 1], Tq[:, ps][:, 2], Tq[:, ps][:, 3]) for _, ps, _ in bw]
         k_bw = sum(Tq[:, ps][:, 0] for _, ps, _ in bw)
-    ss = StateSpace(*mats, structure.isolator_vector(), structure.drive, ve_blocks)
+    try:
+        ss = StateSpace(*mats, structure.isolator_vector(), structure.drive, ve_blocks)
+    except np.linalg.LinAlgError:
+        raise ParameterError("structure", "a positive definite mass matrix M (every DOF "
+                             "with mass; condense massless DOFs first)") from None
     outs = (ss.cx, ss.cv) + tuple(ss.state_output(q) for q in hq)
     nh = len(hq)
     cross = tuple((1, 2 + h) for h in range(nh))  # E[dv q_h]

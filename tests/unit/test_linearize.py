@@ -33,7 +33,7 @@ from sim.effects import (
 from sim.errors import ParameterError
 from sim.linearize import LinStatus, equivalent_linearization, split_gauss_hermite
 from sim.rigs import MdofRig, SdofRig
-from sim.structure import sdof_structure
+from sim.structure import LinearStructure, sdof_structure
 
 M1, KD, ZETA = 1.3, 81.0e3, 0.068  # Table 2, Isolator 1 (kg, N/m, 1)
 C = 2 * ZETA * math.sqrt(KD * M1)  # SI viscous coefficient, 44.6 N s/m
@@ -412,5 +412,9 @@ def test_input_errors_name_the_parameter(sdof):
     with pytest.raises(ParameterError, match="structure"):
         equivalent_linearization(SdofRig(m1=M1, k_d=KD), linear_model(), [KD, C],
                                  level_rms_n=0.1)
+    bad_m = LinearStructure(M=np.zeros((1, 1)), C=np.zeros((1, 1)), K=np.zeros((1, 1)),
+                            dofs=("m1",), isolator=(0, None))
+    with pytest.raises(ParameterError, match="structure"):
+        equivalent_linearization(bad_m, linear_model(), [KD, C], level_rms_n=0.1)
     with pytest.raises(ParameterError, match="isolator"):
         equivalent_linearization(sdof, "paper", [KD, C], level_rms_n=0.1)
