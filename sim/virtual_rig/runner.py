@@ -402,7 +402,8 @@ def _truth(plan, rig, structure, k_lin, c_lin, modes, infos, out) -> dict:
         "plan": plan.source,
     }
     if structure is not None:
-        t["rig_model"] = {"class": type(rig).__name__, "parameters": rig.parameters(),
+        params = dict(rig.parameters(), k_d=k_lin, c=c_lin)  # the linear part (rig docs)
+        t["rig_model"] = {"class": type(rig).__name__, "parameters": params,
                           "dofs": list(structure.dofs),
                           "isolator_dofs": list(structure.isolator)}
         if plan.model is not None:

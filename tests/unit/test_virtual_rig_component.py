@@ -73,6 +73,7 @@ def test_imposed_motion_is_the_planned_one(made):
     assert truth["runs"][2]["dx_rms_m"] == pytest.approx(1.5e-4, rel=1e-6)
 
 
+@pytest.mark.slow  # compiles the RK4 state driver (~8 s)
 def test_maxwell_branch_has_its_complex_stiffness(tmp_path):
     plan = copy.deepcopy(PLAN)
     km, cm = 2.0e4, 20.0
