@@ -13,10 +13,19 @@ is *piecewise linear* between them (first-order hold). Outputs are at the same s
 x(0) = x0, v(0) = v0 (default rest), z(0) = z0 (default ``isolator.initial_state()``).
 
 Methods. ``"compiled"`` (default): exact exponential integration of the linear part --
-including the isolator's LinearSpring k_d and ViscousDamper c -- with the non-linear
-remainder as a quadratically interpolated input (order 3), numba; see
-:mod:`sim.integrate.compiled`. ``"reference"``: scipy ``solve_ivp`` (DOP853, rtol 1e-10),
-see :mod:`sim.integrate.reference`.
+the structure plus the isolator's linear elements: LinearSpring k_d, ViscousDamper c and
+linear elements with memory (Maxwell, Prony series, fractional Kelvin-Voigt, whose states
+join [x, v]; their matrices are probed from their kernels) -- with the non-linear remainder
+(PowerLawStiffness, friction, Bouc-Wen ...) as a quadratically interpolated input (order 3)
+and its states by AB3/AM3 PECE, numba; see :mod:`sim.integrate.compiled`. The linear
+part has no step-size limit (beam rotations, stiff k_d, fast relaxation rates), unlike
+the explicit RKF45 of the paper (§7). ``"reference"``: scipy ``solve_ivp`` (DOP853,
+rtol 1e-10) on the total force, see :mod:`sim.integrate.reference`.
+
+Accuracy (tests/integration/test_integrator_accuracy.py): Eq. 8 at 10 N r.m.s. white
+force (0-1024 Hz, fs = 2048 Hz, substeps = 1): relative r.m.s. difference to the reference
+~3e-5 (s.d.o.f.), ~1e-5 (FE N_be = 4); measured order 3. Hysteretic / friction elements
+(non-smooth in dv) converge at lower order: use substeps >= 4 for them.
 
 Statuses (:class:`sim.integrate.status.Status`): no exception and no NaN for any parameter
 value -- a failing set stops at the failing sample, the rest of its outputs are zero, and

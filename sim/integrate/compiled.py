@@ -70,9 +70,10 @@ def get_core(kern, tan, n_states: int, n_dof: int, events=None, n_lin_states: in
         n_states, n_dof: compile-time constants of the driver (fixed-length loops that
             LLVM unrolls and vectorises).
         events: the event kernel ``ev(theta, dx, dv, z) -> bool`` or None (no events).
-        n_lin_states: linear internal states carried in the exact part (s = [x, v, z_lin]).
+        n_lin_states: linear internal states carried in the exact part (s = [x, v, z_lin]);
+            only whether it is > 0 is a compile-time constant (one core serves every count).
     """
-    key = (kern, tan, int(n_states), int(n_dof), events, int(n_lin_states))
+    key = (kern, tan, int(n_states), int(n_dof), events, int(n_lin_states) > 0)
     core = _CORES.get(key)
     if core is None:
         core = _make_core(kern, tan, int(n_states), int(n_dof), events, int(n_lin_states))
@@ -91,8 +92,8 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
     ev = events if has_ev else _no_event
     nz = n_states
     n = n_dof
-    nzl = n_lin
-    S = 2 * n + nzl
+    has_lin = n_lin > 0
+    S_const = 2 * n
     nzb = max(nz, 1)
     has_z = nz > 0
     zlim = Z_STIFFNESS_LIMIT
@@ -104,6 +105,8 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                 avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
                 rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL):
         N = force.shape[0]
+        S = s0.shape[0] if has_lin else S_const
+        nzl = S - 2 * n
         s = s0.copy()
         sn = np.empty(S)
         z = np.zeros(nzb)
