@@ -1,0 +1,158 @@
+"""TimeDomainLikelihood / RigSimulator: steady state, discretisation order, decimation,
+noise model, -inf rows, layout.
+
+The reference steady state of the linear s.d.o.f. rig under a periodic band-limited force
+is computed in the frequency domain (a = IDFT(H F), H the textbook accelerance), not by
+the code under test.
+"""
+
+import numpy as np
+import pytest
+
+from calib.likelihood.spectral import ResponseChannel, RunData
+from calib.likelihood.timedomain import RigSimulator, TimeDomainLikelihood, _brickwall
+from sim.effects import linear_model, paper_model
+from sim.excitation import random_force
+from sim.rigs import SdofRig
+from sim.structure import sdof_structure
+
+M1, KD, C = 1.33, 81e3, 44.6
+FS = 256.0
+ST = sdof_structure(SdofRig(m1=M1, k_d=1.0))
+
+
+def _acc(f_hz, k=KD, c=C, m=M1):
+    w = 2 * np.pi * f_hz
+    return -(w**2) / (k - m * w**2 + 1j * w * c)
+
+
+def _force(seed, duration=8.0, level=0.3):
+    return random_force(duration, FS, level, band_hz=(0.0, 100.0), rng=seed).f
+
+
+def _exact(f):
+    F = np.fft.rfft(f)
+    return np.fft.irfft(_acc(np.fft.rfftfreq(f.size, 1 / FS)) * F, f.size)
+
+
+def _run(f, a, label="r"):
+    return RunData(label, FS, f, {"a1": a}, band_hz=(0.0, 100.0), periodic=True)
+
+
+def test_periodic_preroll_gives_the_exact_steady_state_second_order_in_the_step():
+    f = _force(1)
+    ref = _exact(f)
+    errs = []
+    for r in (4, 8, 16):
+        sim = RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, ref)],
+                           oversample=r)
+        y, ok = sim.simulate_run(np.array([[KD, C]]), 0)
+        assert ok.all()
+        errs.append(np.linalg.norm(y[0, 0] - ref) / np.linalg.norm(ref))
+    # first-order-hold input: relative error ~ (pi f_n / (r fs))^2 / 3 at the resonance
+    # f_n = 39.3 Hz that dominates the response -> ratio 4 per halving of the step
+    fn = np.sqrt(KD / M1) / (2 * np.pi)
+    for r, e in zip((4, 8, 16), errs, strict=True):
+        assert 0.5 < e / ((np.pi * fn / (r * FS)) ** 2 / 3) < 1.5, (r, e)
+    assert 3.0 < errs[0] / errs[1] < 5.0 and 3.0 < errs[1] / errs[2] < 5.0
+    # the default pre-roll (ln 1e6 / decay rate c / 2 m) settles the record: the first
+    # and last seconds are equally accurate
+    d = np.abs(y[0, 0] - ref)
+    n1 = int(FS)
+    assert np.max(d[:n1]) < 3 * np.max(d[-n1:]) + 1e-12
+
+
+def test_brickwall_decimation_keeps_white_noise_white():
+    g = np.random.default_rng(0)
+    x = g.standard_normal(2**16)
+    for q in (2, 4):
+        y = _brickwall(x, q, x.size // q)
+        assert abs(np.var(y) * q - 1.0) < 0.03
+        rho = np.mean(y[1:] * y[:-1]) / np.var(y)
+        assert abs(rho) < 0.03
+
+
+def _lik_with_noise(sigma, seed=3, decimate=1, durations=(8.0,), iso=None, theta=(KD, C)):
+    iso = iso or linear_model()
+    runs = []
+    for i, d in enumerate(durations):
+        f = _force(seed + i, duration=d)
+        runs.append(_run(f, np.zeros_like(f), label=f"r{i}"))
+    clean = TimeDomainLikelihood(runs, ST, iso, [ResponseChannel("a1")], oversample=4)
+    g = np.random.default_rng(seed)
+    noisy = []
+    for r, run in enumerate(runs):
+        y, ok = clean.sim.simulate_run(np.array([list(theta) + [1.0]]), r)
+        assert ok.all()
+        noisy.append(_run(run.force, y[0, 0] + sigma * g.standard_normal(run.n_samples),
+                          run.label))
+    return TimeDomainLikelihood(noisy, ST, iso, [ResponseChannel("a1")], oversample=4,
+                                decimate=decimate)
+
+
+def test_noise_sd_maximising_the_likelihood_is_the_noise_level():
+    # at the true model parameters the Gaussian log-likelihood in sigma peaks at the
+    # sample noise sd; after decimation by q at sigma / sqrt(q) (white noise stays white)
+    s0 = 0.02
+    for q in (1, 2):
+        lik = _lik_with_noise(s0, decimate=q)
+        sig = np.linspace(0.5, 1.5, 201) * s0 / np.sqrt(q)
+        ll = lik.log_likelihood(np.column_stack([np.full(sig.size, KD), np.full(sig.size, C),
+                                                 sig]))
+        best = sig[np.argmax(ll)]
+        assert abs(best / (s0 / np.sqrt(q)) - 1.0) < 0.03
+    # and the k_d curvature gives a sd that shrinks with the record as 1/sqrt(T)
+    sds = []
+    for T in (4.0, 16.0):
+        lik = _lik_with_noise(s0, durations=(T,))
+        h = 2.0
+        ll = lik.log_likelihood(np.array([[KD - h, C, s0], [KD, C, s0], [KD + h, C, s0]]))
+        sds.append(h / np.sqrt(-(ll[0] - 2 * ll[1] + ll[2])))
+    assert abs(sds[0] / sds[1] - 2.0) < 0.25
+
+
+def test_invalid_sets_and_unstable_simulations_give_minus_inf():
+    lik = _lik_with_noise(0.02, iso=paper_model(), theta=(KD, C, 2.0, 1e8))
+    th = np.array([[KD, C, 2.0, 1e8, 0.02],
+                   [KD, C, 2.0, 1e8, 0.0],      # sigma = 0
+                   [KD, C, 2.0, 1e8, -0.01],    # sigma < 0
+                   [-KD, C, 2.0, 1e8, 0.02],    # out of bounds
+                   [KD, C, 2.0, 1e11, 0.02]])   # Eq. 8 multi-valued within the record
+    ll = lik.log_likelihood_pointwise(th)
+    assert not np.any(np.isnan(ll))
+    assert np.all(np.isfinite(ll[0]))
+    assert np.all(ll[1:] == -np.inf)
+    y, ok = lik.sim.simulate_run(th[-1:], 0)
+    assert not ok[0] and np.all(y == 0.0)
+    pred = lik.predict(th)["y_a1_r0"]  # the noise sd does not enter the noise-free mean
+    assert np.all(np.isnan(pred[3:])) and np.all(np.isfinite(pred[:3]))
+
+
+def test_block_layout_and_predictive_draws():
+    lik = _lik_with_noise(0.02, durations=(8.0, 4.0), decimate=2)
+    assert lik.param_names == ("k_d", "c", "sigma_a1")
+    assert lik.obs_shapes() == {"y_a1_r0": (8,), "y_a1_r1": (4,)}
+    assert lik.n_obs == 12
+    np.testing.assert_allclose(lik.coords()["block_r0"], np.arange(8.0))
+    obs = lik.observed()
+    assert obs["y_a1_r0_series"].shape == (8, 128)
+    th = np.tile([KD, C, 0.02 / np.sqrt(2)], (200, 1))
+    rep = lik.predict(th, rng=5)["y_a1_r0_series"]
+    mean = lik.predict(th[:1])["y_a1_r0_series"][0]
+    assert abs(np.std(rep - mean) / (0.02 / np.sqrt(2)) - 1.0) < 0.02
+    # the per-block sums are the whole-record Gaussian log density
+    ll = lik.log_likelihood_pointwise(th[:1])[0]
+    r = np.concatenate([v.ravel() for v in lik.residuals(th[:1]).values()])
+    s = 0.02 / np.sqrt(2)
+    ref = np.sum(-0.5 * (r / s) ** 2 - np.log(s) - 0.5 * np.log(2 * np.pi))
+    assert abs(ll.sum() / ref - 1.0) < 1e-10
+
+
+def test_validation_names_the_field():
+    f = _force(0)
+    with pytest.raises(Exception, match="block_s"):
+        TimeDomainLikelihood([_run(f, f)], ST, linear_model(), [ResponseChannel("a1")],
+                             block_s=100.0)
+    with pytest.raises(Exception, match="oversample"):
+        TimeDomainLikelihood([_run(f, f)], ST, linear_model(), [ResponseChannel("a1")],
+                             oversample=0)
