@@ -7,11 +7,15 @@ Built-in models (:data:`BUILTIN_MODELS`):
 
 * ``linear`` -- the quasi-linear isolator of §4-6: LinearSpring + ViscousDamper, free
   (k_d N/m, c N s/m) with the effects library's default priors;
-* ``paper`` -- Eq. 8 with viscous damping (§7): k_d x - gamma x|x|^(alpha-1) + c x', free
-  (k_d, c, alpha, gamma). gamma's prior is normal(0, 1e10) N/m^alpha (wider than the
-  effects default 1e8: at the micrometre r.m.s. deflections of the paper's force levels a
-  gamma of order 1e9 N/m^2 is needed to move f_n at all, see studies/paper_posteriors.py);
-  alpha uniform(1.2, 3.5).
+* ``paper`` -- Eq. 8 with viscous damping (§7): k_d x - gamma x|x|^(alpha-1) + c x'. Sampled
+  as (k_d, c, alpha, eps_gamma) with eps_gamma = gamma x_ref^(alpha-1) / k_d at the
+  reference deflection x_ref = ``gamma_ref_m`` = 10 um (prior normal(0, 0.5); alpha
+  uniform(1.2, 3.5)); gamma (N/m^alpha) is reported as a derived posterior variable. Why:
+  gamma's unit changes with alpha, and at the micrometre r.m.s. deflections of the paper's
+  levels the data see gamma sigma^(alpha-1), so (alpha, gamma) lie on a ridge curved like
+  sigma^-(alpha-1) ~ e^(11.5 (alpha-1)) on which the MAP search and the ensemble sampler
+  fail; (alpha, eps_gamma) is nearly orthogonal. ``gamma_ref_m=None`` samples gamma itself
+  (prior normal(0, 1e10) N/m^alpha).
 
 Both include the free model-error scales ``sigma_f_model`` ~ halfnormal(1 Hz) and
 ``sigma_zeta_model`` ~ halfnormal(0.01) (``model_error=False`` drops them; see
@@ -37,18 +41,21 @@ from sim.effects import EFFECTS, Element, Isolator, Param, Prior, linear_model, 
 from sim.errors import ParameterError
 from sim.rigs import PARAMETER_UNITS
 
-from .likelihood.modal_table import ERROR_PARAMS, RIG_ALIASES
+from .likelihood.modal_table import ERROR_PARAMS, RIG_ALIASES, power_law_names
 from .priors import PRIOR_KINDS, make_prior
 from .space import ParameterSpace
 
 __all__ = ["ModelSpec", "FreeParam", "BUILTIN_MODELS", "builtin_spec", "load_model_spec",
-           "parse_model_spec", "resolve_model", "RIG_PARAMETERS", "DEFAULT_ERROR_PRIORS"]
+           "parse_model_spec", "resolve_model", "RIG_PARAMETERS", "DEFAULT_ERROR_PRIORS",
+           "EPS_PRIOR", "isolator_params"]
 
 #: rig parameters a spec may fix or free (name -> unit); the isolator owns k_d, c, eta
 RIG_PARAMETERS: dict[str, str] = {
     **{k: u for k, u in PARAMETER_UNITS.items() if k not in ("k_d", "c", "eta")},
     "k_r": "N m/rad",
 }
+#: prior of eps_gamma (relative Eq. 8 stiffness change at x_ref; |eps| ~ 1 is strong)
+EPS_PRIOR = Prior("normal", (0.0, 0.5))
 DEFAULT_ERROR_PRIORS = {"f": Prior("halfnormal", (1.0,)), "zeta": Prior("halfnormal", (0.01,))}
 BUILTIN_MODELS = {
     "linear": "LinearSpring + ViscousDamper (quasi-linear, §4-6): free k_d, c",
@@ -90,16 +97,23 @@ class ModelSpec:
     model_error: bool = True
     likelihood: Mapping[str, object] = field(default_factory=dict)
     source: str = ""
+    gamma_ref_m: float | None = None
 
     def __post_init__(self):
         for n in ("fixed_isolator", "rig_overrides", "likelihood"):
             object.__setattr__(self, n, MappingProxyType(dict(getattr(self, n))))
         object.__setattr__(self, "free", tuple(self.free))
         names = [f.param.name for f in self.free]
-        for n in self.isolator.param_names:
+        for n in self.isolator_names:
             if n not in names and n not in self.fixed_isolator:
                 raise ParameterError(n, f"isolator parameter '{n}' of model '{self.name}' "
                                      "free or fixed")
+
+    @property
+    def isolator_names(self) -> tuple[str, ...]:
+        """The isolator's parameter names as sampled (``eps_gamma`` for a power-law gamma
+        when ``gamma_ref_m`` is set)."""
+        return tuple(p.name for p in isolator_params(self.isolator, self.gamma_ref_m))
 
     @property
     def free_names(self) -> tuple[str, ...]:
@@ -114,7 +128,7 @@ class ModelSpec:
         """The model's parameter order: isolator parameters, free rig parameters, error
         scales (the ``ModalTableLikelihood.param_names``)."""
         err = tuple(f.param.name for f in self.free if f.role == "error")
-        return tuple(self.isolator.param_names) + self.rig_free + err
+        return self.isolator_names + self.rig_free + err
 
     def space(self, error_names=None) -> ParameterSpace:
         """The :class:`ParameterSpace`; ``error_names`` restricts the error scales to
@@ -137,6 +151,7 @@ class ModelSpec:
                          for f in self.free},
                 "fixed_isolator": dict(self.fixed_isolator),
                 "rig_overrides": dict(self.rig_overrides), "model_error": self.model_error,
+                "gamma_ref_m": self.gamma_ref_m,
                 "likelihood": {k: v for k, v in self.likelihood.items()}}
 
 
@@ -150,15 +165,34 @@ def _error_params(priors=None) -> list[FreeParam]:
     return out
 
 
-def builtin_spec(name: str, *, model_error: bool = True, **likelihood) -> ModelSpec:
-    """The built-in :class:`ModelSpec` ``"linear"`` or ``"paper"`` (module docstring)."""
+def isolator_params(iso: Isolator, gamma_ref_m=None) -> tuple[Param, ...]:
+    """The isolator's ``Param`` s as sampled: with ``gamma_ref_m`` each PowerLawStiffness
+    gamma becomes ``eps_gamma`` = gamma x_ref^(alpha-1) / k_d (1), prior normal(0, 0.5)."""
+    names, cols = power_law_names(iso, gamma_ref_m)
+    out = list(iso.params)
+    for _, jg in cols:
+        out[jg] = Param(names[jg], "1", f"gamma x_ref^(alpha-1) / k_d at x_ref = "
+                        f"{gamma_ref_m:g} m (relative Eq. 8 stiffness change)", 0.0,
+                        (-math.inf, math.inf), EPS_PRIOR)
+    return tuple(out)
+
+
+def builtin_spec(name: str, *, model_error: bool = True, gamma_ref_m: float | None = 1e-5,
+                 **likelihood) -> ModelSpec:
+    """The built-in :class:`ModelSpec` ``"linear"`` or ``"paper"`` (module docstring).
+
+    ``gamma_ref_m`` (paper only): sample eps_gamma at this reference deflection (default
+    10 um) instead of gamma (``None``: gamma itself, prior normal(0, 1e10) N/m^alpha).
+    """
+    ref = None
     if name == "linear":
         iso = linear_model()
         free = [FreeParam(p, "isolator") for p in iso.params]
     elif name == "paper":
         iso = paper_model()
+        ref = gamma_ref_m
         free = []
-        for p in iso.params:
+        for p in isolator_params(iso, ref):
             if p.name == "gamma":
                 p = Param(p.name, p.unit, p.doc, p.default, p.bounds,
                           Prior("normal", (0.0, 1e10)), p.strict, p.allow_inf)
@@ -169,7 +203,7 @@ def builtin_spec(name: str, *, model_error: bool = True, **likelihood) -> ModelS
     if model_error:
         free += _error_params()
     return ModelSpec(name=name, isolator=iso, free=tuple(free), model_error=model_error,
-                     likelihood=likelihood, source=f"builtin:{name}")
+                     likelihood=likelihood, source=f"builtin:{name}", gamma_ref_m=ref)
 
 
 # TOML -------------------------------------------------------------------------------------
@@ -275,14 +309,21 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     model = doc.get("model", {})
     if not isinstance(model, Mapping):
         raise ParameterError(_key(src, "model"), "a table")
+    ref = model.get("gamma_ref_m")
+    if ref is not None and (isinstance(ref, bool) or not isinstance(ref, int | float)
+                            or not ref > 0):
+        raise ParameterError(_key(src, "model") + ".gamma_ref_m", "a reference deflection "
+                             "> 0 in m", ref)
     if "builtin" in model:
-        base = builtin_spec(str(model["builtin"]), model_error=False)
+        kw = {} if "gamma_ref_m" not in model else {"gamma_ref_m": ref}
+        base = builtin_spec(str(model["builtin"]), model_error=False, **kw)
         iso = base.isolator
+        ref = base.gamma_ref_m
         defaults = {f.param.name: f.param for f in base.free}
     else:
         iso = _effects(src, model)
         defaults = {}
-    iso_params = {p.name: defaults.get(p.name, p) for p in iso.params}
+    iso_params = {p.name: defaults.get(p.name, p) for p in isolator_params(iso, ref)}
     free_doc = doc.get("free", {})
     fixed_doc = doc.get("fixed", {})
     if not isinstance(free_doc, Mapping) or not isinstance(fixed_doc, Mapping):
@@ -363,7 +404,7 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     name = str(model.get("name", Path(source).stem if source else "model"))
     spec = ModelSpec(name=name, isolator=iso, free=tuple(free), fixed_isolator=fixed_iso,
                      rig_overrides=rig, model_error=enabled, likelihood=lik,
-                     source=source or "toml")
+                     source=source or "toml", gamma_ref_m=ref)
     try:
         spec.space()
     except ParameterError as e:  # prior vs bounds, say which file

@@ -46,11 +46,11 @@ from .likelihood.modal_table import (
 )
 from .models import ModelSpec, resolve_model
 from .posterior import LogPosterior
-from .results import ensemble_rhat, save, to_inference_data
+from .results import save, to_inference_data
 from .sampling import find_map, initial_ball, sample
 
 __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS",
-           "load_dataset", "parameter_summary"]
+           "load_dataset", "parameter_summary", "add_derived"]
 
 LIKELIHOODS = ("modal-table",)
 
@@ -133,15 +133,33 @@ class CalibrationProblem:
                                  "the white-noise variance of an undamped beam mode is "
                                  "infinite")
         band = tuple(opts.get("band_hz", (0.0, 1024.0)))
-        pnames = tuple(iso.param_names) + self.spec.rig_free
+        pnames = self.spec.isolator_names + self.spec.rig_free
         self.predictor = ModalPredictor(
             self.rig, iso, pnames, self.spec.rig_free, levels=self.observations.levels,
             band_hz=band, n_modes=self.observations.n_modes,
-            n_elements=int(opts.get("n_elements", 4)))
+            n_elements=int(opts.get("n_elements", 4)), gamma_ref_m=self.spec.gamma_ref_m)
         self.likelihood = ModalTableLikelihood(self.observations, self.predictor,
                                                model_error=self.spec.model_error)
         self.space = self.spec.space(self.likelihood.error_names)
         self.log_post = LogPosterior(self.space, self.likelihood)
+
+    def simulate(self, theta, rng=None) -> dict[str, np.ndarray]:
+        """Replicated observations at free parameters ``theta`` (n_free,), SI: the model's
+        prediction plus Gaussian noise of the likelihood's sd (synthetic data, SBC).
+        ``rng=None`` gives the noise-free prediction."""
+        full = self.space.full_theta(np.asarray(theta, float)[None])[:, self.log_post._perm]
+        out = self.likelihood.predict(full, rng=rng)
+        return {k: v[0] for k, v in out.items()}
+
+    def with_observed(self, values: dict) -> CalibrationProblem:
+        """A copy whose likelihood sees ``values`` ``{"f": ..., "zeta": ...}`` instead of
+        the data set's table (same model, levels, sds)."""
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.likelihood = self.likelihood.with_observed(values)
+        new.observations = new.likelihood.obs
+        new.log_post = LogPosterior(self.space, new.likelihood)
+        return new
 
     def describe(self) -> dict:
         return {"dataset": self.dataset.name, "rig_kind": self.dataset.rig.kind,
@@ -187,7 +205,7 @@ def parameter_summary(idata) -> dict:
         med = az.summary(idata, var_names=names, kind="stats", stat_focus="median",
                          hdi_prob=0.9, round_to="none")
         ess = az.ess(idata, var_names=names, method="bulk")
-    rh = ensemble_rhat(idata)
+    rh = _rhat_all(idata, names)
     q = {}
     for n in names:
         x = idata.posterior[n].values.ravel()
@@ -198,6 +216,19 @@ def parameter_summary(idata) -> dict:
                   "median": float(med.loc[n, "median"]), "mean": float(sm.loc[n, "mean"]),
                   "sd": float(sm.loc[n, "sd"]), "q05": q[n][0], "q95": q[n][1],
                   "r_hat": float(rh[n]), "ess_bulk": float(ess[n].values)}
+    return out
+
+
+def _rhat_all(idata, names) -> dict:
+    """R-hat across ensembles (as :func:`calib.results.ensemble_rhat`) of every variable,
+    derived ones included."""
+    from .diagnostics import rhat_ensembles
+    post = idata.posterior
+    E, W = int(post.attrs["n_ensembles"]), int(post.attrs["n_walkers"])
+    out = {}
+    for n in names:
+        x = np.asarray(post[n].values).reshape(E, W, -1).transpose(0, 2, 1)[..., None]
+        out[n] = float(rhat_ensembles(x)[0])
     return out
 
 
@@ -249,6 +280,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     diag = check(res, min_tau_multiple=min_tau_multiple)
     idata = to_inference_data(res, problem.likelihood, space, max_predictive=max_predictive,
                               seed=int(root.generate_state(1)[0]))
+    add_derived(idata, problem)
     nc = out / "posterior.nc"
     if nc.exists():
         os.remove(nc)
@@ -276,6 +308,31 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
     return CalibrationResult(idata=idata, summary=summary, paths=paths, sampling=res,
                              diagnostics=diag, identifiability=ident)
+
+
+def add_derived(idata, problem) -> list[str]:
+    """Add derived posterior variables in place: ``gamma`` (N/m^alpha) for every sampled
+    ``eps_gamma`` (attrs ``derived``). Returns the names added."""
+    post = idata.posterior
+    space = problem.space
+    pred = problem.predictor
+    added = []
+    if not pred._eps_cols:
+        return added
+    names = list(space.names)
+    X = np.stack([post[n].values for n in names], axis=-1)
+    full = space.full_theta(X.reshape(-1, len(names)))[:, problem.log_post._perm]
+    phys = pred.physical(full[:, :len(pred.param_names)])
+    for _, jg in pred._eps_cols:
+        eps_name = pred.param_names[jg]
+        gname = eps_name[len("eps_"):]
+        if eps_name not in names:
+            continue
+        post[gname] = (("chain", "draw"), phys[:, jg].reshape(X.shape[:-1]),
+                       {"units": "N/m^alpha", "derived": f"{eps_name} k_d / "
+                        f"x_ref^(alpha-1), x_ref = {pred.gamma_ref_m:g} m"})
+        added.append(gname)
+    return added
 
 
 def _diag_dict(d, res) -> dict:

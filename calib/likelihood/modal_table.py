@@ -52,7 +52,7 @@ from sim.structure import sdof_structure
 from .base import Likelihood
 
 __all__ = ["ModalObservations", "ModalPredictor", "ModalTableLikelihood", "ERROR_PARAMS",
-           "rounding_resolution"]
+           "rounding_resolution", "power_law_names"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 #: model-error scale parameters: observable -> (name, unit)
@@ -186,20 +186,29 @@ class ModalPredictor:
         levels: (L,) r.m.s. force levels (N); band_hz: white-force band (Hz).
         n_modes: modes to return; n_elements: FE elements of the m.d.o.f. beam.
         tol: relative tolerance of the linearisation fixed point.
+        gamma_ref_m: if given (m), every PowerLawStiffness coefficient is parametrised by
+            the dimensionless eps = gamma x_ref^(alpha-1) / k_lin (name ``eps_gamma``,
+            :func:`power_law_names`): the relative stiffness change of Eq. 8 at the
+            deflection x_ref. gamma's unit N/m^alpha changes with alpha, so (alpha, gamma)
+            form a curved ridge (gamma ~ x^-(alpha-1) at micrometres) that optimisers and
+            ensemble samplers cross badly; (alpha, eps) is nearly orthogonal.
 
     ``__call__(theta_full (N, P)) -> (f (N, L, n_modes) Hz, zeta (N, L, n_modes), ok (N, L))``
     with finite values everywhere (0 where not ok).
     """
 
     def __init__(self, rig, isolator: Isolator, param_names, rig_params=(), *, levels,
-                 band_hz=(0.0, 1024.0), n_modes=1, n_elements=4, tol=1e-10, max_iter=200):
+                 band_hz=(0.0, 1024.0), n_modes=1, n_elements=4, tol=1e-10, max_iter=200,
+                 gamma_ref_m=None):
         self.rig = rig
         self.iso = isolator if isinstance(isolator, Isolator) else Isolator(isolator)
         self.param_names = tuple(param_names)
         self.n_iso = self.iso.n_params
-        if self.param_names[:self.n_iso] != tuple(self.iso.param_names):
-            raise ParameterError("param_names", f"the isolator's parameters "
-                                 f"{self.iso.param_names} first", self.param_names)
+        self.gamma_ref_m = None if gamma_ref_m is None else float(gamma_ref_m)
+        names, self._eps_cols = power_law_names(self.iso, self.gamma_ref_m)
+        if self.param_names[:self.n_iso] != names:
+            raise ParameterError("param_names", f"the isolator's parameters {names} first",
+                                 self.param_names)
         self.rig_params = tuple(rig_params)
         self.rig_cols = [self.param_names.index(n) for n in self.rig_params]
         self.levels = np.asarray(levels, float)
@@ -217,6 +226,7 @@ class ModalPredictor:
             k = types.index(PowerLawStiffness)
             self._ia = self.iso.param_slices[k].start  # alpha; gamma is next
         self._structure = None if self.rig_params else self._build_structure(rig)
+        self._lin_cache = None
         if self.kind == "sdof" and self.n_modes != 1:
             raise ParameterError("modes", "mode 1 only for an s.d.o.f. rig", self.n_modes)
 
@@ -248,8 +258,19 @@ class ModalPredictor:
         return self._build_structure(self._rig_batch(theta))
 
     # prediction ----------------------------------------------------------------------
+    def physical(self, theta_full) -> np.ndarray:
+        """theta_full with every eps_gamma column converted to gamma (N/m^alpha)."""
+        t = np.array(theta_full, dtype=float)
+        if self._eps_cols:
+            k_lin = np.asarray(self.iso.linear_coefficients(t[:, :self.n_iso])[0], float)
+            k_lin = np.broadcast_to(k_lin.reshape(-1), (t.shape[0],))
+            for ja, jg in self._eps_cols:
+                with np.errstate(all="ignore"):
+                    t[:, jg] = t[:, jg] * k_lin / self.gamma_ref_m ** (t[:, ja] - 1.0)
+        return t
+
     def __call__(self, theta_full):
-        t = np.asarray(theta_full, float)
+        t = self.physical(theta_full)
         N, L, M = t.shape[0], self.levels.size, self.n_modes
         f = np.zeros((N, L, M))
         z = np.zeros((N, L, M))
@@ -294,15 +315,18 @@ class ModalPredictor:
             ok = (k > 0) & (zeta < 1.0) & (zeta >= 0)
             return (np.nan_to_num(wn / (2 * np.pi))[:, None], np.nan_to_num(zeta)[:, None],
                     ok)
-        a = st.isolator_vector()
-        aa = np.outer(a, a)
-        K = st.K + k[:, None, None] * aa
-        C = st.C + c[:, None, None] * aa
-        Minv = np.linalg.inv(M)
+        if self._structure is not None and self._lin_cache is not None:
+            MK, MC, Maa = self._lin_cache
+        else:
+            a = st.isolator_vector()
+            Minv = np.linalg.inv(M)
+            MK, MC, Maa = Minv @ st.K, Minv @ st.C, Minv @ np.outer(a, a)
+            if self._structure is not None:
+                self._lin_cache = (MK[:1], MC[:1], Maa[:1])
         A = np.zeros((t.shape[0], 2 * n, 2 * n))
         A[:, :n, n:] = np.eye(n)
-        A[:, n:, :n] = -Minv @ K
-        A[:, n:, n:] = -Minv @ C
+        A[:, n:, :n] = -(MK + k[:, None, None] * Maa)
+        A[:, n:, n:] = -(MC + c[:, None, None] * Maa)
         fin = np.all(np.isfinite(A), axis=(1, 2))
         A[~fin] = 0.0
         lam = np.linalg.eigvals(A)
@@ -542,6 +566,19 @@ class ModalTableLikelihood(Likelihood):
         new.__dict__.update(self.__dict__)
         new.obs = obs
         return new
+
+
+def power_law_names(iso: Isolator, gamma_ref_m=None):
+    """(isolator parameter names with each PowerLawStiffness gamma renamed ``eps_gamma``
+    (suffix kept) when ``gamma_ref_m`` is given, [(alpha column, gamma column)])."""
+    names = list(iso.param_names)
+    cols = []
+    if gamma_ref_m is not None:
+        for e, ps in zip(iso.elements, iso.param_slices, strict=True):
+            if isinstance(e, PowerLawStiffness):
+                names[ps.start + 1] = "eps_" + names[ps.start + 1]
+                cols.append((ps.start, ps.start + 1))
+    return tuple(names), cols
 
 
 def mdof_needs_beam_damping(rig) -> bool:

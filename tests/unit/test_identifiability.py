@@ -17,7 +17,7 @@ from sim.dataset import ModalTable
 M1 = 1.33
 
 
-def _problem(levels, f, zeta, model, use_damping=True):
+def _problem(levels, f, zeta, model, use_damping=True, gamma_ref_m=None):
     import dataclasses
 
     from calib.paper import load_bundled
@@ -25,7 +25,8 @@ def _problem(levels, f, zeta, model, use_damping=True):
     n = len(levels)
     t = ModalTable(level_rms_n=levels, mode=[1] * n, frequency_hz=f, damping_ratio=zeta)
     ds = dataclasses.replace(ds, modal=t)
-    return CalibrationProblem(ds, builtin_spec(model, model_error=False),
+    kw = {"gamma_ref_m": gamma_ref_m} if model == "paper" else {}
+    return CalibrationProblem(ds, builtin_spec(model, model_error=False, **kw),
                               use_damping=use_damping)
 
 
@@ -75,3 +76,14 @@ def test_alpha_gamma_trade_off_on_a_narrow_level_range():
     # changes with alpha, so d gamma / d alpha = -gamma ln(sigma) at micrometres)
     assert rep2.rank == 4 and "alpha" not in rep2.weak
     assert rep2.relative_sd[i] < 0.2 * rep.relative_sd[i]
+    # the eps parametrisation (eps = gamma x_ref^(alpha-1) / k_d at x_ref = 10 um, within
+    # the data's deflections) makes the trade-off far less degenerate (1 - |r| >= 10 x)
+    wide_eps = _problem([0.02, 0.2, 2.0], [39.3, 39.2, 38.0], [0.068] * 3, "paper",
+                        gamma_ref_m=1e-5)
+    th_eps = theta.copy()
+    th_eps[3] = theta[3] * 1e-5 ** (theta[2] - 1) / theta[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IsocalIdentifiabilityWarning)
+        rep3 = fisher_identifiability(wide_eps.likelihood, wide_eps.space, th_eps)
+    assert rep3.names[3] == "eps_gamma"
+    assert 1 - abs(rep3.correlation[i, j]) > 10 * (1 - abs(rep2.correlation[i, j]))

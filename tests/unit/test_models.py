@@ -47,13 +47,15 @@ def test_builtins_parameters_and_priors():
     lin = builtin_spec("linear")
     assert lin.isolator.param_names == ("k_d", "c")
     assert lin.free_names == ("k_d", "c", "sigma_f_model", "sigma_zeta_model")
-    pap = builtin_spec("paper", model_error=False)
+    pap = builtin_spec("paper", model_error=False, gamma_ref_m=None)
     assert pap.free_names == ("k_d", "c", "alpha", "gamma")
     sp = pap.space()
     # alpha > 1 strictly (Eq. 8 needs a super-linear power); gamma prior sd 1e10
     assert sp.bounds[sp.index("alpha")][0] >= 1.0
     g = sp.priors[sp.index("gamma")]
     assert g.kind == "normal" and g.args == (0.0, 1e10)
+    eps = builtin_spec("paper", model_error=False)
+    assert eps.free_names == ("k_d", "c", "alpha", "eps_gamma") and eps.gamma_ref_m == 1e-5
     assert resolve_model("linear").name == "linear"
     with pytest.raises(ParameterError, match="--model"):
         builtin_spec("cubic")
