@@ -14,8 +14,8 @@ import pytest
 
 from sim.dataset import read_dataset
 from sim.errors import IntegrationError
-from sim.excitation import random_force
-from sim.measure import fit_modes, frf_estimate, sine_phasors
+from sim.excitation import random_force, step_schedule
+from sim.measure import fit_modes, frf_estimate, sine_phasors, stepped_sine_frf
 from sim.rigs import SdofRig
 from sim.sdof import frf
 from sim.virtual_rig import simulate_plan, truth_path_for
@@ -46,6 +46,10 @@ PLAN = {
          "band_hz": [0.0, 200.0], "file": "random.csv"},
         {"type": "sine", "level": 0.5, "frequency_hz": 30.0, "duration_s": 2.0,
          "sample_rate_hz": FS, "file": "sine.npz"},
+        {"type": "sweep-up", "level": 0.5, "start_hz": 5.0, "stop_hz": 105.0,
+         "step_hz": 20.0, "dwell_s": 1.0, "sample_rate_hz": FS, "file": "up.npz"},
+        {"type": "sweep-down", "level": 0.5, "start_hz": 105.0, "stop_hz": 5.0,
+         "step_hz": 20.0, "dwell_s": 1.0, "sample_rate_hz": FS, "file": "down.npz"},
     ],
 }
 RIG = SdofRig(m1=M1, k_d=K, c=C)
@@ -67,7 +71,7 @@ def test_truth_has_the_textbook_modes_and_sits_beside_the_data_set(made):
         [math.sqrt(K / M1) / (2 * math.pi)], rel=1e-12)
     assert truth["linear"]["damping_ratios"] == pytest.approx(
         [C / (2 * math.sqrt(K * M1))], rel=1e-12)
-    assert [r["status"] for r in truth["runs"]] == ["OK"] * 3
+    assert [r["status"] for r in truth["runs"]] == ["OK"] * 5
     assert truth["isolator"]["params"] == {"k_d": K, "c": C}
 
 
@@ -165,6 +169,22 @@ def test_steady_sine_response_is_the_frf_times_the_force(made):
     F = sine_phasors(run.data["f1"], FS, [30.0])[0]
     assert abs(F) == pytest.approx(0.5, rel=1e-3)
     assert X / F == pytest.approx(frf(RIG, 30.0), rel=2e-3)
+
+
+def test_stepped_sweeps_give_the_frf_at_every_step_up_and_down(made):
+    _, ds, _ = made
+    out = {}
+    for run in ds.runs[3:]:
+        direction = "up" if run.excitation == "sweep-up" else "down"
+        sch = step_schedule(run.start_hz, run.stop_hz, run.step_hz, run.dwell_s,
+                            run.sample_rate_hz, direction, run.meta["settle_s"])
+        res = stepped_sine_frf(run.data["f1"], -run.data["a1m"], sch, FS)
+        # the force phasor's noise over a steady part of n samples: F_NOISE sqrt(2 / n)
+        n = int(sch.stop[0] - sch.steady_start[0])
+        tol = 5 * F_NOISE * np.sqrt(2.0 / n) / 0.5
+        np.testing.assert_allclose(res.H, frf(RIG, res.f_hz), rtol=tol)
+        out[direction] = dict(zip(res.f_hz.tolist(), res.H, strict=True))
+    assert sorted(out["up"]) == sorted(out["down"]) == [5.0, 25.0, 45.0, 65.0, 85.0, 105.0]
 
 
 def test_multivalued_run_fails_naming_the_run_and_writes_nothing(tmp_path):
