@@ -81,6 +81,7 @@ def test_mdof_reduced_nbe4_compiled_matches_reference():
     assert _rel_rms(s1.x, s2.x) < 1e-4
 
 
+@pytest.mark.slow  # its own n = 7 compile plus a stiff reference solve (~5 s unloaded)
 def test_mdof_unreduced_modes_above_nyquist_stay_accurate():
     """With rotations kept (N_T = 7) the highest mode is far above f_N = 1024 Hz: the
     paper's explicit RKF45 needs f_max < f_N (§7); the exact linear part does not."""
