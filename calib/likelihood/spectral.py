@@ -281,17 +281,24 @@ def runs_from_dataset(ds, runs=None, channels=None, periodic=None) -> list[RunDa
     return out
 
 
-def rig_of_dataset(ds, overrides=None):
-    """``sim.dataset.rig_from_dataset(ds, **overrides)``; the rig's k_d (owned by the
-    isolator, unused by the structure) defaults to 1 N/m when the data set lacks it."""
+def rig_of_dataset(ds, overrides=None, *, reduction="rotations"):
+    """``sim.dataset.rig_from_dataset(ds, **overrides)``, completed where the value is
+    irrelevant: the rig's k_d (owned by the isolator, unused by the structure) defaults to
+    1 N/m, and with ``reduction="rotations"`` (no rotational DOF, paper §7) a missing I2
+    to 0."""
     from sim.dataset import rig_from_dataset
     over = dict(overrides or {})
-    try:
-        return rig_from_dataset(ds, **over)
-    except ParameterError as e:
-        if e.name != "k_d" or "k_d" in over:
-            raise
-        return rig_from_dataset(ds, **{**over, "k_d": 1.0})
+    for _ in range(3):
+        try:
+            return rig_from_dataset(ds, **over)
+        except ParameterError as e:
+            if e.name == "k_d" and "k_d" not in over:
+                over["k_d"] = 1.0
+            elif e.name == "I2" and "I2" not in over and reduction == "rotations":
+                over["I2"] = 0.0
+            else:
+                raise
+    return rig_from_dataset(ds, **over)
 
 
 def channels_from_dataset(ds, names=None) -> list[ResponseChannel]:
@@ -602,7 +609,8 @@ class SpectralLikelihood(Likelihood):
         ``{"zeta_beam": 0.02}``, complete it); the m.d.o.f. beam is the FE model with
         ``n_elements`` elements and ``reduction``.
         """
-        rig = rig_of_dataset(dataset, rig_overrides) if rig is None else rig
+        rig = rig_of_dataset(dataset, rig_overrides, reduction=reduction) if rig is None \
+            else rig
         chans = channels_from_dataset(dataset, channels)
         rd = runs_from_dataset(dataset, runs, [c.name for c in chans])
         st = RigStructure(rig, rig_params, n_elements=n_elements, reduction=reduction)

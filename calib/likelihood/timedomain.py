@@ -290,7 +290,8 @@ class TimeDomainLikelihood(Likelihood):
                      periodic=None, **options):
         """Build from a :class:`sim.dataset.Dataset` (its random runs, motion sensors);
         ``rig`` defaults to :func:`calib.likelihood.spectral.rig_of_dataset`."""
-        rig = rig_of_dataset(dataset, rig_overrides) if rig is None else rig
+        rig = rig_of_dataset(dataset, rig_overrides, reduction=reduction) if rig is None \
+            else rig
         chans = channels_from_dataset(dataset, channels)
         rd = runs_from_dataset(dataset, runs, [c.name for c in chans], periodic=periodic)
         st = RigStructure(rig, rig_params, n_elements=n_elements, reduction=reduction)
