@@ -1,0 +1,302 @@
+"""Candidate effects of the discrepancy loop: which effects to try, how to add them.
+
+A :class:`Candidate` is one physical effect that could be missing from a model: a force
+element of :mod:`sim.effects` added to the isolator (``model + CubicDamping()``), a rig
+effect (``ClampCompliance``: frees the clamp stiffness ``k_r`` of the m.d.o.f. rig, §6),
+or a user's own element (``sim.effects.CustomElement``: a Python callable with declared
+parameters). :func:`add_effect` turns a baseline :class:`calib.models.ModelSpec` and a
+candidate into the augmented spec (the new parameters free with their default priors);
+:func:`library_candidates` lists the candidates the loop tries for a rig and baseline;
+:func:`candidates_from_terms` maps the physically named terms of a SINDy search
+(``calib.discrepancy.term_search``) to effects of the library.
+
+Which effects are tried (:func:`library_candidates`): every force element of the registry
+that the fast likelihood can evaluate (Gaussian equivalent linearisation,
+:mod:`sim.linearize`: stateless laws and linear viscoelastic elements) and that is not
+already in the model, plus ClampCompliance on the m.d.o.f. rig. Hysteretic elements with
+memory (Bouc-Wen, Berg friction) cannot be linearised by ``sim.linearize`` and are
+reported as *not evaluable* instead of being silently dropped.
+
+Physical reading: each family has one line describing what it does to the effective
+modal parameters, completed with the trend the fitted candidate predicts
+(:func:`physical_reading`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from sim.effects import (
+    EFFECTS,
+    BergFriction,
+    BoucWen,
+    ClampCompliance,
+    CoulombFriction,
+    CubicDamping,
+    CustomElement,
+    Effect,
+    Element,
+    FractionalKelvinVoigt,
+    Isolator,
+    LinearSpring,
+    Maxwell,
+    Param,
+    PolynomialStiffness,
+    PowerDamping,
+    PowerLawStiffness,
+    PronySeries,
+    QuadraticDamping,
+    RigEffect,
+    ViscousDamper,
+)
+from sim.errors import ParameterError
+
+from ..models import FreeParam, ModelSpec, resolve_model
+
+__all__ = ["Candidate", "FAMILY_READING", "NOT_LINEARISABLE", "TERM_EFFECTS",
+           "add_effect", "as_candidate", "library_candidates", "candidates_from_terms",
+           "physical_reading", "spec_label"]
+
+#: family of each registry effect -> one-line physical reading of what it does
+FAMILY_READING: dict[str, tuple[str, str]] = {
+    "power_law_stiffness": ("amplitude-dependent stiffness (Eq. 8)",
+                            "the dynamic stiffness changes with deflection amplitude"),
+    "polynomial_stiffness": ("polynomial stiffness (Eq. 3)",
+                             "quadratic/cubic elastic terms: asymmetry and hardening"),
+    "quadratic_damping": ("quadratic damping", "damping grows with velocity amplitude"),
+    "cubic_damping": ("cubic damping", "damping grows with velocity amplitude squared"),
+    "power_damping": ("power-law damping", "damping varies as a power of velocity"),
+    "coulomb_friction": ("friction-type",
+                         "dry friction: equivalent damping falls with amplitude"),
+    "berg_friction": ("friction-type (Berg)",
+                      "stiffness falls and damping rises with amplitude"),
+    "bouc_wen": ("hysteretic (Bouc-Wen)", "loop area and softening grow with amplitude"),
+    "maxwell": ("viscoelastic (Maxwell)",
+                "frequency-dependent stiffness and damping, level-independent"),
+    "prony_series": ("viscoelastic (Prony)", "frequency-dependent stiffness and damping"),
+    "fractional_kelvin_voigt": ("viscoelastic (fractional)",
+                                "stiffness rising as a fractional power of frequency"),
+    "clamp_compliance": ("boundary compliance (§6)",
+                         "beam modes lower than the clamped model, level-independent"),
+    "custom": ("user element", "user-defined force law"),
+}
+
+#: effects the equivalent linearisation cannot evaluate (memory / hysteresis)
+NOT_LINEARISABLE = (BoucWen, BergFriction)
+
+#: SINDy term names (``calib.discrepancy.term_search``) -> registry effect
+TERM_EFFECTS: dict[str, str] = {
+    "x|x|": "power_law_stiffness", "x^2": "polynomial_stiffness",
+    "x^3": "polynomial_stiffness", "v|v|": "quadratic_damping", "v^3": "cubic_damping",
+    "sign(v)": "coulomb_friction", "tanh(v)": "coulomb_friction", "z": "bouc_wen",
+    "maxwell": "maxwell", "x dot": "maxwell",
+}
+
+_DEFAULT_LIBRARY = ("power_law_stiffness", "polynomial_stiffness", "cubic_damping",
+                    "quadratic_damping", "coulomb_friction", "maxwell")
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One effect to add: ``effect`` (an Element or RigEffect instance) and its name.
+
+    Attributes:
+        name: registry name (``"cubic_damping"``) or the user's label.
+        effect: the :class:`sim.effects.Element` / :class:`sim.effects.RigEffect`.
+        family: key of :data:`FAMILY_READING`.
+        evaluable: False when the fast likelihood cannot evaluate it (``reason`` says why).
+        source: "library", "sindy" or "user".
+    """
+
+    name: str
+    effect: Effect
+    family: str
+    evaluable: bool = True
+    reason: str = ""
+    source: str = "library"
+    meta: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def params(self) -> tuple[Param, ...]:
+        return tuple(self.effect.params)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.effect.params)
+
+
+def _family(effect) -> str:
+    if isinstance(effect, CustomElement):
+        return "custom"
+    return str(getattr(effect, "name", "custom"))
+
+
+def as_candidate(obj, *, source: str = "user", name: str | None = None) -> Candidate:
+    """A Candidate from a registry name, an effect instance or a Candidate."""
+    if isinstance(obj, Candidate):
+        return obj
+    if isinstance(obj, str):
+        cls = EFFECTS.get(obj)
+        if cls is None:
+            raise ParameterError("candidate", "one of " + ", ".join(EFFECTS)
+                                 + " or an effect instance", obj)
+        obj = cls()
+        source = "library" if source == "user" else source
+    if not isinstance(obj, (Element, RigEffect)):
+        raise ParameterError("candidate", "an effect name, a sim.effects Element or "
+                             "RigEffect, or a Candidate", type(obj).__name__)
+    fam = _family(obj)
+    label = name or (getattr(obj, "name", None) if fam != "custom" else None) \
+        or getattr(getattr(obj, "force", None), "__name__", "custom")
+    ok, why = True, ""
+    if isinstance(obj, NOT_LINEARISABLE):
+        ok, why = False, ("hysteretic element with memory: sim.linearize cannot linearise "
+                          "it; needs the time-domain likelihood")
+    return Candidate(str(label), obj, fam, ok, why, source)
+
+
+def _linear_kinds(iso: Isolator) -> set[str]:
+    return {_family(e) for e in iso.elements}
+
+
+def library_candidates(spec: ModelSpec, rig_kind: str, *, names=None,
+                       include_unevaluable: bool = True) -> list[Candidate]:
+    """Candidates of the library for a baseline ``spec`` on a ``rig_kind`` rig.
+
+    Args:
+        spec: the baseline model.
+        rig_kind: "sdof" or "mdof" (ClampCompliance only on "mdof", and only when ``k_r``
+            is not already free or fixed in the spec).
+        names: registry names to consider (default: power-law and polynomial stiffness,
+            cubic and quadratic damping, Coulomb friction, Maxwell; Bouc-Wen and Berg
+            friction listed as not evaluable).
+        include_unevaluable: list the hysteretic effects with ``evaluable=False``.
+
+    Returns:
+        list of :class:`Candidate`, effects already in the model left out.
+    """
+    have = _linear_kinds(spec.isolator)
+    names = list(names or _DEFAULT_LIBRARY)
+    if include_unevaluable:
+        names += [n for n in ("berg_friction", "bouc_wen") if n not in names]
+    out = []
+    for n in names:
+        if n in have or n in ("linear_spring", "viscous_damper"):
+            continue
+        if n == "clamp_compliance":
+            continue
+        c = as_candidate(n, source="library")
+        if not c.evaluable and not include_unevaluable:
+            continue
+        out.append(c)
+    if rig_kind == "mdof" and "k_r" not in spec.free_names and not any(
+            k in spec.rig_overrides for k in ("k_r", "k_r0", "k_rL")):
+        out.append(as_candidate(ClampCompliance(), source="library"))
+    return out
+
+
+def candidates_from_terms(terms, *, min_probability: float = 0.5) -> list[Candidate]:
+    """Map SINDy terms to library candidates.
+
+    Args:
+        terms: iterable of ``(term_name, inclusion_probability)`` pairs, or of objects
+            with ``name``/``term`` and ``probability``/``inclusion_probability``
+            attributes (``calib.discrepancy.term_search`` results), or a mapping.
+        min_probability: keep terms with at least this inclusion probability.
+
+    Returns:
+        one Candidate per distinct mapped effect (source "sindy"), highest probability
+        first; unknown term names are ignored.
+    """
+    items = terms.items() if hasattr(terms, "items") else terms
+    best: dict[str, float] = {}
+    for t in items:
+        if isinstance(t, tuple):
+            name, p = t
+        else:
+            name = getattr(t, "name", getattr(t, "term", None))
+            p = getattr(t, "probability", getattr(t, "inclusion_probability", 1.0))
+        eff = TERM_EFFECTS.get(str(name).replace(" ", "").replace("*", "")) \
+            or TERM_EFFECTS.get(str(name))
+        if eff is None or not float(p) >= min_probability:
+            continue
+        best[eff] = max(best.get(eff, 0.0), float(p))
+    order = sorted(best, key=lambda k: -best[k])
+    return [Candidate(n, EFFECTS[n](), n, *_eval(n), source="sindy",
+                      meta={"inclusion_probability": best[n]}) for n in order]
+
+
+def _eval(name):
+    c = as_candidate(name)
+    return c.evaluable, c.reason
+
+
+def add_effect(spec, candidate) -> ModelSpec:
+    """The baseline spec plus one effect (new parameters free, default priors).
+
+    ``spec``: ModelSpec / built-in name / TOML path; ``candidate``: anything
+    :func:`as_candidate` takes. A force element is appended to the isolator; the
+    ClampCompliance rig effect frees the rig parameter ``k_r`` (k_r0 = k_rL).
+
+    Raises:
+        ParameterError: a parameter name of the effect is already in the model.
+    """
+    spec = resolve_model(spec)
+    cand = as_candidate(candidate)
+    have = set(spec.free_names) | set(spec.fixed_isolator) | set(spec.rig_overrides)
+    clash = [n for n in cand.param_names if n in have]
+    if clash:
+        raise ParameterError(clash[0], f"a parameter name not already in model "
+                             f"'{spec.name}' (effect {cand.name})")
+    free = list(spec.free)
+    if isinstance(cand.effect, RigEffect):
+        if not isinstance(cand.effect, ClampCompliance):
+            raise ParameterError("candidate", "ClampCompliance (the only rig effect the "
+                                 "modal likelihood maps to rig parameters)", cand.name)
+        p = cand.effect.params[0]
+        free.append(FreeParam(Param(p.name, p.unit, p.doc, p.default, (0.0, math.inf),
+                                    p.prior, (True, False)), "rig"))
+        iso = spec.isolator
+    else:
+        iso = spec.isolator + cand.effect
+        free += [FreeParam(p, "isolator") for p in cand.effect.params]
+    err = [f for f in free if f.role == "error"]
+    rest = [f for f in free if f.role != "error"]
+    return ModelSpec(name=f"{spec.name} + {cand.name}", isolator=iso,
+                     free=tuple(rest + err), fixed_isolator=dict(spec.fixed_isolator),
+                     rig_overrides=dict(spec.rig_overrides), model_error=spec.model_error,
+                     likelihood=dict(spec.likelihood), source=spec.source)
+
+
+def spec_label(spec: ModelSpec) -> str:
+    """Compact model label, e.g. ``"linear + cubic_damping"`` (spec name)."""
+    return spec.name
+
+
+def physical_reading(candidate: Candidate, df_rel: float | None = None,
+                     dzeta_rel: float | None = None) -> str:
+    """One line of physical reading: family + the fitted trend over the levels.
+
+    Args:
+        candidate: the candidate.
+        df_rel, dzeta_rel: relative change of the predicted f_n and zeta from the lowest
+            to the highest level (fitted candidate), fractions; None: unknown.
+    """
+    fam, what = FAMILY_READING.get(candidate.family, ("effect", "changes the response"))
+    if df_rel is None or dzeta_rel is None:
+        return f"{fam}: {what}"
+
+    def word(x, up, down):
+        if abs(x) < 2e-3:
+            return "is level-independent"
+        return f"{up if x > 0 else down} {abs(x) * 100:.1f} % with amplitude"
+
+    return (f"{fam}: stiffness (f_n) {word(df_rel, 'rises', 'falls')}, damping (zeta) "
+            f"{word(dzeta_rel, 'rises', 'falls')} -- {what}")
+
+
+# keep the imported classes referenced (documentation of the library's families)
+_FAMILIES = (LinearSpring, ViscousDamper, PowerLawStiffness, PolynomialStiffness,
+             QuadraticDamping, CubicDamping, PowerDamping, CoulombFriction, Maxwell,
+             PronySeries, FractionalKelvinVoigt)

@@ -1,0 +1,151 @@
+"""``diagnosis.json`` (stable script interface) and a self-contained ``report.html``.
+
+diagnosis.json (keys guaranteed; more may be added, never renamed)::
+
+    {"baseline": SPEC,                      # baseline model name
+     "candidates": [{"effect": NAME, "delta_elpd": x, "delta_elpd_se": x,
+                     "error_before": x, "error_after": x, "params": {...}, ...}, ...],
+                                            # first round, ranked best first
+     "selected": [NAME, ...],               # adopted effects ([] when none significant)
+     "iterations": [{"model": SPEC, "error": x, "elpd": x, "heldout_error": x}, ...],
+     "rounds": [[candidate, ...], ...],     # every round's ranking
+     "settings": {...}}
+
+``error`` is the normalised r.m.s. residual over all observables (1.0: at the noise
+level); ``delta_elpd`` +- ``delta_elpd_se`` the paired PSIS-LOO difference candidate -
+current model (:mod:`calib.discrepancy.ranking`). Non-finite numbers are written as null.
+
+report.html has no external resources: inline CSS and an inline SVG of the error history
+across model iterations.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+
+__all__ = ["write_json", "write_html", "write_report", "error_history_svg"]
+
+
+def write_json(diagnosis, path) -> Path:
+    """Write ``diagnosis.to_dict()`` (or a dict) as JSON; returns the path."""
+    d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
+    path = Path(path)
+    path.write_text(json.dumps(d, indent=2, allow_nan=False))
+    return path
+
+
+def _f(x, fmt="{:.3g}"):
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) \
+        else fmt.format(x)
+
+
+def error_history_svg(iterations, width=520, height=220) -> str:
+    """Inline SVG: normalised error (and held-out error) per model iteration, with the
+    noise level 1.0 as a dashed line."""
+    errs = [it.get("error") for it in iterations]
+    ho = [it.get("heldout_error") for it in iterations]
+    vals = [v for v in errs + ho if v is not None and math.isfinite(v)] + [1.0]
+    top = max(vals) * 1.15
+    n = max(len(errs), 1)
+    x0, x1, y0, y1 = 60, width - 20, height - 40, 20
+
+    def X(i):
+        return x0 + (x1 - x0) * (i / max(n - 1, 1))
+
+    def Y(v):
+        return y0 - (y0 - y1) * v / top
+
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}">',
+           f'<line x1="{x0}" y1="{y0}" x2="{x1}" y2="{y0}" stroke="#333"/>',
+           f'<line x1="{x0}" y1="{y0}" x2="{x0}" y2="{y1}" stroke="#333"/>',
+           f'<line x1="{x0}" y1="{Y(1.0):.1f}" x2="{x1}" y2="{Y(1.0):.1f}" stroke="#999" '
+           'stroke-dasharray="4 3"/>',
+           f'<text x="{x1 - 70}" y="{Y(1.0) - 4:.1f}" font-size="11" fill="#666">'
+           'noise level</text>',
+           f'<text x="8" y="{y1 + 10}" font-size="11">error</text>']
+    for series, colour in ((errs, "#1f77b4"), (ho, "#ff7f0e")):
+        pts = [(X(i), Y(v)) for i, v in enumerate(series) if v is not None
+               and math.isfinite(v)]
+        if len(pts) > 1:
+            pl = " ".join(f"{a:.1f},{b:.1f}" for a, b in pts)
+            out.append(f'<polyline fill="none" stroke="{colour}" stroke-width="2" '
+                       f'points="{pl}"/>')
+        out += [f'<circle cx="{a:.1f}" cy="{b:.1f}" r="4" fill="{colour}"/>' for a, b in pts]
+    for i in range(len(iterations)):
+        out.append(f'<text x="{X(i):.1f}" y="{y0 + 16}" font-size="10" text-anchor="middle">'
+                   f'{html.escape(str(i))}</text>')
+    out.append(f'<text x="{x0 + 4}" y="{height - 6}" font-size="11">model iteration '
+               '(blue: all data, orange: held-out levels)</text>')
+    for v in (0.0, top / 2, top):
+        out.append(f'<text x="{x0 - 6}" y="{Y(v) + 4:.1f}" font-size="10" '
+                   f'text-anchor="end">{v:.2g}</text>')
+    out.append("</svg>")
+    return "\n".join(out)
+
+
+def write_html(diagnosis, path) -> Path:
+    """Write the self-contained HTML report; returns the path."""
+    d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
+    e = html.escape
+    rows = []
+    for i, c in enumerate(d["candidates"], 1):
+        conf = ", ".join(f"{k} {v['shift_sd']:+.1f} sd" for k, v in
+                         (c.get("confounding") or {}).items() if v.get("confounded"))
+        params = ", ".join(f"{k} = {v:.4g}" for k, v in (c.get("params") or {}).items()
+                           if v is not None)
+        rows.append(
+            "<tr><td>{}</td><td><b>{}</b>{}</td><td>{} ± {}</td><td>{} → {}</td>"
+            "<td>{} → {}</td><td>{}</td><td>{}</td><td>{}</td></tr>".format(
+                i, e(c["effect"]), " ✔" if c.get("significant") else "",
+                _f(c.get("delta_elpd"), "{:.1f}"), _f(c.get("delta_elpd_se"), "{:.1f}"),
+                _f(c.get("error_before")), _f(c.get("error_after")),
+                _f(c.get("heldout_before")), _f(c.get("heldout_after")),
+                e(params), e(conf or "none"),
+                e(c.get("reading") or c.get("reason") or "")))
+    per_obs = []
+    if d["candidates"]:
+        c0 = d["candidates"][0]
+        for k, v in (c0.get("errors_before") or {}).items():
+            after = (c0.get("errors_after") or {}).get(k)
+            per_obs.append(f"<tr><td>{e(k)}</td><td>{_f(v)}</td><td>{_f(after)}</td></tr>")
+    its = "".join(f"<tr><td>{i}</td><td>{e(str(it['model']))}</td><td>{_f(it['error'])}"
+                  f"</td><td>{_f(it.get('heldout_error'))}</td><td>"
+                  f"{_f(it['elpd'], '{:.1f}')}</td></tr>"
+                  for i, it in enumerate(d["iterations"]))
+    sel = ", ".join(d["selected"]) or "nothing significant: the baseline explains the data"
+    s = d.get("settings", {})
+    doc = f"""<!DOCTYPE html><html><head><meta charset="utf-8">
+<title>isocal diagnose: {e(str(s.get('dataset', '')))}</title>
+<style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}
+table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:4px 8px;
+font-size:13px;vertical-align:top}}th{{background:#eee}}</style></head><body>
+<h1>Discrepancy diagnosis: {e(str(s.get('dataset', '')))}</h1>
+<p>Baseline model <b>{e(str(d['baseline']))}</b>; likelihood {e(str(s.get('likelihood')))};
+levels {e(", ".join(f"{x * 1e3:.4g} mN" for x in s.get('levels_rms_n', [])))}.</p>
+<p><b>Selected:</b> {e(sel)}.</p>
+<p>Significance: ΔELPD &gt; {s.get('k_se')} se and ΔELPD &gt; {s.get('min_elpd')} and the
+error falls. Error = normalised r.m.s. residual (1.0 = measurement noise).</p>
+<h2>Error history</h2>{error_history_svg(d['iterations'])}
+<table><tr><th>iteration</th><th>model</th><th>error</th><th>held-out error</th>
+<th>ELPD-LOO</th></tr>{its}</table>
+<h2>Candidates (first round, best first)</h2>
+<table><tr><th>#</th><th>effect</th><th>ΔELPD ± se</th><th>error before → after</th>
+<th>held-out before → after</th><th>fitted parameters (SI)</th>
+<th>confounded (shift)</th><th>physical reading</th></tr>{''.join(rows)}</table>
+<h2>Error per observable, best candidate</h2>
+<table><tr><th>observable</th><th>before</th><th>after</th></tr>{''.join(per_obs)}</table>
+</body></html>"""
+    path = Path(path)
+    path.write_text(doc)
+    return path
+
+
+def write_report(diagnosis, out_dir) -> tuple[Path, Path]:
+    """``out_dir/diagnosis.json`` and ``out_dir/report.html``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
+    return write_json(d, out / "diagnosis.json"), write_html(d, out / "report.html")
