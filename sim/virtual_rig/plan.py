@@ -15,7 +15,6 @@ sensors by their 1-based position in the plan).
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +24,8 @@ import numpy as np
 from ..dataset.schema import Rig, Sensor
 from ..effects import EFFECTS, Isolator, RigEffect, get_effect
 from ..errors import DatasetFormatError, ParameterError
+from ._checks import _err, _int, _need, _num, _only, _refile, _table
+from .runs import EXCITATION_TYPES, PASSBAND_FRACTION, RunPlan, parse_runs
 
 __all__ = [
     "PLAN_FORMAT",
@@ -41,68 +42,10 @@ __all__ = [
 PLAN_FORMAT = "isocal-rig-plan/1"
 #: the file name used in errors for a plan given as a dict
 PLAN_FILE = "plan.toml"
-EXCITATION_TYPES = ("random", "sweep-up", "sweep-down", "sine")
-#: sine and sweep drive frequencies must lie in the flat pass band of the virtual
-#: anti-alias filter, 0 .. PASSBAND_FRACTION * sample_rate_hz / 2 (see runner)
-PASSBAND_FRACTION = 0.8
-
 _TOP = ("format", "name", "description", "seed", "rig", "model", "isolator", "simulation",
         "sensors", "runs")
 _MODEL = ("n_elements", "reduction", "mass", "zeta_beam", "damping")
 _SIM = ("oversample", "substeps", "preroll_s", "max_abs_dx_m", "max_abs_x_m", "run_format")
-_RUN_COMMON = ("file", "type", "excitation", "level", "levels", "sample_rate_hz", "seed",
-               "preroll_s")
-_RUN_KEYS = {
-    "random": ("duration_s", "band_hz", "amplitudes", "periods"),
-    "sine": ("duration_s", "frequency_hz"),
-    "sweep": ("start_hz", "stop_hz", "rate_hz_per_s", "law", "step_hz", "dwell_s",
-              "settle_s"),
-}
-
-
-def _err(file, field_, expected, got=None):
-    return DatasetFormatError(file, field_, expected, got)
-
-
-def _num(file, where, v, *, unit="", allow_zero=False, positive=True):
-    u = f" in {unit}" if unit else ""
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise _err(file, where, f"a finite number{u}", v)
-    v = float(v)
-    if positive and (v < 0 or (v == 0 and not allow_zero)):
-        raise _err(file, where, f"a {'non-negative' if allow_zero else 'positive'} "
-                   f"number{u}", v)
-    return v
-
-
-def _int(file, where, v, lo):
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise _err(file, where, f"an integer >= {lo}", v)
-    return int(v)
-
-
-def _table(file, where, v):
-    if not isinstance(v, dict):
-        raise _err(file, where, "a table", v)
-    return v
-
-
-def _only(file, prefix, d, allowed):
-    for k in d:
-        if k not in allowed:
-            raise _err(file, prefix + k, "one of the keys " + ", ".join(allowed), k)
-
-
-def _need(file, prefix, d, key):
-    if key not in d:
-        raise _err(file, prefix + key, "this required key")
-    return d[key]
-
-
-def _refile(e: DatasetFormatError, file: str, prefix: str = "") -> DatasetFormatError:
-    """A schema error (file dataset.toml) re-addressed to the plan file."""
-    fld = e.field if e.field is None else prefix + e.field
-    return DatasetFormatError(file, fld, e.expected, e.got)
 
 
 @dataclass(frozen=True)
@@ -146,46 +89,6 @@ class SimulationOptions:
     max_abs_dx_m: float | None = None
     max_abs_x_m: float = 1.0
     run_format: str = "npz"
-
-
-@dataclass(frozen=True)
-class RunPlan:
-    """One planned run (after ``levels`` expansion), SI units.
-
-    ``level``: r.m.s. force (N) of a random run, peak force (N) of a sine or sweep; for
-    a ``component`` rig the imposed displacement's r.m.s. / peak (m). ``source`` is the
-    1-based position of the ``[[runs]]`` entry it came from. ``periods`` (random): the
-    record is ``periods`` repetitions of one random period (periodic "pseudo-random"
-    excitation; 1 = one period over the whole record).
-    """
-
-    file: str
-    excitation: str
-    level: float
-    sample_rate_hz: float
-    source: int
-    duration_s: float | None = None
-    band_hz: tuple[float, float] | None = None
-    amplitudes: str = "gaussian"
-    periods: int = 1
-    frequency_hz: float | None = None
-    start_hz: float | None = None
-    stop_hz: float | None = None
-    rate_hz_per_s: float | None = None
-    law: str = "linear"
-    step_hz: float | None = None
-    dwell_s: float | None = None
-    settle_s: float | None = None
-    seed: int | None = None
-    preroll_s: float | None = None
-
-    @property
-    def where(self) -> str:
-        return f"runs[{self.source}]."
-
-    @property
-    def stepped(self) -> bool:
-        return self.step_hz is not None
 
 
 @dataclass(frozen=True, eq=False)
@@ -305,7 +208,7 @@ class Plan:
                                                                      "isolator")))
         sim = _simulation(f, doc.get("simulation", {}))
         sensors = _sensors(f, _need(f, "", doc, "sensors"))
-        runs = _runs(f, _need(f, "", doc, "runs"), rig.kind, sim.run_format)
+        runs = parse_runs(f, _need(f, "", doc, "runs"), rig.kind, sim.run_format)
         return cls(name=name, seed=seed, rig=rig, isolator=iso, theta=theta,
                    sensors=sensors, runs=runs, description=desc, model=model,
                    rig_effects=rig_eff, simulation=sim, source=doc, file=f)
@@ -451,137 +354,3 @@ def _sensors(f, lst):
     return tuple(out)
 
 
-def _runs(f, lst, kind, fmt):
-    if not isinstance(lst, list):
-        raise _err(f, "runs", "an array of tables [[runs]]", lst)
-    out = []
-    for i, d in enumerate(lst, start=1):
-        out.extend(_run(f, i, _table(f, f"runs[{i}]", d), kind, fmt, len(out)))
-    return tuple(out)
-
-
-def _run(f, i, d, kind, fmt, n_before):
-    w = f"runs[{i}]."
-    if "type" in d and "excitation" in d:
-        raise _err(f, w + "excitation", "either type or excitation (the same key), not both")
-    exc = d.get("type", d.get("excitation"))
-    if exc is None:
-        raise _err(f, w + "type", "this required key: one of " + ", ".join(EXCITATION_TYPES))
-    if exc not in EXCITATION_TYPES:
-        raise _err(f, w + "type", "one of " + ", ".join(EXCITATION_TYPES), exc)
-    family = "sweep" if exc.startswith("sweep") else exc
-    _only(f, w, d, _RUN_COMMON + _RUN_KEYS[family])
-    unit = "m" if kind == "component" else "N"
-    if ("level" in d) == ("levels" in d):
-        raise _err(f, w + "level", f"exactly one of level ({unit}) or levels = [...]")
-    if "levels" in d:
-        lv = d["levels"]
-        if not isinstance(lv, list) or not lv:
-            raise _err(f, w + "levels", f"a non-empty list of levels in {unit}", lv)
-        levels = [_num(f, f"{w}levels[{j}]", v, unit=unit) for j, v in enumerate(lv, 1)]
-        if "file" in d:
-            raise _err(f, w + "file", "no file name with levels = [...] (one run per level: "
-                       "names are generated)")
-    else:
-        levels = [_num(f, w + "level", d["level"], unit=unit)]
-    fs = _num(f, w + "sample_rate_hz", _need(f, w, d, "sample_rate_hz"), unit="Hz")
-    nyq = fs / 2.0
-    kw = {"excitation": exc, "sample_rate_hz": fs, "source": i}
-    if "seed" in d:
-        kw["seed"] = _int(f, w + "seed", d["seed"], 0)
-    if "preroll_s" in d:
-        kw["preroll_s"] = _num(f, w + "preroll_s", d["preroll_s"], unit="s", allow_zero=True)
-    if family in ("random", "sine"):
-        kw["duration_s"] = _num(f, w + "duration_s", _need(f, w, d, "duration_s"), unit="s")
-        if kw["duration_s"] * fs < 16:
-            raise _err(f, w + "duration_s", "a record of at least 16 samples",
-                       kw["duration_s"])
-    if family == "random":
-        band = d.get("band_hz", [0.0, nyq])
-        if not isinstance(band, list) or len(band) != 2:
-            raise _err(f, w + "band_hz", "[low, high] in Hz", band)
-        lo = _num(f, w + "band_hz", band[0], unit="Hz", allow_zero=True)
-        hi = _num(f, w + "band_hz", band[1], unit="Hz")
-        if not lo < hi:
-            raise _err(f, w + "band_hz", "low < high (Hz)", band)
-        if hi > nyq:
-            raise _err(f, w + "sample_rate_hz", f"at least twice the band's upper edge "
-                       f"band_hz[1] = {hi} Hz (Nyquist), i.e. >= {2 * hi} Hz", fs)
-        kw["band_hz"] = (lo, hi)
-        amp = d.get("amplitudes", "gaussian")
-        if amp not in ("gaussian", "flat"):
-            raise _err(f, w + "amplitudes", '"gaussian" or "flat"', amp)
-        kw["amplitudes"] = amp
-        if "periods" in d:
-            per = _int(f, w + "periods", d["periods"], 1)
-            ns = kw["duration_s"] * fs / per
-            if abs(ns - round(ns)) > 1e-6 or round(ns) < 16:
-                raise _err(f, w + "periods", "a divisor of the record's sample count "
-                           f"duration_s * sample_rate_hz = {kw['duration_s'] * fs:g} leaving "
-                           ">= 16 samples per period", per)
-            kw["periods"] = per
-    elif family == "sine":
-        fr = _num(f, w + "frequency_hz", _need(f, w, d, "frequency_hz"), unit="Hz")
-        _passband(f, w, "frequency_hz", fr, fs)
-        kw["frequency_hz"] = fr
-    else:
-        a = _num(f, w + "start_hz", _need(f, w, d, "start_hz"), unit="Hz")
-        b = _num(f, w + "stop_hz", _need(f, w, d, "stop_hz"), unit="Hz")
-        up = exc == "sweep-up"
-        if (b > a) != up or a == b:
-            raise _err(f, w + "stop_hz", f"stop_hz {'>' if up else '<'} start_hz = {a} Hz "
-                       f"for {exc}", b)
-        for k, v in (("start_hz", a), ("stop_hz", b)):
-            _passband(f, w, k, v, fs)
-        kw.update(start_hz=a, stop_hz=b)
-        stepped = "step_hz" in d or "dwell_s" in d
-        if stepped == ("rate_hz_per_s" in d):
-            raise _err(f, w + "rate_hz_per_s", "either rate_hz_per_s (continuous sweep) or "
-                       "step_hz + dwell_s (stepped sweep)")
-        if stepped:
-            kw["step_hz"] = _num(f, w + "step_hz", _need(f, w, d, "step_hz"), unit="Hz")
-            dwell = _num(f, w + "dwell_s", _need(f, w, d, "dwell_s"), unit="s")
-            if abs(dwell * fs - round(dwell * fs)) > 1e-6 or round(dwell * fs) < 4:
-                raise _err(f, w + "dwell_s", "a whole number (>= 4) of sample intervals "
-                           f"1/sample_rate_hz = {1 / fs} s", dwell)
-            kw["dwell_s"] = dwell
-            if "settle_s" in d:
-                st = _num(f, w + "settle_s", d["settle_s"], unit="s", allow_zero=True)
-                if not st < dwell:
-                    raise _err(f, w + "settle_s", f"less than dwell_s = {dwell} s", st)
-                kw["settle_s"] = st
-            if "law" in d:
-                raise _err(f, w + "law", "no law for a stepped sweep (it is for "
-                           "rate_hz_per_s sweeps)")
-        else:
-            if "settle_s" in d:
-                raise _err(f, w + "settle_s", "no settle_s for a continuous sweep")
-            kw["rate_hz_per_s"] = _num(f, w + "rate_hz_per_s", d["rate_hz_per_s"],
-                                       unit="Hz/s")
-            law = d.get("law", "linear")
-            if law not in ("linear", "log"):
-                raise _err(f, w + "law", '"linear" or "log"', law)
-            kw["law"] = law
-    runs = []
-    for j, lev in enumerate(levels):
-        name = d.get("file") or _run_name(n_before + j + 1, exc, lev, kind, fmt)
-        if not isinstance(name, str) or not name.lower().endswith((".csv", ".npz")):
-            raise _err(f, w + "file", "a run file name ending in .csv or .npz", name)
-        runs.append(RunPlan(file=name, level=lev, **kw))
-    return runs
-
-
-def _passband(f, w, key, v, fs):
-    lim = PASSBAND_FRACTION * fs / 2.0
-    if v > lim:
-        raise _err(f, w + key, f"a drive frequency <= {PASSBAND_FRACTION} x sample_rate_hz/2 "
-                   f"= {lim} Hz (flat pass band of the virtual anti-alias filter; raise "
-                   "sample_rate_hz)", v)
-
-
-def _run_name(k, exc, level, kind, fmt):
-    if kind == "component":
-        lev = f"{level * 1e3:.6g}mm"
-    else:
-        lev = f"{level * 1e3:.6g}mN"
-    return f"{k:02d}_{exc}_{lev}.{fmt}"
