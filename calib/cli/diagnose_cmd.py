@@ -1,0 +1,52 @@
+"""``isocal diagnose DATASET --model SPEC --out DIR``: the discrepancy loop.
+
+Fits the baseline model, tries every candidate effect of the library (each added to the
+model and re-calibrated, warm-started), ranks them by PSIS-LOO ELPD and held-out error,
+adopts the best while it is significant, and writes ``DIR/diagnosis.json`` (stable
+interface, :mod:`calib.discrepancy.report`) and the self-contained ``DIR/report.html``.
+"""
+
+from __future__ import annotations
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "diagnose", help="find the physical effect a model is missing (discrepancy loop)",
+        description="Compare the model with the data, add each candidate effect, "
+        "re-calibrate, rank by out-of-sample fit (PSIS-LOO ELPD) and held-out error, and "
+        "repeat with the best while it is significant. Writes diagnosis.json and "
+        "report.html in --out.")
+    p.add_argument("dataset", help="data-set directory, its dataset.toml, or a bundled name")
+    p.add_argument("--model", default="linear",
+                   help="baseline: built-in 'linear' or 'paper', or a TOML model spec")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--likelihood", choices=("spectral", "modal-table"), default=None,
+                   help="default: spectral with random runs, else modal-table")
+    p.add_argument("--candidates", nargs="+", default=None, metavar="EFFECT",
+                   help="effect names to try (default: the library)")
+    p.add_argument("--k-se", type=float, default=None,
+                   help="significance: delta ELPD > K x se (default 3)")
+    p.add_argument("--max-iterations", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    import sys
+
+    from calib.discrepancy import ranking
+    from calib.discrepancy.loop import diagnose
+    from calib.discrepancy.report import write_report
+
+    d = diagnose(args.dataset, args.model, candidates=args.candidates,
+                 likelihood=args.likelihood,
+                 k_se=ranking.K_SE if args.k_se is None else args.k_se,
+                 max_iterations=args.max_iterations, seed=args.seed,
+                 progress=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
+    js, page = write_report(d, args.out)
+    print(f"selected: {', '.join(d.selected) or 'nothing significant'}")
+    print(f"wrote {js} and {page}")
+    return 0
