@@ -3,10 +3,12 @@
 Run: ``python benchmarks/bench_linearize.py [n_sets]``. For the s.d.o.f. rig and the
 paper's 4-DOF reduced m.d.o.f. model (N_be = 4, rotations condensed) with the Eq. 8
 isolator, it times ``equivalent_linearization`` on n_sets parameter sets x 5 levels
-(Table 2), and -- for the same prediction, the effective f_n of one (set, level) --
-a simulated random test: 192 s at 2048 Hz (the paper's record), anti-alias + decimation,
-H1, modal fit. Both are timed in the same run, so the printed ratio is the portable
-number. The simulated f_n is printed next to the predicted one as a sanity check.
+(Table 2) -- numpy engine, and for the s.d.o.f. also the compiled engine (its one-off
+numba compile is printed as the first call) -- and, for the same prediction (the
+effective f_n of one (set, level)), a simulated random test: 192 s at 2048 Hz (the
+paper's record), anti-alias + decimation, H1, modal fit. Both are timed in the same
+run, so the printed ratio is the portable number. The simulated f_n is printed next to
+the predicted one as a sanity check.
 """
 
 from __future__ import annotations
@@ -65,19 +67,25 @@ def main(n_sets: int = 2000) -> None:
     for label, st, n_modes, quantity in cases:
         n = n_sets if st.n_dof == 1 else max(1, n_sets // 4)
         th = theta[:n]
-        equivalent_linearization(st, paper_model(), th[:2], level_rms_n=LEVELS)  # warm-up
-        t_lin, r = _best(lambda st=st, th=th: equivalent_linearization(
-            st, paper_model(), th, level_rms_n=LEVELS))
-        per = t_lin / (n * LEVELS.size)
         _simulated_test(st, theta[0], LEVELS[-1], n_modes, quantity)  # compile
         t_sim, f_sim = _best(lambda st=st, nm=n_modes, q=quantity: _simulated_test(
             st, theta[0], LEVELS[-1], nm, q), 2)
-        ok = np.mean(r.status == 0)
-        print(f"{label:15s} linearisation: {per * 1e6:8.1f} us per (set, level) "
-              f"[{n} sets x {LEVELS.size} levels, {ok:.0%} OK, "
-              f"max {int(r.iterations.max())} iterations]")
-        print(f"{'':15s} simulated test ({RECORD_S:.0f} s record + H1 + modal fit): "
-              f"{t_sim * 1e3:8.1f} ms per (set, level); ratio {t_sim / per:9.0f}x")
+        print(f"{label:15s} simulated test ({RECORD_S:.0f} s record + H1 + modal fit): "
+              f"{t_sim * 1e3:8.1f} ms per (set, level)")
+        engines = ("numpy", "compiled") if st.n_dof == 1 else ("numpy",)
+        for engine in engines:
+            t0 = time.perf_counter()
+            equivalent_linearization(st, paper_model(), th[:2], level_rms_n=LEVELS,
+                                     engine=engine)  # warm-up (numba compile)
+            t_first = time.perf_counter() - t0
+            t_lin, r = _best(lambda st=st, th=th, e=engine: equivalent_linearization(
+                st, paper_model(), th, level_rms_n=LEVELS, engine=e))
+            per = t_lin / (n * LEVELS.size)
+            ok = np.mean(r.status == 0)
+            print(f"{'':15s} linearisation ({engine:8s}): {per * 1e6:8.2f} us per "
+                  f"(set, level) [{n} sets x {LEVELS.size} levels, {ok:.0%} OK, max "
+                  f"{int(r.iterations.max())} iterations; first call {t_first:.2f} s]; "
+                  f"ratio to simulation {t_sim / per:9.0f}x")
         print(f"{'':15s} f_n set 0, top level: predicted "
               f"{np.array2string(r.f_n[0, -1, :n_modes], precision=3)} Hz, simulated "
               f"{np.array2string(f_sim, precision=3)} Hz")

@@ -42,7 +42,14 @@ self-consistently by fixed-point iteration. Element by element:
 
 Variances are computed in closed form from the eigen-decomposition of the state matrix
 (partial fractions of |H|^2 integrated over the band): no frequency grid, exact for any
-band and damping up to rounding (the only assumption is distinct eigenvalues).
+band and damping up to rounding (the only assumption is distinct eigenvalues). In the
+iteration only the isolator's (k, c) change, a rank-one update of the state matrix, so
+m.d.o.f. poles are updated by a secular equation instead of a new eigen-decomposition.
+
+Cost (benchmarks/bench_linearize.py, per parameter set and level, 5 levels): ~15 us
+(numpy) or ~3 us (``engine="compiled"``, numba, s.d.o.f. with a stateless isolator) for
+the s.d.o.f. rig, ~90 us for the paper's 4-DOF reduced m.d.o.f. model -- 10^3 to 10^4
+times less than simulating the paper's 192 s random test and fitting its H1.
 
 Limits of validity (read before trusting a prediction):
 

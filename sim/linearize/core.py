@@ -12,6 +12,7 @@ from ..effects import BoucWen, Element, Isolator
 from ..effects.linear import LinearSpring, ViscousDamper
 from ..errors import ParameterError
 from ..structure import LinearStructure
+from ._fast import sdof_fixed_point
 from .quadrature import gaussian_moments, split_gauss_hermite, structure_of, wen_coefficients
 from .spectral import RankOneVariance, StateSpace, band_variance, modes
 
@@ -174,6 +175,28 @@ def _viscoelastic(ve, theta):
     return (gx, gv, gq, aqx, aqv, aqq), k_static
 
 
+def _run_sdof_compiled(iso, structure, idx, T, mats, k_lin, c_lin, G0, flo, fhi, rule,
+                       flags, tol, max_iter, msig, k, c, sig, err2, iters, status, lam):
+    """Run :func:`sim.linearize._fast.sdof_fixed_point` on sets idx; fill outputs in place."""
+    run = sdof_fixed_point(iso.remainder_kernel(), iso.remainder_tangent_kernel())
+    M, C, K = (np.ascontiguousarray(A[idx, 0, 0]) for A in mats)
+    m_i = idx.size
+    ko, co = k_lin[idx].copy(), c_lin[idx].copy()
+    sx, sv, er = np.zeros(m_i), np.zeros(m_i), np.zeros(m_i)
+    it, st = np.zeros(m_i, np.int64), np.zeros(m_i, np.int8)
+    u, w = rule
+    run(np.ascontiguousarray(T[idx]), M, K, C, np.ascontiguousarray(k_lin[idx]),
+        np.ascontiguousarray(c_lin[idx]), np.ascontiguousarray(G0[idx]),
+        2 * np.pi * flo[idx], 2 * np.pi * fhi[idx], u, w, flags[1], flags[2], tol,
+        max_iter, msig, ko, co, sx, sv, er, it, st)
+    k[idx], c[idx], err2[idx], iters[idx], status[idx] = ko, co, er, it, st
+    sig[idx, 0], sig[idx, 1] = sx, sv
+    with np.errstate(all="ignore"):
+        kt, ct = K + np.nan_to_num(ko), C + np.nan_to_num(co)
+        disc = np.sqrt(ct**2 - 4 * M * kt + 0j)
+        lam[idx] = np.stack([(-ct + disc) / (2 * M), (-ct - disc) / (2 * M)], axis=-1)
+
+
 def _as_isolator(isolator) -> Isolator:
     if isinstance(isolator, Isolator):
         return isolator
@@ -202,7 +225,8 @@ def _int_arg(name, value, lo, text):
 def equivalent_linearization(structure: LinearStructure, isolator, theta, *, level_rms_n,
                              band_hz=(0.0, 1024.0), tol: float = 1e-7, max_iter: int = 200,
                              n_quad: int = 8, n_modes: int | None = None,
-                             multivalued_sigmas: float = 5.0) -> EquivalentLinear:
+                             multivalued_sigmas: float = 5.0,
+                             engine: str = "numpy") -> EquivalentLinear:
     """Gaussian (statistical) equivalent linearisation of an isolator in a rig.
 
     Solves, per parameter set and force level, the fixed point (package docstring)
@@ -236,6 +260,12 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
         n_modes: number of modes reported (default: the structure's DOF count).
         multivalued_sigmas: the MULTIVALUED check range in standard deviations of dx
             (the tangent is checked every 0.25 sigma).
+        engine: ``"numpy"`` (default: vectorised numpy, every case) or ``"compiled"``:
+            a numba loop (:mod:`sim.linearize._fast`, ~1 us per set and level) for a
+            one-DOF structure with a stateless isolator whose non-linear part is additive
+            in (dx, dv); other cases silently use numpy. It compiles once per isolator
+            composition and process (a few seconds), so it pays off in samplers and large
+            batches. Both engines give the same results to rounding.
 
     Returns:
         :class:`EquivalentLinear` with batch shape B = broadcast(theta batch, structure
@@ -270,6 +300,8 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
     n = structure.n_dof
     nm = n if n_modes is None else _int_arg("n_modes", n_modes, 1, "an integer >= 1")
     msig = float(as_param("multivalued_sigmas", multivalued_sigmas))
+    if engine not in ("numpy", "compiled"):
+        raise ParameterError("engine", "'numpy' or 'compiled'", engine)
 
     Bs = np.broadcast_shapes(th.shape[:-1], structure.batch_shape)
     B = Bs + lv.shape
@@ -317,34 +349,55 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
     k = k_lin.copy()
     c = c_lin.copy()
     all_idx = np.arange(N)
-    # S > 2 with non-linear elements: rank-one pole updates (spectral.RankOneVariance)
-    r1 = None
-    if nl and ss.S > 2 and not nh:
-        r1 = RankOneVariance(ss.matrix(all_idx, k, c), ss.p, ss.b, outs)
-        var, lam, good = r1.variance(all_idx, np.zeros(N), np.zeros(N), G0, flo, fhi)
-        rvq = np.zeros((N, 0))
-    else:
-        var, lam, good, rvq = solve(all_idx, k, c)
-    k_base, c_base = k.copy(), c.copy()
-    retry = ~good & valid
-    if nl and np.any(retry):  # start from the small-amplitude tangent of the whole law
-        idx = np.flatnonzero(retry)
-        k2, c2 = k[idx].copy(), c[idx].copy()
-        with np.errstate(all="ignore"):
-            for e, ps in nl:
-                tx, tv = e.tangent(Tq[idx][:, ps], np.zeros(idx.size), np.zeros(idx.size))
-                k2 += np.nan_to_num(tx, nan=0.0, posinf=0.0, neginf=0.0)
-                c2 += np.nan_to_num(tv, nan=0.0, posinf=0.0, neginf=0.0)
-        v2, l2, g2, q2 = solve(idx, k2, c2)
-        var[idx], lam[idx], good[idx], rvq[idx] = v2, l2, g2, q2
-        k_base[idx], c_base[idx] = k2, c2
-        if r1 is not None:
-            r1.rebase(idx, ss.matrix(idx, k2, c2))
-    status[(status == 0) & ~good] = LinStatus.NON_PHYSICAL
-    sig = np.sqrt(var)
     iters = np.zeros(N, dtype=np.int64)
     err2 = np.zeros(N)
-    if nl or nh:
+    lam = np.zeros((N, ss.S), dtype=complex)
+    fast = False
+    if engine == "compiled" and n == 1 and nl and not ve and not nh:
+        # probe scales: white-noise r.m.s. of the linear part (or 1 um, 1 mm/s)
+        with np.errstate(all="ignore"):
+            kt, ct = mats[2][:, 0, 0] + k_lin, mats[1][:, 0, 0] + c_lin
+            sx0 = np.sqrt(G0 / (4 * kt * ct))
+            sv0 = np.sqrt(G0 / (4 * mats[0][:, 0, 0] * ct))
+        sx0 = np.where(np.isfinite(sx0) & (sx0 > 0), sx0, 1e-6)
+        sv0 = np.where(np.isfinite(sv0) & (sv0 > 0), sv0, 1e-3)
+        active = status == 0
+        flags = structure_of(nl, Tq[active], sx0[active], sv0[active]) if np.any(active) \
+            else (True, True, True)
+        if flags[0]:
+            fast = True
+            sig = np.zeros((N, 2))
+            _run_sdof_compiled(iso, structure, np.flatnonzero(active), Tq, mats, k_lin,
+                               c_lin, G0, flo, fhi, rule, flags, tol, max_iter, msig, k, c,
+                               sig, err2, iters, status, lam)
+    if not fast:
+        # S > 2 with non-linear elements: rank-one pole updates (spectral.RankOneVariance)
+        r1 = None
+        if nl and ss.S > 2 and not nh:
+            r1 = RankOneVariance(ss.matrix(all_idx, k, c), ss.p, ss.b, outs)
+            var, lam, good = r1.variance(all_idx, np.zeros(N), np.zeros(N), G0, flo, fhi)
+            rvq = np.zeros((N, 0))
+        else:
+            var, lam, good, rvq = solve(all_idx, k, c)
+        k_base, c_base = k.copy(), c.copy()
+        retry = ~good & valid
+        if nl and np.any(retry):  # start from the small-amplitude tangent of the whole law
+            idx = np.flatnonzero(retry)
+            k2, c2 = k[idx].copy(), c[idx].copy()
+            with np.errstate(all="ignore"):
+                for e, ps in nl:
+                    tx, tv = e.tangent(Tq[idx][:, ps], np.zeros(idx.size),
+                                       np.zeros(idx.size))
+                    k2 += np.nan_to_num(tx, nan=0.0, posinf=0.0, neginf=0.0)
+                    c2 += np.nan_to_num(tv, nan=0.0, posinf=0.0, neginf=0.0)
+            v2, l2, g2, q2 = solve(idx, k2, c2)
+            var[idx], lam[idx], good[idx], rvq[idx] = v2, l2, g2, q2
+            k_base[idx], c_base[idx] = k2, c2
+            if r1 is not None:
+                r1.rebase(idx, ss.matrix(idx, k2, c2))
+        status[(status == 0) & ~good] = LinStatus.NON_PHYSICAL
+        sig = np.sqrt(var)
+    if (nl or nh) and not fast:
         active = status == 0
         sx_probe = np.where(active, sig[:, 0], 1.0)
         sv_probe = np.where(active, sig[:, 1], 1.0)
@@ -402,7 +455,7 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
             rvq[idx[ok]] = q_new[ok]
             lam[idx[ok]] = lm[ok]
         status[active & ~conv] = LinStatus.NOT_CONVERGED
-    else:
+    elif not fast:
         iters[status == 0] = 1
         k_static_chk = k + k_ve
         status[(status == 0) & (k_static_chk <= 0)] = LinStatus.NON_PHYSICAL
@@ -410,11 +463,11 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
     f_n, zeta = modes(lam, nm)
     good = (status == LinStatus.OK) | (status == LinStatus.NOT_CONVERGED)
     # diagnostics: residual ratio and the multivalued (negative tangent) check
-    resid = np.zeros(N)
     with np.errstate(all="ignore"):
         geq = np.sqrt(k**2 * sig[:, 0] ** 2 + c**2 * sig[:, 1] ** 2)
-        resid = np.where(good & (geq > 0), np.sqrt(np.clip(err2, 0, None)) / geq, 0.0)
-    if nl and np.any(good):
+        has = good | (status == LinStatus.MULTIVALUED)
+        resid = np.where(has & (geq > 0), np.sqrt(np.clip(err2, 0, None)) / geq, 0.0)
+    if nl and np.any(good) and not fast:
         idx = np.flatnonzero(good)
         u = np.linspace(-msig, msig, 4 * int(np.ceil(msig)) + 1)  # 0.25 sigma steps
         x = sig[idx, 0][:, None] * u

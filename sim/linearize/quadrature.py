@@ -89,8 +89,12 @@ def structure_of(parts, theta, sigma_x, sigma_v) -> tuple[bool, bool, bool]:
     theta (N, n_params), sigma_x, sigma_v (N,) (probe scales). ``additive``: G(dx, dv) =
     g1(dx) + g2(dv) for every set (every built-in memoryless element), so two 1-D
     quadratures replace a 2-D tensor grid; a part that does not vary at any probe point
-    (e.g. dv for the Eq. 8 power law) is skipped.
+    (e.g. dv for the Eq. 8 power law) is skipped. At most 64 sets (evenly spaced through
+    the batch) are probed: the structure of a law does not depend on its parameters.
     """
+    if theta.shape[0] > 64:
+        sel = np.linspace(0, theta.shape[0] - 1, 64).astype(int)
+        theta, sigma_x, sigma_v = theta[sel], sigma_x[sel], sigma_v[sel]
     r = np.random.default_rng(20240613).standard_normal((2, 12)) * 2.0
     x = sigma_x[:, None] * r[0]
     v = sigma_v[:, None] * r[1]

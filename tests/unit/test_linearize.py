@@ -186,6 +186,27 @@ def test_coupled_custom_law_uses_two_dimensional_grid(sdof):
     assert r.c_eq - C > 1e-4 * C
 
 
+@pytest.mark.parametrize("iso_name", ["eq8", "cubic_damping"])
+def test_compiled_engine_equals_numpy_engine(sdof, iso_name):
+    """sim.linearize._fast (numba) against the vectorised numpy path, statuses included."""
+    if iso_name == "eq8":
+        iso = paper_model()
+        th = np.array([[KD, C, 2.0, 6e8], [KD, C, 2.7, 6e8 * 1e-5 ** -0.7],
+                       [KD, C, 2.0, 1e11], [KD, C, 2.0, 2e9], [KD, C, 0.5, 1e8]])
+    else:
+        iso = linear_model() + CubicDamping()
+        th = np.array([[KD, C, 2e6], [KD, 0.0, 5e7], [0.5 * KD, C, 1e5]])
+    a = equivalent_linearization(sdof, iso, th, level_rms_n=LEVELS)
+    b = equivalent_linearization(sdof, iso, th, level_rms_n=LEVELS, engine="compiled")
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.iterations, b.iterations)
+    for name in ("k_eq", "c_eq", "k_static", "sigma_dx", "sigma_dv", "f_n", "zeta",
+                 "residual_ratio"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-10,
+                                   atol=0, err_msg=name)
+    assert len(set(a.status.ravel().tolist())) >= 2  # several statuses exercised
+
+
 # --- frequency-dependent linear elements ----------------------------------------------
 def test_maxwell_element_enters_frf_exactly(sdof):
     km, cm = 2.0e4, 20.0
@@ -416,5 +437,8 @@ def test_input_errors_name_the_parameter(sdof):
                             dofs=("m1",), isolator=(0, None))
     with pytest.raises(ParameterError, match="structure"):
         equivalent_linearization(bad_m, linear_model(), [KD, C], level_rms_n=0.1)
+    with pytest.raises(ParameterError, match="engine"):
+        equivalent_linearization(sdof, linear_model(), [KD, C], level_rms_n=0.1,
+                                 engine="fortran")
     with pytest.raises(ParameterError, match="isolator"):
         equivalent_linearization(sdof, "paper", [KD, C], level_rms_n=0.1)
