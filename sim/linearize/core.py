@@ -175,7 +175,7 @@ def _viscoelastic(ve, theta):
     return (gx, gv, gq, aqx, aqv, aqq), k_static
 
 
-def _run_sdof_compiled(iso, structure, idx, T, mats, k_lin, c_lin, G0, flo, fhi, rule,
+def _run_sdof_compiled(iso, idx, T, mats, k_lin, c_lin, G0, flo, fhi, rule,
                        flags, tol, max_iter, msig, k, c, sig, err2, iters, status, lam):
     """Run :func:`sim.linearize._fast.sdof_fixed_point` on sets idx; fill outputs in place."""
     run = sdof_fixed_point(iso.remainder_kernel(), iso.remainder_tangent_kernel())
@@ -367,7 +367,7 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
         if flags[0]:
             fast = True
             sig = np.zeros((N, 2))
-            _run_sdof_compiled(iso, structure, np.flatnonzero(active), Tq, mats, k_lin,
+            _run_sdof_compiled(iso, np.flatnonzero(active), Tq, mats, k_lin,
                                c_lin, G0, flo, fhi, rule, flags, tol, max_iter, msig, k, c,
                                sig, err2, iters, status, lam)
     if not fast:
