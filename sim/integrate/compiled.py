@@ -144,7 +144,7 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         kt = kl + kr
         if not (math.isfinite(r0) and math.isfinite(kt)):
             status = _DIV
-        elif kt <= 0.0 or abs(dx) > max_dx:
+        elif kt < 0.0 or abs(dx) > max_dx:
             status = _MV
         for i in range(S):
             for q in range(S):
@@ -221,7 +221,7 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                     if not (math.isfinite(Rp) and math.isfinite(kr) and math.isfinite(cr)):
                         status = _DIV
                         break
-                    if kt <= 0.0 or abs(dxp) > max_dx:
+                    if kt < 0.0 or abs(dxp) > max_dx:
                         status = _MV
                         break
                     if den < dmin or (quad and h * h * abs(kr) * wr2 > 1.0):

@@ -15,7 +15,7 @@ the state equations z' = zdot(dx(t), dv(t), z) are integrated along the interpol
 compiled, classical RK4 with ``substeps`` steps per sample (stable for h |dz'/dz| < 2.78;
 UNSTABLE_STEP above 2.5, checked by finite differences every 16 steps); reference,
 ``solve_ivp`` (DOP853, rtol 1e-10) per sample interval. Event kernels (friction memory)
-run after every step. MULTIVALUED (static tangent dG/d(dx) <= 0 at dv = 0, or |dx| >
+run after every step. MULTIVALUED (static tangent dG/d(dx) < 0 at dv = 0, or |dx| >
 max_abs_dx) and DIVERGED (non-finite force or state) stop the record as in
 :func:`sim.integrate.simulate`.
 """
@@ -231,7 +231,7 @@ def _make_core(kern, tan, nz, events):
                     bad = True
             if bad:
                 return _DIV, k, steps
-            if kt <= 0.0 or abs(x[k]) > max_dx:
+            if kt < 0.0 or abs(x[k]) > max_dx:
                 return _MV, k, steps
             G[k] = g
             for i in range(nz):
@@ -278,7 +278,7 @@ def _reference(kern, tan, ev, nz, theta, x, v, pp, t, z0, max_dx, rtol, G, Z):
         kt = tan(theta, float(x[k]), 0.0, zb)[0]
         if not (math.isfinite(g) and math.isfinite(kt)):
             return _DIV, k, steps
-        if kt <= 0.0 or abs(x[k]) > max_dx:
+        if kt < 0.0 or abs(x[k]) > max_dx:
             return _MV, k, steps
         G[k] = g
         Z[k] = z

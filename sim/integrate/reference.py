@@ -99,7 +99,7 @@ def integrate_reference(M, C, K, a_vec, drive, kern, tan, n_states, theta, force
         return _pack(out, np.zeros((0, y0.size)), t_eval, n, nz, Status.DIVERGED, rhs, a,
                      kern, theta)
     kt0 = tan(theta, float(a @ y0[:n]), 0.0, zbuf)[0]
-    if kt0 <= 0.0 or abs(float(a @ y0[:n])) > max_abs_dx:
+    if kt0 < 0.0 or abs(float(a @ y0[:n])) > max_abs_dx:
         return _pack(out, np.zeros((0, y0.size)), t_eval, n, nz, Status.MULTIVALUED, rhs, a,
                      kern, theta)
     # one solve per sample interval: the force's slope changes at every sample (a kink

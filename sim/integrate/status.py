@@ -6,7 +6,7 @@ name            code  meaning
 OK              0     the whole record was integrated
 DIVERGED        1     a DOF displacement left ``|x| <= max_abs_x`` or a value became non-finite
 MULTIVALUED     2     Eq. 8 regime of Richards & Singh §7: the isolator's static tangent
-                      stiffness dG/d(dx) at dv = 0 became <= 0 (the restoring force is no
+                      stiffness dG/d(dx) at dv = 0 became negative (the restoring force is no
                       longer single-valued in dx; past |gamma|_m), or |dx| > ``max_abs_dx``
 UNSTABLE_STEP   3     the step violates a stability limit of an explicitly treated part:
                       internal states h |dz'/dz| > 1.5 (PECE limits 1.73 AB3/AM3, 2.0
@@ -37,7 +37,7 @@ class Status(IntEnum):
 STATUS_MESSAGES: dict[int, str] = {
     Status.OK: "ok",
     Status.DIVERGED: "diverged: |x| beyond max_abs_x or a non-finite value",
-    Status.MULTIVALUED: "multivalued restoring force: static tangent dG/d(dx) <= 0 at dv = 0 "
+    Status.MULTIVALUED: "multivalued restoring force: static tangent dG/d(dx) < 0 at dv = 0 "
     "(Eq. 8 beyond |gamma|_m) or |dx| > max_abs_dx",
     Status.UNSTABLE_STEP: "step too long for an explicitly integrated part "
     "(stiff internal state or remainder); increase substeps",
