@@ -311,7 +311,7 @@ class TimeDomainLikelihood(Likelihood):
         """Half-normal prior ``Param`` of every noise sd, scale = the r.m.s. of the channel's
         measured signal (a weakly informative bound) unless ``scale`` is given."""
         out = []
-        for j, n in enumerate(dict.fromkeys(self.noise_names)):
+        for n in dict.fromkeys(self.noise_names):
             c = self.noise_names.index(n)
             rms = float(np.sqrt(np.mean([np.mean(o[c] ** 2) for o in self._obs])))
             s = float(scale) if scale is not None else rms
@@ -319,7 +319,6 @@ class TimeDomainLikelihood(Likelihood):
             out.append(Param(n, unit, f"noise sd of channel {self.channels[c].name} at the "
                              f"compared rate", s / 10, (0.0, math.inf),
                              Prior("halfnormal", (s,)), (True, False)))
-            del j
         return out
 
     # model -------------------------------------------------------------------------------

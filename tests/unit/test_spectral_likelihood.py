@@ -176,6 +176,26 @@ def test_layout_names_and_posterior_predictive_noise():
     assert abs(np.mean(z**2) / (m / (m - 1)) - 1.0) < 0.05
 
 
+def test_free_rig_parameter_builds_the_structure_per_set():
+    # a free beam modulus E: each set gets its own FE model; at E = 70 GPa the FRFs equal
+    # those of the fixed structure, and the beam point's FRF moves with E
+    from calib.likelihood.spectral import RigStructure
+    rig = MdofRig(L=0.67, width=0.1, thickness=0.00956, E=70e9, rho=2700.0, m1=M1, k_d=1.0,
+                  m2=6.7, a=0.335, a2=0.335, zeta_beam=0.02)
+    b = RigStructure(rig, ("E",))
+    run = _run(8)
+    run = RunData("r", FS, run.force, {"a1": run.responses["a1"], "a2": run.responses["a1"]})
+    ch = [ResponseChannel("a1"), ResponseChannel("a2", dof=None, location_m=0.2)]
+    free = SpectralLikelihood([run], b, linear_model(), ch, rig_params=("E",))
+    fixed = SpectralLikelihood([run], b.fixed(), linear_model(), ch)
+    assert free.param_names == ("k_d", "c", "E")
+    H, ok = free.predict_frf(np.array([[KD, C, 70e9], [KD, C, 60e9], [KD, C, -1.0]]))
+    H0, _ = fixed.predict_frf(np.array([[KD, C]]))
+    assert ok.tolist() == [True, True, False]
+    np.testing.assert_allclose(H["H_a2_r"][0], H0["H_a2_r"][0], rtol=1e-10)
+    assert np.max(np.abs(H["H_a2_r"][1] / H0["H_a2_r"][0] - 1)) > 0.05
+
+
 def test_validation_names_the_field():
     run = _run(6)
     with pytest.raises(Exception, match="band_hz"):
