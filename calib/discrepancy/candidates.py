@@ -148,7 +148,7 @@ def as_candidate(obj, *, source: str = "user", name: str | None = None) -> Candi
                              "RigEffect, or a Candidate", type(obj).__name__)
     fam = _family(obj)
     label = name or (getattr(obj, "name", None) if fam != "custom" else None) \
-        or getattr(getattr(obj, "force", None), "__name__", "custom")
+        or getattr(getattr(obj, "_force", None), "__name__", "custom")
     ok, why = True, ""
     if isinstance(obj, NOT_LINEARISABLE):
         ok, why = False, ("hysteretic element with memory: sim.linearize cannot linearise "

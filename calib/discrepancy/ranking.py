@@ -102,7 +102,8 @@ def loo(loglik) -> LooResult:
 
 
 def delta_elpd(base: LooResult, cand: LooResult) -> tuple[float, float]:
-    """Paired ELPD difference cand - base and its se sqrt(n var(d_i)) (as arviz.compare).
+    """Paired ELPD difference cand - base and its se sqrt(n var(d_i)) (as arviz.compare:
+    var with ddof = 0).
 
     Both must be on the same observations (same n_obs, same order).
     """
@@ -111,7 +112,7 @@ def delta_elpd(base: LooResult, cand: LooResult) -> tuple[float, float]:
                              "as the baseline", cand.pointwise.size)
     d = cand.pointwise - base.pointwise
     n = d.size
-    return float(d.sum()), float(math.sqrt(n * np.var(d, ddof=1)) if n > 1 else 0.0)
+    return float(d.sum()), float(math.sqrt(n * np.var(d)))
 
 
 def compare_models(logliks: dict) -> list[dict]:
