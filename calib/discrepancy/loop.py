@@ -229,15 +229,35 @@ class _TargetZ:
         return float(-v) if np.isfinite(v) else _BIG
 
 
-def _optimise(tz, z0):
+def _optimise(tz, z0, h=1e-5):
+    """Minimise -log target(z): L-BFGS-B with a batched central-difference gradient (one
+    vectorised likelihood call of 2n + 1 sets per step), Nelder-Mead rescue on failure."""
+    n = len(z0)
+    E = np.eye(n) * h
+
+    def fg(z):
+        v = tz.batch(np.vstack([z, z + E, z - E]))
+        if not np.all(np.isfinite(v)):
+            f = -v[0] if np.isfinite(v[0]) else _BIG
+            return f, np.zeros(n)
+        return -v[0], -(v[1:n + 1] - v[n + 1:]) / (2 * h)
+
     best = (np.asarray(z0, float), tz(z0))
-    for method in ("L-BFGS-B", "Nelder-Mead", "L-BFGS-B"):
+    for method in ("L-BFGS-B", "Nelder-Mead"):
         try:
-            r = optimize.minimize(tz, best[0], method=method, options={"maxiter": 3000})
+            if method == "L-BFGS-B":
+                r = optimize.minimize(fg, best[0], jac=True, method=method,
+                                      options={"maxiter": 1000})
+            else:
+                r = optimize.minimize(tz, best[0], method=method,
+                                      options={"maxiter": 2000, "xatol": 1e-6,
+                                               "fatol": 1e-6})
         except (ValueError, FloatingPointError):
             continue
         if np.isfinite(r.fun) and r.fun <= best[1]:
             best = (np.asarray(r.x, float), float(r.fun))
+        if r.success and best[1] < _BIG:
+            break
     return best
 
 
