@@ -364,8 +364,8 @@ def harmonic_content(samples, G_model=None, *, n: int = 5,
         rel.append(amp[:, 1] / amp[0, 0])
         zz.append(amp[:, 1] / se)
     rel, zz = np.array(rel), np.array(zz)
-    hz = zz[:, orders >= 3] if G_model is not None else zz[:, orders >= 2]
-    horders = orders[orders >= 3] if G_model is not None else orders[orders >= 2]
+    hz = zz[:, orders >= 2]
+    horders = orders[orders >= 2]
     z_odd = float(np.max(hz[:, horders % 2 == 1])) if np.any(horders % 2 == 1) else 0.0
     z_even = float(np.max(hz[:, horders % 2 == 0])) if np.any(horders % 2 == 0) else 0.0
     if z_even > z_crit:
@@ -511,7 +511,9 @@ def frequency_dependence(samples, G_model=None, *, nperseg: int | None = None,
                          min_change: float = 0.01) -> FrequencyDependence:
     """Frequency dependence of the stiffness misfit (module docstring).
 
-    Welch H1 from dx to the misfit force per run (Hann, 50 % overlap), pooled over runs
+    Welch H1 from dx to the misfit force per run (Hann, 50 % overlap; default segment:
+    the largest power of two <= a quarter of the valid samples -- leakage bias of H1 near
+    the sharp resonance of S_xx grows with the bin width), pooled over runs
     by inverse variance; the per-bin standard error is the Bendat-Piersol random error of
     H1 (``sim.measure.h1_std``), inflated by sqrt(1.5) for the correlation of adjacent Hann
     bins. The slopes are weighted least squares over ``fit_band_hz`` (default: the bins
@@ -536,7 +538,7 @@ def frequency_dependence(samples, G_model=None, *, nperseg: int | None = None,
     f = None
     for r, gm in zip(runs, Gm, strict=True):
         m = r.valid
-        nps = nperseg or int(2 ** np.floor(np.log2(max(64, m.sum() // 8))))
+        nps = nperseg or int(2 ** np.floor(np.log2(max(64, m.sum() // 4))))
         e = frf_estimate(r.dx[m], r.G[m] - gm[m], r.fs_hz, nperseg=nps)
         f = e.f_hz
         h = e.h1
