@@ -39,17 +39,23 @@ Model FRF at a run's level (``frf_method``):
 
 * linear isolator (LinearSpring, ViscousDamper, Maxwell, Prony, fractional KV): the exact
   linear FRF with the isolator's complex stiffness k*(w) (Eq. 7 with a_j = 0),
-  level-independent; cost ~ n_sets x n_bins small complex solves (microseconds per set);
-* non-linear isolator (e.g. Eq. 8), ``"linearized"`` (default): Gaussian equivalent
-  linearisation at the run's r.m.s. force over its excitation band
-  (:func:`sim.linearize.equivalent_linearization`): k*(w) = k*_lin(w) + (k_eq - k_lin) +
-  i w (c_eq - c_lin); ~1 ms per set and level. Valid for weak non-linearity (see the
-  limits in :mod:`sim.linearize`: non-Gaussian response biases k_eq at second order);
-* ``"simulated"``: the rig simulated with the measured force (compiled integrator,
+  level-independent; cost ~ n_sets x n_bins small complex solves (~1 ms per call of 16
+  sets and 5 levels on the s.d.o.f. rig, ~25 ms on the 4-element m.d.o.f. rig);
+* non-linear isolator, ``"simulated"`` (default): the paper's §7 procedure -- the rig
+  simulated with the measured force (compiled integrator,
   :class:`calib.likelihood.timedomain.RigSimulator`) and H1 of the simulated response on
-  the same segments -- the best linear approximation *for this force record*, exact for
-  any non-linearity, at the cost of a time simulation per set and level (~10 ms per set
-  and 32-s level on the s.d.o.f. rig).
+  the same Welch segments: the best linear approximation *for this force record*, exact
+  for any non-linearity (the distortion the model predicts is in both H1s). The measured
+  coherence still counts the distortion as noise, so the variance is conservative. Cost:
+  a time simulation per set and level (~0.3 s per call of 12 sets x 5 levels x 32 s at
+  1024 Hz on the s.d.o.f. rig);
+* ``"linearized"``: Gaussian equivalent linearisation at the run's r.m.s. force over its
+  excitation band (:func:`sim.linearize.equivalent_linearization`): k*(w) = k*_lin(w) +
+  (k_eq - k_lin) + i w (c_eq - c_lin); ~1 ms per set and level. An *approximation*: the
+  response of a softening Eq. 8 isolator is not Gaussian and the H1 a random test measures
+  is not the Gaussian-linearised FRF. With a 3 % f_n shift at the top level and 32-s
+  records (benchmarks/bench_likelihoods.py) it biases alpha by ~6 and gamma by ~9
+  posterior sd (c by ~2); use it for screening, priors or low-SNR data only.
 
 Invalid parameter sets (out of the isolator's bounds, a non-converged, non-physical or
 multi-valued linearisation, an unstable simulation) give a row of -inf, never NaN.
@@ -357,7 +363,7 @@ class FRFModel:
     """
 
     def __init__(self, structure, isolator, channels, runs, *, rig_params=(),
-                 frf_method="linearized", n_quad=12, tol=1e-9, simulator_options=None):
+                 frf_method="simulated", n_quad=12, tol=1e-9, simulator_options=None):
         self.iso = _as_iso(isolator)
         self.cols = _Columns(self.iso, rig_params)
         if isinstance(structure, LinearStructure):
@@ -522,7 +528,8 @@ class SpectralLikelihood(Likelihood):
         bin_stride: keep every ``bin_stride``-th bin (module doc: independence).
         chain: None, or keyword arguments of :func:`sim.measure.process_paper_chain`
             (e.g. ``{"factor": 8}``) applied to raw records before the spectra.
-        frf_method: "linearized" (default) or "simulated" for non-linear isolators.
+        frf_method: for non-linear isolators "simulated" (default) or "linearized"
+            (module doc); ignored for linear isolators (exact linear FRF).
         min_rel_sd: floor of s / |H1| (default 1e-4).
         noise: "student-t" (default) or "gaussian" (module doc).
         simulator_options: options of :class:`calib.likelihood.timedomain.RigSimulator`
@@ -534,7 +541,7 @@ class SpectralLikelihood(Likelihood):
     def __init__(self, runs: Sequence[RunData], structure, isolator, channels, *,
                  rig_params=(), band_hz=(5.0, 100.0), nperseg: int | None = None,
                  overlap: float = 0.5, window="hann", bin_stride: int = 2, chain=None,
-                 frf_method: str = "linearized", min_rel_sd: float = 1e-4, n_quad: int = 12,
+                 frf_method: str = "simulated", min_rel_sd: float = 1e-4, n_quad: int = 12,
                  tol: float = 1e-9, simulator_options=None, noise: str = "student-t"):
         runs = list(runs)
         if not runs or not all(isinstance(r, RunData) for r in runs):
@@ -592,7 +599,8 @@ class SpectralLikelihood(Likelihood):
                               rig_params=rig_params, frf_method=frf_method, n_quad=n_quad,
                               tol=tol, simulator_options=simulator_options)
         self.model._welch = welch[0]
-        if frf_method == "simulated" and len({tuple(sorted(w.items())) for w in welch}) > 1:
+        if self.model.method == "simulated" and \
+                len({tuple(sorted(w.items())) for w in welch}) > 1:
             raise ParameterError("nperseg", "the same Welch segments for every run with "
                                  "frf_method='simulated'")
         self.param_names = self.model.cols.names

@@ -129,7 +129,8 @@ def test_linearised_frf_uses_eq8_gaussian_stiffness_at_the_run_level():
     from sim.linearize import equivalent_linearization
     run = _run(1, level=0.8842)
     st = sdof_structure(SdofRig(m1=M1, k_d=1.0))
-    lik = SpectralLikelihood([run], st, paper_model(), [ResponseChannel("a1")])
+    lik = SpectralLikelihood([run], st, paper_model(), [ResponseChannel("a1")],
+                             frf_method="linearized")
     th = np.array([KD, C, 2.0, 1.2e8])
     H, ok = lik.predict_frf(th[None])
     e = equivalent_linearization(st, paper_model(), th, level_rms_n=0.8842,
@@ -144,7 +145,8 @@ def test_linearised_frf_uses_eq8_gaussian_stiffness_at_the_run_level():
 def test_invalid_sets_give_minus_inf_rows_never_nan():
     run = _run(2, level=0.8842)
     st = sdof_structure(SdofRig(m1=M1, k_d=1.0))
-    lik = SpectralLikelihood([run], st, paper_model(), [ResponseChannel("a1")])
+    lik = SpectralLikelihood([run], st, paper_model(), [ResponseChannel("a1")],
+                             frf_method="linearized")
     th = np.array([[KD, C, 2.0, 1.2e8],       # fine
                    [-KD, C, 2.0, 1.2e8],      # negative stiffness: out of bounds
                    [KD, C, 2.0, 2e9],         # multi-valued Eq. 8 at this level
