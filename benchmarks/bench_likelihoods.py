@@ -162,11 +162,11 @@ def main(argv=None):
         ds2 = simulate_plan(_plan(2.0), Path(tmp) / "bench2")[0]
         print(f"virtual rig: 5 x 32 s + 5 x 2 s records in {time.perf_counter() - t0:.1f} s")
         spec = SpectralLikelihood.from_dataset(ds, paper_model(), frf_method="linearized")
-        t_l, _ = _posterior("spectral, frf_method='linearized' (Student-t)", spec,
+        t_l, _ = _posterior("spectral, frf_method='linearized' (default; Student-t)", spec,
                             a.walkers, a.steps)
-        spec = SpectralLikelihood.from_dataset(ds, paper_model())
+        spec = SpectralLikelihood.from_dataset(ds, paper_model(), frf_method="simulated")
         spec.log_likelihood(np.array([list(TRUTH.values())]))  # compile outside timing
-        t_s, _ = _posterior("spectral, frf_method='simulated' (default; Student-t)", spec,
+        t_s, _ = _posterior("spectral, frf_method='simulated' (Student-t)", spec,
                             a.walkers, a.steps)
         td = TimeDomainLikelihood.from_dataset(ds, paper_model(), oversample=4, decimate=2)
         td.log_likelihood(np.array([[*TRUTH.values(), NOISE]]))  # compile outside timing

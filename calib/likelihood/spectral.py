@@ -41,16 +41,17 @@ Model FRF at a run's level (``frf_method``):
   linear FRF with the isolator's complex stiffness k*(w) (Eq. 7 with a_j = 0),
   level-independent; cost ~ n_sets x n_bins small complex solves (~1 ms per call of 16
   sets and 5 levels on the s.d.o.f. rig, ~25 ms on the 4-element m.d.o.f. rig);
-* non-linear isolator, ``"simulated"`` (default): the paper's §7 procedure -- the rig
-  simulated with the measured force (compiled integrator,
+* non-linear isolator, ``"simulated"`` (recommended for accuracy): the paper's §7
+  procedure -- the rig simulated with the measured force (compiled integrator,
   :class:`calib.likelihood.timedomain.RigSimulator`) and H1 of the simulated response on
   the same Welch segments: the best linear approximation *for this force record*, exact
   for any non-linearity (the distortion the model predicts is in both H1s). The measured
   coherence still counts the distortion as noise, so the variance is conservative. Cost:
   a time simulation per set and level (~0.3 s per call of 12 sets x 5 levels x 32 s at
   1024 Hz on the s.d.o.f. rig);
-* ``"linearized"``: Gaussian equivalent linearisation at the run's r.m.s. force over its
-  excitation band (:func:`sim.linearize.equivalent_linearization`): k*(w) = k*_lin(w) +
+* ``"linearized"`` (default, fast; used by the discrepancy loop): Gaussian equivalent
+  linearisation at the run's r.m.s. force over its excitation band
+  (:func:`sim.linearize.equivalent_linearization`): k*(w) = k*_lin(w) +
   (k_eq - k_lin) + i w (c_eq - c_lin); ~1 ms per set and level. An *approximation*: the
   response of a softening Eq. 8 isolator is not Gaussian and the H1 a random test measures
   is not the Gaussian-linearised FRF. With a 3 % f_n shift at the top level and 32-s
@@ -363,7 +364,7 @@ class FRFModel:
     """
 
     def __init__(self, structure, isolator, channels, runs, *, rig_params=(),
-                 frf_method="simulated", n_quad=12, tol=1e-9, simulator_options=None):
+                 frf_method="linearized", n_quad=12, tol=1e-9, simulator_options=None):
         self.iso = _as_iso(isolator)
         self.cols = _Columns(self.iso, rig_params)
         if isinstance(structure, LinearStructure):
@@ -528,8 +529,9 @@ class SpectralLikelihood(Likelihood):
         bin_stride: keep every ``bin_stride``-th bin (module doc: independence).
         chain: None, or keyword arguments of :func:`sim.measure.process_paper_chain`
             (e.g. ``{"factor": 8}``) applied to raw records before the spectra.
-        frf_method: for non-linear isolators "simulated" (default) or "linearized"
-            (module doc); ignored for linear isolators (exact linear FRF).
+        frf_method: for non-linear isolators "linearized" (default, fast, approximate)
+            or "simulated" (exact, a time simulation per set and level; module doc);
+            ignored for linear isolators (exact linear FRF).
         min_rel_sd: floor of s / |H1| (default 1e-4).
         noise: "student-t" (default) or "gaussian" (module doc).
         simulator_options: options of :class:`calib.likelihood.timedomain.RigSimulator`
@@ -541,7 +543,7 @@ class SpectralLikelihood(Likelihood):
     def __init__(self, runs: Sequence[RunData], structure, isolator, channels, *,
                  rig_params=(), band_hz=(5.0, 100.0), nperseg: int | None = None,
                  overlap: float = 0.5, window="hann", bin_stride: int = 2, chain=None,
-                 frf_method: str = "simulated", min_rel_sd: float = 1e-4, n_quad: int = 12,
+                 frf_method: str = "linearized", min_rel_sd: float = 1e-4, n_quad: int = 12,
                  tol: float = 1e-9, simulator_options=None, noise: str = "student-t"):
         runs = list(runs)
         if not runs or not all(isinstance(r, RunData) for r in runs):
