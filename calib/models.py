@@ -310,10 +310,12 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     if not isinstance(model, Mapping):
         raise ParameterError(_key(src, "model"), "a table")
     ref = model.get("gamma_ref_m")
-    if ref is not None and (isinstance(ref, bool) or not isinstance(ref, int | float)
-                            or not ref > 0):
+    if ref == "none":
+        ref = None
+    elif ref is not None and (isinstance(ref, bool) or not isinstance(ref, int | float)
+                              or not ref > 0):
         raise ParameterError(_key(src, "model") + ".gamma_ref_m", "a reference deflection "
-                             "> 0 in m", ref)
+                             '> 0 in m or "none"', ref)
     if "builtin" in model:
         kw = {} if "gamma_ref_m" not in model else {"gamma_ref_m": ref}
         base = builtin_spec(str(model["builtin"]), model_error=False, **kw)

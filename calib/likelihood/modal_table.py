@@ -368,8 +368,30 @@ class ModalPredictor:
 @numba.njit(cache=False)
 def _sdof_variance(k, c, m, G0, w_lo, w_hi):
     """Exact band-limited displacement variance of m x'' + c x' + k x = f (flat one-sided
-    force PSD G0 N^2/Hz on [w_lo, w_hi] rad/s): the partial-fraction formula of
-    ``sim.linearize.spectral`` for the two poles; NaN if unstable or degenerate."""
+    force PSD G0 N^2/Hz on [w_lo, w_hi] rad/s); NaN if unstable or degenerate.
+
+    With w_lo = 0 and w_hi >= 3 w_n: int_0^W |H|^2 dw = pi / (2 k c) minus the tail
+    int_W^inf, |H|^2 = (m w^2)^-2 sum_j U_j(b) (w_n/w)^(2j), b = 1 - 2 zeta^2 (Chebyshev
+    U: the generating function of 1 / (1 - 2 b u + u^2)), integrated term by term (real
+    arithmetic, converges like (w_n/W)^2 <= 1/9 per term, to 1e-16 relative). Otherwise the
+    partial-fraction formula of ``sim.linearize.spectral`` for the two poles."""
+    if k > 0.0 and c > 0.0 and w_lo == 0.0:
+        wn2 = k / m
+        u = wn2 / (w_hi * w_hi)
+        if u <= 1.0 / 9.0:
+            b = 1.0 - c * c / (2.0 * m * k)
+            u_prev, u_cur = 1.0, 2.0 * b
+            tail = 1.0 / 3.0
+            term = 1.0
+            for j in range(1, 40):
+                term *= u
+                add = u_cur * term / (3.0 + 2.0 * j)
+                tail += add
+                u_prev, u_cur = u_cur, 2.0 * b * u_cur - u_prev
+                if abs(add) < 1e-17 * tail:
+                    break
+            tail /= m * m * w_hi ** 3
+            return G0 / (2.0 * np.pi) * (np.pi / (2.0 * k * c) - tail)
     disc = np.sqrt(complex(c * c - 4.0 * m * k))
     l1 = (-c + disc) / (2.0 * m)
     l2 = (-c - disc) / (2.0 * m)

@@ -1,0 +1,101 @@
+"""Speed of a calibration: posterior on (k_d, c, alpha, gamma) of Eq. 8 from a 5-level
+s.d.o.f. modal table with the modal-table likelihood (equivalent linearisation).
+
+Run: ``python benchmarks/bench_calibrate.py [--processes 2]``. Target: <= 10 s on 2 cores
+for the full run (MAP + adaptive ensemble MCMC to 50 tau and R-hat < 1.01, no report).
+
+In the same run, on a reduced problem (the same posterior, 200 steps of one ensemble of 32
+walkers), it times the vectorised log posterior (one call per half-ensemble, as emcee's
+red-blue move calls it) against the naive baseline: a Python loop calling the log
+posterior one parameter set at a time (emcee's ``vectorize=False``). The ratio, not the
+absolute time, is the portable number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tempfile
+import time
+import warnings
+
+import numpy as np
+
+from calib.models import builtin_spec
+from calib.paper import load_bundled
+from calib.problem import CalibrationProblem, calibrate
+from sim.dataset import ModalTable
+
+LEVELS = [0.05, 0.2, 0.5, 1.0, 2.0]
+TRUTH = (8.1e4, 44.7, 2.0, 3.0e8)  # k_d N/m, c N s/m, alpha, gamma N/m^2
+
+
+def problem():
+    ds = load_bundled("sdof-isolator-1")
+    t = ModalTable(level_rms_n=LEVELS, mode=[1] * 5, frequency_hz=[39.0] * 5,
+                   damping_ratio=[0.068] * 5)
+    pb = CalibrationProblem(dataclasses.replace(ds, modal=t),
+                            builtin_spec("paper", model_error=False))
+    k, c, a, g = TRUTH
+    truth = np.array([k, c, a, g * pb.spec.gamma_ref_m ** (a - 1) / k])
+    return pb.with_observed(pb.simulate(truth, rng=1)), truth
+
+
+def _reduced(pb, truth, n_steps=200, n_walkers=32):
+    rng = np.random.default_rng(0)
+    pts = truth * (1 + 1e-3 * rng.standard_normal((n_steps * 2, n_walkers // 2, 4)))
+    lp = pb.log_post
+    lp(pts[0])  # compile
+    t0 = time.perf_counter()
+    for p in pts:
+        lp(p)
+    t_vec = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for p in pts[: max(2, n_steps // 10)]:
+        for row in p:
+            lp(row[None])
+    t_loop = (time.perf_counter() - t0) * (pts.shape[0] / max(2, n_steps // 10))
+    return t_vec, t_loop, pts.shape[0] * pts.shape[1]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--processes", type=int, default=1,
+                    help="worker processes for walker chunks (default 1: serial)")
+    a = ap.parse_args(argv)
+    pb, truth = problem()
+    t_vec, t_loop, n = _reduced(pb, truth)
+    print(f"reduced problem ({n} log-posterior evaluations = 200 steps x 32 walkers):")
+    print(f"  vectorised (16 sets per call): {t_vec:8.3f} s   "
+          f"({n / t_vec:9.0f} sets/s)")
+    print(f"  scalar loop (baseline)       : {t_loop:8.3f} s   "
+          f"({n / t_loop:9.0f} sets/s)   speed-up x{t_loop / t_vec:.1f}")
+    ex = None
+    if a.processes > 1:
+        from calib.executors import PoolExecutor
+        ex = PoolExecutor(processes=a.processes)
+    try:
+        with tempfile.TemporaryDirectory() as d, warnings.catch_warnings(record=True) as wl:
+            warnings.simplefilter("always")
+            t0 = time.perf_counter()
+            r = calibrate(pb, d, seed=0, report=False, executor=ex, n_starts=4,
+                          n_ensembles=4, n_walkers=32)
+            t_full = time.perf_counter() - t0
+    finally:
+        if ex is not None:
+            ex.close()
+    s = r.summary
+    print(f"full calibration (MAP + MCMC to the stopping rule, 4 ensembles x 32 walkers, "
+          f"{s['diagnostics']['n_steps']} steps, converged={s['diagnostics']['converged']}): "
+          f"{t_full:.1f} s (target <= 10 s)")
+    for j, n_ in enumerate(pb.space.names):
+        p = s["parameters"][n_]
+        print(f"  {n_:<10} truth {truth[j]:<10.4g} median {p['median']:<10.4g} "
+              f"90 % [{p['q05']:.4g}, {p['q95']:.4g}]")
+    for w in wl:
+        print(f"  warning: {str(w.message).splitlines()[0]}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
