@@ -33,17 +33,18 @@ i w tau / (1 + i w tau) of dx (exact on the band-limited record); the hysteretic
 by integrating the Bouc-Wen ODE (A = 1, n = 1, beta = gamma_bw) at those nominal
 parameters along (dx, dv) (:func:`sim.integrate.simulate_component`, RK4).
 
-Regression. Every feature is passed through the same band window W as G and restricted to
-the valid samples, so both sides see the same band. The linear terms dx, dv are always in
-the model (the calibrated k_d, c re-adjust when a term is added): by the Frisch-Waugh-Lovell
-theorem the features and r are projected onto the orthogonal complement of span(dx, dv)
-(pooled over runs) and the sparse regression runs on the projections, which gives the same
-coefficients as the joint regression with dx, dv free. Scaling: each projected feature is
-divided by its r.m.s. and r by the r.m.s. of the measured G, so a scaled coefficient is the
-share of the isolator's force r.m.s. that the term carries and one threshold
-(``threshold``, default 0.3 %) serves terms that differ by orders of magnitude in SI units.
-Sparse fit: sequentially thresholded least squares, ``pysindy.STLSQ`` (unbiased refit on
-the support).
+Regression. Every non-linear feature is passed through the same band window W as G and
+restricted to the valid samples, so both sides see the same band (the Maxwell branch, a
+linear filter of dx = W x, commutes with W and is not windowed again). The linear terms
+dx, dv are always in the model (the calibrated k_d, c re-adjust when a term is added): by
+the Frisch-Waugh-Lovell theorem the features and r are projected onto the orthogonal
+complement of span(dx, dv) (pooled over runs) and the sparse regression runs on the
+projections, which gives the same coefficients as the joint regression with dx, dv free.
+Scaling: each projected feature is divided by its r.m.s. and r by the r.m.s. of the
+measured G, so a scaled coefficient is the share of the isolator's force r.m.s. that the
+term carries and one threshold (``threshold``, default 0.3 %) serves terms that differ by
+orders of magnitude in SI units. Sparse fit: sequentially thresholded least squares,
+``pysindy.STLSQ`` (unbiased refit on the support).
 
 Inclusion probabilities. Residual forces are autocorrelated, so the ensemble is a *moving
 block bootstrap* over blocks of ``block_s`` seconds (default 8 periods of f_ref), with a
@@ -255,10 +256,15 @@ def fit_linear_baseline(samples) -> tuple[float, float]:
 
 
 def model_force(samples, isolator, theta) -> list[np.ndarray]:
-    """The model's force along each run's measured motion, band-windowed, each (n,).
+    """The model's force along each run's measured motion, comparable with G, each (n,).
 
-    Stateless isolators are evaluated directly; stateful ones integrate their states along
-    (dx, dv) with :func:`sim.integrate.simulate_component` (RK4, 8 substeps).
+    The measured G is the band window W of the true force, and dx = W x. The model's
+    linear part k_lin dx + c_lin dv (``Isolator.linear_coefficients``) is therefore used as
+    is (W k x = k dx), while its non-linear remainder -- whose out-of-band content W removes
+    from the measured force too -- is band-windowed: G_model = k_lin dx + c_lin dv +
+    W[G(dx, dv, z) - k_lin dx - c_lin dv] (windowing the linear part again would apply W
+    twice). Stateless isolators are evaluated directly; stateful ones integrate their states
+    along (dx, dv) with :func:`sim.integrate.simulate_component` (RK4, 8 substeps).
     """
     from sim.effects import Element, Isolator
 
@@ -270,6 +276,7 @@ def model_force(samples, isolator, theta) -> list[np.ndarray]:
                              type(isolator).__name__)
     theta = np.asarray(theta, dtype=float)
     iso.check_theta(theta)
+    k_lin, c_lin = (float(v) for v in iso.linear_coefficients(theta))
     out = []
     for r in _runs(samples):
         if iso.n_states == 0:
@@ -282,7 +289,8 @@ def model_force(samples, isolator, theta) -> list[np.ndarray]:
                 raise ParameterError("theta", f"a model whose states integrate along run "
                                      f"{r.name!r} ({sim.message})")
             G = sim.G
-        out.append(r.band(np.asarray(G, dtype=float)))
+        lin = k_lin * r.dx + c_lin * r.dv
+        out.append(lin + r.band(np.asarray(G, dtype=float) - lin))
     return out
 
 
@@ -362,6 +370,14 @@ def _bouc_wen_state(dv, h, beta, gam, m):
     return z
 
 
+def _banded_feature(term: CandidateTerm, r: RestoringForce) -> np.ndarray:
+    """The feature as the measurement sees it: W[phi(dx, dv)] for non-linear terms; the
+    Maxwell branch is a linear filter of dx = W x and commutes with W, so it is not
+    windowed again (W is not a projector: its ramps would act twice)."""
+    f = _feature(term, r)
+    return f if term.effect == "maxwell" else r.band(f)
+
+
 def _stlsq(X, y, threshold):
     """pysindy STLSQ on the compressed problem (R, Q^T y), X = Q R: the same thresholded
     least-squares iterates as on (X, y), since ||y - X_S xi|| differs by a constant."""
@@ -391,7 +407,9 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
         samples: a :class:`RestoringForce` or a sequence of them (runs of one isolator).
         isolator, theta: the calibrated model (``sim.effects`` Isolator and its parameter
             vector), or
-        G_model: its force along each run's motion, a sequence of (n,) arrays (N), or
+        G_model: its force along each run's motion, comparable with G (linear part on dx,
+            dv; non-linear part band-windowed, as :func:`model_force` returns), a
+            sequence of (n,) arrays (N), or
             None with isolator None: the model is the least-squares linear baseline
             (:func:`fit_linear_baseline`) -- equivalent to searching G itself, since dx, dv
             are always free.
@@ -435,7 +453,7 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
         raise ParameterError("samples", "runs with non-zero motion dx, dv")
     f_ref = v_s / (2 * np.pi * x_s)
     terms = candidate_terms(x_s, v_s) if terms is None else tuple(terms)
-    F = np.column_stack([np.concatenate([r.band(_feature(t, r))[r.valid] for r in runs])
+    F = np.column_stack([np.concatenate([_banded_feature(t, r)[r.valid] for r in runs])
                          for t in terms])
     G = np.concatenate([r.G[r.valid] for r in runs])
     res = np.concatenate([(r.G - g)[r.valid] for r, g in zip(runs, G_model, strict=True)])
