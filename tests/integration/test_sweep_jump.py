@@ -47,7 +47,11 @@ from the code under test). Runtime: ~10 s of numba compilation, < 1 s of simulat
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -154,11 +158,13 @@ def _peak_frequency(force, c):
     return math.sqrt(w2) / (2 * math.pi)
 
 
-def _sweeps(force, zetas, dwell_s, settle_s):
-    """Up and down stepped-sine FRFs X/F (m/N) of each zeta; also max |dx| and statuses."""
+def _sweeps(force, zetas, dwell_s, settle_s, gammas=None):
+    """Up and down stepped-sine FRFs X/F (m/N) of each (zeta, gamma) (gamma default
+    GAMMA); also max |dx| and statuses, per set."""
     iso = LinearSpring() + ViscousDamper() + PowerLawStiffness()
     assert iso.param_names == ("k_d", "c", "alpha", "gamma")
-    thetas = np.array([[K_D, _c(z), ALPHA, GAMMA] for z in zetas])
+    gammas = [GAMMA] * len(zetas) if gammas is None else gammas
+    thetas = np.array([[K_D, _c(z), ALPHA, g] for z, g in zip(zetas, gammas, strict=True)])
     structure = sdof_structure(SdofRig(m1=M1, k_d=K_D))
     out = {}
     for direction, (a, b) in (("up", (F_LO, F_HI)), ("down", (F_HI, F_LO))):
@@ -283,10 +289,12 @@ def test_paper_damping_sweeps_agree_at_the_same_force(same_force):
 
 @pytest.fixture(scope="module")
 def strong_paper():
-    """Paper damping at 0.75 F_cusp: as non-linear (X_max / x*) as the low-damping case."""
+    """Paper damping at 0.75 F_cusp: as non-linear (X_max / x*) as the low-damping case;
+    second set: the same rig with gamma = 0 (linear reference)."""
     force = 0.75 * _cusp(_c(ZETA_PAPER))[0]
     tau = _tau(ZETA_PAPER)
-    return force, _sweeps(force, (ZETA_PAPER,), dwell_s=20.0 * tau, settle_s=10.0 * tau)
+    return force, _sweeps(force, (ZETA_PAPER, ZETA_PAPER), dwell_s=20.0 * tau,
+                          settle_s=10.0 * tau, gammas=(GAMMA, 0.0))
 
 
 def test_paper_damping_sweeps_agree_even_when_strongly_softened(strong_paper):
@@ -295,9 +303,9 @@ def test_paper_damping_sweeps_agree_even_when_strongly_softened(strong_paper):
     x_max = _peak_amplitude(force, c)
     assert x_max < 0.8 * _x_star()
     assert x_max > 0.6 * _peak_amplitude(FORCE, _c(ZETA_LOW))   # comparable softening
-    (up,), dx_up, st_up = res["up"]
-    (dn,), dx_dn, st_dn = res["down"]
-    assert st_up[0] == Status.OK and st_dn[0] == Status.OK
+    (up, up_lin), dx_up, st_up = res["up"]
+    (dn, _), dx_dn, st_dn = res["down"]
+    assert np.all(st_up == Status.OK) and np.all(st_dn == Status.OK)
     d = sweep_difference(up, dn)
     # no jump: the sweeps agree within 2 % everywhere ...
     assert float(d.max_relative_difference) < 0.02
@@ -307,4 +315,57 @@ def test_paper_damping_sweeps_agree_even_when_strongly_softened(strong_paper):
     f_hb = _peak_frequency(force, c)
     assert f_lin - f_hb > 5 * STEP
     assert float(d.peak_up_hz) == pytest.approx(f_hb, abs=3 * STEP)
+    # measured against the simulated linear rig: the peak moved by > 5 steps
+    d_lin = sweep_difference(up_lin, up)
+    assert float(d_lin.peak_up_hz) == pytest.approx(f_lin, abs=STEP)
+    assert float(d_lin.peak_up_hz) - float(d_lin.peak_down_hz) > 5 * STEP
     assert max(dx_up[0], dx_dn[0]) == pytest.approx(x_max, rel=0.05)
+
+
+# --- the study (studies/sweep_jump.py) --------------------------------------------------
+
+STUDY = Path(__file__).resolve().parents[2] / "studies" / "sweep_jump.py"
+
+
+@pytest.fixture(scope="module")
+def study():
+    spec = importlib.util.spec_from_file_location("sweep_jump_study", STUDY)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_study_harmonic_balance_equals_the_closed_form_duffing_results(study):
+    """The study's general-alpha HB (describing function, numeric folds and cusp by
+    bisection) reproduces the closed-form alpha = 3 results of this module."""
+    for zeta in (ZETA_LOW, ZETA_PAPER):
+        osc = study.Oscillator.from_zeta(M1, K_D, zeta, ALPHA, GAMMA)
+        assert osc.x_star == pytest.approx(_x_star(), rel=1e-12)
+        assert study.cusp_force(osc) == pytest.approx(_cusp(_c(zeta))[0], rel=1e-4)
+    low = study.Oscillator.from_zeta(M1, K_D, ZETA_LOW, ALPHA, GAMMA)
+    (fl, _), (fr, _) = _folds(FORCE, _c(ZETA_LOW))
+    assert study.hb_folds(low, FORCE) == pytest.approx((fl, fr), abs=1e-4)
+    cur = study.hb_curve(low, FORCE)
+    assert cur["x_max"] == pytest.approx(_peak_amplitude(FORCE, _c(ZETA_LOW)), rel=1e-6)
+    # every curve point solves the amplitude equation; the middle branch is unstable
+    u, w = cur["x"] ** 2, 2 * np.pi * cur["f_hz"]
+    np.testing.assert_allclose(_phi(u, w, _c(ZETA_LOW)), FORCE**2, rtol=1e-8)
+    inside = (cur["f_hz"] > fl + 0.01) & (cur["f_hz"] < fr - 0.01)
+    assert np.count_nonzero(inside & ~cur["stable"]) > 0
+    assert np.all(cur["stable"][~inside & (cur["f_hz"] > fr + 0.01)])
+    paper = study.Oscillator.from_zeta(M1, K_D, ZETA_PAPER, ALPHA, GAMMA)
+    assert study.hb_folds(paper, FORCE) is None
+
+
+def test_study_runs_and_reports_the_jump(study, tmp_path, capsys):
+    assert study.main(["--out", str(tmp_path), "--step", "0.2", "--strong-fraction", "0"]) == 0
+    assert (tmp_path / "sweep_jump.png").stat().st_size > 10_000
+    cases = json.loads((tmp_path / "summary.json").read_text())["cases"]
+    low, paper = cases
+    (fl, _), (fr, _) = _folds(FORCE, _c(ZETA_LOW))
+    assert low["hb_multivalued"] and not paper["hb_multivalued"]
+    assert abs(low["up_jump_hz"] - fr) < 2 * 0.2 and low["up_jump_ratio"] > 1.5
+    assert abs(low["down_jump_hz"] - fl) < 2 * 0.2 and low["down_jump_ratio"] < 0.2
+    assert paper["max_relative_difference"] < 0.02
+    assert "low damping" in capsys.readouterr().out
