@@ -39,7 +39,8 @@ DIR/sweep_jump.png (|X/F| up/down with the HB curve per case) and DIR/summary.js
 prints a table. Defaults are the acceptance test's: m1 = 1.3 kg, k_d = 81 kN/m, alpha = 3,
 gamma = 0.16 |gamma|_m(1 mm), F = 1.2 N, 36-40 Hz in 0.1 Hz steps, settle 8 tau + 2 tau
 steady (tau = 1 / (zeta w_n) of the lowest damping), fs = 1 kHz; a third case runs the
-paper damping at 0.75 F_cusp (as softened as the low-damping case, still no jump).
+paper damping at 0.75 F_cusp (as softened as the low-damping case, still no jump), with
+the linear rig (gamma = 0) as a grey reference.
 """
 
 from __future__ import annotations
@@ -130,7 +131,10 @@ def hb_curve(osc: Oscillator, force: float, n: int = 4000) -> dict:
         d = c**4 - 4 * m * osc.k_eq(mid) * c * c + 4 * m * m * force**2 / mid**2
         lo, hi = (mid, hi) if d >= 0 else (lo, mid)
     x_max = lo
-    x = np.geomspace(xs[0], x_max, n)
+    # geometric in X from small amplitudes, and geometric in (X_max - X) near the peak,
+    # where the light-damping folds sit and f(X) is steep
+    x = np.union1d(np.geomspace(xs[0], x_max, n),
+                   x_max * (1.0 - np.geomspace(1e-10, 0.5, n)))
     k = osc.k_eq(x)
     root = np.sqrt(np.maximum(c**4 - 4 * m * k * c * c + 4 * m * m * force**2 / x**2, 0.0))
     w2_lo = (2 * m * k - c * c - root) / (2 * m * m)
@@ -158,7 +162,11 @@ def hb_folds(osc: Oscillator, force: float) -> tuple[float, float] | None:
     sgn = np.sign(np.diff(f))
     nz = np.nonzero(sgn)[0]  # ignore flat steps (repeated points)
     turn = nz[1:][sgn[nz[1:]] != sgn[nz[:-1]]]
-    ext = [f[i] for i in turn]
+    ext = []
+    for i in turn:  # parabola through the three points around each turning point
+        y = f[i - 1:i + 2]
+        den = y[0] - 2 * y[1] + y[2]
+        ext.append(y[1] - (y[2] - y[0]) ** 2 / (8 * den) if den != 0 else y[1])
     if len(ext) < 2:
         return None
     return float(min(ext)), float(max(ext))
@@ -271,6 +279,10 @@ def plot(cases, path: Path) -> None:
                 label="stepped sine up")
         ax.plot(res["down"].f_hz, np.abs(res["down"].H), "v", ms=4, mfc="none",
                 color="C3", label="stepped sine down")
+        if "linear" in res:
+            ax.plot(res["linear"].f_hz, np.abs(res["linear"].H), "-", color="0.6", lw=1,
+                    label="linear rig (gamma = 0)")
+            ax.legend(fontsize=7, loc="lower center")
         if summ["hb_multivalued"]:
             for fk in (summ["hb_fold_low_hz"], summ["hb_fold_high_hz"]):
                 ax.axvline(fk, color="0.6", lw=0.8, ls=":")
@@ -331,7 +343,9 @@ def main(argv=None) -> int:
         if math.isfinite(fc):
             f2 = a.strong_fraction * fc
             d_s, s_s = dwell(paper)
-            (r2,) = run_case([paper], f2, a.band, a.step, a.fs, d_s, s_s)
+            linear = Oscillator(paper.m1, paper.k_d, paper.c, paper.alpha, 0.0)
+            r2, r_lin = run_case([paper, linear], f2, a.band, a.step, a.fs, d_s, s_s)
+            r2["linear"] = r_lin["up"]  # reference: the same rig with gamma = 0
             cases.append((f"paper damping, {a.strong_fraction:g} F_cusp", paper, f2, r2))
     full = [(n, o, f, r, _summary(n, o, f, r)) for n, o, f, r in cases]
     plot(full, out / "sweep_jump.png")
