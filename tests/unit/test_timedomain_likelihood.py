@@ -111,21 +111,34 @@ def test_noise_sd_maximising_the_likelihood_is_the_noise_level():
     assert abs(sds[0] / sds[1] - 2.0) < 0.25
 
 
-def test_invalid_sets_and_unstable_simulations_give_minus_inf():
-    lik = _lik_with_noise(0.02, iso=paper_model(), theta=(KD, C, 2.0, 1e8))
-    th = np.array([[KD, C, 2.0, 1e8, 0.02],
-                   [KD, C, 2.0, 1e8, 0.0],      # sigma = 0
-                   [KD, C, 2.0, 1e8, -0.01],    # sigma < 0
-                   [-KD, C, 2.0, 1e8, 0.02],    # out of bounds
-                   [KD, C, 2.0, 1e11, 0.02]])   # Eq. 8 multi-valued within the record
+def test_invalid_sets_and_failed_simulations_give_minus_inf():
+    lik = _lik_with_noise(0.02)
+    th = np.array([[KD, C, 0.02],
+                   [KD, C, 0.0],      # sigma = 0
+                   [KD, C, -0.01],    # sigma < 0
+                   [-KD, C, 0.02],    # out of bounds
+                   [KD, -C, 0.02]])   # negative damping: out of bounds
     ll = lik.log_likelihood_pointwise(th)
     assert not np.any(np.isnan(ll))
     assert np.all(np.isfinite(ll[0]))
     assert np.all(ll[1:] == -np.inf)
-    y, ok = lik.sim.simulate_run(th[-1:], 0)
-    assert not ok[0] and np.all(y == 0.0)
     pred = lik.predict(th)["y_a1_r0"]  # the noise sd does not enter the noise-free mean
     assert np.all(np.isnan(pred[3:])) and np.all(np.isfinite(pred[:3]))
+    # a simulation that stops (status DIVERGED: |x| beyond max_abs_x) is -inf, not NaN
+    tight = TimeDomainLikelihood(lik.runs, ST, linear_model(), [ResponseChannel("a1")],
+                                 oversample=4, max_abs_x=1e-7)
+    y, ok = tight.sim.simulate_run(th[:1], 0)
+    assert not ok[0] and np.all(y == 0.0)
+    assert np.all(tight.log_likelihood_pointwise(th[:1]) == -np.inf)
+
+
+@pytest.mark.slow
+def test_multivalued_eq8_simulation_gives_minus_inf():
+    lik = _lik_with_noise(0.02, iso=paper_model(), theta=(KD, C, 2.0, 1e8))
+    th = np.array([[KD, C, 2.0, 1e8, 0.02],
+                   [KD, C, 2.0, 1e11, 0.02]])   # Eq. 8 multi-valued within the record
+    ll = lik.log_likelihood_pointwise(th)
+    assert np.all(np.isfinite(ll[0])) and np.all(ll[1] == -np.inf)
 
 
 def test_block_layout_and_predictive_draws():
