@@ -47,8 +47,8 @@ Model FRF at a run's level (``frf_method``):
   the same Welch segments: the best linear approximation *for this force record*, exact
   for any non-linearity (the distortion the model predicts is in both H1s). The measured
   coherence still counts the distortion as noise, so the variance is conservative. Cost:
-  a time simulation per set and level (~0.3 s per call of 12 sets x 5 levels x 32 s at
-  1024 Hz on the s.d.o.f. rig);
+  a time simulation per set and level (~0.4 s per call of 12 sets x 5 levels x 32 s at
+  1024 Hz on the s.d.o.f. rig, 2 cores);
 * ``"linearized"`` (default, fast; used by the discrepancy loop): Gaussian equivalent
   linearisation at the run's r.m.s. force over its excitation band
   (:func:`sim.linearize.equivalent_linearization`): k*(w) = k*_lin(w) +
@@ -260,6 +260,9 @@ def runs_from_dataset(ds, runs=None, channels=None, periodic=None) -> list[RunDa
         channels: response sensor names (default every motion sensor).
         periodic: whether each record is one period of a periodic force; default: True
             for the virtual rig's random runs (``meta`` has ``amplitudes``), else False.
+
+    The level of each run is the r.m.s. of its measured force record (what the isolator
+    saw), not the nominal ``level_rms_n`` of dataset.toml.
     """
     fsen = ds.force_sensor
     if fsen is None:
@@ -282,7 +285,7 @@ def runs_from_dataset(ds, runs=None, channels=None, periodic=None) -> list[RunDa
         out.append(RunData(label=_label(r, i), fs_hz=r.sample_rate_hz,
                            force=r.plus_x(fsen.name),
                            responses={n: r.plus_x(n) for n in names},
-                           level_rms_n=r.level_rms_n, band_hz=r.band_hz,
+                           level_rms_n=None, band_hz=r.band_hz,
                            periodic=(r.excitation == "random" and "amplitudes" in r.meta)
                            if periodic is None else bool(periodic)))
     return out
