@@ -1,0 +1,133 @@
+"""Hidden-effect detection matrix of the discrepancy loop (acceptance study).
+
+For each hidden effect (studies/plans/hidden_<effect>.toml: friction, cubic damping,
+Maxwell, asymmetric quadratic stiffness, Bouc-Wen, clamp compliance on the m.d.o.f. rig,
+and the null plan without hidden effect) and each of ``--seeds`` seeds, the virtual rig
+simulates the plan with that seed, ``calib.discrepancy.loop.diagnose`` runs from the
+``linear`` baseline, and the table reports in how many seeds
+
+* the true effect ranks first,
+* it is selected (significant) first,
+* the error after adding it is <= 1.2 (1.0 = measurement noise),
+
+and, for the null plan, in how many seeds nothing is selected. Jobs (effect, seed) are
+mapped over ``calib.executors`` (``--workers N``: a process pool), so the study scales
+out (a Dask client works the same way through ``as_executor``).
+
+    python studies/hidden_effect_matrix.py --seeds 10 --workers 2 [--effects maxwell none]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from calib.executors import PoolExecutor, SerialExecutor  # noqa: E402
+
+PLANS = ROOT / "studies" / "plans"
+#: plan slug -> (candidate name of the true effect or None for the null plan, options)
+CASES = {
+    "coulomb_friction": ("coulomb_friction", {}),
+    "cubic_damping": ("cubic_damping", {}),
+    "maxwell": ("maxwell", {}),
+    "polynomial_stiffness": ("polynomial_stiffness", {}),
+    "bouc_wen": ("bouc_wen", {}),
+    "clamp_compliance": ("clamp_compliance", {"band_hz": (5.0, 380.0)}),
+    "none": (None, {}),
+}
+
+
+class Job:
+    """Picklable: one (effect, seed) cell of the matrix."""
+
+    def __init__(self, max_iterations=2, n_draws=300):
+        self.max_iterations, self.n_draws = max_iterations, n_draws
+
+    def __call__(self, item):
+        slug, seed = item
+        from calib.discrepancy.loop import diagnose
+        from sim.virtual_rig import simulate_plan
+        from sim.virtual_rig.plan import Plan
+
+        true, opts = CASES[slug]
+        doc = tomllib.loads((PLANS / f"hidden_{slug}.toml").read_text())
+        doc["seed"] = int(seed)
+        t0 = time.time()
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "ds"
+            try:
+                simulate_plan(Plan.from_dict(doc), out)
+                d = diagnose(out, "linear", max_iterations=self.max_iterations, seed=seed,
+                             n_draws=self.n_draws, **opts)
+            except Exception as e:  # noqa: BLE001 - a failed cell is a result of the study
+                return {"effect": slug, "seed": seed, "failed": f"{type(e).__name__}: {e}"}
+        ranked = [c.effect for c in d.candidates if c.evaluable]
+        first = d.candidates[0] if d.candidates else None
+        err_after = None
+        if true is not None:
+            hit = next((c for c in d.candidates if c.effect == true), None)
+            err_after = hit.error_after if hit is not None and hit.evaluable else None
+        return {"effect": slug, "seed": seed, "true": true,
+                "ranked_first": bool(first is not None and first.effect == true),
+                "rank": ranked.index(true) + 1 if true in ranked else None,
+                "selected": list(d.selected),
+                "selected_first": bool(d.selected[:1] == [true]) if true else None,
+                "error_before": d.iterations[0]["error"], "error_after": err_after,
+                "null_ok": (not d.selected) if true is None else None,
+                "evaluable": bool(true is None or true in ranked),
+                "seconds": time.time() - t0}
+
+
+def table(rows) -> str:
+    out = [f"{'hidden effect':22s} {'n':>3s} {'first':>6s} {'select':>6s} "
+           f"{'err<=1.2':>8s} {'null ok':>7s}  note"]
+    for slug in CASES:
+        rs = [r for r in rows if r["effect"] == slug]
+        if not rs:
+            continue
+        ok = [r for r in rs if "failed" not in r]
+        note = ""
+        if len(ok) < len(rs):
+            note = "failed: " + rs[[("failed" in r) for r in rs].index(True)]["failed"][:60]
+        elif ok and not all(r["evaluable"] for r in ok):
+            note = "not evaluable by the linearised spectral likelihood"
+        if CASES[slug][0] is None:
+            out.append(f"{slug:22s} {len(rs):3d} {'':>6s} {'':>6s} {'':>8s} "
+                       f"{sum(r['null_ok'] for r in ok):4d}/{len(rs):<2d}  {note}")
+            continue
+        n1 = sum(r["ranked_first"] for r in ok)
+        ns = sum(bool(r["selected_first"]) for r in ok)
+        ne = sum(r["error_after"] is not None and r["error_after"] <= 1.2 for r in ok)
+        out.append(f"{slug:22s} {len(rs):3d} {n1:3d}/{len(rs):<2d} {ns:3d}/{len(rs):<2d} "
+                   f"{ne:5d}/{len(rs):<2d} {'':>7s}  {note}")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--effects", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--max-iterations", type=int, default=2)
+    ap.add_argument("--json", default=None, help="also write the rows to this file")
+    a = ap.parse_args(argv)
+    items = [(e, s) for e in a.effects for s in range(1, a.seeds + 1)]
+    ex = PoolExecutor(processes=a.workers) if a.workers > 1 else SerialExecutor()
+    with ex:
+        rows = ex.map(Job(a.max_iterations), items)
+    print(table(rows))
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+    return rows
+
+
+if __name__ == "__main__":
+    main()
