@@ -26,7 +26,7 @@ def sbc():
 
 def test_sbc_coverage_in_binomial_band(sbc):
     n = 50
-    res = sbc.run_sbc(n_reps=n, n_draws=49, n_walkers=8, n_steps=300, burn=100, seed=1)
+    res = sbc.run_sbc(n_reps=n, n_draws=49, n_walkers=8, n_steps=200, burn=80, seed=1)
     assert res.ranks.shape == (n, 2) and res.ranks.min() >= 0 and res.ranks.max() <= 49
     lo90, hi90 = sbc.coverage_band(n, 0.9)
     lo50, hi50 = sbc.coverage_band(n, 0.5)
