@@ -36,7 +36,7 @@ from sim.errors import ParameterError
 from sim.rigs import MdofRig
 
 from .diagnostics import check, import_arviz
-from .identifiability import fisher_identifiability
+from .identifiability import IsocalIdentifiabilityWarning, fisher_identifiability
 from .likelihood.modal_table import (
     RIG_ALIASES,
     ModalObservations,
@@ -256,11 +256,10 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     s_map, s_ball, s_run = (np.random.default_rng(s) for s in root.spawn(3))
     lp, space = problem.log_post, problem.space
     m = find_map(lp, space, s_map, n_starts=n_starts, executor=executor)
-    with warnings.catch_warnings(record=True) as wlist:
-        warnings.simplefilter("always")
-        ident = fisher_identifiability(problem.likelihood, space, m.theta)
-    for w in wlist:
-        warnings.warn_explicit(w.message, w.category, __file__, 0)
+    ident = fisher_identifiability(problem.likelihood, space, m.theta, warn=False)
+    if ident.warnings:
+        warnings.warn("identifiability at the MAP:\n  - " + "\n  - ".join(ident.warnings),
+                      IsocalIdentifiabilityWarning, stacklevel=2)
     psd = np.array([p.std for p in space.priors])
     scale = 1e-3 * psd
     for n, r in zip(ident.names, ident.relative_sd, strict=True):
