@@ -161,6 +161,25 @@ def test_block_layout_and_predictive_draws():
     assert abs(ll.sum() / ref - 1.0) < 1e-10
 
 
+def test_free_rig_parameter_simulates_one_structure_per_set():
+    # free m1: at the nominal mass the records equal the fixed-structure ones; a heavier
+    # m1 changes them; m1 <= 0 is an invalid set
+    from calib.likelihood.spectral import RigStructure
+    f = _force(2, duration=4.0)
+    b = RigStructure(SdofRig(m1=M1, k_d=1.0), ("m1",))
+    run = _run(f, _exact(f))
+    free = TimeDomainLikelihood([run], b, linear_model(), [ResponseChannel("a1")],
+                                rig_params=("m1",))
+    fixed = TimeDomainLikelihood([run], b.fixed(), linear_model(), [ResponseChannel("a1")])
+    assert free.param_names == ("k_d", "c", "m1", "sigma_a1")
+    y, ok = free.sim.simulate_run(np.array([[KD, C, M1, 1.0], [KD, C, 1.5, 1.0],
+                                            [KD, C, -1.0, 1.0]]), 0)
+    y0, _ = fixed.sim.simulate_run(np.array([[KD, C, 1.0]]), 0)
+    assert ok.tolist() == [True, True, False]
+    np.testing.assert_allclose(y[0], y0[0], rtol=0, atol=1e-12)
+    assert np.max(np.abs(y[1] - y0[0])) > 0.1 * np.max(np.abs(y0))
+
+
 def test_validation_names_the_field():
     f = _force(0)
     with pytest.raises(Exception, match="block_s"):
