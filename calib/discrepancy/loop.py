@@ -422,7 +422,8 @@ class CandidateResult:
     fit: ModelFit | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
-        d = {k: v for k, v in dataclasses.asdict(self).items() if k != "fit"}
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+             if f.name != "fit"}
         return _jsonable(d)
 
 
@@ -444,20 +445,21 @@ class _EvalCandidate:
     """Picklable: evaluate one candidate against the current fit (executor-mapped)."""
 
     def __init__(self, builder, current: ModelFit, k_se, min_elpd, seed, n_draws,
-                 heldout_before):
+                 heldout_before, n_proposal):
         self.builder, self.current = builder, current
         self.k_se, self.min_elpd, self.seed, self.n_draws = k_se, min_elpd, seed, n_draws
-        self.heldout_before = heldout_before
+        self.heldout_before, self.n_proposal = heldout_before, n_proposal
 
     def __call__(self, cand: Candidate) -> CandidateResult:
         return evaluate_candidate(self.builder, self.current, cand, k_se=self.k_se,
                                   min_elpd=self.min_elpd, seed=self.seed,
-                                  n_draws=self.n_draws, heldout_before=self.heldout_before)
+                                  n_draws=self.n_draws, heldout_before=self.heldout_before,
+                                  n_proposal=self.n_proposal)
 
 
 def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
                        min_elpd=ranking.MIN_ELPD, seed=0, n_draws=400,
-                       heldout_before=None) -> CandidateResult:
+                       heldout_before=None, n_proposal=2000) -> CandidateResult:
     """Add ``cand`` to the current model, re-calibrate (warm start), rank against it."""
     cand = as_candidate(cand)
     res = CandidateResult(cand.name, cand.family, cand.evaluable, reason=cand.reason,
@@ -467,7 +469,8 @@ def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
         return res
     try:
         spec = add_effect(current.spec, cand)
-        fit = fit_model(builder, spec, start=current.theta_map, rng=seed, n_draws=n_draws)
+        fit = fit_model(builder, spec, start=current.theta_map, rng=seed, n_draws=n_draws,
+                        n_proposal=n_proposal)
     except Exception as e:  # noqa: BLE001 - a candidate that cannot be fitted is a finding
         res.evaluable, res.reason = False, f"{type(e).__name__}: {e}"
         return res
@@ -536,7 +539,8 @@ def _rank(results):
 def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
              likelihood: str | None = None, k_se: float = ranking.K_SE,
              min_elpd: float = ranking.MIN_ELPD, max_iterations: int = 3, seed=0,
-             n_draws: int = 400, executor=None, progress=None, **options) -> Diagnosis:
+             n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6,
+             executor=None, progress=None, **options) -> Diagnosis:
     """Run the discrepancy loop (module docstring) on a data set.
 
     Args:
@@ -549,7 +553,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         k_se, min_elpd: significance rule (:func:`calib.discrepancy.ranking.significant`).
         max_iterations: maximum effects adopted.
         seed: seed of every fit (same seed, same diagnosis).
-        n_draws: posterior draws per model.
+        n_draws: posterior draws per model; n_proposal: importance-sampling draws;
+            n_starts: MAP starts of the baseline fit.
         executor: maps the candidate fits (``calib.executors.as_executor``).
         progress: optional callable(str) for status lines.
         **options: likelihood options (e.g. band_hz, bin_stride, nperseg, modes).
@@ -558,7 +563,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     ex = as_executor(executor)
     say = progress or (lambda s: None)
     spec = strip_model_error(model)
-    current = fit_model(builder, spec, rng=seed, n_draws=n_draws)
+    current = fit_model(builder, spec, rng=seed, n_draws=n_draws, n_proposal=n_proposal,
+                        n_starts=n_starts)
     base_fit = current
     say(f"baseline {spec.name}: error {current.error:.3g}, elpd {current.elpd:.1f}")
     ho = _heldout_error(builder, spec, current.theta_map)
@@ -577,7 +583,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                   if as_candidate(c).name not in selected]
         if not cands:
             break
-        fn = _EvalCandidate(builder, current, k_se, min_elpd, seed, n_draws, ho)
+        fn = _EvalCandidate(builder, current, k_se, min_elpd, seed, n_draws, ho, n_proposal)
         res = _rank(ex.map(fn, cands))
         rounds.append(res)
         for r in res:

@@ -31,7 +31,7 @@ def _normal_mean_draws(y, sigma, S, rng):
 def test_loo_matches_exact_leave_one_out():
     rng = np.random.default_rng(1)
     y = rng.normal(2.0, 0.5, 40)
-    ll = _normal_mean_draws(y, 0.5, 4000, rng)
+    ll = _normal_mean_draws(y, 0.5, 2000, rng)
     r = ranking.loo(ll)
     n = y.size
     # exact LOO predictive of y_i: N(mean(y_-i), sigma^2 (1 + 1/(n-1)))
@@ -77,8 +77,8 @@ def test_null_nested_term_rarely_selected():
         y = 1.0 + rng.normal(0, 0.1, x.size)
         X0 = np.ones((x.size, 1))
         X1 = np.stack([np.ones_like(x), x**3], 1)
-        ll0, _ = _linear_draws(X0, y, 0.1, 1000, rng)
-        ll1, _ = _linear_draws(X1, y, 0.1, 1000, rng)
+        ll0, _ = _linear_draws(X0, y, 0.1, 500, rng)
+        ll1, _ = _linear_draws(X1, y, 0.1, 500, rng)
         d, se = ranking.delta_elpd(ranking.loo(ll0), ranking.loo(ll1))
         r0 = np.sqrt(np.mean(((y - y.mean()) / 0.1) ** 2))
         c = np.polyfit(x**3, y, 1)

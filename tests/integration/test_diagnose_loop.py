@@ -1,0 +1,84 @@
+"""The discrepancy loop end to end on virtual-rig data with a hidden effect (reduced
+version of studies/hidden_effect_matrix.py): the hidden effect ranks first and is
+selected, its parameter is recovered and the error falls to the noise level; with no
+hidden effect nothing is selected; ``isocal diagnose`` writes diagnosis.json/report.html.
+"""
+
+import argparse
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.cli import diagnose_cmd
+from calib.discrepancy.loop import diagnose
+from sim.virtual_rig import simulate_plan
+from sim.virtual_rig.plan import Plan
+
+PLANS = Path(__file__).resolve().parents[2] / "studies" / "plans"
+
+
+def _dataset(tmp, name, seed, levels=(0.1, 0.6, 2.0), duration=16.0):
+    doc = tomllib.loads((PLANS / f"hidden_{name}.toml").read_text())
+    doc["seed"] = seed
+    doc["runs"][0]["levels"] = list(levels)
+    doc["runs"][0]["duration_s"] = duration
+    out = Path(tmp) / f"{name}-{seed}"
+    simulate_plan(Plan.from_dict(doc), out)
+    return out, doc["isolator"]["params"]
+
+
+CANDS = ["cubic_damping", "maxwell"]
+#: a cheap configuration: resonance band only, independent bins, small draws
+FAST = {"band_hz": (20.0, 60.0), "bin_stride": 3, "n_draws": 200, "n_proposal": 600,
+        "n_starts": 3}
+
+
+def test_hidden_cubic_damping_detected(tmp_path):
+    ds, truth = _dataset(tmp_path, "cubic_damping", 11)
+    d = diagnose(ds, "linear", candidates=CANDS, max_iterations=1, seed=0, **FAST)
+    first = d.candidates[0]
+    assert first.effect == "cubic_damping"
+    assert d.selected == ["cubic_damping"]
+    assert first.delta_elpd > 3 * first.delta_elpd_se
+    assert first.error_after <= 1.2 < first.error_before
+    # recovered parameter: c3 within a factor 1.5 of the truth, c within 10 %
+    assert truth["c3"] / 1.5 < first.params["c3"] < truth["c3"] * 1.5
+    assert first.params["c"] == pytest.approx(truth["c"], rel=0.1)
+    assert "damping (zeta) rises" in first.reading
+    assert d.iterations[-1]["error"] < d.iterations[0]["error"]
+
+
+def test_no_hidden_effect_selects_nothing(tmp_path):
+    ds, truth = _dataset(tmp_path, "none", 12)
+    d = diagnose(ds, "linear", candidates=CANDS, max_iterations=1, seed=0, **FAST)
+    assert d.selected == []
+    assert len(d.iterations) == 1
+    assert d.iterations[0]["error"] <= 1.2
+    kd = d.baseline_fit.theta_map["k_d"]
+    assert kd == pytest.approx(truth["k_d"], rel=0.02)
+
+
+def test_cli_writes_stable_json_and_html(tmp_path):
+    ds, _ = _dataset(tmp_path, "none", 13, levels=(0.3, 2.0), duration=8.0)
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers()
+    diagnose_cmd.register(sub)
+    out = tmp_path / "diag"
+    args = p.parse_args(["diagnose", str(ds), "--model", "linear", "--out", str(out),
+                         "--candidates", "cubic_damping", "--quiet"])
+    assert args.func(args) == 0
+    doc = json.loads((out / "diagnosis.json").read_text())
+    assert doc["baseline"] == "linear"
+    assert doc["selected"] == []
+    c = doc["candidates"][0]
+    for k in ("effect", "delta_elpd", "delta_elpd_se", "error_before", "error_after",
+              "params"):
+        assert k in c
+    assert c["effect"] == "cubic_damping" and "c3" in c["params"]
+    assert [it["model"] for it in doc["iterations"]] == ["linear"]
+    assert np.isfinite(doc["iterations"][0]["error"])
+    page = (out / "report.html").read_text()
+    assert "<svg" in page and "http" not in page.replace("http://www.w3.org/2000/svg", "")
