@@ -486,19 +486,25 @@ class FRFModel:
             out[:, :, c] = (1j * w) ** ch.order * y
         return out, ok
 
-    def _simulated(self, t, f):
+    def simulator(self):
+        """The :class:`calib.likelihood.timedomain.RigSimulator` of ``"simulated"``."""
         if self._sim is None:
             from .timedomain import RigSimulator
             self._sim = RigSimulator(self.builder if self._st is None else self._st,
                                      self.iso, self.channels, self.runs,
                                      rig_params=self.cols.rig_params, **self._sim_opts)
+        return self._sim
+
+    def _simulated(self, t, f):
+        sim = self.simulator()
         N = t.shape[0]
         out = np.zeros((N, len(self.runs), len(self.channels), f.size), complex)
         ok = np.ones(N, bool)
         for r, run in enumerate(self.runs):
-            ys, okr = self._sim.simulate_run(t, r)  # (N, C, n)
+            ys, okr = sim.simulate_run(t, r)  # (N, C, n)
             ok &= okr
-            est = frf_estimate(run.force, ys, run.fs_hz, **self._welch)
+            k0 = self._skips[r]
+            est = frf_estimate(run.force[k0:], ys[..., k0:], run.fs_hz, **self._welch)
             sel = np.searchsorted(est.f_hz, f)
             out[:, r] = est.h1[..., sel]
         return out, ok
@@ -537,6 +543,9 @@ class SpectralLikelihood(Likelihood):
             ignored for linear isolators (exact linear FRF).
         min_rel_sd: floor of s / |H1| (default 1e-4).
         noise: "student-t" (default) or "gaussian" (module doc).
+        skip_s: seconds dropped at the start of every record before the spectra; default
+            None: 0 for periodic records, else (``frf_method="simulated"``, whose
+            simulations start from rest) the simulator's settling time.
         simulator_options: options of :class:`calib.likelihood.timedomain.RigSimulator`
             for ``frf_method="simulated"``.
 
@@ -547,7 +556,8 @@ class SpectralLikelihood(Likelihood):
                  rig_params=(), band_hz=(5.0, 100.0), nperseg: int | None = None,
                  overlap: float = 0.5, window="hann", bin_stride: int = 2, chain=None,
                  frf_method: str = "linearized", min_rel_sd: float = 1e-4, n_quad: int = 12,
-                 tol: float = 1e-9, simulator_options=None, noise: str = "student-t"):
+                 tol: float = 1e-9, simulator_options=None, noise: str = "student-t",
+                 skip_s: float | None = None):
         runs = list(runs)
         if not runs or not all(isinstance(r, RunData) for r in runs):
             raise ParameterError("runs", "a non-empty sequence of RunData", runs)
@@ -571,14 +581,22 @@ class SpectralLikelihood(Likelihood):
         self.channels = tuple(channels)
         self.band_hz = (lo, hi)
         self.min_rel_sd = float(min_rel_sd)
-        spectra, welch = [], []
+        self.model = FRFModel(structure, isolator, self.channels, self.runs,
+                              rig_params=rig_params, frf_method=frf_method, n_quad=n_quad,
+                              tol=tol, simulator_options=simulator_options)
+        spectra, welch, skips = [], [], []
         for r in self.runs:
+            sk = skip_s if skip_s is not None else (
+                0.0 if r.periodic or self.model.method != "simulated"
+                else self.model.simulator().preroll_s)
+            k0 = int(round(float(sk) * r.fs_hz))
+            skips.append(k0)
             nps = int(round(4.0 * r.fs_hz)) if nperseg is None else int(nperseg)
-            nps = min(nps, r.n_samples)
+            nps = min(nps, r.n_samples - k0)
             kw = dict(nperseg=nps, window=window, overlap=overlap)
             welch.append(kw)
-            Y = np.stack([r.responses[ch.name] for ch in self.channels])
-            est = frf_estimate(r.force, Y, r.fs_hz, **kw)
+            Y = np.stack([r.responses[ch.name][k0:] for ch in self.channels])
+            est = frf_estimate(r.force[k0:], Y, r.fs_hz, **kw)
             sel = np.flatnonzero((est.f_hz >= lo) & (est.f_hz <= hi))[::int(bin_stride)]
             if sel.size == 0:
                 raise ParameterError("band_hz", f"a band containing FRF bins of run "
@@ -600,10 +618,8 @@ class SpectralLikelihood(Likelihood):
             spectra.append(_RunSpectra(est.f_hz[sel], h, var, coh, nd))
         self.spectra = tuple(spectra)
         self._welch = tuple(welch)
-        self.model = FRFModel(structure, isolator, self.channels, self.runs,
-                              rig_params=rig_params, frf_method=frf_method, n_quad=n_quad,
-                              tol=tol, simulator_options=simulator_options)
         self.model._welch = welch[0]
+        self.model._skips = skips
         if self.model.method == "simulated" and \
                 len({tuple(sorted(w.items())) for w in welch}) > 1:
             raise ParameterError("nperseg", "the same Welch segments for every run with "

@@ -21,8 +21,9 @@ between fine samples (relative FRF error ~ (pi f / (r fs))^2 / 3 at worst, 0.5 %
 r fs = 1024 Hz; raise ``oversample`` for high-SNR data). Periodic records pre-roll with the
 record's own end (``preroll_s``, default ln(1e6) / slowest decay rate of the linear part at
 a reference parameter set, 0.5-20 s), so the simulated record is in the same steady state
-as the measured one; non-periodic records start at rest (skip the transient with
-``skip_s``). The fine response is low-passed and decimated back to fs (ideal DFT brick wall
+as the measured one; non-periodic records start at rest and their first ``skip_s``
+seconds are not compared (default: the pre-roll time, the settling time of the linear
+part). The fine response is low-passed and decimated back to fs (ideal DFT brick wall
 for periodic records, polyphase FIR otherwise).
 
 Optional decimation (``decimate`` q): measured and simulated responses are low-passed at
@@ -228,8 +229,9 @@ class TimeDomainLikelihood(Likelihood):
             ``sigma_<channel>``; a name may be shared by channels of one unit).
         block_s: block length of the pointwise terms (s).
         decimate: compare at fs / decimate (module doc).
-        skip_s: seconds dropped at the start of every record (transients of
-            non-periodic records).
+        skip_s: seconds dropped at the start of every record; default None: 0 for
+            periodic records, the simulator's pre-roll (settling) time for the others,
+            which start from rest.
         **simulator: options of :class:`RigSimulator` (oversample, preroll_s, ...).
 
     ``param_names``: isolator parameters, ``rig_params``, then the noise sds.
@@ -237,7 +239,7 @@ class TimeDomainLikelihood(Likelihood):
 
     def __init__(self, runs: Sequence[RunData], structure, isolator, channels, *,
                  rig_params=(), noise_names=None, block_s: float = 1.0, decimate: int = 1,
-                 skip_s: float = 0.0, **simulator):
+                 skip_s: float | None = None, **simulator):
         runs = list(runs)
         if not runs or not all(isinstance(r, RunData) for r in runs):
             raise ParameterError("runs", "a non-empty sequence of RunData", runs)
@@ -267,11 +269,14 @@ class TimeDomainLikelihood(Likelihood):
                                  "parameters")
         self.param_names = iso_rig + uniq
         self._sig_col = [self.param_names.index(n) for n in noise_names]
-        self.skip_s, self.block_s = float(skip_s), float(block_s)
+        self.skip_s = None if skip_s is None else float(skip_s)
+        self.block_s = float(block_s)
         self._layout, self._obs = [], []
         for run in self.runs:
             fs = run.fs_hz / self.q
-            skip = int(round(self.skip_s * fs))
+            sk = self.skip_s if self.skip_s is not None else \
+                (0.0 if run.periodic else self.sim.preroll_s)
+            skip = int(round(sk * fs))
             L = int(round(self.block_s * fs))
             n_dec = run.n_samples // self.q
             nb = (n_dec - skip) // L if L >= 1 else 0

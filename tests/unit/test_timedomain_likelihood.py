@@ -180,6 +180,23 @@ def test_free_rig_parameter_simulates_one_structure_per_set():
     assert np.max(np.abs(y[1] - y0[0])) > 0.1 * np.max(np.abs(y0))
 
 
+def test_non_periodic_record_starts_at_rest_and_skips_the_transient():
+    # a steady-state record declared non-periodic: the simulation starts from rest, the
+    # default skip_s (the settling time ln 1e6 / (c / 2 m)) drops the transient, and every
+    # remaining block's residual is the sensor noise alone
+    f = _force(4, duration=8.0)
+    s0 = 0.02
+    a = _exact(f) + s0 * np.random.default_rng(1).standard_normal(f.size)
+    run = RunData("np", FS, f, {"a1": a}, band_hz=(0.0, 100.0), periodic=False)
+    lik = TimeDomainLikelihood([run], ST, linear_model(), [ResponseChannel("a1")],
+                               oversample=8)
+    t_settle = np.log(1e6) / (C / (2 * M1))
+    assert abs(lik.sim.preroll_s / t_settle - 1) < 1e-6
+    assert lik.coords()["block_np"][0] == pytest.approx(round(t_settle * FS) / FS)
+    r = lik.residuals(np.array([[KD, C, s0]]))["y_a1_np"][0]
+    np.testing.assert_allclose(r.std(axis=-1) / s0, 1.0, atol=0.2)
+
+
 def test_validation_names_the_field():
     f = _force(0)
     with pytest.raises(Exception, match="block_s"):
