@@ -182,8 +182,8 @@ def test_free_rig_parameter_simulates_one_structure_per_set():
 
 def test_non_periodic_record_starts_at_rest_and_skips_the_transient():
     # a steady-state record declared non-periodic: the simulation starts from rest, the
-    # default skip_s (the settling time ln 1e6 / (c / 2 m)) drops the transient, and every
-    # remaining block's residual is the sensor noise alone
+    # default skip_s (settling time ln 1e6 / (c / 2 m) at the isolator's default theta)
+    # drops the transient, and every remaining block's residual is the sensor noise alone
     f = _force(4, duration=8.0)
     s0 = 0.02
     a = _exact(f) + s0 * np.random.default_rng(1).standard_normal(f.size)
@@ -191,7 +191,7 @@ def test_non_periodic_record_starts_at_rest_and_skips_the_transient():
     lik = TimeDomainLikelihood([run], ST, linear_model(), [ResponseChannel("a1")],
                                oversample=8)
     t_settle = np.log(1e6) / (C / (2 * M1))
-    assert abs(lik.sim.preroll_s / t_settle - 1) < 1e-6
+    assert abs(lik.sim.preroll_s / t_settle - 1) < 1e-3  # at the default c = 44.61
     assert lik.coords()["block_np"][0] == pytest.approx(round(t_settle * FS) / FS)
     r = lik.residuals(np.array([[KD, C, s0]]))["y_a1_np"][0]
     np.testing.assert_allclose(r.std(axis=-1) / s0, 1.0, atol=0.2)
