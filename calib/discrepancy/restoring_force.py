@@ -64,6 +64,7 @@ __all__ = [
     "band_window",
     "band_apply",
     "band_integrate",
+    "auto_band",
     "sdof_restoring_force",
     "mdof_restoring_force",
     "component_restoring_force",
@@ -129,6 +130,11 @@ class RestoringForce:
         return float(np.sqrt(np.mean(self.dx[self.valid] ** 2)))
 
     @property
+    def noise_ratio(self) -> float:
+        """sigma_dx / x_rms: the displacement noise share (NaN if the noise is unknown)."""
+        return float(self.sigma_dx / self.x_rms) if self.x_rms > 0 else np.inf
+
+    @property
     def v_rms(self) -> float:
         return float(np.sqrt(np.mean(self.dv[self.valid] ** 2)))
 
@@ -157,6 +163,57 @@ def _band(fs: float, band_hz, n: int | None = None) -> tuple[float, float]:
     if n is not None and lo / 2.0 < fs / n:
         raise ParameterError("band_hz", f"f_lo >= 2 f_s / n = {2 * fs / n:.4g} Hz (the record "
                              "must resolve the window's lower ramp)", band_hz)
+    return lo, hi
+
+
+def auto_band(a_rel, fs_hz: float, noise_accel: float, *, snr: float = 1000.0,
+              f_lo_min: float = 2.0, f_hi_max=None) -> tuple[float, float]:
+    """The band (f_lo, f_hi) in which the acceleration is well above its white noise.
+
+    Errors in the regressor dx are correlated with the errors in G = f1 - m1 a1 (the same
+    accelerometer), and with S_nn / S_xx of order one at a band edge they bias the
+    apparent dynamic stiffness towards the mass line m1 w^2 there -- a frequency- and
+    level-dependent artefact that mimics viscoelastic and amplitude-dependent terms. The
+    band is therefore the contiguous range around the peak of the acceleration PSD
+    (Welch, Hann) in which S_aa(f) >= snr x the noise PSD 2 sigma_a^2 / f_s (one-sided),
+    i.e. noise below 1/snr of the signal's spectral density (default 0.1 %), clipped to
+    [f_lo_min, f_hi_max] (f_hi_max default 0.8 f_s / 2) and to f_lo >= 8 f_s / n.
+
+    Args:
+        a_rel: (n,) acceleration whose double integral is dx (m/s^2).
+        noise_accel: summed white-noise r.m.s. of the accelerometers entering a_rel.
+    """
+    from scipy import signal
+
+    a = _rec("a_rel", a_rel)
+    fs = _pos("fs_hz", fs_hz)
+    s = _sig("noise_accel", noise_accel)
+    if not np.isfinite(s):
+        raise ParameterError("noise_accel", "a known accelerometer noise r.m.s. for an "
+                             "automatic band (or give band_hz)")
+    hi_max = 0.8 * fs / 2.0 if f_hi_max is None else float(f_hi_max)
+    lo_min = max(float(f_lo_min), 8.0 * fs / a.size)
+    nps = int(2 ** np.floor(np.log2(max(64, a.size // 8))))
+    f, S = signal.welch(a, fs=fs, nperseg=nps)
+    ok = S >= snr * 2.0 * s**2 / fs
+    inside = (f >= lo_min) & (f <= hi_max)
+    cand = np.flatnonzero(inside)
+    if cand.size == 0:
+        raise ParameterError("a_rel", "a record resolving frequencies in the band", a.size)
+    k = int(cand[np.argmax(S[cand])])
+    if not ok[k]:
+        raise ParameterError("noise_accel", f"an accelerometer noise below the signal: the "
+                             f"PSD peak is < {snr:g} x the noise PSD", s)
+    i = k
+    while i - 1 >= 0 and ok[i - 1] and f[i - 1] >= lo_min:
+        i -= 1
+    j = k
+    while j + 1 < f.size and ok[j + 1] and f[j + 1] <= hi_max:
+        j += 1
+    lo, hi = max(lo_min, float(f[i])), min(hi_max, float(f[j]))
+    if hi <= 1.5 * lo:
+        raise ParameterError("noise_accel", f"a noise leaving a usable band (only "
+                             f"{lo:.3g}-{hi:.3g} Hz has S_aa >= {snr:g} x noise)", s)
     return lo, hi
 
 
@@ -269,7 +326,9 @@ def sdof_restoring_force(force, accel, fs_hz: float, m1: float, *, band_hz=None,
     Args:
         force: (n,) drive force f1 on m1 (N). accel: (n,) acceleration of m1 (m/s^2).
         fs_hz: sample rate (Hz). m1: isolated mass (kg) -- the dynamic mass m_d of §4.
-        band_hz: (f_lo, f_hi) Hz of the band window (module docstring).
+        band_hz: (f_lo, f_hi) Hz of the band window (module docstring), or "auto"
+            (:func:`auto_band`: where the acceleration PSD exceeds 1000 x its noise PSD;
+            needs noise_accel).
         noise_force, noise_accel: white-noise r.m.s. of the sensors (N, m/s^2) or None.
         edge_s: samples within edge_s (s) of either end are not ``valid`` (default 4/f_lo).
         **info: excitation, frequency_hz, level_rms_n, name (stored as given).
@@ -278,6 +337,8 @@ def sdof_restoring_force(force, accel, fs_hz: float, m1: float, *, band_hz=None,
     m = _pos("m1", m1)
     f = _rec("force", force)
     a = _rec("accel", accel, f.size)
+    if isinstance(band_hz, str) and band_hz == "auto":
+        band_hz = auto_band(a, fs, noise_accel)
     band = _band(fs, band_hz, f.size)
     x, v, a_b = band_integrate(a, fs, band)
     G = band_apply(f, fs, band) - m * a_b
@@ -339,6 +400,9 @@ def mdof_restoring_force(force, accel_m1, accel_beam, beam_locations_m, isolator
     else:
         raise ParameterError("beam_at", "'nearest' or 'interpolate'", beam_at)
     a_rel = a1 - sum(w * ab[k] for k, w in wts.items())
+    if isinstance(band_hz, str) and band_hz == "auto":
+        band_hz = auto_band(a_rel, fs, _sig("noise_accel", noise_accel) * np.sqrt(
+            1.0 + sum(w**2 for w in wts.values())))
     band = _band(fs, band_hz, f.size)
     x, v, _ = band_integrate(a_rel, fs, band)
     _, _, a1b = band_integrate(a1, fs, band)
@@ -411,7 +475,7 @@ def _sensor(dataset, run, quantity, at, *, required=True):
     return None
 
 
-def restoring_force_from_run(dataset, run, *, m1=None, band_hz=None, beam_at="nearest",
+def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="nearest",
                              edge_s=None) -> RestoringForce:
     """Reconstruct G, dx, dv of one run of an ``isolator-dataset/1`` data set.
 
@@ -424,14 +488,30 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz=None, beam_at="ne
     Args:
         dataset: a :class:`sim.dataset.Dataset`; run: one of its runs.
         m1: isolated mass (kg); default ``dataset.rig.m1_kg``.
+        band_hz: (f_lo, f_hi) Hz, or "auto" (default; :func:`auto_band` on m1's
+            acceleration when its ``noise_rms`` is declared, else -- or when no band
+            qualifies, a noise-dominated run -- the default band; check
+            ``RestoringForce.noise_ratio``).
     """
     kind = dataset.rig.kind
     fs = run.sample_rate_hz
+    if isinstance(band_hz, str) and band_hz == "auto" and kind != "component":
+        a_sen = _sensor(dataset, run, "acceleration", "m1", required=False)
+        if a_sen is None or a_sen.noise_rms is None:
+            band_hz = None
+        else:
+            try:
+                f_probe = run.plus_x(_sensor(dataset, run, "acceleration", "m1").name)
+                scale = np.sqrt(2.0) if kind == "mdof" else 1.0
+                band_hz = auto_band(f_probe, fs, scale * a_sen.noise_rms)
+            except ParameterError:
+                band_hz = None  # noise-dominated run: default band, large noise_ratio
     info = dict(excitation=run.excitation, frequency_hz=run.frequency_hz,
                 level_rms_n=run.level_rms_n, name=run.file)
     fsen = _sensor(dataset, run, "force", "m1")
     f = run.plus_x(fsen.name)
     if kind == "component":
+        band_hz = None if isinstance(band_hz, str) else band_hz
         xs = _sensor(dataset, run, "displacement", "m1")
         x = run.plus_x(xs.name)
         xb = _sensor(dataset, run, "displacement", "base", required=False)
@@ -449,6 +529,9 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz=None, beam_at="ne
     if kind == "sdof":
         base = _sensor(dataset, run, "acceleration", "base", required=False)
         if base is not None:  # relative motion over a moving base; G still from m1's row
+            if isinstance(band_hz, str):
+                band_hz = auto_band(a1 - run.plus_x(base.name), fs,
+                                    np.sqrt(2.0) * asen.noise_rms)
             x, v, _ = band_integrate(a1 - run.plus_x(base.name), fs, _band(fs, band_hz))
             out = sdof_restoring_force(f, a1, fs, mass, band_hz=band_hz, edge_s=edge_s,
                                        noise_force=fsen.noise_rms,

@@ -194,6 +194,7 @@ class TermSearch:
         linear_correction: (dk N/m, dc N s/m) of the full-data fit (the re-adjusted linear
             part that accompanies the selected terms).
         n_samples, n_bootstrap, block_s: data and ensemble sizes.
+        excluded: names of runs left out as noise-dominated (``max_noise_ratio``).
     """
 
     ranked: tuple[TermResult, ...]
@@ -207,6 +208,7 @@ class TermSearch:
     n_samples: int
     n_bootstrap: int
     block_s: float
+    excluded: tuple[str, ...] = ()
 
     @property
     def best(self) -> TermResult | None:
@@ -400,6 +402,7 @@ def _project(F, Z):
 def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
                 threshold: float = 0.003, inclusion_threshold: float = 0.8,
                 n_bootstrap: int = 40, block_s: float | None = None,
+                max_noise_ratio: float = 0.05,
                 rng: np.random.Generator | int | None = 0) -> TermSearch:
     """Rank candidate terms for the force the calibrated model is missing (module doc).
 
@@ -418,12 +421,28 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
         inclusion_threshold: probability above which a term is selected.
         n_bootstrap: block-bootstrap resamples (>= 10).
         block_s: bootstrap block length (s); default 8 / f_ref.
+        max_noise_ratio: runs whose displacement noise sigma_dx / x_rms exceeds this are
+            left out (errors in dx bias every coefficient by ~ -(sigma_dx/x_rms)^2, a
+            different amount per level, which mimics non-linear terms); their names are
+            in ``TermSearch.excluded``. Runs of unknown noise are kept.
         rng: seed or Generator.
 
     Returns:
         :class:`TermSearch`.
     """
     runs = _runs(samples)
+    excluded = tuple(r.name or f"run {i}" for i, r in enumerate(runs)
+                     if r.noise_ratio > max_noise_ratio)
+    keep = [i for i, r in enumerate(runs) if not r.noise_ratio > max_noise_ratio]
+    if not keep:
+        raise ParameterError("samples", f"at least one run with sigma_dx / x_rms <= "
+                             f"{max_noise_ratio} (all runs' displacements are noise-dominated:"
+                             " quieter accelerometers, higher levels or a higher f_lo)")
+    if G_model is not None:
+        G_model = list(G_model)
+        if len(G_model) == len(runs):
+            G_model = [G_model[i] for i in keep]
+    runs = [runs[i] for i in keep]
     if isolator is not None and G_model is not None:
         raise ParameterError("G_model", "None when isolator/theta give the model")
     if isolator is not None:
@@ -514,4 +533,4 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
                       residual_share=float(np.sqrt(np.mean(res**2)) / s_G),
                       explained_share=float(explained),
                       linear_correction=(float(lin[0]), float(lin[1])), n_samples=int(n),
-                      n_bootstrap=int(n_bootstrap), block_s=blk / fs)
+                      n_bootstrap=int(n_bootstrap), block_s=blk / fs, excluded=excluded)

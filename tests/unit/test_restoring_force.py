@@ -16,10 +16,11 @@ from calib.discrepancy.restoring_force import (
     band_window,
     component_restoring_force,
     mdof_restoring_force,
+    restoring_force_from_run,
     sdof_restoring_force,
 )
 from sim.beam import fe
-from sim.effects import CubicDamping, LinearSpring, PolynomialStiffness, ViscousDamper
+from sim.effects import CubicDamping, LinearSpring, ViscousDamper
 from sim.errors import ParameterError
 from sim.excitation import random_force
 from sim.integrate import simulate
@@ -141,8 +142,8 @@ def test_mdof_simulated_force_recovered_within_noise_nearest_and_interpolated():
     rig = MdofRig(L=0.670, width=0.100, thickness=0.00956, E=70e9, rho=2700.0, m1=M1,
                   k_d=K, m2=6.7, zeta_beam=0.01)
     st = fe.mdof_structure(rig, 4, reduction="rotations")
-    iso = LinearSpring() + ViscousDamper() + PolynomialStiffness(orders=(2,))
-    d, fs = _decimated(st, iso, [K, C, 1e8], 0.9, seed=21)
+    iso = LinearSpring() + ViscousDamper() + CubicDamping()  # one compiled composite
+    d, fs = _decimated(st, iso, [K, C, 2e5], 0.9, seed=21)
     i, j = st.isolator
     rng = np.random.default_rng(22)
     sf = sa = 2e-3
@@ -192,3 +193,52 @@ def test_validation_names_the_parameter():
         mdof_restoring_force(a, a, a[None], [0.1], 0.3, fs, M1, beam_at="spline")
     with pytest.raises(ParameterError, match="edge_s"):
         sdof_restoring_force(a, a, fs, M1, band_hz=BAND, edge_s=100.0)
+
+
+def test_auto_band_keeps_the_acceleration_well_above_its_noise():
+    from scipy import signal
+
+    from calib.discrepancy.restoring_force import auto_band
+
+    fs, n = 512.0, 8192
+    rng = np.random.default_rng(9)
+    f = np.fft.rfftfreq(n, 1 / fs)
+    w = 2 * np.pi * f
+    F = (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)) * (f < 200)
+    a = np.fft.irfft(F * -(w**2) / (K - M1 * w**2 + 1j * w * C), n)
+    sa = 1e-3 * np.std(a)
+    lo, hi = auto_band(a + sa * rng.standard_normal(n), fs, sa, snr=100.0)
+    fw, S = signal.welch(a, fs=fs, nperseg=1024)
+    fn = np.sqrt(K / M1) / (2 * np.pi)
+    assert lo < fn < hi
+    inside = (fw >= lo) & (fw <= hi)
+    assert np.all(S[inside] > 30.0 * 2 * sa**2 / fs)  # ~snr, Welch scatter allowed
+    # a ten times noisier sensor narrows the band around the resonance
+    lo2, hi2 = auto_band(a + 10 * sa * rng.standard_normal(n), fs, 10 * sa, snr=100.0)
+    assert lo2 > lo and hi2 < hi and lo2 < fn < hi2
+
+
+def test_restoring_force_from_a_virtual_rig_dataset(tmp_path):
+    """Sensors read back from disk (one accelerometer mounted -x): the law holds."""
+    from sim.virtual_rig import simulate_plan
+
+    plan = {
+        "name": "rf-sdof", "seed": 3,
+        "rig": {"kind": "sdof", "m1_kg": M1, "isolator": {"name": "cubic"}},
+        "isolator": {"effects": ["linear_spring", "viscous_damper", "cubic_damping"],
+                     "params": {"k_d": K, "c": C, "c3": 2e5}},
+        "sensors": [
+            {"name": "f1", "quantity": "force", "at": "m1", "noise_rms": 1e-3},
+            {"name": "a1", "quantity": "acceleration", "at": "m1", "direction": "-x",
+             "noise_rms": 1e-3},
+        ],
+        "runs": [{"type": "random", "levels": [0.9], "duration_s": 8.0,
+                  "sample_rate_hz": 512.0, "band_hz": [0.0, 150.0]}],
+    }
+    ds, truth = simulate_plan(plan, tmp_path / "ds")
+    r = restoring_force_from_run(ds, ds.runs[0])
+    assert r.band_hz[0] > 2.0 and r.noise_ratio < 0.05 and r.kind == "sdof"
+    m = r.valid
+    law = band_apply(K * r.dx + C * r.dv + 2e5 * r.dv**3, r.fs_hz, r.band_hz)
+    assert np.std((r.G - law)[m]) < 0.02 * np.std(r.G[m])
+    assert np.corrcoef(r.G[m], law[m])[0, 1] > 0.999
