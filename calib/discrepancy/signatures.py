@@ -9,8 +9,15 @@ Standard errors of per-run quantities come from a *bootstrap over blocks*: each 
 into ``n_blocks`` contiguous blocks, the quantity is computed per block and its standard
 error is std / sqrt(n_blocks) (blocks much longer than the correlation time are nearly
 independent). With a calibrated model (``G_model``: its force along each run's measured
-motion, e.g. from :func:`calib.discrepancy.term_search.model_force`), signatures are of the
+motion, comparable with G -- linear part on dx, dv, non-linear part band-windowed, as
+:func:`calib.discrepancy.term_search.model_force` returns it), signatures are of the
 *misfit* measured - model; without one, of the data themselves.
+
+Noise-dominated runs. Errors in the reconstructed dx (accelerometer noise integrated
+twice) bias the apparent stiffness, more at low levels and near the band edges; the
+signatures that regress on dx (amplitude trend, asymmetry, frequency dependence) leave out
+runs with ``RestoringForce.noise_ratio`` = sigma_dx / x_rms above ``max_noise_ratio``
+(default 5 %, as the term search) -- reconstruct with ``band_hz="auto"`` to keep more.
 
 Signatures and their physics:
 
@@ -93,6 +100,20 @@ def _models(runs, G_model):
     return G_model
 
 
+def _usable(runs, G_model, max_noise_ratio):
+    """Runs (and their model forces) with sigma_dx / x_rms <= max_noise_ratio (unknown
+    noise: kept)."""
+    keep = [i for i, r in enumerate(runs) if not r.noise_ratio > max_noise_ratio]
+    if not keep:
+        raise ParameterError("samples", f"at least one run with sigma_dx / x_rms <= "
+                             f"{max_noise_ratio} (displacements noise-dominated)")
+    if G_model is not None:
+        G_model = list(G_model)
+        if len(G_model) == len(runs):  # else: _models reports the mismatch
+            G_model = [G_model[i] for i in keep]
+    return [runs[i] for i in keep], G_model
+
+
 def _blocks(mask: np.ndarray, n_blocks: int) -> list[np.ndarray]:
     if int(n_blocks) != n_blocks or n_blocks < 4:
         raise ParameterError("n_blocks", "an integer >= 4", n_blocks)
@@ -157,7 +178,7 @@ def _kc(dx, dv, G):
 
 
 def amplitude_trend(samples, G_model=None, *, n_blocks: int = 8, z_crit: float = Z_CRIT,
-                    min_change=(0.005, 0.02)) -> AmplitudeTrend:
+                    min_change=(0.005, 0.02), max_noise_ratio: float = 0.05) -> AmplitudeTrend:
     """Amplitude dependence of the effective stiffness and damping (module docstring).
 
     Args:
@@ -173,9 +194,10 @@ def amplitude_trend(samples, G_model=None, *, n_blocks: int = 8, z_crit: float =
     Significance: z of the change between the lowest- and highest-amplitude runs;
     ``k_slope``, ``c_slope`` are the weighted-LS slopes against ln x_rms (information).
     """
-    runs = _runs(samples)
+    runs, G_model = _usable(_runs(samples), G_model, max_noise_ratio)
     if len(runs) < 3:
-        raise ParameterError("samples", "runs at three or more levels for a trend", len(runs))
+        raise ParameterError("samples", "runs at three or more levels for a trend (after "
+                             "leaving out noise-dominated runs)", len(runs))
     Gm = _models(runs, G_model)
     rows = []
     for r, gm in zip(runs, Gm, strict=True):
@@ -440,9 +462,9 @@ class Asymmetry(_Sig):
 
 
 def asymmetry(samples, G_model=None, *, n_blocks: int = 8, n_bins: int = 12,
-              z_crit: float = Z_CRIT) -> Asymmetry:
+              z_crit: float = Z_CRIT, max_noise_ratio: float = 0.05) -> Asymmetry:
     """Tension/compression asymmetry of the restoring force (module docstring)."""
-    runs = _runs(samples)
+    runs, G_model = _usable(_runs(samples), G_model, max_noise_ratio)
     Gm = _models(runs, G_model)
     # the dx^2 feature sees the same band window as G (its low-frequency envelope is not
     # in the band-limited force); pooled fit, SE from the scatter of per-block fits
@@ -508,7 +530,8 @@ class FrequencyDependence(_Sig):
 
 def frequency_dependence(samples, G_model=None, *, nperseg: int | None = None,
                          fit_band_hz=None, z_crit: float = Z_CRIT,
-                         min_change: float = 0.01) -> FrequencyDependence:
+                         min_change: float = 0.01,
+                         max_noise_ratio: float = 0.05) -> FrequencyDependence:
     """Frequency dependence of the stiffness misfit (module docstring).
 
     Welch H1 from dx to the misfit force per run (Hann, 50 % overlap; default segment:
@@ -527,12 +550,13 @@ def frequency_dependence(samples, G_model=None, *, nperseg: int | None = None,
     """
     from sim.measure import frf_estimate
 
-    runs = [r for r in _runs(samples) if not r.frequency_hz]
-    if not runs:
+    runs, G_model = _usable(_runs(samples), G_model, max_noise_ratio)
+    bb = [i for i, r in enumerate(runs) if not r.frequency_hz]
+    if not bb:
         raise ParameterError("samples", "at least one broadband (random) run")
-    Gm = _models(runs, None if G_model is None else
-                 [g for g, r in zip(G_model, _runs(samples), strict=True)
-                  if not r.frequency_hz])
+    Gm = _models([runs[i] for i in bb], None if G_model is None else
+                 [G_model[i] for i in bb])
+    runs = [runs[i] for i in bb]
     num = den = 0.0
     sxx_sum = kdat = 0.0
     f = None

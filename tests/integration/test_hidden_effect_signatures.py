@@ -206,3 +206,12 @@ def test_clamp_compliance_shows_as_mode_selective_misfit():
                                    f_model, e)
     assert not ctrl.significant and ctrl.family is None
     np.testing.assert_allclose(ctrl.dk_rel, -0.07, atol=0.01)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("effect", list(FAMILY))
+def test_term_search_true_family_first_other_seeds(effect, seed):
+    ts = term_search(_runs(effect, seed), rng=seed)
+    assert ts.ranked[0].family == FAMILY[effect], ts.reading
+    assert ts.families[FAMILY[effect]] == 1.0
