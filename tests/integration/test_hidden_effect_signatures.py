@@ -215,3 +215,38 @@ def test_term_search_true_family_first_other_seeds(effect, seed):
     ts = term_search(_runs(effect, seed), rng=seed)
     assert ts.ranked[0].family == FAMILY[effect], ts.reading
     assert ts.families[FAMILY[effect]] == 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("c3, family", [(0.0, None), (3e5, "nonlinear_damping")])
+def test_mdof_restoring_force_term_search(c3, family):
+    """m.d.o.f. rig (FE, N_be = 4): G from m1's row, dx from m1 and the beam sensor under
+    the isolator; hidden cubic damping found, null data select nothing."""
+    from calib.discrepancy.restoring_force import mdof_restoring_force
+
+    st = fe.mdof_structure(_mdof_rig(zeta_beam=0.01), 4, reduction="rotations")
+    iso = LinearSpring() + ViscousDamper() + CubicDamping()
+    i, j = st.isolator
+    beam = [k for k, nm in enumerate(st.dofs) if nm.startswith("w")]
+    ys = np.array([st.nodes[int(st.dofs[k][1:])] for k in beam])
+    a_loc = float(st.nodes[int(st.dofs[j][1:])])
+    runs = []
+    for n, lev in enumerate(LEVELS):
+        fsim = FS * R
+        exc = random_force(T, fsim, lev, (1.0, 150.0), rng=n)
+        s = simulate(st, iso, np.array([K, C, c3]), exc.f, fsim)
+        assert s.ok
+        f = decimate(anti_alias(exc.f, fsim, 200.0, 8), R)
+        a = decimate(anti_alias(s.a, fsim, 200.0, 8, axis=0), R, axis=0)
+        g = np.random.default_rng(50 + n)
+        N = f.size
+        runs.append(mdof_restoring_force(
+            f + NOISE * g.standard_normal(N), a[:, i] + NOISE * g.standard_normal(N),
+            np.stack([a[:, k] + NOISE * g.standard_normal(N) for k in beam]), ys, a_loc, FS,
+            M1, band_hz=(8.0, 150.0), noise_force=NOISE, noise_accel=NOISE))
+    ts = term_search(runs, rng=0)
+    if family is None:
+        assert ts.selected == ()
+    else:
+        assert ts.best.family == family and ts.best.term.name == "dv^3"
+        assert ts.best.parameters["c3"] == pytest.approx(c3, rel=0.15)
