@@ -82,7 +82,7 @@ from sim.structure import LinearStructure, sdof_structure
 
 from .base import Likelihood
 
-__all__ = ["RunData", "ResponseChannel", "RigStructure", "SpectralLikelihood",
+__all__ = ["RunData", "ResponseChannel", "RigStructure", "FRFModel", "SpectralLikelihood",
            "runs_from_dataset", "channels_from_dataset", "rig_of_dataset", "QUANTITY_ORDER"]
 
 #: time-derivative order of each motion quantity (x, v, a)
