@@ -12,7 +12,10 @@ parameters and the physical reading, and writes one report per isolator.
 
 On the m.d.o.f. rig a non-linear isolator needs beam damping for the white-noise
 variance (calib.likelihood.modal_table); zeta_beam is fixed at 0.02 (the virtual rig's
-value; the paper does not give it) -- stated in the output.
+value; the paper does not give it) -- stated in the output. The model-error scales
+sigma_f_model, sigma_zeta_model stay in the models (``model_error=True``): no model fits
+the published values to their printed rounding (0.029 Hz), and without them the ELPD
+differences would be dominated by a few levels (se of the same order as the gain).
 
     python studies/paper_diagnosis.py [--isolators sdof-isolator-1 ...] [--out DIR]
 """
@@ -42,14 +45,14 @@ def main(argv=None):
     a = ap.parse_args(argv)
     summary = []
     for name in a.isolators:
-        spec = builtin_spec("linear", model_error=False)
+        spec = builtin_spec("linear")
         if name.startswith("mdof"):
             spec = dataclasses.replace(spec, rig_overrides={"zeta_beam": 0.02})
         print(f"== {name} (baseline linear{', zeta_beam = 0.02 fixed' if 'mdof' in name else ''})",
               flush=True)
         try:
             d = diagnose(name, spec, likelihood="modal-table",
-                         max_iterations=a.max_iterations, seed=0,
+                         max_iterations=a.max_iterations, seed=0, model_error=True,
                          progress=lambda s: print("  " + s, flush=True))
         except Exception as e:  # noqa: BLE001 - report and go on with the next isolator
             print(f"  failed: {type(e).__name__}: {e}")

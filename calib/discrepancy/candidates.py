@@ -52,7 +52,7 @@ from sim.effects import (
 )
 from sim.errors import ParameterError
 
-from ..models import FreeParam, ModelSpec, resolve_model
+from ..models import FreeParam, ModelSpec, builtin_spec, resolve_model
 
 __all__ = ["Candidate", "FAMILY_READING", "NOT_LINEARISABLE", "TERM_EFFECTS",
            "add_effect", "as_candidate", "library_candidates", "candidates_from_terms",
@@ -260,13 +260,28 @@ def add_effect(spec, candidate) -> ModelSpec:
         iso = spec.isolator
     else:
         iso = spec.isolator + cand.effect
-        free += [FreeParam(p, "isolator") for p in cand.effect.params]
+        free += [FreeParam(_calibration_prior(cand, p), "isolator")
+                 for p in cand.effect.params]
     err = [f for f in free if f.role == "error"]
     rest = [f for f in free if f.role != "error"]
     return ModelSpec(name=f"{spec.name} + {cand.name}", isolator=iso,
                      free=tuple(rest + err), fixed_isolator=dict(spec.fixed_isolator),
                      rig_overrides=dict(spec.rig_overrides), model_error=spec.model_error,
                      likelihood=dict(spec.likelihood), source=spec.source)
+
+
+def _calibration_prior(cand: Candidate, p: Param) -> Param:
+    """The effect's Param, with the built-in ``paper`` spec's prior for Eq. 8's gamma
+    (normal(0, 1e10) N/m^alpha: at micrometre deflections the effects default 1e8 cannot
+    move f_n, see calib.models)."""
+    if cand.family == "power_law_stiffness":
+        paper = {f.param.name: f.param for f in builtin_spec("paper",
+                                                             model_error=False).free}
+        q = paper.get(p.name)
+        if q is not None:
+            return Param(p.name, p.unit, p.doc, p.default, p.bounds, q.prior, p.strict,
+                         p.allow_inf)
+    return p
 
 
 def spec_label(spec: ModelSpec) -> str:

@@ -29,8 +29,10 @@ Likelihoods: ``"spectral"`` (default when the data set has random runs: H1 FRFs 
 :class:`calib.likelihood.spectral.SpectralLikelihood`, equivalent linearisation per
 level) or ``"modal-table"`` (the data set's ``modal.csv``, e.g. the paper's Tables 2-3:
 :class:`calib.likelihood.modal_table.ModalTableLikelihood`). Model-error scales are
-removed from the specs: the loop looks for the physics a misfit reveals, which a free
-model-error sd would absorb; errors are relative to the measurement noise.
+removed from the specs by default: the loop looks for the physics a misfit reveals,
+which a free model-error sd would absorb; errors are relative to the measurement noise
+(``model_error=True`` keeps them, for table data that no candidate fits to the printed
+rounding).
 """
 
 from __future__ import annotations
@@ -215,17 +217,37 @@ def _log_jacobian(space, z):
 
 
 class _TargetZ:
+    """log posterior + log Jacobian in scaled unconstrained coordinates u = z / scale:
+    z = ``space.to_unconstrained(theta)``; scale = 1 on log/logit axes and the prior's
+    spread (84 % - 50 % quantile) on unbounded axes (e.g. Eq. 8 gamma ~ 1e9 N/m^2), so
+    that finite differences and the optimiser see O(1) coordinates."""
+
     def __init__(self, lp):
         self.lp = lp
+        sp = lp.space
+        sc = np.ones(sp.n_free)
+        for j, (lo, hi) in enumerate(sp.bounds):
+            if not (np.isfinite(lo) or np.isfinite(hi)):
+                q = sp.priors[j].ppf(np.array([0.5, 0.8413]))
+                d = float(q[1] - q[0])
+                sc[j] = d if np.isfinite(d) and d > 0 else 1.0
+        self.scale = sc
 
-    def batch(self, z):
-        z = np.atleast_2d(z)
+    def to_u(self, theta):
+        return self.lp.space.to_unconstrained(np.atleast_2d(theta)) / self.scale
+
+    def to_theta(self, u):
+        return self.lp.space.from_unconstrained(np.atleast_2d(u) * self.scale)
+
+    def batch(self, u):
+        u = np.atleast_2d(u)
+        z = u * self.scale
         th = self.lp.space.from_unconstrained(z)
         v = self.lp.evaluate(th)[0]
         return np.where(np.isfinite(v), v + _log_jacobian(self.lp.space, z), -np.inf)
 
-    def __call__(self, z):
-        v = self.batch(z)[0]
+    def __call__(self, u):
+        v = self.batch(u)[0]
         return float(-v) if np.isfinite(v) else _BIG
 
 
@@ -286,12 +308,12 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
 
     Args:
         builder: the data (:class:`LikelihoodBuilder`).
-        spec: the model (model-error scales are removed, :func:`strip_model_error`).
+        spec: the model (as given; :func:`diagnose` strips model-error scales).
         start: warm start ``{name: value}``; parameters not in it start at their prior's
             0.05 and 0.5 quantiles (two starts). None: multi-start MAP from prior draws.
         rng: seed. n_draws: posterior draws kept; n_proposal: importance-sampling draws.
     """
-    spec = strip_model_error(spec)
+    spec = resolve_model(spec)
     rng = np.random.default_rng(rng)
     lik, space = builder(spec)
     lp = LogPosterior(space, lik)
@@ -310,7 +332,7 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
             starts.append(th)
     best = None
     for th in starts:
-        z0 = space.to_unconstrained(np.asarray(th, float)[None])[0]
+        z0 = tz.to_u(np.asarray(th, float))[0]
         if not np.all(np.isfinite(z0)):
             continue
         r = _optimise(tz, z0)
@@ -342,11 +364,11 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
     # systematic resampling (low variance) of n_draws draws
     u = (rng.random() + np.arange(n_draws)) / n_draws
     idx = np.minimum(np.searchsorted(np.cumsum(p), u), n_proposal - 1)
-    theta = space.from_unconstrained(z[idx])
+    theta = tz.to_theta(z[idx])
     ll = lp.evaluate(theta)[1]
     ok = np.all(np.isfinite(ll), axis=1)
     theta, ll = theta[ok], ll[ok]
-    tmap = space.from_unconstrained(zmap[None])[0]
+    tmap = tz.to_theta(zmap)[0]
     full = space.full_theta(tmap[None])
     perm = [space.order.index(n) for n in lik.param_names]
     errs = _errors(lik, full[:, perm])
@@ -360,16 +382,16 @@ def _heldout_error(builder, spec, theta_map) -> float | None:
     train, test = builder.level_split()
     if test.size == 0 or train.size == 0:
         return None
-    spec = strip_model_error(spec)
+    spec = resolve_model(spec)
     lik, space = builder(spec, levels=train)
     lp = LogPosterior(space, lik)
     tz = _TargetZ(lp)
     th = np.array([theta_map[n] for n in space.names])
-    z, f = _optimise(tz, space.to_unconstrained(th[None])[0])
+    z, f = _optimise(tz, tz.to_u(th)[0])
     if not f < _BIG:
         return None
     lik_t, space_t = builder(spec, levels=test)
-    full = space_t.full_theta(space.from_unconstrained(z[None]))
+    full = space_t.full_theta(tz.to_theta(z))
     perm = [space_t.order.index(n) for n in lik_t.param_names]
     return float(_errors(lik_t, full[:, perm])["all"])
 
@@ -540,7 +562,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
              likelihood: str | None = None, k_se: float = ranking.K_SE,
              min_elpd: float = ranking.MIN_ELPD, max_iterations: int = 3, seed=0,
              n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6,
-             executor=None, progress=None, **options) -> Diagnosis:
+             model_error: bool = False, executor=None, progress=None,
+             **options) -> Diagnosis:
     """Run the discrepancy loop (module docstring) on a data set.
 
     Args:
@@ -555,6 +578,9 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         seed: seed of every fit (same seed, same diagnosis).
         n_draws: posterior draws per model; n_proposal: importance-sampling draws;
             n_starts: MAP starts of the baseline fit.
+        model_error: keep the spec's model-error scales (modal-table likelihood only;
+            for table data whose misfit no candidate brings to the printed rounding,
+            e.g. the paper's Tables 2-3). Default False (module docstring).
         executor: maps the candidate fits (``calib.executors.as_executor``).
         progress: optional callable(str) for status lines.
         **options: likelihood options (e.g. band_hz, bin_stride, nperseg, modes).
@@ -562,7 +588,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     builder = LikelihoodBuilder(dataset, likelihood, **options)
     ex = as_executor(executor)
     say = progress or (lambda s: None)
-    spec = strip_model_error(model)
+    spec = resolve_model(model) if model_error else strip_model_error(model)
     current = fit_model(builder, spec, rng=seed, n_draws=n_draws, n_proposal=n_proposal,
                         n_starts=n_starts)
     base_fit = current
