@@ -12,10 +12,12 @@ parameters and the physical reading, and writes one report per isolator.
 
 On the m.d.o.f. rig a non-linear isolator needs beam damping for the white-noise
 variance (calib.likelihood.modal_table); zeta_beam is fixed at 0.02 (the virtual rig's
-value; the paper does not give it) -- stated in the output. The model-error scales
-sigma_f_model, sigma_zeta_model stay in the models (``model_error=True``): no model fits
-the published values to their printed rounding (0.029 Hz), and without them the ELPD
-differences would be dominated by a few levels (se of the same order as the gain).
+value; the paper does not give it) -- stated in the output. No model fits the published
+values to their printed rounding (0.029 Hz): the normalised errors stay >> 1 and the
+paired se of delta ELPD is of the order of the gain (5 levels = 10 observations), so the
+significance rule rarely fires on table data; the ranking is the evidence.
+``--model-error`` keeps the model-error scales sigma_f_model, sigma_zeta_model (they then
+absorb most of the misfit and flatten the ranking).
 
     python studies/paper_diagnosis.py [--isolators sdof-isolator-1 ...] [--out DIR]
 """
@@ -42,17 +44,19 @@ def main(argv=None):
     ap.add_argument("--isolators", nargs="+", default=ISOLATORS)
     ap.add_argument("--out", default="paper-diagnosis-out")
     ap.add_argument("--max-iterations", type=int, default=2)
+    ap.add_argument("--model-error", action="store_true",
+                    help="keep the model-error scales sigma_f_model, sigma_zeta_model")
     a = ap.parse_args(argv)
     summary = []
     for name in a.isolators:
-        spec = builtin_spec("linear")
+        spec = builtin_spec("linear", model_error=a.model_error)
         if name.startswith("mdof"):
             spec = dataclasses.replace(spec, rig_overrides={"zeta_beam": 0.02})
         print(f"== {name} (baseline linear{', zeta_beam = 0.02 fixed' if 'mdof' in name else ''})",
               flush=True)
         try:
             d = diagnose(name, spec, likelihood="modal-table",
-                         max_iterations=a.max_iterations, seed=0, model_error=True,
+                         max_iterations=a.max_iterations, seed=0, model_error=a.model_error,
                          progress=lambda s: print("  " + s, flush=True))
         except Exception as e:  # noqa: BLE001 - report and go on with the next isolator
             print(f"  failed: {type(e).__name__}: {e}")
