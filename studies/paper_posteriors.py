@@ -183,7 +183,7 @@ def paper_check(i: int) -> dict:
     ref = pb.spec.gamma_ref_m
     lin = pb.predictor
     th = np.array([[k0, c0, a, 0.0]])
-    from calib.likelihood.modal_table import _sdof_variance
+    from calib.likelihood.modal_predict import _sdof_variance
     lo, hi = lin.band
     sig = np.array([math.sqrt(_sdof_variance(k0, c0, m, lv**2 / (hi - lo), 2 * math.pi * lo,
                                              2 * math.pi * hi)) for lv in lin.levels])

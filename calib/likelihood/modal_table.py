@@ -39,26 +39,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
-from sim.effects import Isolator, LinearSpring, PowerLawStiffness, ViscousDamper
 from sim.errors import DatasetFormatError, ParameterError
-from sim.linearize.core import LinStatus, equivalent_linearization
-from sim.linearize.spectral import modes
-from sim.rigs import MdofRig, SdofRig
-from sim.structure import sdof_structure
 
 from .base import Likelihood
+from .modal_predict import (
+    RIG_ALIASES,
+    ModalPredictor,
+    mdof_needs_beam_damping,
+    power_law_names,
+)
 
 __all__ = ["ModalObservations", "ModalPredictor", "ModalTableLikelihood", "ERROR_PARAMS",
-           "rounding_resolution", "power_law_names"]
+           "rounding_resolution", "power_law_names", "RIG_ALIASES",
+           "mdof_needs_beam_damping"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 #: model-error scale parameters: observable -> (name, unit)
 ERROR_PARAMS = {"f": ("sigma_f_model", "Hz"), "zeta": ("sigma_zeta_model", "1")}
-#: rig parameter aliases: k_r sets both clamp rotational springs (paper §6)
-RIG_ALIASES = {"k_r": ("k_r0", "k_rL")}
 
 
 def rounding_resolution(values, max_decimals: int = 6) -> float:
@@ -169,297 +168,6 @@ class ModalObservations:
     @property
     def n_modes(self) -> int:
         return int(self.mode.max())
-
-
-# ---------------------------------------------------------------------------------------
-class ModalPredictor:
-    """Effective modes of a rig + isolator at the table's levels, batched over theta.
-
-    Args:
-        rig: base :class:`SdofRig` / :class:`MdofRig` (fixed rig parameters applied).
-        isolator: the isolator composition (``sim.effects``).
-        param_names: columns of ``theta_full``: the isolator's parameters first (in
-            ``isolator.param_names`` order), then free rig parameters, then any others
-            (ignored here, e.g. model-error scales).
-        rig_params: the free rig parameter names among ``param_names`` (``k_r`` sets
-            k_r0 = k_rL).
-        levels: (L,) r.m.s. force levels (N); band_hz: white-force band (Hz).
-        n_modes: modes to return; n_elements: FE elements of the m.d.o.f. beam.
-        tol: relative tolerance of the linearisation fixed point.
-        gamma_ref_m: if given (m), every PowerLawStiffness coefficient is parametrised by
-            the dimensionless eps = gamma x_ref^(alpha-1) / k_lin (name ``eps_gamma``,
-            :func:`power_law_names`): the relative stiffness change of Eq. 8 at the
-            deflection x_ref. gamma's unit N/m^alpha changes with alpha, so (alpha, gamma)
-            form a curved ridge (gamma ~ x^-(alpha-1) at micrometres) that optimisers and
-            ensemble samplers cross badly; (alpha, eps) is nearly orthogonal.
-
-    ``__call__(theta_full (N, P)) -> (f (N, L, n_modes) Hz, zeta (N, L, n_modes), ok (N, L))``
-    with finite values everywhere (0 where not ok).
-    """
-
-    def __init__(self, rig, isolator: Isolator, param_names, rig_params=(), *, levels,
-                 band_hz=(0.0, 1024.0), n_modes=1, n_elements=4, tol=1e-10, max_iter=200,
-                 gamma_ref_m=None):
-        self.rig = rig
-        self.iso = isolator if isinstance(isolator, Isolator) else Isolator(isolator)
-        self.param_names = tuple(param_names)
-        self.n_iso = self.iso.n_params
-        self.gamma_ref_m = None if gamma_ref_m is None else float(gamma_ref_m)
-        names, self._eps_cols = power_law_names(self.iso, self.gamma_ref_m)
-        if self.param_names[:self.n_iso] != names:
-            raise ParameterError("param_names", f"the isolator's parameters {names} first",
-                                 self.param_names)
-        self.rig_params = tuple(rig_params)
-        self.rig_cols = [self.param_names.index(n) for n in self.rig_params]
-        self.levels = np.asarray(levels, float)
-        self.band = (float(band_hz[0]), float(band_hz[1]))
-        self.n_modes = int(n_modes)
-        self.n_elements = int(n_elements)
-        self.tol, self.max_iter = float(tol), int(max_iter)
-        self.kind = "sdof" if isinstance(rig, SdofRig) else "mdof"
-        types = [type(e) for e in self.iso.elements]
-        self.linear = all(t in (LinearSpring, ViscousDamper) for t in types)
-        self.fast_power = (self.kind == "sdof" and not self.linear
-                           and all(t in (LinearSpring, ViscousDamper, PowerLawStiffness)
-                                   for t in types) and types.count(PowerLawStiffness) == 1)
-        if self.fast_power:
-            k = types.index(PowerLawStiffness)
-            self._ia = self.iso.param_slices[k].start  # alpha; gamma is next
-        self._structure = None if self.rig_params else self._build_structure(rig)
-        self._lin_cache = None
-        if self.kind == "sdof" and self.n_modes != 1:
-            raise ParameterError("modes", "mode 1 only for an s.d.o.f. rig", self.n_modes)
-
-    @property
-    def method(self) -> str:
-        if self.linear:
-            return "linear modes (level-independent)"
-        if self.fast_power:
-            return "equivalent linearisation, closed-form s.d.o.f. Eq. 8 path"
-        return "equivalent linearisation (sim.linearize)"
-
-    # structure -----------------------------------------------------------------------
-    def _rig_batch(self, theta):
-        over = {}
-        for n, j in zip(self.rig_params, self.rig_cols, strict=True):
-            for target in RIG_ALIASES.get(n, (n,)):
-                over[target] = theta[:, j]
-        return self.rig.replace(**over)
-
-    def _build_structure(self, rig):
-        if isinstance(rig, SdofRig):
-            return sdof_structure(rig)
-        from sim.beam.fe import mdof_structure
-        return mdof_structure(rig, self.n_elements)
-
-    def structure(self, theta):
-        if self._structure is not None:
-            return self._structure
-        return self._build_structure(self._rig_batch(theta))
-
-    # prediction ----------------------------------------------------------------------
-    def physical(self, theta_full) -> np.ndarray:
-        """theta_full with every eps_gamma column converted to gamma (N/m^alpha)."""
-        t = np.array(theta_full, dtype=float)
-        if self._eps_cols:
-            k_lin = np.asarray(self.iso.linear_coefficients(t[:, :self.n_iso])[0], float)
-            k_lin = np.broadcast_to(k_lin.reshape(-1), (t.shape[0],))
-            for ja, jg in self._eps_cols:
-                with np.errstate(all="ignore"):
-                    t[:, jg] = t[:, jg] * k_lin / self.gamma_ref_m ** (t[:, ja] - 1.0)
-        return t
-
-    def __call__(self, theta_full):
-        t = self.physical(theta_full)
-        N, L, M = t.shape[0], self.levels.size, self.n_modes
-        f = np.zeros((N, L, M))
-        z = np.zeros((N, L, M))
-        ok = np.zeros((N, L), bool)
-        if N == 0:
-            return f, z, ok
-        th = t[:, :self.n_iso]
-        with np.errstate(all="ignore"):
-            valid = (self.iso.validate_theta(th) == 0) & np.all(np.isfinite(t), axis=1)
-        if self.rig_params:
-            valid &= np.all(t[:, self.rig_cols] > 0, axis=1)
-        idx = np.flatnonzero(valid)
-        if idx.size == 0:
-            return f, z, ok
-        sub = t[idx]
-        with np.errstate(all="ignore"):
-            if self.linear:
-                fs, zs, oks = self._linear(sub)
-                fs = np.repeat(fs[:, None], L, 1)
-                zs = np.repeat(zs[:, None], L, 1)
-                oks = np.repeat(oks[:, None], L, 1)
-            elif self.fast_power:
-                fs, zs, oks = self._sdof_power(sub)
-            else:
-                fs, zs, oks = self._generic(sub)
-        oks &= np.all(np.isfinite(fs) & np.isfinite(zs) & (fs > 0) & (zs < 1), axis=-1)
-        f[idx] = np.where(oks[..., None], fs, 0.0)
-        z[idx] = np.where(oks[..., None], zs, 0.0)
-        ok[idx] = oks
-        return f, z, ok
-
-    def _linear(self, t):
-        k, c = (np.asarray(a, float).reshape(-1) for a in
-                self.iso.linear_coefficients(t[:, :self.n_iso]))
-        st = self.structure(t)
-        n = st.n_dof
-        M = np.broadcast_to(st.M, (t.shape[0], n, n))
-        if n == 1:
-            m = M[:, 0, 0]
-            wn = np.sqrt(np.where(k > 0, k, np.nan) / m)
-            zeta = c / (2.0 * m * wn)
-            ok = (k > 0) & (zeta < 1.0) & (zeta >= 0)
-            return (np.nan_to_num(wn / (2 * np.pi))[:, None], np.nan_to_num(zeta)[:, None],
-                    ok)
-        if self._structure is not None and self._lin_cache is not None:
-            MK, MC, Maa = self._lin_cache
-        else:
-            a = st.isolator_vector()
-            Minv = np.linalg.inv(M)
-            MK, MC, Maa = Minv @ st.K, Minv @ st.C, Minv @ np.outer(a, a)
-            if self._structure is not None:
-                self._lin_cache = (MK[:1], MC[:1], Maa[:1])
-        A = np.zeros((t.shape[0], 2 * n, 2 * n))
-        A[:, :n, n:] = np.eye(n)
-        A[:, n:, :n] = -(MK + k[:, None, None] * Maa)
-        A[:, n:, n:] = -(MC + c[:, None, None] * Maa)
-        fin = np.all(np.isfinite(A), axis=(1, 2))
-        A[~fin] = 0.0
-        lam = np.linalg.eigvals(A)
-        scale = np.max(np.abs(lam), axis=-1) + 1e-300
-        stable = fin & np.all(lam.real <= 1e-9 * scale[:, None], axis=-1) & (k > 0)
-        fm, zm = modes(lam, self.n_modes)
-        return fm, zm, stable
-
-    def _sdof_power(self, t):
-        """Closed-form Gaussian linearisation of m1 x'' + c x' + k_d x - gamma x|x|^(a-1) = f
-        (paper Eq. 8 on the s.d.o.f. rig), compiled (:func:`_sdof_power_kernel`)."""
-        N, L = t.shape[0], self.levels.size
-        k_lin, c_lin = (np.ascontiguousarray(np.asarray(a, float).reshape(-1)) for a in
-                        self.iso.linear_coefficients(t[:, :self.n_iso]))
-        alpha = np.ascontiguousarray(t[:, self._ia])
-        gamma = np.ascontiguousarray(t[:, self._ia + 1])
-        m = float(np.asarray(self.rig.m1, float))
-        lo, hi = self.band
-        G0 = self.levels ** 2 / (hi - lo)
-        f = np.zeros((N, L))
-        z = np.zeros((N, L))
-        ok = np.zeros((N, L), np.bool_)
-        _sdof_power_kernel(k_lin, c_lin, m, alpha, gamma, G0, 2 * np.pi * lo, 2 * np.pi * hi,
-                           self.tol, self.max_iter, f, z, ok)
-        return f[..., None], z[..., None], ok
-
-    def _generic(self, t):
-        st = self.structure(t)
-        r = equivalent_linearization(st, self.iso, t[:, :self.n_iso], level_rms_n=self.levels,
-                                     band_hz=self.band, tol=self.tol,
-                                     max_iter=self.max_iter, n_modes=self.n_modes)
-        f = r.f_n.reshape(t.shape[0], self.levels.size, self.n_modes)
-        z = r.zeta.reshape(t.shape[0], self.levels.size, self.n_modes)
-        ok = (r.status == LinStatus.OK).reshape(t.shape[0], self.levels.size)
-        return f, z, ok & (r.k_static.reshape(ok.shape) > 0)
-
-
-# ---------------------------------------------------------------------------------------
-@numba.njit(cache=False)
-def _sdof_variance(k, c, m, G0, w_lo, w_hi):
-    """Exact band-limited displacement variance of m x'' + c x' + k x = f (flat one-sided
-    force PSD G0 N^2/Hz on [w_lo, w_hi] rad/s); NaN if unstable or degenerate.
-
-    With w_lo = 0 and w_hi >= 3 w_n: int_0^W |H|^2 dw = pi / (2 k c) minus the tail
-    int_W^inf, |H|^2 = (m w^2)^-2 sum_j U_j(b) (w_n/w)^(2j), b = 1 - 2 zeta^2 (Chebyshev
-    U: the generating function of 1 / (1 - 2 b u + u^2)), integrated term by term (real
-    arithmetic, converges like (w_n/W)^2 <= 1/9 per term, to 1e-16 relative). Otherwise the
-    partial-fraction formula of ``sim.linearize.spectral`` for the two poles."""
-    if k > 0.0 and c > 0.0 and w_lo == 0.0:
-        wn2 = k / m
-        u = wn2 / (w_hi * w_hi)
-        if u <= 1.0 / 9.0:
-            b = 1.0 - c * c / (2.0 * m * k)
-            u_prev, u_cur = 1.0, 2.0 * b
-            tail = 1.0 / 3.0
-            term = 1.0
-            for j in range(1, 40):
-                term *= u
-                add = u_cur * term / (3.0 + 2.0 * j)
-                tail += add
-                u_prev, u_cur = u_cur, 2.0 * b * u_cur - u_prev
-                if abs(add) < 1e-17 * tail:
-                    break
-            tail /= m * m * w_hi ** 3
-            return G0 / (2.0 * np.pi) * (np.pi / (2.0 * k * c) - tail)
-    disc = np.sqrt(complex(c * c - 4.0 * m * k))
-    l1 = (-c + disc) / (2.0 * m)
-    l2 = (-c - disc) / (2.0 * m)
-    if not (l1.real < 0.0 and l2.real < 0.0) or abs(l1 - l2) < 1e-12 * abs(l1):
-        return np.nan
-    R = (1.0 / (m * (l1 - l2)), -1.0 / (m * (l1 - l2)))
-    lam = (l1, l2)
-    Iv = (-1j * (np.log(1j * w_hi - l1) - np.log(1j * w_lo - l1)),
-          -1j * (np.log(1j * w_hi - l2) - np.log(1j * w_lo - l2)))
-    s = 0.0
-    for r in range(2):
-        for q in range(2):
-            D = -1.0 / (lam[r] + np.conj(lam[q]))
-            s += (R[r] * np.conj(R[q]) * D * (Iv[r] + np.conj(Iv[q]))).real
-    return G0 / (2.0 * np.pi) * s
-
-
-@numba.njit(cache=False)
-def _sdof_power_kernel(k_lin, c, m, alpha, gamma, G0, w_lo, w_hi, tol, max_iter,
-                       f_out, z_out, ok_out):
-    """Per set n and level l: fixed point sigma = sigma_x(k_eq(sigma)) with
-    k_eq = k_lin - gamma sigma^(alpha-1) 2^((alpha+1)/2) Gamma(alpha/2 + 1) / sqrt(pi)
-    (E[x G_nl] / sigma^2 of the Gaussian absolute moment), iterated as
-    ``equivalent_linearization`` does (relative change of sigma < tol). Valid (ok) when
-    converged, k_eq > 0, zeta < 1 and the tangent k_lin - alpha gamma |x|^(alpha-1) > 0
-    for |x| <= 5 sigma (not MULTIVALUED). Writes f (Hz), zeta and ok."""
-    for n in range(k_lin.shape[0]):
-        a = alpha[n]
-        g = gamma[n]
-        coef = math.exp(0.5 * (a + 1.0) * math.log(2.0) + math.lgamma(0.5 * a + 1.0)
-                        - 0.5 * math.log(math.pi))
-        for lv in range(G0.shape[0]):
-            ok_out[n, lv] = False
-            if k_lin[n] <= 0.0:
-                continue
-            v = _sdof_variance(k_lin[n], c[n], m, G0[lv], w_lo, w_hi)
-            if not v > 0.0:
-                continue
-            sig = math.sqrt(v)
-            conv = False
-            k = k_lin[n]
-            for _ in range(max_iter):
-                k = k_lin[n] - g * coef * sig ** (a - 1.0)
-                if not k > 0.0:
-                    break
-                v = _sdof_variance(k, c[n], m, G0[lv], w_lo, w_hi)
-                if not v > 0.0:
-                    break
-                s_new = math.sqrt(v)
-                ch = abs(math.log(s_new / sig))
-                sig = s_new
-                if ch < tol:
-                    conv = True
-                    break
-            if not conv:
-                continue
-            k = k_lin[n] - g * coef * sig ** (a - 1.0)
-            if not k > 0.0:
-                continue
-            if g > 0.0 and k_lin[n] - a * g * (5.0 * sig) ** (a - 1.0) <= 0.0:
-                continue
-            wn = math.sqrt(k / m)
-            zeta = c[n] / (2.0 * m * wn)
-            if not zeta < 1.0:
-                continue
-            f_out[n, lv] = wn / (2.0 * math.pi)
-            z_out[n, lv] = zeta
-            ok_out[n, lv] = True
 
 
 class ModalTableLikelihood(Likelihood):
@@ -588,22 +296,3 @@ class ModalTableLikelihood(Likelihood):
         new.__dict__.update(self.__dict__)
         new.obs = obs
         return new
-
-
-def power_law_names(iso: Isolator, gamma_ref_m=None):
-    """(isolator parameter names with each PowerLawStiffness gamma renamed ``eps_gamma``
-    (suffix kept) when ``gamma_ref_m`` is given, [(alpha column, gamma column)])."""
-    names = list(iso.param_names)
-    cols = []
-    if gamma_ref_m is not None:
-        for e, ps in zip(iso.elements, iso.param_slices, strict=True):
-            if isinstance(e, PowerLawStiffness):
-                names[ps.start + 1] = "eps_" + names[ps.start + 1]
-                cols.append((ps.start, ps.start + 1))
-    return tuple(names), cols
-
-
-def mdof_needs_beam_damping(rig) -> bool:
-    """True for an m.d.o.f. rig without beam damping (undamped beam modes have infinite
-    band-limited variance: the equivalent linearisation needs zeta_beam > 0)."""
-    return isinstance(rig, MdofRig) and not np.all(np.asarray(rig.zeta_beam) > 0)
