@@ -530,7 +530,7 @@ class FrequencyDependence(_Sig):
 
 def frequency_dependence(samples, G_model=None, *, nperseg: int | None = None,
                          fit_band_hz=None, z_crit: float = Z_CRIT,
-                         min_change: float = 0.01,
+                         min_change: float = 0.003,
                          max_noise_ratio: float = 0.05) -> FrequencyDependence:
     """Frequency dependence of the stiffness misfit (module docstring).
 
