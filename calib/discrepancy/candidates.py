@@ -24,6 +24,7 @@ modal parameters, completed with the trend the fitted candidate predicts
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -45,6 +46,7 @@ from sim.effects import (
     PolynomialStiffness,
     PowerDamping,
     PowerLawStiffness,
+    Prior,
     PronySeries,
     QuadraticDamping,
     RigEffect,
@@ -52,11 +54,11 @@ from sim.effects import (
 )
 from sim.errors import ParameterError
 
-from ..models import FreeParam, ModelSpec, builtin_spec, resolve_model
+from ..models import FreeParam, ModelSpec, resolve_model
 
 __all__ = ["Candidate", "FAMILY_READING", "NOT_LINEARISABLE", "TERM_EFFECTS",
            "add_effect", "as_candidate", "library_candidates", "candidates_from_terms",
-           "physical_reading", "spec_label"]
+           "physical_reading", "spec_label", "GAMMA_PRIOR"]
 
 #: family of each registry effect -> one-line physical reading of what it does
 FAMILY_READING: dict[str, tuple[str, str]] = {
@@ -264,23 +266,20 @@ def add_effect(spec, candidate) -> ModelSpec:
                  for p in cand.effect.params]
     err = [f for f in free if f.role == "error"]
     rest = [f for f in free if f.role != "error"]
-    return ModelSpec(name=f"{spec.name} + {cand.name}", isolator=iso,
-                     free=tuple(rest + err), fixed_isolator=dict(spec.fixed_isolator),
-                     rig_overrides=dict(spec.rig_overrides), model_error=spec.model_error,
-                     likelihood=dict(spec.likelihood), source=spec.source)
+    return dataclasses.replace(spec, name=f"{spec.name} + {cand.name}", isolator=iso,
+                               free=tuple(rest + err))
+
+
+#: calibration prior of raw Eq. 8 gamma (N/m^alpha) for a PowerLawStiffness candidate
+GAMMA_PRIOR = Prior("normal", (0.0, 1e10))
 
 
 def _calibration_prior(cand: Candidate, p: Param) -> Param:
-    """The effect's Param, with the built-in ``paper`` spec's prior for Eq. 8's gamma
-    (normal(0, 1e10) N/m^alpha: at micrometre deflections the effects default 1e8 cannot
-    move f_n, see calib.models)."""
-    if cand.family == "power_law_stiffness":
-        paper = {f.param.name: f.param for f in builtin_spec("paper",
-                                                             model_error=False).free}
-        q = paper.get(p.name)
-        if q is not None:
-            return Param(p.name, p.unit, p.doc, p.default, p.bounds, q.prior, p.strict,
-                         p.allow_inf)
+    """The effect's Param; for Eq. 8's gamma the prior normal(0, 1e10) N/m^alpha (at
+    micrometre deflections the effects default 1e8 cannot move f_n; calib.models)."""
+    if cand.family == "power_law_stiffness" and p.name == "gamma":
+        return Param(p.name, p.unit, p.doc, p.default, p.bounds, GAMMA_PRIOR, p.strict,
+                     p.allow_inf)
     return p
 
 

@@ -58,15 +58,41 @@ from ..sampling import find_map
 from . import ranking
 from .candidates import Candidate, add_effect, as_candidate, library_candidates, physical_reading
 
-__all__ = ["ModelFit", "CandidateResult", "Diagnosis", "LikelihoodBuilder", "fit_model",
+__all__ = ["as_spec", "ModelFit", "CandidateResult", "Diagnosis", "LikelihoodBuilder", "fit_model",
            "evaluate_candidate", "diagnose", "strip_model_error"]
 
 _BIG = 1e300
 
 
+def as_spec(model) -> ModelSpec:
+    """A ModelSpec from a spec, built-in name, TOML path, or a ``sim.effects`` Isolator /
+    Element (``linear_model() + CubicDamping()``: every parameter free with its default
+    prior; Eq. 8's gamma with the ``paper`` spec's prior)."""
+    from sim.effects import Element, Isolator
+
+    from ..models import FreeParam
+    from .candidates import _calibration_prior, as_candidate
+
+    if isinstance(model, Element):
+        model = Isolator(model)
+    if isinstance(model, Isolator):
+        free = []
+        for e, ps in zip(model.elements, model.param_slices, strict=True):
+            c = as_candidate(e)
+            free += [FreeParam(_calibration_prior(c, p), "isolator") for p in e.params]
+            del ps
+        name = " + ".join(as_candidate(e).name for e in model.elements)
+        return ModelSpec(name=name, isolator=model, free=tuple(free), model_error=False,
+                         source="python")
+    if isinstance(model, str) and model == "paper":
+        from ..models import builtin_spec
+        return builtin_spec("paper", gamma_ref_m=None)  # raw gamma: every likelihood
+    return resolve_model(model)
+
+
 def strip_model_error(spec) -> ModelSpec:
     """The spec without its model-error scales (module docstring)."""
-    spec = resolve_model(spec)
+    spec = as_spec(spec)
     free = tuple(f for f in spec.free if f.role != "error")
     return dataclasses.replace(spec, free=free, model_error=False)
 
@@ -119,6 +145,11 @@ class LikelihoodBuilder:
         ds = self.dataset
         if self.kind == "spectral":
             from ..likelihood.spectral import SpectralLikelihood
+            if getattr(spec, "gamma_ref_m", None) is not None:
+                raise ParameterError("gamma_ref_m", "no eps_gamma reparametrisation with "
+                                     "the spectral likelihood (set gamma_ref_m = \"none\" "
+                                     "in the model spec; built-in 'paper' does it here)",
+                                     spec.gamma_ref_m)
             runs = None
             if levels is not None:
                 keep = set(self.levels[np.asarray(levels)].tolist())
@@ -568,7 +599,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
 
     Args:
         dataset: data set (path, bundled name or Dataset).
-        model: baseline spec (built-in name, TOML path or ModelSpec).
+        model: baseline: built-in name, TOML path, ModelSpec, or a ``sim.effects``
+            Isolator (``linear_model() + BergFriction()``), see :func:`as_spec`.
         candidates: effect names / instances / Candidates to try (default: the library,
             :func:`calib.discrepancy.candidates.library_candidates`).
         extra_candidates: added to the default list (user elements, SINDy candidates).
@@ -588,7 +620,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     builder = LikelihoodBuilder(dataset, likelihood, **options)
     ex = as_executor(executor)
     say = progress or (lambda s: None)
-    spec = resolve_model(model) if model_error else strip_model_error(model)
+    spec = as_spec(model) if model_error else strip_model_error(model)
     current = fit_model(builder, spec, rng=seed, n_draws=n_draws, n_proposal=n_proposal,
                         n_starts=n_starts)
     base_fit = current
