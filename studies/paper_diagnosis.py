@@ -12,7 +12,9 @@ parameters and the physical reading, and writes one report per isolator.
 
 On the m.d.o.f. rig a non-linear isolator needs beam damping for the white-noise
 variance (calib.likelihood.modal_table); zeta_beam is fixed at 0.02 (the virtual rig's
-value; the paper does not give it) -- stated in the output. No model fits the published
+value; the paper does not give it) -- stated in the output; I2 = 0 and modes 1-2 only,
+as studies/paper_reproduction.py (peaks 1-2 are symmetric modes where I2 does no work;
+f3 depends on the unknown I2). No model fits the published
 values to their printed rounding (0.029 Hz): the normalised errors stay >> 1 and the
 paired se of delta ELPD is of the order of the gain (5 levels = 10 observations), so the
 significance rule rarely fires on table data; the ranking is the evidence.
@@ -51,11 +53,12 @@ def main(argv=None):
     for name in a.isolators:
         spec = builtin_spec("linear", model_error=a.model_error)
         if name.startswith("mdof"):
-            spec = dataclasses.replace(spec, rig_overrides={"zeta_beam": 0.02})
-        print(f"== {name} (baseline linear{', zeta_beam = 0.02 fixed' if 'mdof' in name else ''})",
-              flush=True)
+            spec = dataclasses.replace(spec, rig_overrides={"zeta_beam": 0.02, "I2": 0.0})
+        extra = ", zeta_beam = 0.02, I2 = 0, modes 1-2" if "mdof" in name else ""
+        print(f"== {name} (baseline linear{extra})", flush=True)
         try:
-            d = diagnose(name, spec, likelihood="modal-table",
+            opts = {"modes": [1, 2]} if name.startswith("mdof") else {}
+            d = diagnose(name, spec, likelihood="modal-table", **opts,
                          max_iterations=a.max_iterations, seed=0, model_error=a.model_error,
                          progress=lambda s: print("  " + s, flush=True))
         except Exception as e:  # noqa: BLE001 - report and go on with the next isolator
