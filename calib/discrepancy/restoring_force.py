@@ -26,11 +26,22 @@ G = k dx + c dv holds *exactly* between the reconstructed samples; for non-linea
 reconstruction differs from the true law only through the out-of-band content of the motion
 and near the record's ends (the circular wrap of a non-periodic record), which ``valid``
 excludes (``edge_s`` each end, default 4 / f_lo: the window's edge transient has
-decayed below 0.1 % of the signal there). Term searches apply W to their candidate
-features too (``RestoringForce.band``), so that G and features see the same band. Default
-band: f_lo = 2 Hz, f_hi = 0.8 f_s / 2. Choose f_lo well below the lowest natural frequency
-(the paper's rigs: 14-60 Hz) and f_hi below the anti-alias cut-off of the data (the paper's
-100 Hz at 256 Hz after decimation).
+decayed below 0.1 % of the signal there). The even extension of every record before the
+FFT keeps the wrap continuous. Term searches apply W to their non-linear candidate
+features too (``RestoringForce.band``), so that G and features see the same band; W is
+not a projector (its ramps), so a model's *linear* part is compared on dx, dv directly.
+Default band: f_lo = 2 Hz, f_hi = 0.8 f_s / 2, or ``band_hz="auto"`` (:func:`auto_band`,
+the default of :func:`restoring_force_from_run` when the accelerometer noise is declared):
+the range where the acceleration PSD is >= 1000 x its noise PSD. Displacement noise from
+white accelerometer noise grows like f_lo^(-3/2), and errors in dx, being correlated with
+those in G through a1, bias the apparent stiffness towards m1 w^2 at the band edges --
+a level- and frequency-dependent artefact that mimics non-linear and viscoelastic terms;
+``RestoringForce.noise_ratio`` = sigma_dx / x_rms tells how much of dx is noise (the term
+search and signatures leave out runs above 5 %). Choose f_hi below the anti-alias
+cut-off of the data (the paper's 100 Hz at 256 Hz after decimation). Motion outside the
+band (e.g. quasi-static motion below f_lo) still acts on a non-linear isolator but is not
+measurable: it limits how well any law evaluated on the reconstructed motion can
+reproduce the band-limited force.
 
 Uncertainty from sensor noise. With white sensor noise of r.m.s. sigma_f (force, N) and
 sigma_a (each accelerometer, m/s^2), independent between sensors, the per-sample standard
