@@ -253,9 +253,10 @@ def main(argv=None) -> int:
                   f"{s['sigma_f_model']['median']:.2g} Hz (median): Eq. 8 with that alpha fits "
                   "the five levels. k_d is then the zero-amplitude stiffness, above the "
                   f"lowest-level m_d (2 pi f_n)^2 = {chk['k_d0']:.4g} N/m because alpha < 2 "
-                  "softens already at 0.1 um. gamma' (fitted by the paper by time simulation "
-                  "of the m.d.o.f. rig at its highest measured force) is not consistent with "
-                  "the s.d.o.f. levels under the stated white 0-1024 Hz excitation.", ""]
+                  f"softens already at {sig[0]:.2g} um. gamma' (fitted by the paper by time "
+                  "simulation of the m.d.o.f. rig at its highest measured force) is not "
+                  "consistent with the s.d.o.f. levels under the stated white 0-1024 Hz "
+                  "excitation.", ""]
         lines += [f"- warning: {x}" for x in w]
         lines.append("")
         (out / f"B_isolator_{i}" / "paper_check.json").write_text(json.dumps(chk, indent=1))
