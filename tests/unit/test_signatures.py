@@ -237,5 +237,10 @@ def test_validation_and_plots(tmp_path):
                                         path=tmp_path / "map.png")):
         assert len(fig.axes) >= 1
     assert (tmp_path / "map.png").stat().st_size > 0
+    from calib.discrepancy.term_search import term_search
+
+    ts = term_search(runs, n_bootstrap=10, rng=0)
+    fig = plots.plot_term_search(ts, path=tmp_path / "terms.png")
+    assert len(fig.axes[0].patches) == min(12, len(ts.ranked))
     with pytest.raises(ParameterError, match="residual"):
         plots.plot_residual_map([0.1], [10.0], np.ones((2, 3)))
