@@ -472,6 +472,7 @@ class CandidateResult:
     significant: bool = False
     reason: str = ""
     pareto_k_bad: int = 0
+    sindy_probability: float | None = None
     fit: ModelFit | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
@@ -583,6 +584,27 @@ class Diagnosis:
         })
 
 
+def sindy_probabilities(builder, fit: ModelFit) -> dict:
+    """Inclusion probability per registry effect from the SINDy term search
+    (:func:`calib.discrepancy.term_search.term_search`) on the restoring forces of the
+    random runs, with the calibrated model ``fit`` as baseline: ``{effect: P}``.
+    Requires run data and a model without free rig parameters."""
+    from .restoring_force import restoring_force_from_run
+    from .term_search import term_search
+
+    ds = builder.dataset
+    rf = [restoring_force_from_run(ds, r) for r in ds.runs if r.excitation == "random"]
+    spec = fit.spec
+    vals = {**dict(spec.fixed_isolator), **fit.theta_map}
+    theta = np.array([vals[n] for n in spec.isolator.param_names])
+    ts = term_search(rf, isolator=spec.isolator, theta=theta)
+    out: dict = {}
+    for t in ts.ranked:
+        for e in t.effects:
+            out[e] = max(out.get(e, 0.0), float(t.inclusion_probability))
+    return out
+
+
 def _rank(results):
     ev = [r for r in results if r.evaluable]
     ev.sort(key=lambda r: -r.delta_elpd)
@@ -593,8 +615,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
              likelihood: str | None = None, k_se: float = ranking.K_SE,
              min_elpd: float = ranking.MIN_ELPD, max_iterations: int = 3, seed=0,
              n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6,
-             model_error: bool = False, executor=None, progress=None,
-             **options) -> Diagnosis:
+             model_error: bool = False, sindy: bool | None = None, executor=None,
+             progress=None, **options) -> Diagnosis:
     """Run the discrepancy loop (module docstring) on a data set.
 
     Args:
@@ -610,6 +632,10 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         seed: seed of every fit (same seed, same diagnosis).
         n_draws: posterior draws per model; n_proposal: importance-sampling draws;
             n_starts: MAP starts of the baseline fit.
+        sindy: run the SINDy term search once on the baseline (run data only; default:
+            when the data set has random runs and the model no free rig parameter); its
+            inclusion probabilities are reported per candidate and effects it proposes
+            (P >= 0.5) that are not in the candidate list are added.
         model_error: keep the spec's model-error scales (modal-table likelihood only;
             for table data whose misfit no candidate brings to the printed rounding,
             e.g. the paper's Tables 2-3). Default False (module docstring).
@@ -630,6 +656,17 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                    "heldout_error": ho}]
     rounds, selected = [], []
     kind = builder.dataset.rig.kind
+    sindy_p: dict = {}
+    if sindy is None:
+        sindy = builder.kind == "spectral" and not spec.rig_free
+    if sindy:
+        try:
+            sindy_p = sindy_probabilities(builder, current)
+            say("SINDy inclusion probabilities: " + ", ".join(
+                f"{k} {v:.2f}" for k, v in sindy_p.items() if v > 0))
+        except Exception as e:  # noqa: BLE001 - the term search is advisory
+            sindy_p = {"error": f"{type(e).__name__}: {e}"}
+    proposed = [k for k, v in sindy_p.items() if isinstance(v, float) and v >= 0.5]
     for _ in range(int(max_iterations)):
         if candidates is None:
             cands = library_candidates(current.spec, kind)
@@ -639,10 +676,17 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
             cands = [c for c in cands if c.name not in have]
         cands += [as_candidate(c) for c in extra_candidates
                   if as_candidate(c).name not in selected]
+        names = {c.name for c in cands}
+        cands += [as_candidate(k, source="sindy") for k in proposed
+                  if k not in names and k not in selected
+                  and k not in {as_candidate(e).name for e in current.spec.isolator.elements}]
         if not cands:
             break
         fn = _EvalCandidate(builder, current, k_se, min_elpd, seed, n_draws, ho, n_proposal)
         res = _rank(ex.map(fn, cands))
+        for r in res:
+            p = sindy_p.get(r.effect)
+            r.sindy_probability = p if isinstance(p, float) else None
         rounds.append(res)
         for r in res:
             if r.evaluable:
@@ -663,5 +707,6 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                      settings={"k_se": k_se, "min_elpd": min_elpd,
                                "likelihood": builder.kind,
                                "levels_rms_n": builder.levels.tolist(), "seed": seed,
-                               "n_draws": n_draws, "dataset": builder.dataset.name})
+                               "n_draws": n_draws, "dataset": builder.dataset.name,
+                               "sindy": sindy_p})
 

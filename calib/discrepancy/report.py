@@ -104,7 +104,9 @@ def write_html(diagnosis, path) -> Path:
                 _f(c.get("error_before")), _f(c.get("error_after")),
                 _f(c.get("heldout_before")), _f(c.get("heldout_after")),
                 e(params), e(conf or "none"),
-                e(c.get("reading") or c.get("reason") or "")))
+                e((c.get("reading") or c.get("reason") or "")
+                  + ("" if c.get("sindy_probability") is None
+                     else f" [SINDy P = {c['sindy_probability']:.2f}]"))))
     per_obs = []
     if d["candidates"]:
         c0 = d["candidates"][0]

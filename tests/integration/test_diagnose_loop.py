@@ -33,7 +33,7 @@ def _dataset(tmp, name, seed, levels=(0.1, 0.6, 2.0), duration=16.0):
 CANDS = ["cubic_damping", "maxwell"]
 #: a cheap configuration: resonance band only, independent bins, small draws
 FAST = {"band_hz": (20.0, 60.0), "bin_stride": 3, "n_draws": 200, "n_proposal": 600,
-        "n_starts": 3}
+        "n_starts": 3, "sindy": False}
 
 
 def test_hidden_cubic_damping_detected(tmp_path):
