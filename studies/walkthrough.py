@@ -16,7 +16,7 @@ The same as the command line:
 
     isocal diagnose calib/data/hidden/hidden-maxwell --model linear --out diagnose-out
 
-    python studies/walkthrough.py [--out DIR] [--workers N]
+    python studies/walkthrough.py [--out DIR] [--workers N]   (N = 1: serial)
 """
 
 from __future__ import annotations
@@ -40,12 +40,17 @@ DATA = ROOT / "calib" / "data" / "hidden" / "hidden-maxwell"
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="walkthrough-out")
-    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=2,
+                    help="processes for the candidate fits (default 2: the 2-core budget)")
     a = ap.parse_args(argv)
     t0 = time.time()
     ex = PoolExecutor(processes=a.workers) if a.workers > 1 else SerialExecutor()
     with ex:
+        # every third FRF bin (exactly independent for Hann windows, see
+        # calib.likelihood.spectral) and 1000 importance draws: the same ranking at ~half
+        # the cost of the defaults
         d = diagnose(DATA, "linear", executor=ex, max_iterations=2, seed=0,
+                     bin_stride=3, n_proposal=1000,
                      progress=lambda s: print(s, flush=True))
     js, page = write_report(d, a.out)
     print()
