@@ -32,6 +32,7 @@ __all__ = [
     "PUBLISHED_TABLES",
     "bundled_dataset",
     "load_bundled",
+    "resolve_dataset",
     "published_table",
     "provenance",
 ]
@@ -66,6 +67,28 @@ def bundled_dataset(name: str) -> Path:
         raise DatasetFormatError(str(path), None, "the bundled data set directory with "
                                  "dataset.toml (is the isocal installation complete?)")
     return path
+
+
+def resolve_dataset(dataset: str | Path) -> Path:
+    """The path a command-line DATASET argument means.
+
+    An existing path (the data-set directory or its dataset.toml) is used as it is; else a
+    bundled name: a paper data set (``PAPER_DATASETS``) or any data set shipped under
+    ``calib/data/<group>/<name>`` (e.g. the hidden-effect walkthrough data). Anything else
+    is returned unchanged, so that ``read_dataset`` reports the missing directory.
+    """
+    p = Path(dataset)
+    if p.exists():
+        return p
+    name = str(dataset)
+    if name in PAPER_DATASETS:
+        return bundled_dataset(name)
+    data = Path(str(resources.files("calib") / "data"))
+    if "/" not in name and "\\" not in name and data.is_dir():
+        for group in sorted(q for q in data.iterdir() if q.is_dir()):
+            if (group / name / "dataset.toml").is_file():
+                return group / name
+    return p
 
 
 def load_bundled(name: str):

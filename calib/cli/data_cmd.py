@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from calib.paper import resolve_dataset
 from sim.dataset import EXCITATIONS, read_dataset
 from sim.dataset.importers import import_mat, import_uff
 
@@ -213,7 +214,7 @@ def summary_lines(ds) -> list[str]:
 
 
 def _check(args) -> int:
-    ds = read_dataset(args.dataset)
+    ds = read_dataset(resolve_dataset(args.dataset))
     print("\n".join(summary_lines(ds)))
     print("valid: isolator-dataset/1")
     return 0
@@ -224,7 +225,7 @@ def _show(args) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    ds = read_dataset(args.dataset)
+    ds = read_dataset(resolve_dataset(args.dataset))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     written = [plot_run(ds, run, out) for run in ds.runs]

@@ -63,9 +63,10 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
+    from calib.paper import resolve_dataset
     from sim.dataset import read_dataset
 
-    ds = read_dataset(args.dataset)
+    ds = read_dataset(resolve_dataset(args.dataset))
     report = modal_report(ds, band_hz=args.band, n_modes=args.n_modes,
                           max_order=args.max_order, nperseg=args.nperseg)
     if args.json:

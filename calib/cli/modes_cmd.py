@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 
+from calib.paper import resolve_dataset
 from sim.errors import ParameterError
 from sim.rigs import MdofRig, SdofRig
 
@@ -85,17 +85,6 @@ def _valid_names(kind: str) -> tuple[str, ...]:
     return MdofRig.parameter_names() + ("boundary",)
 
 
-def _resolve(dataset: str) -> Path:
-    p = Path(dataset)
-    if p.exists():
-        return p
-    from calib.paper import PAPER_DATASETS, bundled_dataset
-
-    if dataset in PAPER_DATASETS:
-        return bundled_dataset(dataset)
-    return p  # read_dataset reports the missing directory
-
-
 def _jsonable(v):
     v = float(v)
     if math.isinf(v):
@@ -141,7 +130,7 @@ def compute_modes(ds, overrides: dict, n_modes: int = 3) -> dict:
 def _run(args) -> int:
     from sim.dataset import read_dataset
 
-    ds = read_dataset(_resolve(args.dataset))
+    ds = read_dataset(resolve_dataset(args.dataset))
     overrides = parse_overrides(args.overrides, _valid_names(ds.rig.kind))
     res = compute_modes(ds, overrides, args.n_modes)
     if args.json:
