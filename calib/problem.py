@@ -236,7 +236,8 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
               n_ensembles: int = 4, max_steps: int = 20000, n_steps=None,
               min_tau_multiple: float = 50.0, check_every: int = 100, n_starts: int = 8,
               executor=None, progress: bool = False, report: bool = True,
-              checkpoint: bool = False, max_predictive: int = 400) -> CalibrationResult:
+              checkpoint: bool = False, max_predictive: int = 400,
+              moves=None) -> CalibrationResult:
     """Calibrate: MAP, identifiability, MCMC, diagnostics, posterior.nc + summary.json +
     report.html in ``out_dir`` (module docstring).
 
@@ -248,6 +249,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         n_starts: MAP starts; executor: ``calib.executors`` executor for walker batches.
         progress: one status line per check on stderr.
         report: write report.html; checkpoint: HDF5 chain file ``chain.h5`` (resumable).
+        moves: emcee moves (default: the stretch move).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -273,7 +275,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     res = sample(lp, space, n_walkers=nw, n_ensembles=n_ensembles, n_steps=n_steps,
                  max_steps=max_steps, min_tau_multiple=min_tau_multiple,
                  check_every=check_every, init=init, seed=s_run, executor=executor,
-                 progress=progress,
+                 progress=progress, moves=moves,
                  backend_path=str(out / "chain.h5") if checkpoint else None)
     res.map = m
     diag = check(res, min_tau_multiple=min_tau_multiple)
