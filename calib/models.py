@@ -109,6 +109,11 @@ class ModelSpec:
                 raise ParameterError(n, f"isolator parameter '{n}' of model '{self.name}' "
                                      "free or fixed")
 
+    def __reduce__(self):  # mapping proxies do not pickle (process pools, Dask)
+        return (type(self), (self.name, self.isolator, self.free, dict(self.fixed_isolator),
+                             dict(self.rig_overrides), self.model_error, dict(self.likelihood),
+                             self.source, self.gamma_ref_m))
+
     @property
     def isolator_names(self) -> tuple[str, ...]:
         """The isolator's parameter names as sampled (``eps_gamma`` for a power-law gamma

@@ -84,8 +84,17 @@ def test_toml_spec_parsed(tmp_path):
     assert pb.rig.m1 == 1.4
 
 
-def test_spec_is_frozen():
-    spec = builtin_spec("linear")
+def test_spec_is_frozen_and_picklable():
+    import pickle
+
+    spec = builtin_spec("paper")
+    back = pickle.loads(pickle.dumps(spec))
+    assert back.free_names == spec.free_names and back.gamma_ref_m == spec.gamma_ref_m
+    pb = CalibrationProblem("sdof-isolator-1", spec)
+    pb2 = pickle.loads(pickle.dumps(pb))  # process pools / Dask ship whole problems
+    th = pb.space.full_theta(np.array([[8.5e4, 44.0, 1.4, 0.2, 0.1, 0.003]]))
+    assert np.array_equal(pb.likelihood.log_likelihood_pointwise(th),
+                          pb2.likelihood.log_likelihood_pointwise(th))
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.name = "x"
     with pytest.raises(TypeError):
