@@ -48,8 +48,9 @@ CASES = {
 class Job:
     """Picklable: one (effect, seed) cell of the matrix."""
 
-    def __init__(self, max_iterations=2, n_draws=300):
+    def __init__(self, max_iterations=2, n_draws=300, options=None):
         self.max_iterations, self.n_draws = max_iterations, n_draws
+        self.options = dict(options or {})
 
     def __call__(self, item):
         slug, seed = item
@@ -66,7 +67,7 @@ class Job:
             try:
                 simulate_plan(Plan.from_dict(doc), out)
                 d = diagnose(out, "linear", max_iterations=self.max_iterations, seed=seed,
-                             n_draws=self.n_draws, **opts)
+                             n_draws=self.n_draws, **{**opts, **self.options})
             except Exception as e:  # noqa: BLE001 - a failed cell is a result of the study
                 return {"effect": slug, "seed": seed, "failed": f"{type(e).__name__}: {e}"}
         ranked = [c.effect for c in d.candidates if c.evaluable]
@@ -118,11 +119,16 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--max-iterations", type=int, default=2)
     ap.add_argument("--json", default=None, help="also write the rows to this file")
+    ap.add_argument("--first-seed", type=int, default=1)
+    ap.add_argument("--fast", action="store_true",
+                    help="every third FRF bin, 800 importance draws, no SINDy (~3x cheaper)")
     a = ap.parse_args(argv)
-    items = [(e, s) for e in a.effects for s in range(1, a.seeds + 1)]
+    items = [(e, s) for e in a.effects
+             for s in range(a.first_seed, a.first_seed + a.seeds)]
+    fast = {"bin_stride": 3, "n_proposal": 800, "sindy": False} if a.fast else {}
     ex = PoolExecutor(processes=a.workers) if a.workers > 1 else SerialExecutor()
     with ex:
-        rows = ex.map(Job(a.max_iterations), items)
+        rows = ex.map(Job(a.max_iterations, options=fast), items)
     print(table(rows))
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
