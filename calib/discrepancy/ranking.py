@@ -20,11 +20,13 @@ delta_ELPD > k se AND delta_ELPD > min_elpd AND its error is lower than the base
 Default k = 3, min_elpd = 4 (a log-evidence gain of 4 is a likelihood ratio e^4 ~ 55 out
 of sample). Why this keeps the null test at <= 1/10 false selections: for a nested model
 that adds p parameters to a correct baseline, the LOO gain is asymptotically
-(chi^2_p - 2p)/2 <= 0 in expectation and exceeds 4 only when chi^2_p > 8 + 2p, i.e. with
-probability 0.005 (p = 1) / 0.003 (p = 2) per candidate; with 6 evaluable candidates
-the family-wise rate is < 3 % before the k se condition, which only lowers it (checked by
-the null test in tests/integration/test_diagnose_loop.py and the study
-studies/hidden_effect_matrix.py).
+chi^2_p / 2 - p (in-sample gain minus the LOO penalty; < 0 in expectation) and exceeds 4
+only when chi^2_p > 8 + 2p, with probability 0.0016 (p = 1), 0.0025 (p = 2), 0.0030
+(p = 3) per candidate; with 6-7 evaluable candidates the family-wise rate is < 2 %
+before the k se condition, which only lowers it. Misspecification (estimator bias,
+linearisation error) is what can raise it; checked by the null tests
+(tests/unit/test_ranking.py, tests/integration/test_diagnose_loop.py) and the study
+studies/hidden_effect_matrix.py.
 """
 
 from __future__ import annotations
