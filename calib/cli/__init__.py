@@ -17,7 +17,8 @@ from sim.errors import IsocalError
 __all__ = ["main", "build_parser"]
 
 # module names under calib.cli, in the order they appear in --help
-_COMMANDS = ("data_cmd", "modes_cmd", "effects_cmd", "modal_cmd", "rig_cmd")
+_COMMANDS = ("data_cmd", "modes_cmd", "effects_cmd", "modal_cmd", "rig_cmd", "calibrate_cmd",
+             "diagnose_cmd")
 
 
 def build_parser() -> argparse.ArgumentParser:
