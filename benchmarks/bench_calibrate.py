@@ -9,6 +9,12 @@ walkers), it times the vectorised log posterior (one call per half-ensemble, as 
 red-blue move calls it) against the naive baseline: a Python loop calling the log
 posterior one parameter set at a time (emcee's ``vectorize=False``). The ratio, not the
 absolute time, is the portable number.
+
+Measured (2026-12-13, 2 shared cores, load ~1): vectorised 48 k sets/s vs scalar loop
+3.6 k sets/s (x13); full run 38 s for 5600 steps (tau ~ 100 steps with the alpha-eps_gamma
+correlation, the rule needs 50 tau x 4 ensembles): the 10 s target is NOT met. Per
+ensemble step ~1.7 ms, of which 2 x 0.33 ms is the log posterior and the rest emcee and
+the sampler's bookkeeping.
 """
 
 from __future__ import annotations
@@ -62,6 +68,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--processes", type=int, default=1,
                     help="worker processes for walker chunks (default 1: serial)")
+    ap.add_argument("--check-every", type=int, default=100,
+                    help="steps between convergence checks (tau, R-hat; default 100)")
     a = ap.parse_args(argv)
     pb, truth = problem()
     t_vec, t_loop, n = _reduced(pb, truth)
@@ -79,7 +87,7 @@ def main(argv=None) -> int:
             warnings.simplefilter("always")
             t0 = time.perf_counter()
             r = calibrate(pb, d, seed=0, report=False, executor=ex, n_starts=4,
-                          n_ensembles=4, n_walkers=32)
+                          n_ensembles=4, n_walkers=32, check_every=a.check_every)
             t_full = time.perf_counter() - t0
     finally:
         if ex is not None:
