@@ -63,9 +63,13 @@ def main(quick: bool = False) -> None:
     rep = 3 if quick else 7
     t_full, t_full_med = _best(lambda: simulate(st, iso, THETA, f, FS), rep)
     t_min, t_min_med = _best(lambda: simulate(st, iso, THETA, f, FS, record=()), rep)
+    # what the likelihoods record: the accelerations (sensors) and the isolator force
+    t_acc, t_acc_med = _best(lambda: simulate(st, iso, THETA, f, FS, record=("a",)), rep)
     print("times below: CPU time of this process (one core) unless marked wall")
     print(f"compiled, per record (x, v, a recorded): best {t_full * 1e3:.1f} ms, "
           f"median {t_full_med * 1e3:.1f} ms ({t_full / N_PAPER * 1e9:.0f} ns/sample)")
+    print(f"compiled, per record (a recorded):       best {t_acc * 1e3:.1f} ms, "
+          f"median {t_acc_med * 1e3:.1f} ms ({t_acc / N_PAPER * 1e9:.0f} ns/sample)")
     print(f"compiled, per record (dx, G only):       best {t_min * 1e3:.1f} ms, "
           f"median {t_min_med * 1e3:.1f} ms ({t_min / N_PAPER * 1e9:.0f} ns/sample)")
 
@@ -81,7 +85,8 @@ def main(quick: bool = False) -> None:
                             np.zeros(0), rtol=rtol, solver=solver)
         t_ref = (time.process_time() - t0) * N_PAPER / n_short
         print(f"{label}: {n_short} samples scaled to 192 s: {t_ref:.0f} s -> ratio "
-              f"{t_ref / t_full:,.0f}x (recorded) / {t_ref / t_min:,.0f}x (dx, G only)")
+              f"{t_ref / t_full:,.0f}x (x, v, a) / {t_ref / t_acc:,.0f}x (a) / "
+              f"{t_ref / t_min:,.0f}x (dx, G only)")
 
     # ensembles --------------------------------------------------------------------------
     n_ens = 32
