@@ -372,17 +372,25 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
     if best is None or not best[1] < _BIG:
         raise ParameterError("start", f"a start with a finite posterior for model "
                              f"'{spec.name}'")
-    zmap = best[0]
-    H = _hessian(tz, zmap)
-    w, V = np.linalg.eigh(-0.5 * (H + H.T))
-    w = np.maximum(w, 1e-8 * max(1.0, float(np.max(np.abs(w)))))
-    cov = (V / w) @ V.T
     df = 5.0
-    L = np.linalg.cholesky(cov + 1e-300 * np.eye(zmap.size))
-    g = rng.standard_normal((n_proposal, zmap.size))
-    chi = rng.chisquare(df, n_proposal)
-    z = zmap + (g @ L.T) / np.sqrt(chi / df)[:, None]
-    tgt = tz.batch(z)
+    for attempt in range(3):
+        zmap = best[0]
+        H = _hessian(tz, zmap)
+        w, V = np.linalg.eigh(-0.5 * (H + H.T))
+        w = np.maximum(w, 1e-8 * max(1.0, float(np.max(np.abs(w)))))
+        cov = (V / w) @ V.T
+        L = np.linalg.cholesky(cov + 1e-300 * np.eye(zmap.size))
+        g = rng.standard_normal((n_proposal, zmap.size))
+        chi = rng.chisquare(df, n_proposal)
+        z = zmap + (g @ L.T) / np.sqrt(chi / df)[:, None]
+        tgt = tz.batch(z)
+        k = int(np.argmax(np.where(np.isfinite(tgt), tgt, -np.inf)))
+        # guard: a proposal above the "MAP" means the optimiser stopped early; restart
+        # from it (at most twice) so that the Laplace centre is the mode
+        if attempt == 2 or not tgt[k] > -best[1] + 1e-6:
+            break
+        r = _optimise(tz, z[k])
+        best = r if r[1] < -tgt[k] else (z[k], float(-tgt[k]))
     d = np.linalg.solve(L, (z - zmap).T).T
     logq = -0.5 * (df + zmap.size) * np.log1p(np.sum(d * d, axis=1) / df)
     lw = np.where(np.isfinite(tgt), tgt - logq, -np.inf)
