@@ -62,7 +62,11 @@ BUILTIN_MODELS = {
     "paper": "Eq. 8 + viscous damping (§7): free k_d, c, alpha, gamma",
 }
 _LIK_KEYS = {"modes": list, "n_elements": int, "band_hz": list, "use_damping": bool,
-             "resolution_hz": float, "resolution_zeta": float}
+             "resolution_hz": float, "resolution_zeta": float,
+             # spectral / time-domain options (checked by calib.problem)
+             "frf_method": str, "bin_stride": int, "nperseg": int, "noise": str,
+             "min_rel_sd": float, "oversample": int, "decimate": int, "block_s": float,
+             "skip_s": float, "channels": list, "spectral": dict, "time-domain": dict}
 
 
 @dataclass(frozen=True)

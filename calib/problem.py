@@ -2,7 +2,13 @@
 
 ``CalibrationProblem(dataset, model_spec, likelihood="modal-table")`` builds the rig of the
 data set with the spec's fixed rig values, the likelihood, the :class:`ParameterSpace` and
-the :class:`LogPosterior`. :func:`calibrate` runs, in order:
+the :class:`LogPosterior`. Likelihoods (:data:`LIKELIHOODS`): ``"modal-table"`` (f_n, zeta
+per level from the data set's modal table), ``"spectral"`` (measured H1 FRFs of the random
+runs, :class:`calib.likelihood.spectral.SpectralLikelihood`) and ``"time-domain"``
+(measured response records, :class:`calib.likelihood.timedomain.TimeDomainLikelihood`,
+whose noise sds ``sigma_<channel>`` become free parameters); the last two need time-series
+(random) runs (:func:`default_likelihood`, :func:`likelihood_options`; calib/_series.py
+builds them). :func:`calibrate` runs, in order:
 
 1. MAP by multi-start optimisation (``calib.sampling.find_map``);
 2. identifiability at the MAP (``calib.identifiability``: warning + summary.json);
@@ -50,9 +56,10 @@ from .results import save, to_inference_data
 from .sampling import find_map, initial_ball, sample
 
 __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS",
-           "load_dataset", "parameter_summary", "add_derived"]
+           "load_dataset", "parameter_summary", "add_derived", "default_likelihood",
+           "likelihood_options"]
 
-LIKELIHOODS = ("modal-table",)
+LIKELIHOODS = ("modal-table", "spectral", "time-domain")
 
 
 def load_dataset(dataset) -> Dataset:
@@ -77,12 +84,12 @@ class CalibrationProblem:
     Args:
         dataset: :class:`sim.dataset.Dataset`, path or bundled name.
         model_spec: :class:`calib.models.ModelSpec`, built-in name or TOML path.
-        likelihood: ``"modal-table"`` (the only one so far).
-        **options: likelihood options overriding the spec's ``[likelihood]`` table:
-            ``modes`` (mode numbers used), ``n_elements`` (FE elements of the m.d.o.f.
-            beam, default 4), ``band_hz`` (white-force band, default the paper's
-            (0, 1024) Hz), ``use_damping`` (default True), ``resolution_hz``,
-            ``resolution_zeta``.
+        likelihood: ``"modal-table"`` (default), ``"spectral"`` or ``"time-domain"``.
+        **options: likelihood options overriding the spec's ``[likelihood]`` table.
+            modal-table: ``modes`` (mode numbers used), ``n_elements`` (FE elements of
+            the m.d.o.f. beam, default 4), ``band_hz`` (white-force band, default the
+            paper's (0, 1024) Hz), ``use_damping`` (default True), ``resolution_hz``,
+            ``resolution_zeta``. spectral / time-domain: see :func:`likelihood_options`.
 
     Attributes:
         dataset, spec, rig (base rig), likelihood, space, log_post.
@@ -94,6 +101,10 @@ class CalibrationProblem:
         self.dataset = load_dataset(dataset)
         self.spec: ModelSpec = resolve_model(model_spec)
         self.likelihood_name = likelihood
+        if likelihood != "modal-table":
+            from ._series import build_series
+            build_series(self, likelihood, options)
+            return
         opts = {**dict(self.spec.likelihood), **options}
         self.options = opts
         over = {}
@@ -153,7 +164,10 @@ class CalibrationProblem:
 
     def with_observed(self, values: dict) -> CalibrationProblem:
         """A copy whose likelihood sees ``values`` ``{"f": ..., "zeta": ...}`` instead of
-        the data set's table (same model, levels, sds)."""
+        the data set's table (same model, levels, sds); modal-table problems only."""
+        if self.likelihood_name != "modal-table":
+            raise ParameterError("likelihood", "a modal-table problem for with_observed",
+                                 self.likelihood_name)
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
         new.likelihood = self.likelihood.with_observed(values)
@@ -162,6 +176,9 @@ class CalibrationProblem:
         return new
 
     def describe(self) -> dict:
+        if self.likelihood_name != "modal-table":
+            from ._series import describe_series
+            return describe_series(self)
         return {"dataset": self.dataset.name, "rig_kind": self.dataset.rig.kind,
                 "likelihood": self.likelihood_name, "prediction": self.predictor.method,
                 "levels_rms_n": self.observations.levels.tolist(),
@@ -174,6 +191,21 @@ class CalibrationProblem:
                 "model": self.spec.describe(),
                 "rig": {k: (float(v) if np.ndim(v) == 0 else np.asarray(v).tolist())
                         for k, v in self.rig.parameters().items()}}
+
+
+def default_likelihood(dataset) -> str:
+    """The CLI's default likelihood: ``"spectral"`` when the data set has time-series
+    (random) runs, else ``"modal-table"`` (table-only data)."""
+    ds = load_dataset(dataset)
+    return "spectral" if any(r.excitation == "random" for r in ds.runs) else "modal-table"
+
+
+def likelihood_options(spec, likelihood: str, options=None) -> dict:
+    """The options of a spectral / time-domain likelihood (``calib._series.OPTION_KEYS``)
+    from the spec's ``[likelihood]`` table, its ``[likelihood.<name>]`` sub-table and
+    ``options`` (later ones win); see ``calib._series``."""
+    from ._series import series_options
+    return series_options(resolve_model(spec), likelihood, options or {})
 
 
 def _reject(name, kind):
@@ -258,7 +290,8 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     s_map, s_ball, s_run = (np.random.default_rng(s) for s in root.spawn(3))
     lp, space = problem.log_post, problem.space
     m = find_map(lp, space, s_map, n_starts=n_starts, executor=executor)
-    ident = fisher_identifiability(problem.likelihood, space, m.theta, warn=False)
+    ident = fisher_identifiability(problem.likelihood, space, m.theta, warn=False,
+                                   names=getattr(problem, "fisher_names", None))
     if ident.warnings:
         warnings.warn("identifiability at the MAP:\n  - " + "\n  - ".join(ident.warnings),
                       IsocalIdentifiabilityWarning, stacklevel=2)

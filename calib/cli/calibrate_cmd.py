@@ -1,7 +1,14 @@
 """``isocal calibrate``: posterior of a model's free parameters from a data set.
 
-``isocal calibrate DATASET --model SPEC --out DIR [--likelihood modal-table] [--seed N]
-[--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--no-report] [--quiet]``
+``isocal calibrate DATASET --model SPEC --out DIR [--likelihood {modal-table,spectral,
+time-domain}] [--frf-method {linearized,simulated}] [--band-hz LO HI] [--bin-stride N]
+[--oversample N] [--decimate N] [--block-s S] [--map-starts N] [--seed N] [--walkers N]
+[--ensembles N] [--max-steps N] [--steps N] [--no-report] [--quiet]``
+
+* --likelihood: default ``spectral`` when the data set has time-series (random) runs, else
+  ``modal-table`` (table-only data; the other two then exit 1 naming the data set).
+  ``time-domain`` adds the noise sds ``sigma_<channel>`` as free parameters. The
+  likelihood flags override the spec's ``[likelihood]`` table (docs/model-spec.md).
 
 * DATASET: a data-set directory, its dataset.toml, or a bundled name (sdof-isolator-1...).
 * SPEC: a built-in model (``linear``, ``paper``) or a model-spec TOML file
@@ -31,8 +38,26 @@ def register(sub) -> None:
     p.add_argument("--model", required=True, metavar="SPEC",
                    help="built-in model (linear, paper) or model-spec TOML file")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--likelihood", default="modal-table", choices=["modal-table"],
-                   help="likelihood (default modal-table: f_n, zeta per level)")
+    p.add_argument("--likelihood", default=None,
+                   choices=["modal-table", "spectral", "time-domain"],
+                   help="likelihood: modal-table (f_n, zeta per level), spectral (H1 FRFs "
+                   "of the random runs) or time-domain (response records); default "
+                   "spectral when the data set has random runs, else modal-table")
+    p.add_argument("--frf-method", choices=["linearized", "simulated"], default=None,
+                   help="spectral, non-linear isolator: model FRF by equivalent "
+                   "linearisation (default) or by time simulation with the measured force")
+    p.add_argument("--band-hz", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="spectral: analysis band in Hz (default 5 100)")
+    p.add_argument("--bin-stride", type=int, default=None, metavar="N",
+                   help="spectral: keep every N-th FRF bin (default 2)")
+    p.add_argument("--oversample", type=int, default=None, metavar="N",
+                   help="time simulation: integration rate / sample rate (default 4)")
+    p.add_argument("--decimate", type=int, default=None, metavar="N",
+                   help="time-domain: compare records at fs / N (default 1)")
+    p.add_argument("--block-s", type=float, default=None, metavar="S",
+                   help="time-domain: length of a pointwise log-likelihood block (default 1)")
+    p.add_argument("--map-starts", type=int, default=8, metavar="N",
+                   help="MAP optimiser starts (default 8)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--walkers", type=int, default=None, metavar="N",
                    help="walkers per ensemble (default max(32, 4 n_free))")
@@ -48,18 +73,39 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
-    from calib.problem import CalibrationProblem, calibrate
+    from calib.problem import CalibrationProblem, calibrate, default_likelihood, load_dataset
 
-    pb = CalibrationProblem(args.dataset, args.model, likelihood=args.likelihood)
+    ds = load_dataset(args.dataset)
+    lik = args.likelihood or default_likelihood(ds)
+    flags = {"frf_method": args.frf_method, "band_hz": args.band_hz,
+             "bin_stride": args.bin_stride, "oversample": args.oversample,
+             "decimate": args.decimate, "block_s": args.block_s}
+    opts = {}
+    if lik != "modal-table":
+        from calib._series import OPTION_KEYS
+        for k, v in flags.items():
+            if v is None:
+                continue
+            if k not in OPTION_KEYS[lik]:
+                from sim.errors import ParameterError
+                raise ParameterError("--" + k.replace("_", "-"), f"an option of the {lik} "
+                                     "likelihood", v)
+            opts[k] = v
+    elif any(v is not None for v in flags.values()):
+        from sim.errors import ParameterError
+        used = [k for k, v in flags.items() if v is not None]
+        raise ParameterError("--" + used[0].replace("_", "-"), "--likelihood spectral or "
+                             "time-domain (not an option of modal-table)")
+    pb = CalibrationProblem(ds, args.model, likelihood=lik, **opts)
     print(f"isocal calibrate: {pb.dataset.name} ({pb.dataset.rig.kind}), model "
           f"{pb.spec.name}: free {', '.join(pb.space.names)}; {pb.likelihood.n_obs} "
-          f"observations; {pb.predictor.method}", file=sys.stderr)
+          f"observations; likelihood {lik}; {pb.predictor.method}", file=sys.stderr)
     with warnings.catch_warnings(record=True) as wl:
         warnings.simplefilter("always")
         res = calibrate(pb, args.out, seed=args.seed, n_walkers=args.walkers,
                         n_ensembles=args.ensembles, max_steps=args.max_steps,
                         n_steps=args.steps, progress=not args.quiet,
-                        report=not args.no_report)
+                        report=not args.no_report, n_starts=args.map_starts)
     for w in wl:
         print(f"warning: {w.message}", file=sys.stderr)
     print(f"{'parameter':<18}{'unit':<10}{'median':>12}{'5 %':>12}{'95 %':>12}"

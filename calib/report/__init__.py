@@ -6,7 +6,9 @@ identifiability at the MAP, sampler diagnostics (with every failed check), trace
 predictive against the measurements (f and zeta against force level with 50 % and 90 %
 bands of replicated data; level-independent observations at the lowest level), and
 standardised residuals (observed - posterior-predictive median) / predictive sd.
-Likelihoods with FRFs would add FRF bands per level; the modal-table likelihood has none.
+Spectral calibrations show instead the posterior predictive FRFs per run (level):
+magnitude and phase bands over the measured H1; time-domain calibrations a short window of
+measured vs replicated records with bands (:mod:`calib.report.series`).
 """
 
 from __future__ import annotations
@@ -165,7 +167,22 @@ def _resid(idata):
 
 
 def figures(idata) -> dict[str, str]:
-    """Base64 PNGs {trace, pair, ppc, residuals}."""
+    """Base64 PNGs {trace, pair, ppc, residuals} (modal table), {trace, pair, frf,
+    residuals} (spectral) or {trace, pair, timeseries, residuals} (time-domain)."""
+    from .series import (
+        frf_figure,
+        likelihood_kind,
+        series_residuals_figure,
+        timeseries_figure,
+    )
+    kind = likelihood_kind(idata)
+    if kind == "spectral":
+        return {"trace": _trace(idata), "pair": _pair(idata), "frf": frf_figure(idata),
+                "residuals": series_residuals_figure(idata)}
+    if kind == "time-domain":
+        return {"trace": _trace(idata), "pair": _pair(idata),
+                "timeseries": timeseries_figure(idata),
+                "residuals": series_residuals_figure(idata)}
     return {"trace": _trace(idata), "pair": _pair(idata), "ppc": _ppc(idata),
             "residuals": _resid(idata)}
 
@@ -200,6 +217,14 @@ def write_report(idata, summary: dict, problem, path) -> Path:
     fixed = ", ".join(f"{k} = {v:g}" for k, v in summary["fixed"].items()) or "none"
     rig = ", ".join(f"{k} = {v}" for k, v in pb["rig"].items())
     img = "<img src='data:image/png;base64,{}' style='max-width:100%'>".format
+    if "frf" in figs:
+        ppc = (f"<h2 id='frf'>Posterior predictive FRFs per level vs measured H1</h2>"
+               f"{img(figs['frf'])}")
+    elif "timeseries" in figs:
+        ppc = (f"<h2 id='timeseries'>Posterior predictive records vs measurements</h2>"
+               f"{img(figs['timeseries'])}")
+    else:
+        ppc = f"<h2>Posterior predictive vs measurements</h2>{img(figs['ppc'])}"
     doc = f"""<!DOCTYPE html><html><head><meta charset="utf-8">
 <title>isocal calibration: {html.escape(pb['dataset'])}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}
@@ -207,7 +232,8 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #aaa;padding:2px 6px;
 font-size:13px}}</style></head><body>
 <h1>Calibration of {html.escape(pb['dataset'])} ({html.escape(pb['rig_kind'])})</h1>
 <p>Model: <b>{html.escape(pb['model']['name'])}</b> ({html.escape(pb['model']['source'])}):
-{html.escape(pb['model']['equation'])}. Prediction: {html.escape(pb['prediction'])};
+{html.escape(pb['model']['equation'])}. Likelihood: {html.escape(pb['likelihood'])};
+prediction: {html.escape(pb['prediction'])};
 white force on {pb['band_hz']} Hz at levels {pb['levels_rms_n']} N r.m.s.
 Fixed isolator parameters: {html.escape(fixed)}. Rig: {html.escape(rig)}.</p>
 <h2>Posterior summary</h2>
@@ -219,7 +245,7 @@ Fixed isolator parameters: {html.escape(fixed)}. Rig: {html.escape(rig)}.</p>
 {', '.join(f'{x:.3g}' for x in idf['eigenvalues_prior_scaled'])}.</p>
 {_table(irows, ['parameter', 'local posterior sd / prior sd', 'data/prior information'])}
 <h2>Sampler diagnostics</h2>{_table(drows, ['quantity', 'value'])}
-<h2>Posterior predictive vs measurements</h2>{img(figs['ppc'])}
+{ppc}
 <h2>Residuals</h2>{img(figs['residuals'])}
 <h2>Traces</h2>{img(figs['trace'])}
 <h2>Pair plot</h2>{img(figs['pair'])}

@@ -1,0 +1,176 @@
+"""``isocal calibrate --likelihood spectral | time-domain`` on a small virtual-rig data set.
+
+Ground truth: an s.d.o.f. linear isolator (k_d = 81 kN/m, c = 44.6 N s/m, m1 = 1.33 kg:
+f_n = 39.3 Hz) simulated by the virtual rig (``sim.virtual_rig.simulate_plan``) at three
+r.m.s. levels, 8-s random records at 256 Hz, accelerometer noise 2 mm/s^2 (declared
+noise_rms); truth from the data set's truth.json.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from calib.cli import main
+from calib.diagnostics import IsocalSamplingWarning, import_arviz
+from calib.identifiability import IsocalIdentifiabilityWarning
+from calib.problem import CalibrationProblem, default_likelihood
+from calib.results import load
+from sim.errors import ParameterError
+from sim.virtual_rig import simulate_plan
+
+PLAN = {"format": "isocal-rig-plan/1", "name": "spectral-cli", "seed": 4,
+        "rig": {"kind": "sdof", "m1_kg": 1.33},
+        "isolator": {"effects": ["linear_spring", "viscous_damper"],
+                     "params": {"k_d": 81e3, "c": 44.6}},
+        "sensors": [{"name": "f1", "quantity": "force", "at": "m1", "noise_rms": 0.0},
+                    {"name": "a1", "quantity": "acceleration", "at": "m1",
+                     "noise_rms": 2e-3}],
+        "runs": [{"type": "random", "levels": [0.02, 0.1, 0.5], "duration_s": 8.0,
+                  "sample_rate_hz": 256.0, "band_hz": [0.0, 100.0]}],
+        "simulation": {"oversample": 16}}
+
+
+def _main(argv):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IsocalSamplingWarning)
+        warnings.simplefilter("ignore", IsocalIdentifiabilityWarning)
+        return main(argv)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("vr") / "spectral-cli"
+    simulate_plan(PLAN, out)
+    truth = json.loads(out.with_name(out.name + ".truth.json").read_text())
+    return out, truth["isolator"]["params"]
+
+
+@pytest.fixture(scope="module")
+def spectral_run(dataset, tmp_path_factory):
+    ds, _ = dataset
+    out = tmp_path_factory.mktemp("cal-spec")
+    rc = _main(["calibrate", str(ds), "--model", "linear", "--out", str(out),
+                "--seed", "1", "--walkers", "8", "--ensembles", "2", "--steps", "300",
+                "--map-starts", "4", "--quiet"])
+    return rc, out
+
+
+def test_spectral_writes_three_files(spectral_run):
+    rc, out = spectral_run
+    assert rc == 0
+    for f in ("posterior.nc", "summary.json", "report.html"):
+        assert (out / f).stat().st_size > 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["problem"]["likelihood"] == "spectral"
+    # the modal-table error scales are not parameters of the FRF likelihood
+    assert list(s["parameters"]) == ["k_d", "c"]
+
+
+def test_spectral_90_interval_contains_truth(spectral_run, dataset):
+    _, out = spectral_run
+    _, truth = dataset
+    p = json.loads((out / "summary.json").read_text())["parameters"]
+    for n in ("k_d", "c"):
+        assert p[n]["q05"] <= truth[n] <= p[n]["q95"], (n, p[n], truth[n])
+    # 8-s records at SNR ~ 10^2-10^4: k_d to better than 0.2 %, c to 2 %
+    assert p["k_d"]["sd"] < 2e-3 * truth["k_d"]
+    assert p["c"]["sd"] < 2e-2 * truth["c"]
+
+
+def test_spectral_summary_agrees_with_arviz(spectral_run):
+    _, out = spectral_run
+    az = import_arviz()
+    s = json.loads((out / "summary.json").read_text())["parameters"]
+    idata = load(out / "posterior.nc")
+    assert any(v.startswith("H_a1_") for v in idata.observed_data.data_vars)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        st = az.summary(idata, kind="stats", round_to="none")
+    for n in ("k_d", "c"):
+        x = idata.posterior[n].values.ravel()
+        assert s[n]["mean"] == pytest.approx(float(st.loc[n, "mean"]), rel=1e-9)
+        assert s[n]["sd"] == pytest.approx(float(st.loc[n, "sd"]), rel=1e-9)
+        assert s[n]["q05"] == pytest.approx(np.quantile(x, 0.05), rel=1e-12)
+        assert s[n]["q95"] == pytest.approx(np.quantile(x, 0.95), rel=1e-12)
+
+
+def test_spectral_report_has_frf_figure(spectral_run):
+    _, out = spectral_run
+    doc = (out / "report.html").read_text()
+    i = doc.index("id='frf'")
+    assert "data:image/png;base64," in doc[i:i + 400]
+    assert "Likelihood: spectral" in doc
+
+
+def test_spectral_predictive_covers_measured_h1(spectral_run):
+    """Posterior predictive calibration: ~90 % of measured H1 parts inside the 90 % band
+    of replicated FRFs (the Bendat-Piersol noise model is right for these data)."""
+    _, out = spectral_run
+    idata = load(out / "posterior.nc")
+    inside = []
+    for n in idata.observed_data.data_vars:
+        y = idata.observed_data[n].values
+        pp = idata.posterior_predictive[n].values.reshape((-1,) + y.shape)
+        lo, hi = np.quantile(pp, [0.05, 0.95], axis=0)
+        inside.append(((y >= lo) & (y <= hi)).ravel())
+    frac = np.concatenate(inside).mean()
+    assert 0.84 < frac < 0.96, frac
+
+
+def test_table_only_data_spectral_exits_1(tmp_path, capsys):
+    rc = _main(["calibrate", "sdof-isolator-2", "--model", "linear", "--out",
+                str(tmp_path / "x"), "--likelihood", "spectral", "--quiet"])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "sdof-isolator-2" in err and "spectral" in err and "modal-table" in err
+    assert not (tmp_path / "x" / "posterior.nc").exists()
+
+
+def test_default_likelihood(dataset):
+    ds, _ = dataset
+    assert default_likelihood(ds) == "spectral"
+    assert default_likelihood("sdof-isolator-2") == "modal-table"
+
+
+def test_spec_subtable_options_and_errors(dataset, tmp_path):
+    """[likelihood.spectral] options reach the likelihood (bin stride = bin spacing);
+    the top-level band_hz (modal-table force band) does not; unknown keys are errors."""
+    ds, _ = dataset
+    spec = tmp_path / "m.toml"
+    spec.write_text('[model]\neffects = ["linear_spring", "viscous_damper"]\n'
+                    '[free.k_d]\n[free.c]\n[likelihood]\nband_hz = [0.0, 1024.0]\n'
+                    '[likelihood.spectral]\nbin_stride = 3\nband_hz = [20.0, 60.0]\n')
+    pb = CalibrationProblem(ds, str(spec), likelihood="spectral")
+    for sp, run in zip(pb.inner.spectra, pb.inner.runs, strict=True):
+        df = run.fs_hz / round(4.0 * run.fs_hz)  # default 4-s Welch segments
+        assert np.allclose(np.diff(sp.f_hz), 3 * df)
+        assert sp.f_hz.min() >= 20.0 and sp.f_hz.max() <= 60.0
+    with pytest.raises(ParameterError, match="decimate"):
+        CalibrationProblem(ds, str(spec), likelihood="spectral", decimate=2)
+
+
+def test_time_domain_noise_prior_and_map(dataset, tmp_path):
+    """Time-domain: sigma_a1 free with a half-normal prior scaled to the declared
+    noise_rms (3 x 2 mm/s^2 / sqrt(decimate)); the MAP of a short CLI run recovers k_d
+    within 2 % (and c within 10 %)."""
+    ds, truth = dataset
+    pb = CalibrationProblem(ds, "linear", likelihood="time-domain", decimate=2)
+    j = pb.space.index("sigma_a1")
+    assert pb.space.priors[j].std == pytest.approx(3 * 2e-3 / np.sqrt(2) * np.sqrt(
+        1 - 2 / np.pi), rel=2e-3)
+    out = tmp_path / "td"
+    rc = _main(["calibrate", str(ds), "--model", "linear", "--out", str(out),
+                "--likelihood", "time-domain", "--decimate", "2", "--seed", "2",
+                "--walkers", "8", "--ensembles", "2", "--steps", "20",
+                "--map-starts", "2", "--quiet"])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["parameters"]) == {"k_d", "c", "sigma_a1"}
+    assert s["map"]["k_d"] == pytest.approx(truth["k_d"], rel=0.02)
+    assert s["map"]["c"] == pytest.approx(truth["c"], rel=0.10)
+    doc = (out / "report.html").read_text()
+    assert "id='timeseries'" in doc
