@@ -17,13 +17,22 @@ Design (see also ``calib.diagnostics``):
 * Randomness: ``seed`` (int, Generator or None) is adapted in ONE place
   (:func:`_seed_root`) to a ``SeedSequence``: child 0 drives initialisation (MAP starts,
   balls), child 1 + e seeds the legacy ``RandomState`` of ensemble e that emcee needs.
-* Checkpoints: with ``backend_path`` every step of every ensemble is written to one HDF5
-  file (``emcee.backends.HDFBackend``, group ``ensemble_<e>``), including emcee's random
-  state. Calling :func:`sample` again with the same file resumes each ensemble from its
+* Engine: for emcee's red-blue moves (stretch — the default —, DE, DE-snooker, walk,
+  any ``RedBlueMove`` that does not override ``propose``) the ensembles are advanced by a
+  lock-step loop (:func:`_lockstep`) that replays ``RedBlueMove.propose`` with each
+  ensemble's own random stream (same draws, same order: the chains equal emcee's bit for
+  bit) but evaluates the proposals of ALL ensembles of a half-step in ONE vectorised
+  log-posterior call and writes the backends once per ``check_every`` block. Other moves
+  run through ``emcee.EnsembleSampler`` itself.
+* Checkpoints: with ``backend_path`` every block of ``check_every`` steps of every
+  ensemble is written to one HDF5 file (``emcee.backends.HDFBackend``, group
+  ``ensemble_<e>``), including emcee's random state (a run killed inside a block loses
+  that block only). Calling :func:`sample` again with the same file resumes each ensemble from its
   last stored step with its stored random state; checks happen at the same iterations,
   so an interrupted + resumed run equals the uninterrupted run bit for bit.
-* Parallelism: emcee runs with ``vectorize=True``; each batch of walkers is split into
-  chunks mapped over the executor (``calib.executors``), so results do not depend on it.
+* Parallelism: each batch of walkers (all ensembles' half-ensembles) is split into
+  ``n_chunks`` chunks mapped over the executor (``calib.executors``), so results do not
+  depend on it; with one chunk (serial default) the log posterior is called directly.
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ import json
 import math
 import os
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import emcee
@@ -239,6 +249,168 @@ class _EmceeLogProb:
         return list(zip(lp, ll, strict=True))
 
 
+class _BatchEval:
+    """Lock-step engine evaluator: (n, n_free) -> (log_prob (n,), loglik (n, n_obs)).
+    One direct call when serial; else ``n_chunks`` chunks mapped over the executor.
+    Counts are accumulated in the main process."""
+
+    def __init__(self, log_post, executor, n_chunks):
+        self.log_post, self.executor, self.n_chunks = log_post, executor, int(n_chunks)
+        self.fn = _EvalChunk(log_post)
+
+    def __call__(self, p):
+        if self.n_chunks == 1:
+            lp, ll, c = self.log_post.evaluate(p)
+            self.log_post.counts.add(c)
+            return lp, ll
+        chunks = [c for c in np.array_split(p, self.n_chunks) if len(c)]
+        res = self.executor.map(self.fn, chunks)
+        for r in res:
+            self.log_post.counts.add(r[2])
+        return (np.concatenate([r[0] for r in res]),
+                np.concatenate([r[1] for r in res]))
+
+
+# --------------------------------------------------------------------------------------
+# Lock-step engine: the red-blue moves of all ensembles, one log-posterior batch per half
+# --------------------------------------------------------------------------------------
+def _fast_moves(moves):
+    """(moves, cumulative weights) normalised exactly as ``emcee.EnsembleSampler`` does,
+    or None when a move is not a plain red-blue move (those run through emcee itself)."""
+    if moves is None:
+        ms, w = [emcee.moves.StretchMove()], [1.0]
+    elif isinstance(moves, Iterable):
+        try:
+            ms, w = zip(*moves, strict=True)
+        except TypeError:
+            ms, w = list(moves), np.ones(len(moves))
+    else:
+        ms, w = [moves], [1.0]
+    for m in ms:
+        if not (isinstance(m, emcee.moves.RedBlueMove)
+                and type(m).propose is emcee.moves.RedBlueMove.propose):
+            return None
+    w = np.atleast_1d(w).astype(float)
+    w /= np.sum(w)
+    cdf = w.cumsum()
+    cdf /= cdf[-1]
+    return list(ms), cdf
+
+
+class _Walkers:
+    """State of one ensemble in the lock-step engine (coords, log_prob, loglik, RNG)."""
+
+    def __init__(self, coords, log_prob, loglik, random_state):
+        self.coords = np.array(coords, dtype=float)
+        self.log_prob = np.array(log_prob, dtype=float)
+        self.loglik = None if loglik is None else np.array(loglik, dtype=float)
+        self.rs = np.random.RandomState()
+        self.rs.set_state(random_state)
+
+
+def _lockstep(backends, walkers, starts, stop, evaluate, moves_cdf, store_blobs):
+    """Advance ensemble e from ``starts[e]`` to ``stop`` steps with emcee's red-blue
+    algorithm (``RedBlueMove.propose``, same random draws in the same order per ensemble,
+    so the chains equal emcee's bit for bit) while evaluating the proposals of ALL
+    ensembles of one half-step in ONE call of ``evaluate`` ((n, n_free) -> (log_prob (n,),
+    loglik (n, n_obs))). The block is written to the emcee backends at the end."""
+    moves, cdf = moves_cdf
+    n_e = len(walkers)
+    nw, nd = walkers[0].coords.shape
+    lo = min(starts)
+    n_blk = stop - lo
+    buf_x = [np.empty((stop - s, nw, nd)) for s in starts]
+    buf_lp = [np.empty((stop - s, nw)) for s in starts]
+    buf_ll = [np.empty((stop - s,) + w.loglik.shape) if store_blobs else None
+              for s, w in zip(starts, walkers, strict=True)]
+    acc_tot = [np.zeros(nw) for _ in range(n_e)]
+    arange = np.arange(nw)
+    for g in range(lo, lo + n_blk):
+        active = [e for e in range(n_e) if g >= starts[e]]
+        plan = {}
+        for e in active:
+            w = walkers[e]
+            m = moves[int(cdf.searchsorted(w.rs.random_sample(), side="right"))]
+            m.setup(w.coords)
+            inds = arange % m.nsplits
+            if m.randomize_split:
+                w.rs.shuffle(inds)
+            plan[e] = (m, inds, np.zeros(nw, dtype=bool))
+        for split in range(max(plan[e][0].nsplits for e in active)):
+            todo = [e for e in active if split < plan[e][0].nsplits]
+            qs, fs, masks = [], [], []
+            for e in todo:
+                w, (m, inds, _) = walkers[e], plan[e]
+                S1 = inds == split
+                sets = [w.coords[inds == j] for j in range(m.nsplits)]
+                q, f = m.get_proposal(sets[split], sets[:split] + sets[split + 1:], w.rs)
+                qs.append(q)
+                fs.append(f)
+                masks.append(S1)
+            lp_all, ll_all = evaluate(np.concatenate(qs))
+            o = 0
+            for e, q, f, S1 in zip(todo, qs, fs, masks, strict=True):
+                w, acc = walkers[e], plan[e][2]
+                k = q.shape[0]
+                nlp = lp_all[o:o + k]
+                u = w.rs.rand(k)
+                a = f + nlp - w.log_prob[S1] > np.log(u)
+                acc[S1] = a
+                m1 = S1 & acc
+                w.coords[m1] = q[a]
+                w.log_prob[m1] = nlp[a]
+                if store_blobs:
+                    w.loglik[m1] = ll_all[o:o + k][a]
+                o += k
+        for e in active:
+            i = g - starts[e]
+            w = walkers[e]
+            buf_x[e][i] = w.coords
+            buf_lp[e][i] = w.log_prob
+            if store_blobs:
+                buf_ll[e][i] = w.loglik
+            acc_tot[e] += plan[e][2]
+    for e in range(n_e):
+        k = stop - starts[e]
+        if k > 0:
+            _append(backends[e], buf_x[e], buf_lp[e], buf_ll[e], acc_tot[e],
+                    walkers[e].rs.get_state())
+
+
+def _append(be, x, lp, ll, acc, rstate):
+    """Write k steps (x (k, nw, nd), lp (k, nw), ll (k, nw, n_obs) or None) to an emcee
+    backend, exactly as k calls of ``save_step`` would (memory: geometric growth)."""
+    k = x.shape[0]
+    it = int(be.iteration)
+    blobs = None
+    if ll is not None:
+        blobs = np.empty(x.shape[1], dtype=np.dtype([("loglik", np.float64, ll.shape[2:])]))
+    if isinstance(be, emcee.backends.HDFBackend):
+        be.grow(k, blobs)
+        with be.open("a") as f:
+            g = f[be.name]
+            g["chain"][it:it + k] = x
+            g["log_prob"][it:it + k] = lp
+            if ll is not None:
+                b = np.empty((k, x.shape[1]), dtype=g["blobs"].dtype)
+                b["loglik"] = ll
+                g["blobs"][it:it + k] = b
+            g["accepted"][:] += acc
+            for i, v in enumerate(rstate):
+                g.attrs[f"random_state_{i}"] = v
+            g.attrs["iteration"] = it + k
+        return
+    if len(be.chain) < it + k:
+        be.grow(max(it + k, 2 * it) - it, blobs)
+    be.chain[it:it + k] = x
+    be.log_prob[it:it + k] = lp
+    if ll is not None:
+        be.blobs["loglik"][it:it + k] = ll
+    be.accepted += acc
+    be.random_state = rstate
+    be.iteration = it + k
+
+
 # --------------------------------------------------------------------------------------
 # Result
 # --------------------------------------------------------------------------------------
@@ -426,18 +598,25 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
             _write_attrs(path, **{_CONFIG_ATTR: {**cfg, "seed_entropy": str(root.entropy)}})
     init_rng, rstates = _streams(root, n_ensembles)
 
-    fn = _EmceeLogProb(log_post, ex, n_chunks or ex.n_workers, store_blobs)
+    n_chunks = max(1, int(n_chunks or ex.n_workers))
+    fast = _fast_moves(moves)
     counts_start = EvalCounts(**vars(log_post.counts))
-    samplers = []
+    backends, samplers = [], []
     for e in range(n_ensembles):
         be = (emcee.backends.HDFBackend(path, name=f"ensemble_{e}") if path is not None
               else emcee.backends.Backend())
-        samplers.append(emcee.EnsembleSampler(
-            n_walkers, nd, fn, vectorize=True, moves=moves, backend=be,
-            blobs_dtype=log_post.blobs_dtype if store_blobs else None))
+        if fast is None:  # moves the lock-step engine does not know: emcee itself
+            samplers.append(emcee.EnsembleSampler(
+                n_walkers, nd, _EmceeLogProb(log_post, ex, n_chunks, store_blobs),
+                vectorize=True, moves=moves, backend=be,
+                blobs_dtype=log_post.blobs_dtype if store_blobs else None))
+            be = samplers[-1].backend
+        elif not be.initialized:  # as emcee.EnsembleSampler does
+            be.reset(n_walkers, nd)
+        backends.append(be)
 
     map_res = None
-    fresh = [e for e, s in enumerate(samplers) if s.backend.iteration == 0]
+    fresh = [e for e, be in enumerate(backends) if be.iteration == 0]
     if fresh:
         starts, map_res = _initial_positions(init, log_post, space, n_walkers, n_ensembles,
                                              ball_scale, n_starts, init_rng, ex)
@@ -447,12 +626,24 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         if not np.all(np.isfinite(lp)):
             raise SamplingError(f"ensemble {e}: {np.sum(~np.isfinite(lp))} initial walkers "
                                 f"have a non-finite log posterior", partial=starts[e])
+        if not emcee.ensemble.walkers_independent(starts[e]):
+            raise ValueError("Initial state has a large condition number. Make sure that "
+                             "your walkers are linearly independent for the best "
+                             "performance")
         blobs = None
         if store_blobs:
             blobs = np.empty(n_walkers, dtype=log_post.blobs_dtype)
             blobs["loglik"] = ll
         states[e] = emcee.State(starts[e], log_prob=lp, blobs=blobs,
                                 random_state=rstates[e])
+    walkers = None
+    if fast is not None:
+        walkers = []
+        for e in range(n_ensembles):
+            st = states[e] if e in states else backends[e].get_last_sample()
+            ll = st.blobs["loglik"] if store_blobs else None
+            walkers.append(_Walkers(st.coords, st.log_prob, ll, st.random_state))
+        evaluate = _BatchEval(log_post, ex, n_chunks)
 
     def advance(e, to):
         s = samplers[e]
@@ -463,16 +654,16 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
                        progress=False)
 
     tau, converged, b = np.full((n_ensembles, nd), np.nan), False, 0
-    cur = int(min(s.backend.iteration for s in samplers))
+    cur = int(min(be.iteration for be in backends))
     while True:
-        iters = {int(s.backend.iteration) for s in samplers}
+        iters = {int(be.iteration) for be in backends}
         if len(iters) == 1 and cur > 0 and (cur % check_every == 0 or cur == target):
             history = [h for h in history if h[0] < cur]
             b = _window(cur, history, burn, burn_tau)
-            tau = np.array([_tau(s.backend, b) for s in samplers])
+            tau = np.array([_tau(be, b) for be in backends])
             tmax = _nanmax(tau)
             if n_steps is None:
-                converged = _converged(samplers, cur, b, tmax, history, min_tau_multiple,
+                converged = _converged(backends, cur, b, tmax, history, min_tau_multiple,
                                        burn is not None, burn_tau, tau_rtol, rhat_max)
             history.append((cur, tmax))
             if path is not None:
@@ -481,15 +672,20 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
                 _write_attrs(path, **{_COUNTS_ATTR: {k: int(v) for k, v in vars(tot).items()},
                                       _HISTORY_ATTR: history})
             if progress:
-                acc = np.mean([s.acceptance_fraction for s in samplers])
+                acc = np.mean([be.accepted / float(be.iteration) for be in backends])
                 print(f"[isocal] step {cur}: burn={b} tau_max={tmax:.1f} "
                       f"N/tau={(cur - b) / tmax:.1f} acceptance={acc:.2f} "
                       f"converged={converged}", file=sys.stderr)
             if converged or cur >= target:
                 break
         nxt = min(target, (cur // check_every + 1) * check_every)
-        for e in range(n_ensembles):
-            advance(e, nxt)
+        if fast is None:
+            for e in range(n_ensembles):
+                advance(e, nxt)
+        else:
+            its = [int(be.iteration) for be in backends]
+            if min(its) < nxt:
+                _lockstep(backends, walkers, its, nxt, evaluate, fast, store_blobs)
         cur = nxt
 
     if n_steps is not None:
@@ -498,7 +694,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
     counts = EvalCounts(**vars(counts0))
     counts.add(_diff(log_post.counts, counts_start))
     return SamplingResult(
-        names=space.names, units=space.units, backends=[s.backend for s in samplers],
+        names=space.names, units=space.units, backends=backends,
         burn=burn_final, n_steps=cur, converged=converged, tau=tau, tau_history=history,
         counts=counts, seed_entropy=int(root.entropy), map=map_res, backend_path=path,
         has_blobs=bool(store_blobs))
@@ -523,7 +719,7 @@ def _window(cur, history, burn, burn_tau) -> int:
     return cur // 2
 
 
-def _converged(samplers, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
+def _converged(backends, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
                rhat_max) -> bool:
     """The stopping rule; tau was measured on the window [b, it) the result will keep."""
     if not math.isfinite(tmax) or not history:
@@ -535,10 +731,10 @@ def _converged(samplers, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
     prev = history[-1][1]
     if not (math.isfinite(prev) and abs(tmax - prev) / tmax < rtol):
         return False
-    if rhat_max is not None and len(samplers) > 1:
+    if rhat_max is not None and len(backends) > 1:
         from .diagnostics import rhat_ensembles
 
-        chain = np.stack([s.backend.get_chain(discard=b) for s in samplers])
+        chain = np.stack([be.get_chain(discard=b) for be in backends])
         if not np.all(rhat_ensembles(chain) < rhat_max):
             return False
     return True

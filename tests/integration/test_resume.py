@@ -54,9 +54,9 @@ def test_fixed_length_run_resumes_bit_for_bit(tmp_path):
     sp, X, y = _problem()
     ref = sample(LogPosterior(sp, GaussianLinearLikelihood(X, y, SIG)), n_steps=80, **KW)
     path = tmp_path / "run.h5"
-    # killed mid-way: 2 half-steps per step, ensembles in lock-step -> inside ensemble 1
-    # of the second 25-step block
-    crashing = CrashingLikelihood(X, y, SIG, limit=2 * 25 + 2 * 25 + 2 * 25 + 17 + 40)
+    # killed mid-way: 2 half-steps per step, one call for all ensembles in lock-step ->
+    # inside the second 25-step block
+    crashing = CrashingLikelihood(X, y, SIG, limit=2 * 25 + 17)
     with pytest.raises(Crash):
         sample(LogPosterior(sp, crashing), n_steps=80, backend_path=path, **KW)
     # a new object resumes (seed may be omitted: it is stored in the file)
@@ -78,7 +78,7 @@ def test_adaptive_run_resumes_to_the_same_stopping_point(tmp_path):
     ref = sample(LogPosterior(sp, GaussianLinearLikelihood(X, y, SIG)), **kw)
     assert ref.converged and ref.n_steps < 600
     path = tmp_path / "adaptive.h5"
-    stop_after = 2 * 2 * (ref.n_steps - 25) + 3  # crash in the last block
+    stop_after = 2 * (ref.n_steps - 25) + 3  # crash in the last block
     with pytest.raises(Crash):
         sample(LogPosterior(sp, CrashingLikelihood(X, y, SIG, limit=stop_after)),
                backend_path=path, **kw)
