@@ -63,10 +63,12 @@ LIKELIHOODS = ("modal-table", "spectral", "time-domain")
 
 
 def load_dataset(dataset) -> Dataset:
-    """A :class:`Dataset`, a data-set path, or the name of a bundled set -> Dataset."""
+    """A :class:`Dataset`, a data-set path, or the name of a bundled set (paper or
+    hidden-effect, :func:`calib.paper.resolve_dataset`) -> Dataset."""
     if isinstance(dataset, Dataset):
         return dataset
-    p = Path(str(dataset))
+    from .paper import resolve_dataset
+    p = resolve_dataset(str(dataset))  # paths, paper and other bundled names
     if not p.exists():
         from .paper import load_bundled
         try:

@@ -92,7 +92,7 @@ def frf_figure(idata) -> str:
     return _png(fig)
 
 
-def timeseries_figure(idata, window_s: float = 0.5) -> str:
+def timeseries_figure(idata, window_s: float = 0.25) -> str:
     """Base64 PNG: measured vs replicated records over the first ``window_s`` seconds."""
     from . import _png
     plt = _plt()
@@ -113,7 +113,10 @@ def timeseries_figure(idata, window_s: float = 0.5) -> str:
         a.fill_between(t, q[1], q[3], color="C1", alpha=0.45, lw=0, label="50 %")
         a.plot(t, q[2], "-", color="C1", lw=1, label="predictive median")
         a.plot(t, y, "-", color="k", lw=0.7, label="measured")
-        a.set_title(n[2:-len("_series")], fontsize=9)
+        run = bdim[len("block_"):]
+        lv = idata.constant_data.get(f"level_rms_n_{run}")
+        lvt = f", {float(lv.values):.3g} N r.m.s." if lv is not None else ""
+        a.set_title(n[2:-len("_series")] + lvt, fontsize=9)
         a.set_xlabel("time (s)")
         a.set_ylabel("response (sensor unit)")
         if i == 0:

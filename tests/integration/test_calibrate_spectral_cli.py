@@ -156,7 +156,10 @@ def test_spec_subtable_options_and_errors(dataset, tmp_path):
 def test_time_domain_noise_prior_and_map(dataset, tmp_path):
     """Time-domain: sigma_a1 free with a half-normal prior scaled to the declared
     noise_rms (3 x 2 mm/s^2 / sqrt(decimate)); the MAP of a short CLI run recovers k_d
-    within 2 % (and c within 10 %)."""
+    within 2 % and c within 2 %, and sigma_a1 is the white sensor noise after the ideal
+    decimation by 2: 2 mm/s^2 / sqrt(2) (within 10 %). oversample 16 = the virtual rig's
+    integration rate: the default 4 leaves a first-order-hold model error that biases c
+    (~0.4 %) and inflates sigma at this SNR."""
     ds, truth = dataset
     pb = CalibrationProblem(ds, "linear", likelihood="time-domain", decimate=2)
     j = pb.space.index("sigma_a1")
@@ -164,13 +167,30 @@ def test_time_domain_noise_prior_and_map(dataset, tmp_path):
         1 - 2 / np.pi), rel=2e-3)
     out = tmp_path / "td"
     rc = _main(["calibrate", str(ds), "--model", "linear", "--out", str(out),
-                "--likelihood", "time-domain", "--decimate", "2", "--seed", "2",
+                "--likelihood", "time-domain", "--decimate", "2", "--oversample", "16",
+                "--seed", "2",
                 "--walkers", "8", "--ensembles", "2", "--steps", "20",
                 "--map-starts", "2", "--quiet"])
     assert rc == 0
     s = json.loads((out / "summary.json").read_text())
     assert set(s["parameters"]) == {"k_d", "c", "sigma_a1"}
     assert s["map"]["k_d"] == pytest.approx(truth["k_d"], rel=0.02)
-    assert s["map"]["c"] == pytest.approx(truth["c"], rel=0.10)
+    assert s["map"]["c"] == pytest.approx(truth["c"], rel=0.02)
+    assert s["map"]["sigma_a1"] == pytest.approx(2e-3 / np.sqrt(2), rel=0.10)
     doc = (out / "report.html").read_text()
     assert "id='timeseries'" in doc
+
+
+def test_eps_gamma_columns_reach_the_likelihood_as_gamma():
+    """With the built-in paper model (gamma_ref_m = 10 um) the spectral problem samples
+    eps_gamma; its log-likelihood equals the FRF likelihood's at gamma = eps k_d /
+    x_ref^(alpha - 1) (docs/model-spec.md)."""
+    pb = CalibrationProblem("hidden-maxwell", "paper", likelihood="spectral")
+    assert pb.space.names == ("k_d", "c", "alpha", "eps_gamma")
+    th = np.array([[5e4, 30.0, 2.0, 0.01], [5e4, 30.0, 2.5, -0.02]])
+    g = th[:, 3] * th[:, 0] / 1e-5 ** (th[:, 2] - 1.0)
+    phys = np.column_stack([th[:, :3], g])
+    a = pb.likelihood.log_likelihood(th)
+    b = pb.inner.log_likelihood(phys)
+    assert np.all(np.isfinite(a))
+    np.testing.assert_allclose(a, b, rtol=1e-12)
