@@ -20,6 +20,7 @@ out (a Dask client works the same way through ``as_executor``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -40,7 +41,10 @@ CASES = {
     "maxwell": ("maxwell", {}),
     "polynomial_stiffness": ("polynomial_stiffness", {}),
     "bouc_wen": ("bouc_wen", {}),
-    "clamp_compliance": ("clamp_compliance", {"band_hz": (5.0, 380.0)}),
+    # the bare beam's damping ratio is a known input of the m.d.o.f. rig (the plan's 0.02):
+    # without it the model's undamped beam modes dominate the misfit
+    "clamp_compliance": ("clamp_compliance", {"band_hz": (5.0, 380.0),
+                                              "rig_overrides": {"zeta_beam": 0.02}}),
     "none": (None, {}),
 }
 
@@ -54,7 +58,7 @@ class Job:
 
     def __call__(self, item):
         slug, seed = item
-        from calib.discrepancy.loop import diagnose
+        from calib.discrepancy.loop import diagnose, strip_model_error
         from sim.virtual_rig import simulate_plan
         from sim.virtual_rig.plan import Plan
 
@@ -66,7 +70,11 @@ class Job:
             out = Path(tmp) / "ds"
             try:
                 simulate_plan(Plan.from_dict(doc), out)
-                d = diagnose(out, "linear", max_iterations=self.max_iterations, seed=seed,
+                opts = dict(opts)
+                model = strip_model_error("linear")
+                if "rig_overrides" in opts:
+                    model = dataclasses.replace(model, rig_overrides=opts.pop("rig_overrides"))
+                d = diagnose(out, model, max_iterations=self.max_iterations, seed=seed,
                              n_draws=self.n_draws, **{**opts, **self.options})
             except Exception as e:  # noqa: BLE001 - a failed cell is a result of the study
                 return {"effect": slug, "seed": seed, "failed": f"{type(e).__name__}: {e}"}
