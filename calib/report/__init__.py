@@ -223,6 +223,11 @@ def write_report(idata, summary: dict, problem, path) -> Path:
     elif "timeseries" in figs:
         ppc = (f"<h2 id='timeseries'>Posterior predictive records vs measurements</h2>"
                f"{img(figs['timeseries'])}")
+    if "frf" in figs or "timeseries" in figs:
+        from .series import modal_vs_level_figure
+        mfig, why = modal_vs_level_figure(idata, problem)
+        ppc += ("<h2 id='modes-vs-level'>f_n and zeta against level</h2>" +
+                (img(mfig) if mfig else f"<p>not available: {html.escape(why)}</p>"))
     else:
         ppc = f"<h2>Posterior predictive vs measurements</h2>{img(figs['ppc'])}"
     doc = f"""<!DOCTYPE html><html><head><meta charset="utf-8">

@@ -8,6 +8,8 @@
 * :func:`timeseries_figure` (time-domain): a short window (the first ``window_s`` of the
   first compared block) of every ``y_<channel>_<run>_series``: measured samples over the
   50 % / 90 % bands and median of the replicated records (simulation + N(0, sigma^2)).
+* :func:`modal_vs_level_figure`: posterior f_n and zeta of the calibrated model against
+  force level (bands), with the data set's modal table as points when it has one.
 * :func:`series_residuals_figure`: standardised residuals (observed - predictive median)
   / predictive sd -- per FRF bin (real and imaginary parts) against frequency, or per
   block r.m.s. against time.
@@ -17,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["likelihood_kind", "frf_figure", "timeseries_figure", "series_residuals_figure"]
+__all__ = ["likelihood_kind", "frf_figure", "timeseries_figure", "series_residuals_figure",
+           "modal_vs_level_figure"]
 
 
 def likelihood_kind(idata) -> str:
@@ -155,3 +158,82 @@ def series_residuals_figure(idata) -> str:
     a.legend(fontsize=7, ncol=3)
     fig.tight_layout()
     return _png(fig)
+
+
+def modal_vs_level_figure(idata, problem, max_draws: int = 200, seed: int = 0):
+    """Base64 PNG of the posterior f_n and zeta of the calibrated model against force
+    level (median, 50 % and 90 % bands over ``max_draws`` posterior draws): the effective
+    modes of rig + isolator at each run's r.m.s. force over its band
+    (:class:`calib.likelihood.modal_predict.ModalPredictor`: exact linear modes, or the
+    Gaussian equivalent linearisation of a non-linear isolator, paper §5-7). With a modal
+    table in the data set its f_n / zeta are drawn as points. None when the modes cannot
+    be computed (the reason is returned second)."""
+    from sim.errors import IsocalError
+
+    from ..likelihood.modal_predict import ModalPredictor
+    from . import _png
+    lik = problem.inner
+    levels = np.array([r.level_rms_n for r in lik.runs])
+    o = np.argsort(levels)
+    M = 1 if problem.dataset.rig.kind == "sdof" else 2
+    space, pr = problem.space, problem.predictor
+    try:
+        mp = ModalPredictor(problem.rig, problem.spec.isolator, pr.param_names,
+                            problem.spec.rig_free, levels=levels[o],
+                            band_hz=lik.runs[0].band_hz, n_modes=M,
+                            n_elements=int(problem.options.get("n_elements", 4)),
+                            gamma_ref_m=problem.spec.gamma_ref_m)
+        post = idata.posterior
+        X = np.stack([post[n].values.ravel() for n in space.names], axis=-1)
+        rng = np.random.default_rng(seed)
+        if X.shape[0] > max_draws:
+            X = X[rng.choice(X.shape[0], max_draws, replace=False)]
+        full = space.full_theta(X)
+        cols = [space.order.index(n) for n in pr.param_names]
+        f, z, ok = mp(full[:, cols])
+    except IsocalError as e:
+        return None, str(e)
+    f = np.where(ok[..., None], f, np.nan)
+    z = np.where(ok[..., None], z, np.nan) * 100.0
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4), squeeze=False)
+    x = levels[o]
+    tab = getattr(problem.dataset, "modal", None)
+    for a, y, lab in ((ax[0, 0], f, "f_n (Hz)"), (ax[0, 1], z, "zeta (%)")):
+        for m in range(M):
+            q = np.nanquantile(y[..., m], [0.05, 0.25, 0.5, 0.75, 0.95], axis=0)
+            col = f"C{m}"
+            a.fill_between(x, q[0], q[4], color=col, alpha=0.15, lw=0)
+            a.fill_between(x, q[1], q[3], color=col, alpha=0.3, lw=0)
+            a.plot(x, q[2], "o-", color=col, ms=3, label=f"model mode {m + 1}")
+        a.set_xscale("log")
+        from matplotlib.ticker import NullFormatter
+        a.xaxis.set_minor_formatter(NullFormatter())
+        a.set_xlabel("force level (N r.m.s.)")
+        a.set_ylabel(lab)
+        a.legend(fontsize=7)
+    _table_points(ax[0], tab)
+    fig.suptitle("calibrated model's effective modes against level: median, 50 % and "
+                 "90 % posterior bands" + (" (points: data-set modal table)" if tab else ""))
+    fig.tight_layout()
+    return _png(fig), ""
+
+
+def _table_points(ax, tab):
+    """Overlay the modal table's f_n and zeta (if the data set has one)."""
+    if tab is None:
+        return
+    try:
+        from ..likelihood.modal_table import ModalObservations
+        obs = ModalObservations.from_table(tab, kind_sdof=False)
+    except Exception:  # noqa: BLE001 - an overlay only; the figure stands without it
+        return
+    kind = np.asarray(obs.kind)
+    li = np.asarray(obs.level_index)
+    lv = np.where(li >= 0, np.asarray(obs.levels)[np.maximum(li, 0)], np.nan)
+    for k, a, sc in (("f", ax[0], 1.0), ("zeta", ax[1], 100.0)):
+        sel = (kind == k) & np.isfinite(lv)
+        if np.any(sel):
+            a.errorbar(lv[sel], np.asarray(obs.value)[sel] * sc,
+                       yerr=2 * np.asarray(obs.sd)[sel] * sc, fmt="kx", ms=5,
+                       label="modal table (+-2 sd)")

@@ -104,6 +104,8 @@ def test_spectral_report_has_frf_figure(spectral_run):
     i = doc.index("id='frf'")
     assert "data:image/png;base64," in doc[i:i + 400]
     assert "Likelihood: spectral" in doc
+    j = doc.index("id='modes-vs-level'")
+    assert "data:image/png;base64," in doc[j:j + 200]
 
 
 def test_spectral_predictive_covers_measured_h1(spectral_run):
