@@ -15,7 +15,8 @@ priors are those of the modal-table path. The time-domain likelihood adds one no
 fs / decimate) with a half-normal prior of scale ``3 noise_rms / sqrt(decimate)`` when the
 data set declares the sensor's ``noise_rms`` > 0 (weakly informative around the declared
 value: real residuals also carry model error), else the r.m.s. of the measured signal
-(:meth:`TimeDomainLikelihood.noise_params`).
+(:meth:`TimeDomainLikelihood.noise_params`). Its posterior predictive (replicated records)
+is limited to ~5e6 values in posterior.nc (``max_predictive``, at least 50 draws).
 
 Options (:data:`OPTION_KEYS`), from the spec's ``[likelihood]`` table, then its
 ``[likelihood.spectral]`` / ``[likelihood.time-domain]`` sub-table, then keyword options
@@ -41,6 +42,9 @@ from .space import ParameterSpace
 __all__ = ["OPTION_KEYS", "series_options", "build_series", "describe_series",
            "SeriesLikelihood", "SeriesPredictor"]
 
+#: time-domain: replicated records kept in posterior.nc hold at most ~this many values
+#: (40 MB; at least 50 draws)
+_PREDICTIVE_VALUES = 5_000_000
 _COMMON = ("n_elements", "reduction", "channels", "skip_s", "oversample")
 #: options accepted per likelihood (keyword / sub-table); see the module doc
 OPTION_KEYS = {
@@ -237,6 +241,8 @@ def build_series(pb, name: str, options) -> None:
         band = inner.band_hz
     else:
         inner = TimeDomainLikelihood.from_dataset(ds, iso, **common, **opts)
+        n_values = sum(L * nb for _, L, nb, _ in inner._layout) * len(inner.channels)
+        pb.max_predictive = max(50, int(_PREDICTIVE_VALUES // n_values))
         method = f"time simulation (oversample {inner.sim.r}, decimate {inner.q})"
         band = inner.runs[0].band_hz
     pb.inner = inner
@@ -295,4 +301,5 @@ def describe_series(pb) -> dict:
         d["oversample"] = int(lik.sim.r)
         d["block_s"] = float(lik.block_s)
         d["noise_params"] = list(dict.fromkeys(lik.noise_names))
+        d["max_predictive_draws"] = int(pb.max_predictive)
     return d

@@ -314,6 +314,9 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
                  backend_path=str(out / "chain.h5") if checkpoint else None)
     res.map = m
     diag = check(res, min_tau_multiple=min_tau_multiple)
+    cap = getattr(problem, "max_predictive", None)  # time-domain: bounded record copies
+    if cap:
+        max_predictive = min(int(max_predictive), int(cap))
     idata = to_inference_data(res, problem.likelihood, space, max_predictive=max_predictive,
                               seed=int(root.generate_state(1)[0]))
     add_derived(idata, problem)
