@@ -64,6 +64,35 @@ def _reduced(pb, truth, n_steps=200, n_walkers=32):
     return t_vec, t_loop, pts.shape[0] * pts.shape[1]
 
 
+class _Scalar:
+    """Naive baseline log-probability: one parameter set per call (emcee vectorize=False)."""
+
+    def __init__(self, lp):
+        self.lp = lp
+
+    def __call__(self, x):
+        return float(self.lp.evaluate(x[None])[0][0])
+
+
+def _reduced_mcmc(pb, truth, n_steps=200, n_ens=4, n_walkers=32):
+    """Same MCMC work (n_ens ensembles x n_walkers, n_steps): the naive baseline (one
+    emcee sampler per ensemble, scalar log-probability) vs the lock-step engine."""
+    import emcee
+
+    from calib.sampling import sample
+    rng = np.random.default_rng(2)
+    init = truth * (1 + 1e-4 * rng.standard_normal((n_ens, n_walkers, 4)))
+    t0 = time.perf_counter()
+    for e in range(n_ens):
+        st = emcee.State(init[e], random_state=np.random.RandomState(e).get_state())
+        emcee.EnsembleSampler(n_walkers, 4, _Scalar(pb.log_post)).run_mcmc(st, n_steps)
+    t_naive = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sample(pb.log_post, n_steps=n_steps, n_ensembles=n_ens, n_walkers=n_walkers,
+           init=init, seed=0, check_every=100)
+    return t_naive, time.perf_counter() - t0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--processes", type=int, default=1,
@@ -78,6 +107,11 @@ def main(argv=None) -> int:
           f"({n / t_vec:9.0f} sets/s)")
     print(f"  scalar loop (baseline)       : {t_loop:8.3f} s   "
           f"({n / t_loop:9.0f} sets/s)   speed-up x{t_loop / t_vec:.1f}")
+    t_naive, t_fast = _reduced_mcmc(pb, truth)
+    print("reduced MCMC (4 ensembles x 32 walkers x 200 steps):")
+    print(f"  naive (emcee per ensemble, scalar log-prob): {t_naive:7.2f} s")
+    print(f"  lock-step engine (one batch per half-step) : {t_fast:7.2f} s   "
+          f"speed-up x{t_naive / t_fast:.1f}")
     ex = None
     if a.processes > 1:
         from calib.executors import PoolExecutor
@@ -96,6 +130,12 @@ def main(argv=None) -> int:
     print(f"full calibration (MAP + MCMC to the stopping rule, 4 ensembles x 32 walkers, "
           f"{s['diagnostics']['n_steps']} steps, converged={s['diagnostics']['converged']}): "
           f"{t_full:.1f} s (target <= 10 s)")
+    d = s["diagnostics"]
+    print(f"  tau_max {d['tau_max']:.1f} steps, N/tau {d['n_over_tau']:.1f} (rule >= 50), "
+          f"R-hat max {max(d['r_hat'].values()):.4f} (rule < 1.01), burn {d['burn']}")
+    print(f"  per step (4 ensembles): {1e3 * t_full / d['n_steps']:.2f} ms; naive baseline "
+          f"extrapolated to {d['n_steps']} steps: {t_naive * d['n_steps'] / 200:.1f} s "
+          f"(x{t_naive * d['n_steps'] / 200 / t_full:.1f} slower than the full run)")
     for j, n_ in enumerate(pb.space.names):
         p = s["parameters"][n_]
         print(f"  {n_:<10} truth {truth[j]:<10.4g} median {p['median']:<10.4g} "

@@ -307,16 +307,45 @@ class _Walkers:
         self.rs = np.random.RandomState()
         self.rs.set_state(random_state)
 
+    def snapshot(self):
+        return (self.coords.copy(), self.log_prob.copy(),
+                None if self.loglik is None else self.loglik.copy(), self.rs.get_state())
+
+    def restore(self, snap):
+        self.coords, self.log_prob, self.loglik = snap[:3]
+        self.rs.set_state(snap[3])
+
 
 def _lockstep(backends, walkers, starts, stop, evaluate, moves_cdf, store_blobs):
+    """Advance ensemble e from ``starts[e]`` to ``stop`` steps (:func:`_run_block`) and
+    write the block to the emcee backends."""
+    _commit(backends, walkers, _run_block(walkers, starts, stop, evaluate, moves_cdf,
+                                          store_blobs))
+
+
+def _commit(backends, walkers, block):
+    for e, (k, x, lp, ll, acc) in enumerate(block):
+        if k > 0:
+            _append(backends[e], x, lp, ll, acc, walkers[e].rs.get_state())
+
+
+def _run_block(walkers, starts, stop, evaluate, moves_cdf, store_blobs):
     """Advance ensemble e from ``starts[e]`` to ``stop`` steps with emcee's red-blue
     algorithm (``RedBlueMove.propose``, same random draws in the same order per ensemble,
     so the chains equal emcee's bit for bit) while evaluating the proposals of ALL
     ensembles of one half-step in ONE call of ``evaluate`` ((n, n_free) -> (log_prob (n,),
-    loglik (n, n_obs))). The block is written to the emcee backends at the end."""
+    loglik (n, n_obs))). Updates ``walkers`` in place; returns per ensemble
+    (k, chain (k, nw, nd), log_prob (k, nw), loglik (k, nw, n_obs) or None, accepted (nw,))
+    for :func:`_commit`."""
     moves, cdf = moves_cdf
     n_e = len(walkers)
     nw, nd = walkers[0].coords.shape
+    starts = [min(int(s), stop) for s in starts]
+    m0 = moves[0]
+    if (len(moves) == 1 and type(m0) is emcee.moves.StretchMove and m0.nsplits == 2
+            and len(set(starts)) == 1):
+        return _stretch_block(walkers, stop - starts[0], evaluate, float(m0.a),
+                              bool(m0.randomize_split), store_blobs)
     lo = min(starts)
     n_blk = stop - lo
     buf_x = [np.empty((stop - s, nw, nd)) for s in starts]
@@ -370,11 +399,73 @@ def _lockstep(backends, walkers, starts, stop, evaluate, moves_cdf, store_blobs)
             if store_blobs:
                 buf_ll[e][i] = w.loglik
             acc_tot[e] += plan[e][2]
-    for e in range(n_e):
-        k = stop - starts[e]
-        if k > 0:
-            _append(backends[e], buf_x[e], buf_lp[e], buf_ll[e], acc_tot[e],
-                    walkers[e].rs.get_state())
+    return [(stop - starts[e], buf_x[e], buf_lp[e], buf_ll[e], acc_tot[e])
+            for e in range(n_e)]
+
+
+def _stretch_block(walkers, n, evaluate, a, randomize, store_blobs):
+    """:func:`_run_block` for the default move (stretch, 2 splits, all ensembles at the
+    same iteration): the same per-ensemble random draws in the same order as
+    ``StretchMove`` + ``RedBlueMove.propose``, the array work done for all ensembles at
+    once (shapes (n_ensembles, n_walkers / 2, n_free))."""
+    n_e = len(walkers)
+    nw, nd = walkers[0].coords.shape
+    h = nw // 2
+    X = np.stack([w.coords for w in walkers])
+    LP = np.stack([w.log_prob for w in walkers])
+    LL = np.stack([w.loglik for w in walkers]) if store_blobs else None
+    rss = [w.rs for w in walkers]
+    bx = np.empty((n_e, n, nw, nd))
+    blp = np.empty((n_e, n, nw))
+    bll = np.empty((n_e, n) + LL.shape[1:]) if store_blobs else None
+    acc_tot = np.zeros((n_e, nw))
+    base = np.arange(nw) % 2
+    ar = np.arange(n_e)[:, None]
+    idx = np.empty((n_e, 2, h), dtype=np.intp)
+    zz = np.empty((n_e, h))
+    rint = np.empty((n_e, h), dtype=np.intp)
+    u = np.empty((n_e, h))
+    for i in range(n):
+        for e, rs in enumerate(rss):
+            rs.random_sample()  # emcee's choice of the (only) move
+            inds = base.copy()
+            if randomize:
+                rs.shuffle(inds)
+            idx[e, 0] = np.flatnonzero(inds == 0)
+            idx[e, 1] = np.flatnonzero(inds == 1)
+        acc = np.zeros((n_e, nw), dtype=bool)
+        for split in (0, 1):
+            si, ci = idx[:, split], idx[:, 1 - split]
+            for e, rs in enumerate(rss):
+                zz[e] = ((a - 1.0) * rs.rand(h) + 1) ** 2.0 / a
+                rint[e] = rs.randint(h, size=(h,))
+            s_ = X[ar, si]
+            c_ = X[ar, np.take_along_axis(ci, rint, axis=1)]
+            q = c_ - (c_ - s_) * zz[..., None]
+            f = (nd - 1.0) * np.log(zz)
+            nlp, nll = evaluate(q.reshape(-1, nd))
+            nlp = nlp.reshape(n_e, h)
+            for e, rs in enumerate(rss):
+                u[e] = rs.rand(h)
+            ok = f + nlp - LP[ar, si] > np.log(u)
+            r_, c2 = np.nonzero(ok)
+            t_ = si[r_, c2]
+            X[r_, t_] = q[r_, c2]
+            LP[r_, t_] = nlp[r_, c2]
+            if store_blobs:
+                LL[r_, t_] = nll.reshape((n_e, h) + LL.shape[2:])[r_, c2]
+            acc[r_, t_] = True
+        bx[:, i] = X
+        blp[:, i] = LP
+        if store_blobs:
+            bll[:, i] = LL
+        acc_tot += acc
+    for e, w in enumerate(walkers):
+        w.coords, w.log_prob = X[e].copy(), LP[e].copy()
+        if store_blobs:
+            w.loglik = LL[e].copy()
+    return [(n, bx[e], blp[e], None if bll is None else bll[e], acc_tot[e])
+            for e in range(n_e)]
 
 
 def _append(be, x, lp, ll, acc, rstate):
@@ -653,40 +744,76 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
             s.run_mcmc(states.pop(e, None), k, skip_initial_state_check=resumed,
                        progress=False)
 
+    def check(cur, hist):
+        """The convergence check at ``cur`` (reads the backends only: thread-safe)."""
+        hist = [h for h in hist if h[0] < cur]
+        b = _window(cur, hist, burn, burn_tau)
+        tau = np.array([_tau(be, b) for be in backends])
+        tmax = _nanmax(tau)
+        conv = False
+        if n_steps is None:
+            conv = _converged(backends, cur, b, tmax, hist, min_tau_multiple,
+                              burn is not None, burn_tau, tau_rtol, rhat_max)
+        return hist, b, tau, tmax, conv
+
     tau, converged, b = np.full((n_ensembles, nd), np.nan), False, 0
     cur = int(min(be.iteration for be in backends))
-    while True:
-        iters = {int(be.iteration) for be in backends}
-        if len(iters) == 1 and cur > 0 and (cur % check_every == 0 or cur == target):
-            history = [h for h in history if h[0] < cur]
-            b = _window(cur, history, burn, burn_tau)
-            tau = np.array([_tau(be, b) for be in backends])
-            tmax = _nanmax(tau)
-            if n_steps is None:
-                converged = _converged(backends, cur, b, tmax, history, min_tau_multiple,
-                                       burn is not None, burn_tau, tau_rtol, rhat_max)
-            history.append((cur, tmax))
-            if path is not None:
-                tot = EvalCounts(**vars(counts0))
-                tot.add(_diff(log_post.counts, counts_start))
-                _write_attrs(path, **{_COUNTS_ATTR: {k: int(v) for k, v in vars(tot).items()},
-                                      _HISTORY_ATTR: history})
-            if progress:
-                acc = np.mean([be.accepted / float(be.iteration) for be in backends])
-                print(f"[isocal] step {cur}: burn={b} tau_max={tmax:.1f} "
-                      f"N/tau={(cur - b) / tmax:.1f} acceptance={acc:.2f} "
-                      f"converged={converged}", file=sys.stderr)
-            if converged or cur >= target:
-                break
-        nxt = min(target, (cur // check_every + 1) * check_every)
-        if fast is None:
-            for e in range(n_ensembles):
-                advance(e, nxt)
-        else:
-            its = [int(be.iteration) for be in backends]
-            if min(its) < nxt:
-                _lockstep(backends, walkers, its, nxt, evaluate, fast, store_blobs)
-        cur = nxt
+    pool_ = None
+    try:
+        while True:
+            iters = {int(be.iteration) for be in backends}
+            if len(iters) == 1 and cur > 0 and (cur % check_every == 0 or cur == target):
+                nxt = min(target, (cur // check_every + 1) * check_every)
+                counts_chk = EvalCounts(**vars(log_post.counts))
+                block = None
+                if fast is not None and cur < target:
+                    # speculative: sample the next block on this thread while the check
+                    # (FFTs, R-hat ranks: numpy releases the GIL) runs on the other core;
+                    # the block is committed only if the check says "go on"
+                    if pool_ is None:
+                        from concurrent.futures import ThreadPoolExecutor
+                        pool_ = ThreadPoolExecutor(1)
+                    fut = pool_.submit(check, cur, history)
+                    snap = [w.snapshot() for w in walkers]
+                    block = _run_block(walkers, [cur] * n_ensembles, nxt, evaluate, fast,
+                                       store_blobs)
+                    history, b, tau, tmax, converged = fut.result()
+                else:
+                    history, b, tau, tmax, converged = check(cur, history)
+                history.append((cur, tmax))
+                if path is not None:
+                    tot = EvalCounts(**vars(counts0))
+                    tot.add(_diff(counts_chk, counts_start))
+                    _write_attrs(path, **{_COUNTS_ATTR: {k: int(v)
+                                                          for k, v in vars(tot).items()},
+                                          _HISTORY_ATTR: history})
+                if progress:
+                    acc = np.mean([be.accepted / float(be.iteration) for be in backends])
+                    print(f"[isocal] step {cur}: burn={b} tau_max={tmax:.1f} "
+                          f"N/tau={(cur - b) / tmax:.1f} acceptance={acc:.2f} "
+                          f"converged={converged}", file=sys.stderr)
+                if converged or cur >= target:
+                    if block is not None:  # undo the speculative block
+                        for w, sn in zip(walkers, snap, strict=True):
+                            w.restore(sn)
+                        log_post.counts = counts_chk
+                    break
+                if block is not None:
+                    _commit(backends, walkers, block)
+                    cur = nxt
+                    continue
+            nxt = min(target, (cur // check_every + 1) * check_every)
+            if fast is None:
+                for e in range(n_ensembles):
+                    advance(e, nxt)
+            else:
+                its = [int(be.iteration) for be in backends]
+                if min(its) < nxt:
+                    _lockstep(backends, walkers, its, nxt, evaluate, fast, store_blobs)
+            cur = nxt
+    finally:
+        if pool_ is not None:
+            pool_.shutdown()
 
     if n_steps is not None:
         converged = False
