@@ -4,17 +4,23 @@ s.d.o.f. modal table with the modal-table likelihood (equivalent linearisation).
 Run: ``python benchmarks/bench_calibrate.py [--processes 2]``. Target: <= 10 s on 2 cores
 for the full run (MAP + adaptive ensemble MCMC to 50 tau and R-hat < 1.01, no report).
 
-In the same run, on a reduced problem (the same posterior, 200 steps of one ensemble of 32
-walkers), it times the vectorised log posterior (one call per half-ensemble, as emcee's
-red-blue move calls it) against the naive baseline: a Python loop calling the log
-posterior one parameter set at a time (emcee's ``vectorize=False``). The ratio, not the
-absolute time, is the portable number.
+In the same run, on reduced problems: (1) the vectorised log posterior (one call per
+half-ensemble) against a Python loop calling it one parameter set at a time (emcee's
+``vectorize=False``); (2) 200 steps of 4 ensembles x 32 walkers with the naive baseline
+(one ``emcee.EnsembleSampler`` per ensemble, scalar log-probability) against the
+lock-step engine of ``calib.sampling`` (one log-posterior batch for all ensembles per
+half-step, bit-identical chains). The ratios, not the absolute times, are portable.
 
-Measured (2026-12-13, 2 shared cores, load ~1): vectorised 48 k sets/s vs scalar loop
-3.6 k sets/s (x13); full run 38 s for 5600 steps (tau ~ 100 steps with the alpha-eps_gamma
-correlation, the rule needs 50 tau x 4 ensembles): the 10 s target is NOT met. Per
-ensemble step ~1.7 ms, of which 2 x 0.33 ms is the log posterior and the rest emcee and
-the sampler's bookkeeping.
+Measured (2026-12-13 03:32 UTC, 2 cores shared with other jobs, load average ~3.3):
+vectorised 45 k sets/s vs scalar loop 3.0 k sets/s (x15); reduced MCMC naive 7.8 s vs
+engine 0.29 s (x27); full run 22.5 s (was 38.5-55 s with emcee driving each ensemble)
+for 5600 steps, tau_max 102, N/tau 51.9, R-hat max 1.003 - the same chains and stopping
+point as before. The 10 s target is NOT met on this loaded machine: the stopping rule
+needs 53 tau ~ 5400 steps (tau ~ 100 from the alpha-eps_gamma ridge; DE/DE-snooker moves
+give tau ~ 122, no better), the log posterior is ~80 % of the sampling time (~1 ms per
+step for 2 x 64 sets), the tau/R-hat checks (~0.3 s each at the end) run on the second
+core while the next block is sampled, and calibrate's post-processing (arviz import,
+diagnostics.check, InferenceData, netCDF) adds ~3 s.
 """
 
 from __future__ import annotations
