@@ -108,25 +108,36 @@ class LogPosterior:
         n = theta.shape[0]
         lp = self.space.log_prior(theta)
         lp = np.where(np.isnan(lp), -np.inf, lp)
-        inside = np.isfinite(lp) & np.all(np.isfinite(theta), axis=1)
-        ll = np.full((n, self.n_obs), -np.inf)
-        c = EvalCounts(n_evals=n, n_outside=int(n - inside.sum()))
-        if np.any(inside):
-            full = self.space.full_theta(theta[inside])[:, self._perm]
+        inside = np.isfinite(lp) & np.isfinite(theta).all(axis=1)
+        n_in = int(np.count_nonzero(inside))
+        c = EvalCounts(n_evals=n, n_outside=n - n_in)
+        every = n_in == n  # the usual case: no copies of theta / ll
+        if n_in:
+            full = self.space.full_theta(theta if every else theta[inside])[:, self._perm]
             part = np.asarray(self.likelihood.log_likelihood_pointwise(full), dtype=float)
             if part.shape != (full.shape[0], self.n_obs):
                 raise ParameterError(
                     f"{type(self.likelihood).__name__}.log_likelihood_pointwise",
                     f"an array of shape ({full.shape[0]}, {self.n_obs})",
                     f"shape {part.shape}")
-            bad = np.any(np.isnan(part) | (part == np.inf), axis=1)
-            c.n_nan = int(bad.sum())
-            part = np.where(np.isnan(part) | (part == np.inf), -np.inf, part)
-            part[bad] = -np.inf
-            c.n_invalid = int(np.sum(np.any(part == -np.inf, axis=1) & ~bad))
-            ll[inside] = part
+            nan = np.isnan(part) | (part == np.inf)
+            bad = nan.any(axis=1)
+            c.n_nan = int(np.count_nonzero(bad))
+            if c.n_nan:
+                part = np.where(nan, -np.inf, part)
+                part[bad] = -np.inf
+            c.n_invalid = int(np.count_nonzero((part == -np.inf).any(axis=1) & ~bad))
+            if every:
+                ll = part
+            else:
+                ll = np.full((n, self.n_obs), -np.inf)
+                ll[inside] = part
+        else:
+            ll = np.full((n, self.n_obs), -np.inf)
         with np.errstate(invalid="ignore"):
-            total = self.temperature * np.sum(ll, axis=1)
+            total = np.sum(ll, axis=1)
+            if self.temperature != 1.0:  # 1.0 * x == x exactly: skipped
+                total = self.temperature * total
         out = np.where(inside, lp + total, -np.inf)
         out = np.where(np.isnan(out), -np.inf, out)
         return out, ll, c
