@@ -127,6 +127,22 @@ class LikelihoodBuilder:
             lv = np.asarray(self.dataset.modal.level_rms_n, float)
             self.levels = np.unique(lv[np.isfinite(lv)])
 
+    def __getstate__(self):
+        """Pickle by data-set path (``sim.dataset.Dataset`` holds read-only mappings that do
+        not pickle): process pools re-read the data set in each worker."""
+        st = dict(self.__dict__)
+        path = getattr(self.dataset, "path", None)
+        if path is None:
+            raise ParameterError("dataset", "a data set read from disk (with a path) to "
+                                 "ship the loop to worker processes")
+        st["dataset"] = str(path)
+        return st
+
+    def __setstate__(self, st):
+        st = dict(st)
+        st["dataset"] = load_dataset(st["dataset"])
+        self.__dict__.update(st)
+
     def level_split(self):
         """(train, test) level index sets: every other level ascending (lowest and highest
         in train when the count is odd)."""
