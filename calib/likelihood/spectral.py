@@ -522,6 +522,20 @@ class _RunSpectra:
     extra: dict = field(default_factory=dict)
 
 
+def checked_runs(runs, channels) -> tuple[list, list]:
+    """``runs`` and ``channels`` as lists, every run holding a record of every channel."""
+    runs = list(runs)
+    if not runs or not all(isinstance(r, RunData) for r in runs):
+        raise ParameterError("runs", "a non-empty sequence of RunData", runs)
+    channels = list(channels)
+    for ch in channels:
+        for r in runs:
+            if ch.name not in r.responses:
+                raise ParameterError(f"runs[{r.label}].responses", f"a record of channel "
+                                     f"'{ch.name}'", sorted(r.responses))
+    return runs, channels
+
+
 class SpectralLikelihood(Likelihood):
     """Complex Gaussian likelihood of measured H1 FRFs with the Bendat-Piersol variance.
 
@@ -558,15 +572,7 @@ class SpectralLikelihood(Likelihood):
                  frf_method: str = "linearized", min_rel_sd: float = 1e-4, n_quad: int = 12,
                  tol: float = 1e-9, simulator_options=None, noise: str = "student-t",
                  skip_s: float | None = None):
-        runs = list(runs)
-        if not runs or not all(isinstance(r, RunData) for r in runs):
-            raise ParameterError("runs", "a non-empty sequence of RunData", runs)
-        channels = list(channels)
-        for ch in channels:
-            for r in runs:
-                if ch.name not in r.responses:
-                    raise ParameterError(f"runs[{r.label}].responses", f"a record of channel "
-                                         f"'{ch.name}'", sorted(r.responses))
+        runs, channels = checked_runs(runs, channels)
         if noise not in ("student-t", "gaussian"):
             raise ParameterError("noise", "'student-t' or 'gaussian'", noise)
         self.noise = noise

@@ -69,6 +69,7 @@ from .spectral import (
     _as_iso,
     _Columns,
     channels_from_dataset,
+    checked_runs,
     rig_of_dataset,
     runs_from_dataset,
 )
@@ -240,15 +241,7 @@ class TimeDomainLikelihood(Likelihood):
     def __init__(self, runs: Sequence[RunData], structure, isolator, channels, *,
                  rig_params=(), noise_names=None, block_s: float = 1.0, decimate: int = 1,
                  skip_s: float | None = None, **simulator):
-        runs = list(runs)
-        if not runs or not all(isinstance(r, RunData) for r in runs):
-            raise ParameterError("runs", "a non-empty sequence of RunData", runs)
-        channels = list(channels)
-        for ch in channels:
-            for r in runs:
-                if ch.name not in r.responses:
-                    raise ParameterError(f"runs[{r.label}].responses", f"a record of channel "
-                                         f"'{ch.name}'", sorted(r.responses))
+        runs, channels = checked_runs(runs, channels)
         if isinstance(decimate, bool) or int(decimate) != decimate or decimate < 1:
             raise ParameterError("decimate", "an integer >= 1", decimate)
         self.q = int(decimate)
