@@ -345,7 +345,13 @@ def _hessian(tz, z, h=1e-3):
         for j in range(i, n):
             a, b, c, d = v[k:k + 4]
             k += 4
-            H[i, j] = H[j, i] = (a - b - c + d) / (4 * h * h)
+            if np.isfinite(a) and np.isfinite(b) and np.isfinite(c) and np.isfinite(d):
+                H[i, j] = H[j, i] = (a - b - c + d) / (4 * h * h)
+            elif i == j:
+                # a stencil point left the support (a hard bound within h of the mode):
+                # the Laplace proposal stays within ~h of the mode in that direction and
+                # the importance weights correct the rest; never a NaN curvature
+                H[i, i] = -1.0 / (h * h)
     return H
 
 
