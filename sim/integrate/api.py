@@ -170,7 +170,10 @@ def _force(force) -> np.ndarray:
     if not np.all(np.isfinite(f)):
         raise ParameterError("force", "finite samples (N); found NaN/inf at index "
                              f"{int(np.argmin(np.isfinite(f)))}")
-    return np.ascontiguousarray(f)
+    # a writable C array always: a read-only force (np.load mmap, broadcast view) would
+    # otherwise be a second numba specialisation of the kernel (same code, compiled again)
+    return np.array(f, dtype=float, order="C", copy=not (f.flags.c_contiguous
+                                                         and f.flags.writeable))
 
 
 def _positive(name, value, unit, *, allow_inf=False) -> float:
@@ -340,9 +343,13 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
     n_valid = np.zeros(n_sets, np.int64)
     steps = np.zeros(n_sets, np.int64)
     s0 = np.concatenate([s0, z0[parts.lin_state_idx]])
-    S0 = np.ascontiguousarray(np.broadcast_to(s0, (n_sets, s0.size)))
-    Z0 = np.ascontiguousarray(np.broadcast_to(z0[parts.rest_state_idx],
-                                              (n_sets, parts.n_states)))
+    # np.array copies: writable C arrays for every n_sets. (ascontiguousarray of a
+    # broadcast view returns the *read-only* view itself when n_sets == 1 -- a size-1 axis
+    # counts as contiguous -- and a writable copy otherwise: numba types read-only arrays
+    # differently, so the kernel was compiled a second time when n_sets went 1 -> 8.)
+    S0 = np.array(np.broadcast_to(s0, (n_sets, s0.size)), dtype=float, order="C")
+    Z0 = np.array(np.broadcast_to(z0[parts.rest_state_idx], (n_sets, parts.n_states)),
+                  dtype=float, order="C")
     n_thr = _n_threads(threads, n_sets)
     size = -(-n_sets // n_thr)
     if cb is not None:
