@@ -25,8 +25,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import optimize
 
+from calib.laplace import laplace
 from calib.likelihood.spectral import SpectralLikelihood
 from calib.likelihood.timedomain import TimeDomainLikelihood
 from calib.posterior import LogPosterior
@@ -57,38 +57,15 @@ def _plan(duration):
 
 
 def _map(f, x0, scale):
-    x0, s = np.asarray(x0, float), np.asarray(scale, float)
-    P = x0.size
+    """MAP + Laplace covariance (``calib.laplace.laplace``) and the batched calls it took."""
+    n = [0]
 
-    def fg(z):
-        x = x0 + s * z
-        v = f(np.vstack([x, x + np.diag(s * 1e-4), x - np.diag(s * 1e-4)]))
-        if not np.isfinite(v[0]):
-            return 1e300, np.zeros(P)
-        g = (v[1:P + 1] - v[P + 1:]) / 2e-4
-        return -v[0], -np.where(np.isfinite(g), g, 0.0)
+    def counted(x):
+        n[0] += 1
+        return f(x)
 
-    r = optimize.minimize(fg, np.zeros(P), jac=True, method="BFGS",
-                          options={"gtol": 1e-5, "maxiter": 300})
-    x = x0 + s * r.x
-    h = s * 1e-3
-    cov = np.diag(s**2)
-    for _ in range(2):
-        E = np.eye(P) * h
-        pts = [x] + [x + a * E[i] + b * E[j] for i in range(P) for j in range(P)
-                     for a in (1, -1) for b in (1, -1)]
-        v = f(np.array(pts))
-        H = np.empty((P, P))
-        k = 1
-        for i in range(P):
-            for j in range(P):
-                pp, pm, mp, mm = v[k:k + 4]
-                k += 4
-                H[i, j] = (pp - pm - mp + mm) / (4 * h[i] * h[j])
-        w, V = np.linalg.eigh(-H)
-        cov = (V / np.clip(w, 1e-300, None)) @ V.T
-        h = 0.2 * np.sqrt(np.diag(cov))
-    return x, cov, r.nfev
+    r = laplace(counted, x0, scale, refine=2)
+    return r.x, r.cov, n[0]
 
 
 def _posterior(name, lik, n_walkers, n_steps, seed=0):
@@ -116,7 +93,8 @@ def _posterior(name, lik, n_walkers, n_steps, seed=0):
                  burn=n_steps // 3, init=init, seed=seed, store_blobs=True)
     t_mc = time.perf_counter() - t1
     d = res.flat_samples()
-    print(f"\n{name}: {lik.n_obs} pointwise terms; MAP {t_map:.1f} s ({nfev} gradient calls), "
+    print(f"\n{name}: {lik.n_obs} pointwise terms; MAP {t_map:.1f} s ({nfev} batched "
+          f"likelihood calls), "
           f"emcee {n_walkers} walkers x {n_steps} steps {t_mc:.1f} s "
           f"(acceptance {np.mean(res.acceptance_fraction):.2f}); total "
           f"{t_map + t_mc:.1f} s")

@@ -16,8 +16,8 @@ Eq. 8: posterior by the Laplace approximation at the MAP in (k_d, c, alpha, log 
 
 import numpy as np
 import pytest
-from scipy import optimize
 
+from calib.laplace import laplace as calib_laplace
 from calib.likelihood.spectral import SpectralLikelihood
 from calib.posterior import LogPosterior
 from calib.sampling import sample
@@ -73,48 +73,12 @@ def check_recovery(draws, truth, names):
         assert abs(med - truth[j]) < 2 * sd, (n, med, truth[j], sd)
 
 
-def batched_hessian(f, x, h):
-    """Central-difference gradient and Hessian of f ((M, P) -> (M,)) in ONE batched call."""
-    P = x.size
-    E = np.eye(P) * h
-    pts = [x] + [x + s * E[i] for i in range(P) for s in (1, -1)]
-    pairs = [(i, j) for i in range(P) for j in range(i + 1, P)]
-    pts += [x + a * E[i] + b * E[j] for i, j in pairs for a, b in
-            ((1, 1), (1, -1), (-1, 1), (-1, -1))]
-    v = f(np.array(pts))
-    H = np.empty((P, P))
-    for i in range(P):
-        H[i, i] = (v[1 + 2 * i] - 2 * v[0] + v[2 + 2 * i]) / h[i] ** 2
-    for k, (i, j) in enumerate(pairs):
-        a, b, c, d = v[1 + 2 * P + 4 * k: 5 + 2 * P + 4 * k]
-        H[i, j] = H[j, i] = (a - b - c + d) / (4 * h[i] * h[j])
-    return H
-
-
 def laplace(f, x0, scale):
-    """MAP (BFGS on x0 + scale z, gradients by batched central differences) and the
-    Laplace covariance -H^-1 (FD steps refined to 0.2 posterior sd)."""
-    x0, s = np.asarray(x0, float), np.asarray(scale, float)
-    P = x0.size
-
-    def fg(z):
-        x = x0 + s * z
-        v = f(np.vstack([x, x + np.diag(s * 1e-4), x - np.diag(s * 1e-4)]))
-        if not np.isfinite(v[0]):
-            return 1e300, np.zeros(P)
-        g = (v[1:P + 1] - v[P + 1:]) / 2e-4
-        return -v[0], -np.where(np.isfinite(g), g, 0.0)
-
-    r = optimize.minimize(fg, np.zeros(P), jac=True, method="BFGS",
-                          options={"gtol": 1e-5, "maxiter": 400})
-    x = x0 + s * r.x
-    h = s * 1e-3
-    for _ in range(3):
-        H = batched_hessian(f, x, h)
-        cov = np.linalg.inv(-H)
-        assert np.all(np.linalg.eigvalsh(-H) > 0), "MAP is not a local maximum"
-        h = 0.2 * np.sqrt(np.diag(cov))
-    return x, cov
+    """MAP and Laplace covariance -H^-1 (``calib.laplace.laplace``: batched central
+    differences, FD steps refined to 0.2 posterior sd)."""
+    r = calib_laplace(f, x0, scale)
+    assert r.converged, "MAP is not a local maximum"
+    return r.x, r.cov
 
 
 def laplace_draws(x, cov, n=20000, seed=0):

@@ -1,8 +1,11 @@
-"""The finite-difference Hessian of the discrepancy loop's Laplace step."""
+"""calib.laplace: the finite-difference Hessian of the loop's Laplace step and the MAP +
+Laplace covariance of a batched log density (exact for Gaussians)."""
 
 import numpy as np
+import pytest
 
-from calib.discrepancy.loop import _hessian
+from calib.laplace import BatchTarget, laplace, optimise
+from calib.laplace import hessian as _hessian
 
 
 class _Quadratic:
@@ -32,3 +35,43 @@ def test_a_hard_bound_within_the_stencil_gives_a_finite_tight_curvature():
     assert np.all(np.isfinite(H))
     assert H[0, 0] <= -1.0 / h**2 * (1 - 1e-12)       # tight towards the bound
     np.testing.assert_allclose(H[1, 1], -0.25, rtol=1e-6)  # the free direction is exact
+
+
+def _gaussian(mean, cov, lower=None):
+    P = np.linalg.inv(cov)
+
+    def f(x):
+        d = np.atleast_2d(x) - mean
+        v = -0.5 * np.einsum("ni,ij,nj->n", d, P, d)
+        return v if lower is None else np.where(d[:, 0] + mean[0] < lower, -np.inf, v)
+    return f
+
+
+def test_laplace_of_a_correlated_gaussian_is_exact():
+    # physical-scale axes (a stiffness and a damping) with correlation -0.8: the mode and
+    # covariance of a Gaussian are what the Laplace approximation must return exactly
+    mean = np.array([81e3, 20.0])
+    sd = np.array([150.0, 0.4])
+    cov = np.array([[1.0, -0.8], [-0.8, 1.0]]) * np.outer(sd, sd)
+    r = laplace(_gaussian(mean, cov), mean * [1.01, 0.9], mean * [1e-2, 1e-1])
+    assert r.converged
+    np.testing.assert_allclose(r.x, mean, rtol=0, atol=1e-3 * sd.max())
+    np.testing.assert_allclose(r.cov, cov, rtol=1e-4, atol=1e-8 * sd.max() ** 2)
+    np.testing.assert_allclose(r.sd, sd, rtol=1e-4)
+
+
+def test_optimise_treats_the_outside_of_the_support_as_a_wall():
+    # support x >= 0 containing the mode 1.5; a NaN answer (a broken model region) is -inf
+    # too, so the optimiser is never steered by NaN
+    g = _gaussian(np.array([1.5]), np.eye(1) * 0.25, lower=0.0)
+
+    def f(x):
+        v = g(x)
+        return np.where(np.atleast_2d(x)[:, 0] > 5.0, np.nan, v)
+
+    t = BatchTarget(f)
+    assert t(np.array([-0.5])) == 1e300 and t(np.array([6.0])) == 1e300
+    assert np.all(t.batch(np.array([[6.0], [-1.0]])) == -np.inf)
+    z, fz = optimise(t, np.array([4.0]))
+    assert z[0] == pytest.approx(1.5, abs=1e-4)
+    assert fz == pytest.approx(0.0, abs=1e-7)

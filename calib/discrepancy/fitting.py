@@ -1,0 +1,187 @@
+"""Calibrating one model for the discrepancy loop: MAP, Laplace + importance sampling, LOO.
+
+:func:`fit_model` (the loop's step 1, see :mod:`calib.discrepancy.loop`): MAP in the scaled
+unconstrained coordinates of :class:`calib.laplace.TargetZ`, a multivariate-t Laplace
+proposal (df = 5) at the mode, PSIS-smoothed importance weights (``arviz.psislw``),
+``n_draws`` draws by systematic resampling, their pointwise log-likelihood -> PSIS-LOO.
+:func:`heldout_error` refits on the training levels and predicts the others;
+:func:`level_trend` is the fitted model's f_1 / zeta_1 change over the levels (for the
+physical reading of a candidate).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim.errors import ParameterError
+
+from ..diagnostics import import_arviz
+from ..laplace import BIG, TargetZ, hessian, optimise
+from ..likelihood.modal_table import ModalPredictor
+from ..models import ModelSpec, resolve_model
+from ..posterior import LogPosterior
+from ..sampling import find_map
+from . import ranking
+from .builder import LikelihoodBuilder, normalised_errors
+
+__all__ = ["ModelFit", "fit_model", "heldout_error", "level_trend"]
+
+
+@dataclass
+class ModelFit:
+    """A calibrated model: MAP, posterior draws, pointwise log-likelihood, LOO, errors.
+
+    Attributes:
+        spec: the model; names: free parameter names (columns of ``draws``).
+        theta_map: {name: value} MAP (SI); draws: (S, n_free) posterior draws.
+        loo: :class:`calib.discrepancy.ranking.LooResult`; errors: normalised errors
+            ({"all", per observable}) at the MAP; is_pareto_k: Pareto k of the
+            importance weights of the Laplace proposal (> 0.7: approximation poor).
+        elpd: loo.elpd.
+    """
+
+    spec: ModelSpec
+    names: tuple
+    theta_map: dict
+    draws: np.ndarray
+    loo: ranking.LooResult
+    errors: dict
+    is_pareto_k: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def elpd(self) -> float:
+        return self.loo.elpd
+
+    @property
+    def error(self) -> float:
+        return float(self.errors["all"])
+
+
+
+def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rng=0,
+              n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6) -> ModelFit:
+    """Calibrate ``spec``: MAP, Laplace + importance sampling, LOO, errors (module doc).
+
+    Args:
+        builder: the data (:class:`LikelihoodBuilder`).
+        spec: the model (as given; :func:`diagnose` strips model-error scales).
+        start: warm start ``{name: value}``; parameters not in it start at their prior's
+            0.05 and 0.5 quantiles (two starts). None: multi-start MAP from prior draws.
+        rng: seed. n_draws: posterior draws kept; n_proposal: importance-sampling draws.
+    """
+    spec = resolve_model(spec)
+    rng = np.random.default_rng(rng)
+    lik, space = builder(spec)
+    lp = LogPosterior(space, lik)
+    tz = TargetZ(lp)
+    if start is None:
+        m = find_map(lp, rng=rng, n_starts=n_starts)
+        starts = [m.theta]
+    else:
+        starts = []
+        for q in (0.05, 0.5):
+            u = np.full(space.n_free, q)
+            th = space.ppf(u[None])[0]
+            for j, n in enumerate(space.names):
+                if n in start and np.isfinite(start[n]):
+                    th[j] = start[n]
+            starts.append(th)
+    best = None
+    for th in starts:
+        z0 = tz.to_u(np.asarray(th, float))[0]
+        if not np.all(np.isfinite(z0)):
+            continue
+        r = optimise(tz, z0)
+        if best is None or r[1] < best[1]:
+            best = r
+    if best is None or not best[1] < BIG:
+        raise ParameterError("start", f"a start with a finite posterior for model "
+                             f"'{spec.name}'")
+    df = 5.0
+    for attempt in range(3):
+        zmap = best[0]
+        H = hessian(tz, zmap)
+        w, V = np.linalg.eigh(-0.5 * (H + H.T))
+        w = np.maximum(w, 1e-8 * max(1.0, float(np.max(np.abs(w)))))
+        cov = (V / w) @ V.T
+        L = np.linalg.cholesky(cov + 1e-300 * np.eye(zmap.size))
+        g = rng.standard_normal((n_proposal, zmap.size))
+        chi = rng.chisquare(df, n_proposal)
+        z = zmap + (g @ L.T) / np.sqrt(chi / df)[:, None]
+        tgt = tz.batch(z)
+        k = int(np.argmax(np.where(np.isfinite(tgt), tgt, -np.inf)))
+        # guard: a proposal above the "MAP" means the optimiser stopped early; restart
+        # from it (at most twice) so that the Laplace centre is the mode
+        if attempt == 2 or not tgt[k] > -best[1] + 1e-6:
+            break
+        r = optimise(tz, z[k])
+        best = r if r[1] < -tgt[k] else (z[k], float(-tgt[k]))
+    d = np.linalg.solve(L, (z - zmap).T).T
+    logq = -0.5 * (df + zmap.size) * np.log1p(np.sum(d * d, axis=1) / df)
+    lw = np.where(np.isfinite(tgt), tgt - logq, -np.inf)
+    az = import_arviz()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lws, khat = az.psislw(lw - np.max(lw[np.isfinite(lw)]))
+    p = np.exp(lws - np.max(lws))
+    p /= p.sum()
+    # systematic resampling (low variance) of n_draws draws
+    u = (rng.random() + np.arange(n_draws)) / n_draws
+    idx = np.minimum(np.searchsorted(np.cumsum(p), u), n_proposal - 1)
+    theta = tz.to_theta(z[idx])
+    ll = lp.evaluate(theta)[1]
+    ok = np.all(np.isfinite(ll), axis=1)
+    theta, ll = theta[ok], ll[ok]
+    tmap = tz.to_theta(zmap)[0]
+    full = space.full_theta(tmap[None])
+    perm = [space.order.index(n) for n in lik.param_names]
+    errs = normalised_errors(lik, full[:, perm])
+    ess = 1.0 / float(np.sum(p * p))
+    return ModelFit(spec, space.names, dict(zip(space.names, tmap.tolist(), strict=True)),
+                    theta, ranking.loo(ll), errs, float(khat),
+                    {"is_ess": ess, "n_obs": int(lik.n_obs), "log_post_map": -best[1]})
+
+
+def heldout_error(builder, spec, theta_map) -> float | None:
+    train, test = builder.level_split()
+    if test.size == 0 or train.size == 0:
+        return None
+    spec = resolve_model(spec)
+    lik, space = builder(spec, levels=train)
+    lp = LogPosterior(space, lik)
+    tz = TargetZ(lp)
+    th = np.array([theta_map[n] for n in space.names])
+    z, f = optimise(tz, tz.to_u(th)[0])
+    if not f < BIG:
+        return None
+    lik_t, space_t = builder(spec, levels=test)
+    full = space_t.full_theta(tz.to_theta(z))
+    perm = [space_t.order.index(n) for n in lik_t.param_names]
+    return float(normalised_errors(lik_t, full[:, perm])["all"])
+
+
+def level_trend(builder, spec, theta_map):
+    """Relative change of predicted f_1 and zeta_1 from the lowest to the highest level."""
+    try:
+        rig = builder.rig(spec)
+        names = tuple(spec.isolator.param_names) + spec.rig_free
+        vals = {**dict(spec.fixed_isolator), **theta_map}
+        t = np.array([[vals[n] for n in names]])
+        band = tuple(builder.options.get("band_hz_excitation", (0.0, 1024.0)))
+        if builder.kind == "spectral":
+            r = next(r for r in builder.dataset.runs if r.excitation == "random")
+            band = tuple(r.band_hz) if r.band_hz is not None else band
+        lv = builder.levels[[0, -1]]
+        pr = ModalPredictor(rig, spec.isolator, names, spec.rig_free, levels=lv,
+                            band_hz=band, n_modes=1)
+        f, z, ok = pr(t)
+        if not np.all(ok):
+            return None, None
+        return float(f[0, 1, 0] / f[0, 0, 0] - 1), float(z[0, 1, 0] / z[0, 0, 0] - 1)
+    except Exception:  # noqa: BLE001 - the reading is a courtesy, never a failure
+        return None, None
+

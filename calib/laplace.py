@@ -1,0 +1,235 @@
+"""MAP + Laplace approximation with batched finite differences (one module, every user).
+
+The log densities here are *batched*: ``f(x)`` takes ``(M, P)`` points and returns ``(M,)``
+values, ``-inf`` outside the support (never NaN). Every derivative is a central finite
+difference evaluated in ONE batched call (gradient: 2P + 1 points; Hessian: the 4-point
+cross stencil, 4 P (P + 1) / 2 + 1 points), so a vectorised likelihood pays one call per
+optimiser step instead of 2P + 1.
+
+* :func:`optimise` -- minimise ``-log f`` from ``z0``: L-BFGS-B with the batched
+  gradient, a Nelder-Mead rescue when L-BFGS-B fails (a wall or a non-smooth region);
+  the support's -inf is a wall at ``+BIG``.
+* :func:`hessian` -- the cross-stencil Hessian with a guard: when a stencil point leaves
+  the support (a hard bound within ``h`` of the mode) the off-diagonal term is 0 and the
+  diagonal one ``-1/h^2`` (tight towards the bound), never a NaN curvature.
+* :func:`laplace` -- MAP in ``x = x0 + scale * z`` coordinates and the Laplace covariance
+  ``-H^-1`` with the step refined to 0.2 posterior sd (the scale of the curvature that
+  matters), for a plain log density in physical coordinates.
+* :class:`TargetZ` / :func:`log_jacobian` -- a :class:`calib.posterior.LogPosterior` in
+  *scaled unconstrained* coordinates (``ParameterSpace.to_unconstrained`` divided by a
+  per-axis scale), the coordinates the discrepancy loop fits in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+from scipy.special import expit
+
+__all__ = ["BIG", "log_jacobian", "TargetZ", "BatchTarget", "optimise", "hessian",
+           "laplace", "LaplaceResult"]
+
+#: the value of ``-log f`` outside the support (a wall for the optimisers)
+BIG = 1e300
+
+
+def log_jacobian(space, z):
+    """log |d theta / d z| of ``space.from_unconstrained``, z (N, n) -> (N,)."""
+    out = np.zeros(z.shape[0])
+    for j, (lo, hi) in enumerate(space.bounds):
+        s = z[:, j]
+        if np.isfinite(lo) and np.isfinite(hi):
+            e = expit(s)
+            out += np.log(hi - lo) + np.log(np.maximum(e * (1 - e), 1e-300))
+        elif np.isfinite(lo) or np.isfinite(hi):
+            out += s
+    return out
+
+
+class BatchTarget:
+    """A batched log density ``f`` ((M, P) -> (M,)) as the optimisers' target: ``batch``
+    is ``f`` with non-finite values mapped to -inf; calling it on one point gives
+    ``-log f`` (``BIG`` outside the support)."""
+
+    def __init__(self, f):
+        self.f = f
+
+    def batch(self, u):
+        v = np.asarray(self.f(np.atleast_2d(np.asarray(u, float))), float)
+        return np.where(np.isfinite(v), v, -np.inf)
+
+    def __call__(self, u):
+        v = self.batch(u)[0]
+        return float(-v) if np.isfinite(v) else BIG
+
+
+class TargetZ(BatchTarget):
+    """log posterior + log Jacobian in scaled unconstrained coordinates u = z / scale:
+    z = ``space.to_unconstrained(theta)``; scale = 1 on log/logit axes and the prior's
+    spread (84 % - 50 % quantile) on unbounded axes (e.g. Eq. 8 gamma ~ 1e9 N/m^2), so
+    that finite differences and the optimiser see O(1) coordinates.
+
+    Args:
+        lp: :class:`calib.posterior.LogPosterior` (its ``space`` and ``evaluate``).
+    """
+
+    def __init__(self, lp):
+        self.lp = lp
+        sp = lp.space
+        sc = np.ones(sp.n_free)
+        for j, (lo, hi) in enumerate(sp.bounds):
+            if not (np.isfinite(lo) or np.isfinite(hi)):
+                q = sp.priors[j].ppf(np.array([0.5, 0.8413]))
+                d = float(q[1] - q[0])
+                sc[j] = d if np.isfinite(d) and d > 0 else 1.0
+        self.scale = sc
+        super().__init__(self._log_target)
+
+    def to_u(self, theta):
+        return self.lp.space.to_unconstrained(np.atleast_2d(theta)) / self.scale
+
+    def to_theta(self, u):
+        return self.lp.space.from_unconstrained(np.atleast_2d(u) * self.scale)
+
+    def _log_target(self, u):
+        z = u * self.scale
+        th = self.lp.space.from_unconstrained(z)
+        v = self.lp.evaluate(th)[0]
+        return np.where(np.isfinite(v), v + log_jacobian(self.lp.space, z), -np.inf)
+
+
+def optimise(target, z0, h=1e-5, *, maxiter: int = 1000):
+    """Minimise ``-log target`` from ``z0``.
+
+    L-BFGS-B with a batched central-difference gradient (step ``h``, one vectorised call of
+    2n + 1 points per step); Nelder-Mead from the best point when L-BFGS-B fails.
+
+    Args:
+        target: a :class:`BatchTarget` (``batch`` and ``__call__``).
+        z0: (n,) start. h: finite-difference step (target coordinates).
+        maxiter: L-BFGS-B iterations (Nelder-Mead gets twice as many).
+
+    Returns:
+        (z, f): the best point and its ``-log target`` (``BIG``: no finite point found).
+    """
+    z0 = np.asarray(z0, float)
+    n = z0.size
+    E = np.eye(n) * h
+
+    def fg(z):
+        v = target.batch(np.vstack([z, z + E, z - E]))
+        if not np.all(np.isfinite(v)):
+            f = -v[0] if np.isfinite(v[0]) else BIG
+            return f, np.zeros(n)
+        return -v[0], -(v[1:n + 1] - v[n + 1:]) / (2 * h)
+
+    best = (z0, target(z0))
+    for method in ("L-BFGS-B", "Nelder-Mead"):
+        try:
+            if method == "L-BFGS-B":
+                r = optimize.minimize(fg, best[0], jac=True, method=method,
+                                      options={"maxiter": int(maxiter)})
+            else:
+                r = optimize.minimize(target, best[0], method=method,
+                                      options={"maxiter": 2 * int(maxiter), "xatol": 1e-6,
+                                               "fatol": 1e-6})
+        except (ValueError, FloatingPointError):
+            continue
+        if np.isfinite(r.fun) and r.fun <= best[1]:
+            best = (np.asarray(r.x, float), float(r.fun))
+        if r.success and best[1] < BIG:
+            break
+    return best
+
+
+def hessian(target, z, h=1e-3):
+    """Hessian of ``log target`` at ``z`` by the 4-point cross stencil in ONE batched call.
+
+    Args:
+        target: anything with ``batch`` ((M, n) -> (M,) log density, -inf outside).
+        z: (n,) point. h: step, scalar or (n,) per axis.
+
+    Returns:
+        (n, n) symmetric matrix, always finite (module docstring: the support guard).
+    """
+    z = np.asarray(z, float)
+    n = z.size
+    hv = np.broadcast_to(np.asarray(h, float), (n,))
+    E = np.diag(hv)
+    pts = [z]
+    for i in range(n):
+        for j in range(i, n):
+            for si, sj in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+                pts.append(z + si * E[i] + sj * E[j])
+    v = target.batch(np.array(pts))
+    H = np.zeros((n, n))
+    k = 1
+    for i in range(n):
+        for j in range(i, n):
+            a, b, c, d = v[k:k + 4]
+            k += 4
+            if np.isfinite(a) and np.isfinite(b) and np.isfinite(c) and np.isfinite(d):
+                H[i, j] = H[j, i] = (a - b - c + d) / (4 * hv[i] * hv[j])
+            elif i == j:
+                # a stencil point left the support (a hard bound within h of the mode):
+                # a proposal built on it stays within ~h of the mode in that direction
+                # (importance weights correct the rest); never a NaN curvature
+                H[i, i] = -1.0 / (hv[i] * hv[i])
+    return H
+
+
+@dataclass
+class LaplaceResult:
+    """:func:`laplace`'s answer.
+
+    Attributes:
+        x: (P,) mode; cov: (P, P) Laplace covariance -H^-1 (physical coordinates);
+        hessian: (P, P) Hessian of log f at x (physical coordinates);
+        log_density: log f(x); converged: the optimiser's best point is finite and the
+        Hessian negative definite (a local maximum).
+    """
+
+    x: np.ndarray
+    cov: np.ndarray
+    hessian: np.ndarray
+    log_density: float
+    converged: bool
+
+    @property
+    def sd(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.cov))
+
+
+def laplace(f, x0, scale, *, refine: int = 3, h0: float = 1e-3,
+            grad_step: float = 1e-4) -> LaplaceResult:
+    """MAP and Laplace covariance of a batched log density in physical coordinates.
+
+    The search runs in ``z`` with ``x = x0 + scale * z`` (``scale`` ~ the expected
+    posterior sd or a fraction of each value, so that z is O(1)); the Hessian step starts
+    at ``h0 * scale`` and is refined ``refine`` times to 0.2 posterior sd per axis.
+
+    Args:
+        f: batched log density, (M, P) -> (M,).
+        x0: (P,) start; scale: (P,) coordinate scales (same units as x).
+        refine: Hessian step refinements (>= 1 Hessian is always computed).
+        h0: first Hessian step in units of ``scale``; grad_step: gradient step (z units).
+    """
+    x0, s = np.asarray(x0, float), np.asarray(scale, float)
+    tgt = BatchTarget(lambda z: f(x0 + s * np.atleast_2d(z)))
+    z, fz = optimise(tgt, np.zeros(x0.size), h=grad_step)
+    h = np.full(x0.size, float(h0))
+    cov_z = np.diag(np.ones(x0.size))
+    Hz = -np.eye(x0.size)
+    pos_def = False
+    for _ in range(max(1, int(refine))):
+        Hz = hessian(tgt, z, h)
+        w, V = np.linalg.eigh(-0.5 * (Hz + Hz.T))
+        pos_def = bool(np.all(w > 0))
+        cov_z = (V / np.clip(w, 1e-300, None)) @ V.T
+        h = 0.2 * np.sqrt(np.clip(np.diag(cov_z), 1e-300, None))
+    cov = cov_z * np.outer(s, s)
+    H = Hz / np.outer(s, s)
+    return LaplaceResult(x0 + s * z, cov, H, -fz if fz < BIG else -np.inf,
+                         bool(fz < BIG and pos_def))
