@@ -10,12 +10,20 @@ candidate into the augmented spec (the new parameters free with their default pr
 :func:`candidates_from_terms` maps the physically named terms of a SINDy search
 (``calib.discrepancy.term_search``) to effects of the library.
 
-Which effects are tried (:func:`library_candidates`): every force element of the registry
-that the fast likelihood can evaluate (Gaussian equivalent linearisation,
-:mod:`sim.linearize`: stateless laws and linear viscoelastic elements) and that is not
-already in the model, plus ClampCompliance on the m.d.o.f. rig. Hysteretic elements with
-memory (Bouc-Wen, Berg friction) cannot be linearised by ``sim.linearize`` and are
-reported as *not evaluable* instead of being silently dropped.
+Which effects are tried (:func:`library_candidates`): every force element of the library
+not already in the model, plus ClampCompliance on the m.d.o.f. rig. Whether a candidate is
+*evaluable* depends on the likelihood that ranks it (:func:`evaluability`):
+
+* ``"restoring-force"`` (equation error on the reconstructed isolator force,
+  :mod:`calib.likelihood.restoring_force`): every force element, state-carrying ones
+  (Maxwell, Bouc-Wen, Berg friction, ...) integrated along the measured motion; rig
+  effects (ClampCompliance) are not: they do not change the isolator force.
+* ``"spectral"`` / ``"modal-table"`` (FRFs / modal parameters by Gaussian equivalent
+  linearisation): the elements :func:`sim.linearize.supports` accepts (stateless laws,
+  linear viscoelastic elements, Bouc-Wen by Wen's method; not Berg friction), and the
+  rig effect ClampCompliance (a rig parameter of the modal model).
+
+Effects that are not evaluable are reported with the reason instead of silently dropped.
 
 Physical reading: each family has one line describing what it does to the effective
 modal parameters, completed with the trend the fitted candidate predicts
@@ -57,8 +65,9 @@ from sim.errors import ParameterError
 from ..models import FreeParam, ModelSpec, resolve_model
 
 __all__ = ["Candidate", "FAMILY_READING", "NOT_LINEARISABLE", "TERM_EFFECTS",
-           "add_effect", "as_candidate", "library_candidates", "candidates_from_terms",
-           "physical_reading", "spec_label", "GAMMA_PRIOR"]
+           "LIKELIHOOD_KINDS", "add_effect", "as_candidate", "evaluability",
+           "library_candidates", "candidates_from_terms", "physical_reading", "spec_label",
+           "GAMMA_PRIOR"]
 
 #: family of each registry effect -> one-line physical reading of what it does
 FAMILY_READING: dict[str, tuple[str, str]] = {
@@ -84,8 +93,17 @@ FAMILY_READING: dict[str, tuple[str, str]] = {
     "custom": ("user element", "user-defined force law"),
 }
 
-#: effects the equivalent linearisation cannot evaluate (memory / hysteresis)
+#: effects the equivalent linearisation cannot evaluate when ``sim.linearize`` has no
+#: ``unsupported_reason`` query (older sim); otherwise that query decides
 NOT_LINEARISABLE = (BoucWen, BergFriction)
+
+#: the likelihood kinds of :class:`calib.discrepancy.builder.LikelihoodBuilder`
+LIKELIHOOD_KINDS = ("restoring-force", "spectral", "modal-table")
+
+try:  # the single source of truth of what the linearisation handles (sim.linearize)
+    from sim.linearize import unsupported_reason as _lin_unsupported
+except ImportError:  # pragma: no cover - older sim without the query
+    _lin_unsupported = None
 
 #: SINDy term names (``calib.discrepancy.term_search``) -> registry effect
 TERM_EFFECTS: dict[str, str] = {
@@ -96,7 +114,8 @@ TERM_EFFECTS: dict[str, str] = {
 }
 
 _DEFAULT_LIBRARY = ("power_law_stiffness", "polynomial_stiffness", "cubic_damping",
-                    "quadratic_damping", "coulomb_friction", "maxwell")
+                    "quadratic_damping", "coulomb_friction", "maxwell", "bouc_wen",
+                    "berg_friction")
 
 
 @dataclass(frozen=True)
@@ -134,10 +153,46 @@ def _family(effect) -> str:
     return str(getattr(effect, "name", "custom"))
 
 
-def as_candidate(obj, *, source: str = "user", name: str | None = None) -> Candidate:
-    """A Candidate from a registry name, an effect instance or a Candidate."""
+def evaluability(effect, likelihood: str = "spectral") -> tuple[bool, str]:
+    """(evaluable, reason if not) of an effect for a likelihood kind (module docstring).
+
+    Args:
+        effect: a ``sim.effects`` Element or RigEffect instance.
+        likelihood: one of :data:`LIKELIHOOD_KINDS`.
+    """
+    if likelihood not in LIKELIHOOD_KINDS:
+        raise ParameterError("likelihood", " or ".join(f'"{k}"' for k in LIKELIHOOD_KINDS),
+                             likelihood)
+    if likelihood == "restoring-force":
+        if isinstance(effect, RigEffect):
+            return False, ("rig effect: it does not change the isolator's restoring force "
+                           "(rank it with the spectral likelihood on m.d.o.f. data)")
+        return True, ""
+    if isinstance(effect, RigEffect):
+        return True, ""
+    if _lin_unsupported is not None:
+        why = _lin_unsupported(effect)
+    else:  # pragma: no cover - older sim
+        why = ("hysteretic element with memory: sim.linearize cannot linearise it"
+               if isinstance(effect, NOT_LINEARISABLE) else "")
+    if why:
+        return False, (f"not linearisable ({why}); the restoring-force likelihood "
+                       "evaluates it on s.d.o.f./component data")
+    return True, ""
+
+
+def as_candidate(obj, *, source: str = "user", name: str | None = None,
+                 likelihood: str | None = None) -> Candidate:
+    """A Candidate from a registry name, an effect instance or a Candidate.
+
+    ``likelihood``: the kind that will rank it (:func:`evaluability`); None: "spectral"
+    for names and effects, a Candidate as given.
+    """
     if isinstance(obj, Candidate):
-        return obj
+        if likelihood is None:
+            return obj
+        ok, why = evaluability(obj.effect, likelihood)
+        return dataclasses.replace(obj, evaluable=ok, reason=why)
     if isinstance(obj, str):
         cls = EFFECTS.get(obj)
         if cls is None:
@@ -151,10 +206,7 @@ def as_candidate(obj, *, source: str = "user", name: str | None = None) -> Candi
     fam = _family(obj)
     label = name or (getattr(obj, "name", None) if fam != "custom" else None) \
         or getattr(getattr(obj, "_force", None), "__name__", "custom")
-    ok, why = True, ""
-    if isinstance(obj, NOT_LINEARISABLE):
-        ok, why = False, ("hysteretic element with memory: sim.linearize cannot linearise "
-                          "it; needs the time-domain likelihood")
+    ok, why = evaluability(obj, likelihood or "spectral")
     return Candidate(str(label), obj, fam, ok, why, source)
 
 
@@ -163,7 +215,8 @@ def _linear_kinds(iso: Isolator) -> set[str]:
 
 
 def library_candidates(spec: ModelSpec, rig_kind: str, *, names=None,
-                       include_unevaluable: bool = True) -> list[Candidate]:
+                       include_unevaluable: bool = True,
+                       likelihood: str = "spectral") -> list[Candidate]:
     """Candidates of the library for a baseline ``spec`` on a ``rig_kind`` rig.
 
     Args:
@@ -171,34 +224,37 @@ def library_candidates(spec: ModelSpec, rig_kind: str, *, names=None,
         rig_kind: "sdof" or "mdof" (ClampCompliance only on "mdof", and only when ``k_r``
             is not already free or fixed in the spec).
         names: registry names to consider (default: power-law and polynomial stiffness,
-            cubic and quadratic damping, Coulomb friction, Maxwell; Bouc-Wen and Berg
-            friction listed as not evaluable).
-        include_unevaluable: list the hysteretic effects with ``evaluable=False``.
+            cubic and quadratic damping, Coulomb friction, Maxwell, Bouc-Wen, Berg
+            friction).
+        include_unevaluable: list the effects the likelihood cannot evaluate with
+            ``evaluable=False`` (and the reason); False: leave them out.
+        likelihood: the kind that ranks them (:func:`evaluability`).
 
     Returns:
         list of :class:`Candidate`, effects already in the model left out.
     """
     have = _linear_kinds(spec.isolator)
     names = list(names or _DEFAULT_LIBRARY)
-    if include_unevaluable:
-        names += [n for n in ("berg_friction", "bouc_wen") if n not in names]
     out = []
     for n in names:
         if n in have or n in ("linear_spring", "viscous_damper"):
             continue
         if n == "clamp_compliance":
             continue
-        c = as_candidate(n, source="library")
+        c = as_candidate(n, source="library", likelihood=likelihood)
         if not c.evaluable and not include_unevaluable:
             continue
         out.append(c)
     if rig_kind == "mdof" and "k_r" not in spec.free_names and not any(
             k in spec.rig_overrides for k in ("k_r", "k_r0", "k_rL")):
-        out.append(as_candidate(ClampCompliance(), source="library"))
+        c = as_candidate(ClampCompliance(), source="library", likelihood=likelihood)
+        if c.evaluable or include_unevaluable:
+            out.append(c)
     return out
 
 
-def candidates_from_terms(terms, *, min_probability: float = 0.5) -> list[Candidate]:
+def candidates_from_terms(terms, *, min_probability: float = 0.5,
+                          likelihood: str = "spectral") -> list[Candidate]:
     """Map SINDy terms to library candidates.
 
     Args:
@@ -206,6 +262,7 @@ def candidates_from_terms(terms, *, min_probability: float = 0.5) -> list[Candid
             with ``name``/``term`` and ``probability``/``inclusion_probability``
             attributes (``calib.discrepancy.term_search`` results), or a mapping.
         min_probability: keep terms with at least this inclusion probability.
+        likelihood: the kind that ranks them (:func:`evaluability`).
 
     Returns:
         one Candidate per distinct mapped effect (source "sindy"), highest probability
@@ -225,13 +282,9 @@ def candidates_from_terms(terms, *, min_probability: float = 0.5) -> list[Candid
             continue
         best[eff] = max(best.get(eff, 0.0), float(p))
     order = sorted(best, key=lambda k: -best[k])
-    return [Candidate(n, EFFECTS[n](), n, *_eval(n), source="sindy",
-                      meta={"inclusion_probability": best[n]}) for n in order]
-
-
-def _eval(name):
-    c = as_candidate(name)
-    return c.evaluable, c.reason
+    return [Candidate(n, EFFECTS[n](), n, *evaluability(EFFECTS[n](), likelihood),
+                      source="sindy", meta={"inclusion_probability": best[n]})
+            for n in order]
 
 
 def add_effect(spec, candidate) -> ModelSpec:

@@ -172,7 +172,7 @@ def level_trend(builder, spec, theta_map):
         vals = {**dict(spec.fixed_isolator), **theta_map}
         t = np.array([[vals[n] for n in names]])
         band = tuple(builder.options.get("band_hz_excitation", (0.0, 1024.0)))
-        if builder.kind == "spectral":
+        if builder.kind != "modal-table":
             r = next(r for r in builder.dataset.runs if r.excitation == "random")
             band = tuple(r.band_hz) if r.band_hz is not None else band
         lv = builder.levels[[0, -1]]

@@ -262,7 +262,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     kind = builder.dataset.rig.kind
     sindy_p: dict = {}
     if sindy is None:
-        sindy = builder.kind == "spectral" and not spec.rig_free
+        sindy = builder.kind in ("spectral", "restoring-force") and not spec.rig_free
     if sindy:
         try:
             sindy_p = sindy_probabilities(builder, current)
@@ -272,16 +272,17 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
             sindy_p = {"error": f"{type(e).__name__}: {e}"}
     proposed = [k for k, v in sindy_p.items() if isinstance(v, float) and v >= 0.5]
     for _ in range(int(max_iterations)):
+        lk = builder.kind
         if candidates is None:
-            cands = library_candidates(current.spec, kind)
+            cands = library_candidates(current.spec, kind, likelihood=lk)
         else:
             have = {c for c in selected}
-            cands = [as_candidate(c) for c in candidates]
+            cands = [as_candidate(c, likelihood=lk) for c in candidates]
             cands = [c for c in cands if c.name not in have]
-        cands += [as_candidate(c) for c in extra_candidates
+        cands += [as_candidate(c, likelihood=lk) for c in extra_candidates
                   if as_candidate(c).name not in selected]
         names = {c.name for c in cands}
-        cands += [as_candidate(k, source="sindy") for k in proposed
+        cands += [as_candidate(k, source="sindy", likelihood=lk) for k in proposed
                   if k not in names and k not in selected
                   and k not in {as_candidate(e).name for e in current.spec.isolator.elements}]
         if not cands:

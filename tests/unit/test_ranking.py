@@ -128,8 +128,20 @@ def test_add_effect_and_library():
     assert "clamp_compliance" in [c.name for c in library_candidates(base, "mdof")]
     paper = [c.name for c in library_candidates(builtin_spec("paper"), "sdof")]
     assert "power_law_stiffness" not in paper
-    bw = as_candidate("bouc_wen")
-    assert not bw.evaluable and "linearise" in bw.reason
+    # evaluability follows the likelihood: the linearisation has no Berg friction (memory
+    # beyond Wen's method), the restoring force has every force element but no rig effect
+    berg = as_candidate("berg_friction")
+    assert not berg.evaluable and "linearis" in berg.reason
+    assert as_candidate("berg_friction", likelihood="restoring-force").evaluable
+    rf = library_candidates(base, "mdof", likelihood="restoring-force")
+    assert all(c.evaluable for c in rf if c.name != "clamp_compliance")
+    cl = next(c for c in rf if c.name == "clamp_compliance")
+    assert not cl.evaluable and "restoring force" in cl.reason
+    assert "clamp_compliance" not in [c.name for c in library_candidates(
+        base, "mdof", likelihood="restoring-force", include_unevaluable=False)]
+    assert {"bouc_wen", "berg_friction"} <= {c.name for c in rf}
+    with pytest.raises(ParameterError, match="likelihood"):
+        as_candidate("maxwell", likelihood="time-domain")
     clamp = add_effect(base, "clamp_compliance")
     assert clamp.rig_free == ("k_r",)
 
