@@ -36,9 +36,13 @@ self-consistently by fixed-point iteration. Element by element:
   over the jointly Gaussian (dv, q) (closed form for n = 1, a conditional-expectation
   quadrature for any n >= 1, :func:`sim.linearize.quadrature.wen_coefficients`), iterated
   with sigma_q and E[dv q] from the state-space model. The element then acts as the
-  complex stiffness k_bw C_e i w / (i w - K_e): it is not part of ``k_eq``/``c_eq``.
+  complex stiffness k_bw C_e i w / (i w - K_e): it is not part of ``k_eq``/``c_eq``;
+  the result carries (``bw_k``, ``bw_c_e``, ``bw_k_e``) and
+  ``EquivalentLinear.hysteretic_stiffness(f_hz)`` evaluates it.
 * Other non-linear elements with internal states (BergFriction): not supported, a
   ParameterError says so (use the time simulation, :func:`sim.integrate.simulate`).
+  :func:`supports` / :func:`unsupported_reason` answer this for an element, element class
+  or isolator (:mod:`sim.linearize.support`, the same classification the solver uses).
 
 Variances are computed in closed form from the eigen-decomposition of the state matrix
 (partial fractions of |H|^2 integrated over the band): no frequency grid, exact for any
@@ -91,9 +95,11 @@ Limits of validity (read before trusting a prediction):
    NOT_CONVERGED or NON_PHYSICAL (k_eq <= 0), never an exception.
 """
 
-from .core import LIN_STATUS_MESSAGES, EquivalentLinear, LinStatus, equivalent_linearization
+from .core import equivalent_linearization
 from .quadrature import gaussian_moments, split_gauss_hermite
+from .result import LIN_STATUS_MESSAGES, EquivalentLinear, LinStatus
 from .spectral import band_variance
+from .support import supports, unsupported_reason
 
 __all__ = [
     "equivalent_linearization",
@@ -103,4 +109,6 @@ __all__ = [
     "split_gauss_hermite",
     "gaussian_moments",
     "band_variance",
+    "supports",
+    "unsupported_reason",
 ]

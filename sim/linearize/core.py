@@ -2,122 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from enum import IntEnum
-
 import numpy as np
 
 from .._validate import as_param
-from ..effects import BoucWen, Element, Isolator
-from ..effects.linear import LinearSpring, ViscousDamper
+from ..effects import Element, Isolator
 from ..errors import ParameterError
 from ..structure import LinearStructure
 from ._fast import sdof_fixed_point
 from .quadrature import gaussian_moments, split_gauss_hermite, structure_of, wen_coefficients
+from .result import LIN_STATUS_MESSAGES, EquivalentLinear, LinStatus
 from .spectral import RankOneVariance, StateSpace, band_variance, modes
+from .support import classify
 
 __all__ = ["LinStatus", "LIN_STATUS_MESSAGES", "EquivalentLinear", "equivalent_linearization"]
-
-
-class LinStatus(IntEnum):
-    """Outcome per (parameter set, level); integer codes a sampler can read."""
-
-    OK = 0
-    NOT_CONVERGED = 1
-    NON_PHYSICAL = 2
-    MULTIVALUED = 3
-    INVALID_THETA = 4
-
-
-LIN_STATUS_MESSAGES = {
-    LinStatus.OK: "ok",
-    LinStatus.NOT_CONVERGED: "the fixed-point iteration did not reach tol in max_iter "
-    "(outputs are the last iterate)",
-    LinStatus.NON_PHYSICAL: "non-physical linearised system: isolator static stiffness "
-    "k_eq <= 0, an unstable (Re lambda >= 0) or non-finite system; sigma, f_n, zeta are 0",
-    LinStatus.MULTIVALUED: "converged, but the elastic law's tangent dG/d(dx) <= 0 within "
-    "multivalued_sigmas standard deviations of dx (Eq. 8 beyond |gamma|_m: a time "
-    "simulation would fail)",
-    LinStatus.INVALID_THETA: "theta outside the isolator's parameter bounds or NaN "
-    "(isolator.validate_theta); outputs are 0",
-}
-
-
-@dataclass(frozen=True)
-class EquivalentLinear:
-    """Result of :func:`equivalent_linearization`; batch shape B = B_sets + B_levels.
-
-    Attributes:
-        k_eq: (B) memoryless isolator stiffness (N/m): LinearSpring k_d plus
-            E[dx G_nl] / sigma_dx^2 of the stateless non-linear elements.
-        c_eq: (B) memoryless isolator damping (N s/m), likewise with dv.
-        k_static: (B) static isolator stiffness (N/m): k_eq plus the static stiffness of
-            the linear elements with states (Maxwell: 0, fractional KV: k_f + ...).
-        sigma_dx: (B) r.m.s. relative displacement across the isolator (m).
-        sigma_dv: (B) r.m.s. relative velocity (m/s).
-        f_n: (B + (n_modes,)) effective natural frequencies |lambda| / 2 pi (Hz).
-        zeta: (B + (n_modes,)) effective damping ratios -Re lambda / |lambda|.
-        residual_ratio: (B) r.m.s. of the linearisation residual G_nl - k_nl dx - c_nl dv
-            over the r.m.s. of the equivalent isolator force k_eq dx + c_eq dv, under the
-            Gaussian measure (0 for a linear isolator; a weak-non-linearity indicator).
-        status: (B) int8 :class:`LinStatus`; iterations: (B) fixed-point iterations.
-        level_rms_n: the force levels (N r.m.s.), shape B_levels; band_hz: (f_lo, f_hi).
-    """
-
-    k_eq: np.ndarray
-    c_eq: np.ndarray
-    k_static: np.ndarray
-    sigma_dx: np.ndarray
-    sigma_dv: np.ndarray
-    f_n: np.ndarray
-    zeta: np.ndarray
-    residual_ratio: np.ndarray
-    status: np.ndarray
-    iterations: np.ndarray
-    level_rms_n: np.ndarray
-    band_hz: tuple[float, float]
-
-    @property
-    def ok(self) -> np.ndarray:
-        """True where status is OK."""
-        return self.status == LinStatus.OK
-
-    @property
-    def converged(self) -> np.ndarray:
-        """True where the iteration converged (OK or MULTIVALUED)."""
-        return (self.status == LinStatus.OK) | (self.status == LinStatus.MULTIVALUED)
-
-    def reliable(self, max_residual_ratio: float = 0.1) -> np.ndarray:
-        """Converged sets whose Gaussian linearisation residual is small (package doc,
-        limit 1): ``converged & (residual_ratio < max_residual_ratio)``, shape B."""
-        return self.converged & (self.residual_ratio < max_residual_ratio)
-
-    def status_names(self) -> np.ndarray:
-        """The status names as a string array of shape B."""
-        names = np.array([s.name for s in LinStatus])
-        return names[self.status.astype(int)]
-
-
-# ---------------------------------------------------------------------------------------
-def _classify(iso: Isolator):
-    """(memoryless non-linear, linear stateful, Bouc-Wen parts); raise on unsupported."""
-    nl, ve, bw = [], [], []
-    for e, ps, zs in zip(iso.elements, iso.param_slices, iso.state_slices, strict=True):
-        if type(e) in (LinearSpring, ViscousDamper):
-            continue
-        if e.n_states == 0:
-            nl.append((e, ps))
-        elif e.linear:
-            ve.append((e, ps, zs))
-        elif type(e) is BoucWen:
-            bw.append((e, ps, zs))
-        else:
-            raise ParameterError(
-                e.describe_name(), "a stateless, a linear or a Bouc-Wen element for the "
-                "Gaussian equivalent linearisation; other non-linear elements with "
-                "internal states (Berg friction) are not supported -- use the time "
-                "simulation (sim.integrate.simulate) for them")
-    return nl, ve, bw
 
 
 def _with_hysteresis(ve_blocks, bw, theta):
@@ -281,7 +178,7 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
                              "sdof_structure(SdofRig(...)) or mdof_structure(...))",
                              type(structure).__name__)
     iso = _as_isolator(isolator)
-    nl, ve, bw = _classify(iso)
+    nl, ve, bw = classify(iso)
     try:
         th = np.asarray(theta, dtype=float)
     except (TypeError, ValueError):
@@ -486,6 +383,9 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
     k[status == LinStatus.INVALID_THETA] = 0.0
     c[status == LinStatus.INVALID_THETA] = 0.0
     k_static = k + k_ve
+    # Wen's coefficients per Bouc-Wen element; dead sets: no hysteretic force
+    bw_k = np.stack([Tq[:, ps][:, 0] for _, ps, _ in bw], -1) if nh else np.zeros((N, 0))
+    C_e[dead], K_e[dead] = 0.0, -1.0
 
     def fin(a):
         return np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)
@@ -495,4 +395,6 @@ def equivalent_linearization(structure: LinearStructure, isolator, theta, *, lev
         sigma_dx=sig[:, 0].reshape(B), sigma_dv=sig[:, 1].reshape(B),
         f_n=f_n.reshape(B + (nm,)), zeta=zeta.reshape(B + (nm,)),
         residual_ratio=fin(resid).reshape(B), status=status.reshape(B),
-        iterations=iters.reshape(B), level_rms_n=lv, band_hz=(lo, hi))
+        iterations=iters.reshape(B), level_rms_n=lv, band_hz=(lo, hi),
+        bw_k=bw_k.reshape(B + (nh,)), bw_c_e=fin(C_e).reshape(B + (nh,)),
+        bw_k_e=np.nan_to_num(K_e, nan=-1.0, posinf=-1.0, neginf=-1.0).reshape(B + (nh,)))
