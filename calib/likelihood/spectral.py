@@ -63,7 +63,7 @@ Model FRF at a run's level (``frf_method``):
   33 um) the modal-fit f_n of the model FRF and of the simulated H1 agree within 0.05 Hz
   and zeta within 3 % at every level (0.1-2 N), and the MAP recovers k_bw within 1 sd
   from the three levels with sigma_dx <= z_max / 2 (0.1-0.6 N); with the saturated
-  levels (1-2 N, sigma_dx up to 1.5 z_max) k_bw is biased ~15 % low (~10 posterior sd;
+  levels (1-2 N, sigma_dx up to 1.5 z_max) k_bw is biased 16 % low (10 posterior sd;
   tests/unit/test_spectral_bouc_wen.py). Isolators that ``sim.linearize.supports``
   refuses (Berg friction) raise a ParameterError at construction: use ``"simulated"``.
 

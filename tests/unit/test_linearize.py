@@ -283,6 +283,58 @@ def test_bouc_wen_small_amplitude_is_a_spring_and_hysteresis_softens_and_damps(s
     assert r.k_static[0] == pytest.approx(KD)  # linearised hysteresis: no static part
 
 
+def test_hysteretic_stiffness_poles_are_the_linearised_state_space_poles(sdof):
+    # the FRF 1 / (KD + i w C - M1 w^2 + k_bw C_e i w / (i w - K_e)) has its poles at the
+    # roots of (M1 s^2 + C s + KD)(s - K_e) + k_bw C_e s: the oscillatory root must be the
+    # solver's f_n, zeta (eigenvalues of its state matrix)
+    iso = linear_model() + BoucWen()
+    th = np.array([KD, C, 4.0e4, 1.0e4, 0.5e4, 1.0])
+    r = equivalent_linearization(sdof, iso, th, level_rms_n=np.array([0.3, 0.8842]))
+    assert np.all(r.status == LinStatus.OK) and r.bw_k.shape == (2, 1)
+    for i in range(2):
+        ce, ke = r.bw_c_e[i, 0], r.bw_k_e[i, 0]
+        assert 0 < ce < 1 and ke < 0  # hysteresis: softer and lossy
+        poly = np.polymul([M1, C, KD], [1.0, -ke]) + np.array([0, 0, 4.0e4 * ce, 0])
+        osc = [z for z in np.roots(poly) if z.imag > 0][0]
+        assert r.f_n[i, 0] == pytest.approx(abs(osc) / (2 * math.pi), rel=1e-9)
+        assert r.zeta[i, 0] == pytest.approx(-osc.real / abs(osc), rel=1e-9)
+    f = np.array([0.0, 10.0, 40.0])
+    K = r.hysteretic_stiffness(f)
+    assert K.shape == (2, 3) and K[0, 0] == 0  # no static stiffness from the hysteresis
+    iw = 2j * np.pi * f[2]
+    assert K[1, 2] == pytest.approx(4.0e4 * r.bw_c_e[1, 0] * iw / (iw - r.bw_k_e[1, 0]))
+    assert K[1, 2].imag > 0  # dissipative: positive loss stiffness
+    # a stateless isolator: no hysteretic part
+    r0 = equivalent_linearization(sdof, paper_model(), [KD, C, 2.0, 1e8], level_rms_n=0.3)
+    assert np.all(r0.hysteretic_stiffness(f) == 0)
+
+
+def test_supports_agrees_with_what_the_solver_accepts(sdof):
+    from sim.effects import EFFECTS, ClampCompliance, Element
+    from sim.linearize import supports, unsupported_reason
+
+    checked = 0
+    for name, cls in EFFECTS.items():
+        if not issubclass(cls, Element) or name in ("linear_spring", "viscous_damper"):
+            continue
+        iso = linear_model() + cls()
+        try:
+            equivalent_linearization(sdof, iso, iso.default_theta(), level_rms_n=0.1,
+                                     max_iter=3)
+            accepted = True
+        except ParameterError as e:
+            assert name in str(e)
+            accepted = False
+        assert supports(cls()) == supports(cls) == supports(iso) == accepted, name
+        assert (unsupported_reason(iso) == "") == accepted
+        checked += 1
+    assert checked >= 10
+    assert supports(BoucWen()) and not supports(BergFriction())
+    assert "berg_friction" in unsupported_reason(linear_model() + BergFriction())
+    with pytest.raises(ParameterError, match="element"):
+        supports(ClampCompliance())  # a rig effect is not an isolator element
+
+
 # --- m.d.o.f. (FE) structure ----------------------------------------------------------
 @pytest.fixture(scope="module")
 def mdof4():
