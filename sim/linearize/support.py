@@ -37,7 +37,7 @@ def _elements(obj) -> tuple[Element, ...]:
     if isinstance(obj, type) and issubclass(obj, Element):
         try:
             return (obj(),)
-        except Exception as e:  # noqa: BLE001 -- a class without default parameters
+        except TypeError as e:  # a class that needs constructor arguments
             raise ParameterError("element", "an Element class constructible without "
                                  "arguments (or pass an instance)", obj.__name__) from e
     raise ParameterError("element", "a sim.effects Element (instance or class) or an "
