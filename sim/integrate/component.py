@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
@@ -34,13 +34,14 @@ from ..errors import ParameterError
 from .api import _force, _isolator, _positive, _thetas, _vector
 from .status import STATUS_MESSAGES, Status
 
-__all__ = ["ComponentSimulation", "simulate_component"]
+__all__ = ["ComponentSimulation", "simulate_component", "component_force_batch"]
 
 _OK, _DIV, _MV, _UNST = (int(s) for s in (Status.OK, Status.DIVERGED, Status.MULTIVALUED,
                                           Status.UNSTABLE_STEP))
 _RK4_LIMIT = 2.5
 _CHECK_EVERY = 16
 _CORES: dict = {}
+_BATCHES: dict = {}
 
 
 @dataclass(frozen=True)
@@ -135,6 +136,79 @@ def simulate_component(isolator, theta, dx, fs_hz, *, dv=None, substeps=None,
     return ComponentSimulation(t=t, dx=xo, dv=vo, G=G, z=Z, status=status,
                                message=STATUS_MESSAGES[status], n_valid=n_valid,
                                steps=int(steps), method=method)
+
+
+def component_force_batch(isolator, thetas, dx, dv, fs_hz, *, substeps=None, z0=None,
+                          max_abs_dx=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched compiled :func:`simulate_component`: many parameter sets, one motion.
+
+    The same compiled per-set loop (RK4 states along the cubic Hermite interpolant of
+    (dx, dv), the MULTIVALUED / DIVERGED / UNSTABLE_STEP checks) run over the rows of
+    ``thetas`` in a numba ``prange`` loop, without the per-set Python overhead and without
+    storing the states; row j of the result equals ``simulate_component(isolator,
+    thetas[j], dx, fs_hz, dv=dv, ...).G`` (zeros from the first invalid sample on).
+
+    Args:
+        isolator: ``sim.effects`` Element or Isolator.
+        thetas: (n_sets, n_params) parameter sets in ``isolator.param_names`` order (SI).
+        dx: (N,) relative displacement (m); dv: (N,) relative velocity (m/s), required
+            (e.g. the spectral derivative of a band-limited dx).
+        fs_hz: sample rate (Hz); substeps: RK4 steps per sample (default 4);
+        z0: (n_states,) initial states (default ``isolator.initial_state()``);
+        max_abs_dx: |dx| bound (m) beyond which a set is MULTIVALUED.
+
+    Returns:
+        (G (n_sets, N) N, status (n_sets,) int ``Status`` codes, n_valid (n_sets,)).
+    """
+    iso = _isolator(isolator)
+    th = _thetas(iso, thetas, False)
+    x = _force_like("dx", dx)
+    v = _force_like("dv", dv)
+    if v.size != x.size:
+        raise ParameterError("dv", f"the same length as dx ({x.size})", v.size)
+    fs = _positive("fs_hz", fs_hz, "Hz")
+    m = 4 if substeps is None else substeps
+    if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
+        raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
+    nz = iso.n_states
+    z0 = iso.initial_state() if z0 is None else _vector("z0", z0, nz, "state units")
+    z0 = np.ascontiguousarray(np.asarray(z0, float).reshape(nz))
+    mdx = math.inf if max_abs_dx is None else _positive("max_abs_dx", max_abs_dx, "m",
+                                                        allow_inf=True)
+    N = x.size
+    t = np.arange(N) / fs
+    coef = np.ascontiguousarray(CubicHermiteSpline(t, x, v).c.T)
+    kern, tan = iso.kernel(), iso.tangent_kernel()
+    ev = iso.event_kernel() if getattr(iso, "has_events", False) else None
+    key = (kern, tan, nz, ev)
+    core = _CORES.get(key)
+    if core is None:
+        core = _CORES[key] = _make_core(kern, tan, nz, ev)
+    batch = _BATCHES.get(key)
+    if batch is None:
+        batch = _BATCHES[key] = _make_batch(core, nz)
+    n_sets = th.shape[0]
+    G = np.zeros((n_sets, N))
+    status = np.zeros(n_sets, dtype=np.int64)
+    n_valid = np.zeros(n_sets, dtype=np.int64)
+    batch(th, x, v, coef, 1.0 / fs, int(m), z0, mdx, G, status, n_valid)
+    return G, status, n_valid
+
+
+def _make_batch(core, nz):
+    nzb = max(nz, 1)
+
+    @njit(cache=False, parallel=True, error_model="numpy")
+    def batch(thetas, x, v, coef, dt, m, z0, max_dx, G, status, n_valid):
+        for j in prange(thetas.shape[0]):
+            Z = np.zeros((x.shape[0], nzb))  # per-set scratch (states are not kept)
+            s, nv, _ = core(thetas[j], x, v, coef, dt, m, z0, max_dx, G[j], Z)
+            status[j] = s
+            n_valid[j] = nv
+            for k in range(nv, x.shape[0]):
+                G[j, k] = 0.0
+
+    return batch
 
 
 def _force_like(name, value):

@@ -1,0 +1,443 @@
+"""Restoring-force likelihood: the equation error of the isolator force, per frequency.
+
+Data (per run). The isolator force G, relative displacement dx and velocity dv are
+reconstructed from the measurements (:func:`calib.discrepancy.restoring_force.
+restoring_force_from_run`; Masri & Caughey's restoring-force surface): s.d.o.f. rig
+G = W(f1 - m1 a1), dx = W A1 / (i w)^2, dv = W A1 / (i w) (band window W over
+``band_hz``); component test G = W(f), dx = W(x), dv = i w dx. M.d.o.f. data are refused
+(the beam motion at the isolator is interpolated between sensors, an error the noise
+model below does not describe): use the spectral likelihood there.
+
+Model. The isolator law is evaluated along the *measured* motion: G_model = W(g(dx, dv, z))
+-- the same band window as the measured force, since a non-linear law puts power out of
+the band (DC, harmonics). States z (Maxwell, Bouc-Wen, Berg, Prony, fractional) are
+integrated along (dx, dv) from rest (:func:`sim.integrate.component.component_force_batch`,
+compiled RK4, ``substeps`` per sample); the start-up transient lies in the discarded ends.
+An isolator made only of LinearSpring and ViscousDamper terms is evaluated in closed form
+(G_model = k W(dx) + c W(dv), linear in theta: microseconds per set).
+
+Observations. The residual r = G - G_model over the valid span of the record (away from
+the window's edge transients, ``RestoringForce.valid``) is multiplied by a Tukey taper
+(``taper`` = tapered fraction, default 0.1) and Fourier transformed; R_k at the bins inside
+the pass band (W = 1) are the data. For white noise the taper makes neighbouring bins
+nearly uncorrelated (correlation = DFT of taper^2 at one bin: 0.4 % for 0.1) while keeping
+the leakage of the strongly coloured noise (below) small.
+
+Noise model (derivation). The virtual rig and real acquisition add white sensor noise
+*after* the anti-alias filter / decimation (``sim.virtual_rig.runner``: noise_rms per sample
+at fs), so the noise of force F_n, accelerations A_n (and displacement X_n of a component
+test) is white at fs with variances sigma_F^2, sigma_A^2 (sigma_X^2), independent between
+sensors. S.d.o.f.: the measured motion carries X_n = A_n / (i w)^2 = -A_n / w^2 into the
+model force through its linear(ised) stiffness K(w), so inside the band
+
+    r_noise = F_n - m1 A_n - K(w) X_n = F_n - A_n (m1 - K(w) / w^2),
+    S_k = E|R_k|^2 = sum(taper^2) [sigma_F^2 + sigma_A^2 |m1 - K(w_k) / w_k^2|^2
+                                   (+ sigma_B^2 |K(w_k)|^2 / w_k^4 with a base sensor)];
+
+component: r_noise = F_n - K X_n, S_k = sum(taper^2) [sigma_F^2 + sigma_X^2 |K(w_k)|^2].
+Under a correct model R_k ~ CN(0, S_k) (circular complex Gaussian), log p = -log(pi S_k)
+- |R_k|^2 / S_k. K(w) per parameter set: k + i w c of the LinearSpring / ViscousDamper
+terms exactly, plus for every other element its best linear approximation along the
+measured motion, the block average sum G_e X* / sum |X|^2 over each frequency block (for a
+Gaussian motion and a stateless law this is E[dG/dx], the mean tangent, by Price's theorem:
+the sensitivity to a small independent error in dx). Near resonance |m1 w^2 - K| is small,
+so a stiffness left out of K would misplace the noise notch. The noise r.m.s. values are the
+data set's declared sensor ``noise_rms``; an undeclared one is an error naming the sensor
+(a free white noise level would misdescribe a noise spectrum that varies by 40-50 dB over
+the band); ``noise_rms={sensor: value}`` supplies or overrides values.
+
+Pointwise terms: the bin log densities summed over frequency blocks of ``block_hz``
+(default 1 Hz, ~30 bins of a 32-s record), one term per block, observable ``G_<run>``
+(n_blocks,), coordinate ``freq_<run>`` (block centre, Hz). ``observed`` / ``predict`` give
+the block-averaged one-sided PSD of the (measured / model, with ``rng`` a replicated)
+restoring force (N^2/Hz); :meth:`RestoringForceLikelihood.residuals` the standardised
+R_k / sqrt(S_k).
+
+Band. ``band_hz="auto"`` (default): per run the contiguous range around the acceleration
+PSD peak where S_aa >= ``auto_snr`` x the noise PSD (:func:`calib.discrepancy.
+restoring_force.auto_band`; default snr 30). A run with no such band is left out
+(``skipped``) -- its dx would be noise-dominated, and a non-linear (in particular a
+hysteretic) law driven by noise motion misfits although it is the true law (errors in
+variables). Motion outside the band still acts on a non-linear isolator but is not
+measurable (quasi-static motion below f_lo, e.g. the mean offset an asymmetric stiffness
+causes): it limits how exactly any law can reproduce the measured force at high SNR.
+
+Invalid sets (out of the isolator's bounds, a MULTIVALUED / DIVERGED / UNSTABLE_STEP
+state integration, non-finite values) give a row of -inf, never NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import PurePath
+
+import numpy as np
+from scipy import fft as sfft
+from scipy.signal.windows import tukey
+
+from calib.discrepancy.restoring_force import (
+    RestoringForce,
+    auto_band,
+    band_window,
+    restoring_force_from_run,
+)
+from sim.effects import Isolator
+from sim.effects.base import THETA_OK, Element
+from sim.effects.linear import LinearSpring, ViscousDamper
+from sim.errors import DatasetFormatError, ParameterError
+from sim.integrate.component import component_force_batch
+
+from .base import Likelihood
+
+__all__ = ["RestoringForceLikelihood", "RFRun"]
+
+_LOG_PI = math.log(math.pi)
+
+
+def _label(run, i: int) -> str:
+    """Observable-safe run name: the run file's stem (as the spectral likelihood)."""
+    stem = PurePath(run.file).stem if getattr(run, "file", None) else f"run{i}"
+    return re.sub(r"[^0-9A-Za-z_]", "_", stem) or f"run{i}"
+
+
+@dataclass(frozen=True)
+class RFRun:
+    """One run's reconstructed restoring force and its noise (SI).
+
+    Attributes:
+        label: name used in observable names; rf: the :class:`RestoringForce`.
+        kind: "sdof" or "component"; m1: isolated mass (kg, s.d.o.f.).
+        sigma_f: force noise r.m.s. (N); sigma_a: accelerometer noise at m1 (m/s^2,
+            s.d.o.f.); sigma_b: base accelerometer (m/s^2, 0 if none); sigma_x:
+            displacement noise (m, component).
+    """
+
+    label: str
+    rf: RestoringForce
+    kind: str
+    m1: float = 0.0
+    sigma_f: float = 0.0
+    sigma_a: float = 0.0
+    sigma_b: float = 0.0
+    sigma_x: float = 0.0
+
+
+class _Prepared:
+    """Per-run constants: taper, bins, blocks, spectra of the measured signals."""
+
+    def __init__(self, run: RFRun, block_hz: float, taper: float):
+        rf = run.rf
+        idx = np.flatnonzero(rf.valid)
+        self.i0, self.i1 = int(idx[0]), int(idx[-1]) + 1
+        nv = self.i1 - self.i0
+        self.n, self.nv, self.fs = rf.n, nv, rf.fs_hz
+        self.w = tukey(nv, taper) if taper > 0 else np.ones(nv)
+        self.sw2 = float(np.sum(self.w**2))
+        f = np.fft.rfftfreq(nv, 1.0 / rf.fs_hz)
+        lo, hi = rf.band_hz
+        self.bins = np.flatnonzero((f >= lo) & (f <= hi) & (f > 0))
+        if self.bins.size == 0:
+            raise ParameterError("band_hz", f"a band containing DFT bins of run "
+                                 f"'{run.label}'", rf.band_hz)
+        self.f = f[self.bins]
+        self.om = 2.0 * np.pi * self.f
+        blk = np.floor((self.f - self.f[0]) / block_hz).astype(int)
+        _, self.starts = np.unique(blk, return_index=True)
+        self.block_of = np.searchsorted(self.starts, np.arange(self.f.size), side="right") - 1
+        self.f_block = np.add.reduceat(self.f, self.starts) / np.diff(
+            np.append(self.starts, self.f.size))
+        self.count = np.diff(np.append(self.starts, self.f.size)).astype(float)
+        _, self.W2n = band_window(2 * rf.n, rf.fs_hz, rf.band_hz)
+        self.G = self.dft(rf.G)
+        self.XW = self.dft(self.band(rf.dx))
+        self.VW = self.dft(self.band(rf.dv))
+
+    def band(self, x):
+        """W applied over the last axis (mirror extension, as the reconstruction)."""
+        n = self.n
+        y = np.concatenate([x, x[..., ::-1]], axis=-1)
+        return sfft.irfft(sfft.rfft(y, axis=-1) * self.W2n, 2 * n, axis=-1)[..., :n]
+
+    def dft(self, x):
+        """Tapered DFT of the valid span at the band bins, (..., n_bins) complex."""
+        seg = x[..., self.i0:self.i1] * self.w
+        return sfft.rfft(seg, axis=-1)[..., self.bins]
+
+    def block_sum(self, v):
+        return np.add.reduceat(v, self.starts, axis=-1)
+
+
+class RestoringForceLikelihood(Likelihood):
+    """Complex Gaussian likelihood of the restoring-force equation error (module doc).
+
+    Args:
+        runs: sequence of :class:`RFRun` (reconstructed runs with their sensor noise).
+        isolator: ``sim.effects`` Element / Isolator; ``param_names`` are its names.
+        block_hz: width of the frequency blocks of the pointwise terms (Hz, default 1).
+        taper: Tukey taper fraction of the valid span (0: rectangular; default 0.1).
+        substeps: RK4 steps per sample for state-carrying elements (default 4).
+        chunk: parameter sets evaluated together (memory ~ chunk x 50 bytes x samples).
+        max_abs_dx: |dx| bound (m) beyond which a set is MULTIVALUED (default none).
+    """
+
+    def __init__(self, runs, isolator, *, block_hz: float = 1.0, taper: float = 0.1,
+                 substeps: int = 4, chunk: int = 128, max_abs_dx=None):
+        runs = list(runs)
+        if not runs or not all(isinstance(r, RFRun) for r in runs):
+            raise ParameterError("runs", "a non-empty sequence of RFRun", runs)
+        if isinstance(isolator, Element) and not isinstance(isolator, Isolator):
+            isolator = Isolator(isolator)
+        if not isinstance(isolator, Isolator):
+            raise ParameterError("isolator", "a sim.effects Element or Isolator",
+                                 type(isolator).__name__)
+        if not (block_hz > 0 and math.isfinite(block_hz)):
+            raise ParameterError("block_hz", "a block width > 0 in Hz", block_hz)
+        if not 0.0 <= taper <= 1.0:
+            raise ParameterError("taper", "a Tukey taper fraction in [0, 1]", taper)
+        if len({r.label for r in runs}) != len(runs):
+            raise ParameterError("runs", "unique run labels", [r.label for r in runs])
+        self.runs = tuple(runs)
+        self.iso = isolator
+        self.param_names = isolator.param_names
+        self.block_hz, self.taper = float(block_hz), float(taper)
+        self.substeps, self.chunk = int(substeps), max(1, int(chunk))
+        self.max_abs_dx = max_abs_dx
+        self._prep = [_Prepared(r, self.block_hz, self.taper) for r in self.runs]
+        ks, cs = isolator.linear_indices()
+        self._ks, self._cs = list(ks), list(cs)
+        self._closed = all(type(e) in (LinearSpring, ViscousDamper) for e in isolator)
+        self._names = [f"G_{r.label}" for r in self.runs]
+        self.skipped: dict[str, str] = {}
+
+    # construction --------------------------------------------------------------------
+    @classmethod
+    def from_dataset(cls, dataset, isolator, *, runs=None, band_hz="auto",
+                     auto_snr: float = 30.0, edge_s=None, m1=None, noise_rms=None,
+                     **options):
+        """Build from a :class:`sim.dataset.Dataset` (s.d.o.f. or component data).
+
+        Args:
+            runs: indices or file names (default every run whose restoring force can be
+                reconstructed and, with ``band_hz="auto"``, has a usable band).
+            band_hz: (f_lo, f_hi) Hz for every run, or "auto" (module doc).
+            auto_snr: PSD ratio of the automatic band (s.d.o.f.; default 30).
+            edge_s: discarded ends (s), default 4 / f_lo.
+            m1: isolated mass (kg), default the data set's ``rig.m1_kg``.
+            noise_rms: ``{sensor name: r.m.s.}`` supplying / overriding declared noise.
+            **options: :class:`RestoringForceLikelihood` options (block_hz, taper, ...).
+        """
+        kind = dataset.rig.kind
+        if kind == "mdof":
+            raise ParameterError("dataset", "an s.d.o.f. or component data set: the "
+                                 "m.d.o.f. beam motion at the isolator is interpolated "
+                                 "between beam sensors, an error this noise model does not "
+                                 "describe -- use the spectral likelihood "
+                                 "(calib.likelihood.spectral.SpectralLikelihood)", kind)
+        over = dict(noise_rms or {})
+        names = {s.name for s in dataset.sensors}
+        for k in over:
+            if k not in names:
+                raise ParameterError("noise_rms", "sensor names of the data set ("
+                                     + ", ".join(sorted(names)) + ")", k)
+
+        def sensor(q, at, required=True):
+            for s in dataset.sensors:
+                if s.quantity == q and s.at == at:
+                    sig = over.get(s.name, s.noise_rms)
+                    if sig is None:
+                        raise DatasetFormatError(
+                            "dataset.toml", f"sensors[{s.name}].noise_rms",
+                            "the sensor's noise r.m.s. (the restoring-force likelihood's "
+                            "noise model needs it; or pass noise_rms={"
+                            f"'{s.name}': value}})", None)
+                    return s, float(sig)
+            if required:
+                raise DatasetFormatError("dataset.toml", "sensors", f"a '{q}' sensor at "
+                                         f"'{at}' for the restoring force")
+            return None, 0.0
+
+        fsen, sf = sensor("force", "m1")
+        if kind == "component":
+            xsen, sx = sensor("displacement", "m1")
+            asen = bsen = None
+            sa = sb = 0.0
+        else:
+            asen, sa = sensor("acceleration", "m1")
+            bsen, sb = sensor("acceleration", "base", required=False)
+            sx = 0.0
+        mass = dataset.rig.m1_kg if m1 is None else m1
+        sel = []
+        for i, r in enumerate(dataset.runs):
+            if runs is None or i in runs or r.file in runs:
+                sel.append(i)
+        if not sel:
+            raise DatasetFormatError("dataset.toml", "runs", f"the runs {runs}")
+        out, skipped = [], {}
+        for i in sel:
+            r = dataset.runs[i]
+            lab = _label(r, i)
+            band = band_hz
+            if isinstance(band_hz, str):
+                if band_hz != "auto":
+                    raise ParameterError("band_hz", "'auto' or (f_lo, f_hi) in Hz", band_hz)
+                band = None
+                if kind != "component":
+                    a = r.plus_x(asen.name)
+                    s = sa
+                    if bsen is not None:
+                        a = a - r.plus_x(bsen.name)
+                        s = math.hypot(sa, sb)
+                    try:
+                        band = auto_band(a, r.sample_rate_hz, s, snr=auto_snr)
+                    except ParameterError as e:
+                        if runs is not None:
+                            raise
+                        skipped[lab] = f"no automatic band: {e}"
+                        continue
+            rf = restoring_force_from_run(dataset, r, m1=mass, band_hz=band, edge_s=edge_s)
+            out.append(RFRun(lab, rf, kind, m1=float(mass or 0.0), sigma_f=sf, sigma_a=sa,
+                             sigma_b=sb, sigma_x=sx))
+        if not out:
+            raise DatasetFormatError("dataset.toml", "runs", "at least one run with a usable "
+                                     f"restoring-force band (skipped: {skipped})")
+        lik = cls(out, isolator, **options)
+        lik.skipped = skipped
+        return lik
+
+    # model ---------------------------------------------------------------------------
+    def _model(self, t: np.ndarray, r: int):
+        """(G_model (N, nb), K (N, nb) linear(ised) stiffness, ok (N,)) for run r."""
+        p = self._prep[r]
+        N = t.shape[0]
+        kl = t[:, self._ks].sum(axis=1) if self._ks else np.zeros(N)
+        cl = t[:, self._cs].sum(axis=1) if self._cs else np.zeros(N)
+        Glin = kl[:, None] * p.XW + cl[:, None] * p.VW
+        Klin = kl[:, None] + 1j * p.om * cl[:, None]
+        ok = (self.iso.validate_theta(t) == THETA_OK) & np.all(np.isfinite(t), axis=1)
+        if self._closed:
+            return Glin, Klin, ok
+        Gm = np.zeros_like(Glin)
+        rf = self.runs[r].rf
+        idx = np.flatnonzero(ok)
+        for s in range(0, idx.size, self.chunk):
+            j = idx[s:s + self.chunk]
+            g, st, _ = component_force_batch(self.iso, t[j], rf.dx, rf.dv, rf.fs_hz,
+                                             substeps=self.substeps,
+                                             max_abs_dx=self.max_abs_dx)
+            good = st == 0
+            Gj = p.dft(p.band(g))
+            good &= np.all(np.isfinite(Gj), axis=1)
+            Gm[j] = np.where(good[:, None], Gj, 0.0)
+            ok[j[~good]] = False
+        # best linear approximation of the non-closed-form part, per block (module doc)
+        D = Gm - Glin
+        num = p.block_sum(D * np.conj(p.XW))
+        den = p.block_sum(np.abs(p.XW) ** 2)
+        Krem = (num / den)[:, p.block_of]
+        return Gm, Klin + Krem, ok
+
+    def _variance(self, K, r: int):
+        run, p = self.runs[r], self._prep[r]
+        if run.kind == "component":
+            v = run.sigma_f**2 + run.sigma_x**2 * np.abs(K) ** 2
+        else:
+            w2 = p.om**2
+            v = (run.sigma_f**2 + run.sigma_a**2 * np.abs(run.m1 - K / w2) ** 2
+                 + run.sigma_b**2 * np.abs(K) ** 2 / w2**2)
+        return p.sw2 * v
+
+    def _evaluate(self, theta_full):
+        t = self._check_theta(theta_full)
+        res = []
+        ok_all = np.ones(t.shape[0], bool)
+        for r, p in enumerate(self._prep):
+            Gm, K, ok = self._model(t, r)
+            S = self._variance(K, r)
+            R = p.G[None, :] - Gm
+            ok &= np.all(np.isfinite(S) & (S > 0), axis=1) & np.all(np.isfinite(R), axis=1)
+            ok_all &= ok
+            res.append((Gm, R, S))
+        return res, ok_all
+
+    def log_likelihood_pointwise(self, theta_full):
+        """(N, P) -> (N, n_obs): per run and frequency block the sum of the bins' complex
+        Gaussian log densities; -inf rows where invalid."""
+        res, ok = self._evaluate(theta_full)
+        blocks = []
+        with np.errstate(all="ignore"):
+            for p, (_, R, S) in zip(self._prep, res, strict=True):
+                lb = -_LOG_PI - np.log(S) - (R.real**2 + R.imag**2) / S
+                blocks.append(p.block_sum(lb))
+        out = np.concatenate(blocks, axis=1)
+        out[~ok] = -np.inf
+        out[~np.isfinite(out)] = -np.inf
+        return out
+
+    def residuals(self, theta_full):
+        """Standardised complex residuals R_k / sqrt(S_k), ``{G_<run>: (N, n_bins)}``
+        (NaN rows where invalid; E|z|^2 = 1 under a correct model)."""
+        res, ok = self._evaluate(theta_full)
+        out = {}
+        for n, (_, R, S) in zip(self._names, res, strict=True):
+            with np.errstate(all="ignore"):
+                z = R / np.sqrt(S)
+            z[~ok] = np.nan
+            out[n] = z
+        return out
+
+    def predict(self, theta_full, rng=None):
+        """``{G_<run>: (N, n_blocks)}`` block PSD of the model force (rng None) or of a
+        replicated measured force, model + CN(0, S_k) noise (N^2/Hz); NaN rows invalid."""
+        res, ok = self._evaluate(theta_full)
+        g = None if rng is None else np.random.default_rng(rng)
+        out = {}
+        for n, p, (Gm, _, S) in zip(self._names, self._prep, res, strict=True):
+            G = Gm
+            if g is not None:
+                s = np.sqrt(np.where(np.isfinite(S) & (S > 0), S, 0.0) / 2.0)
+                G = Gm + s * (g.standard_normal(Gm.shape) + 1j * g.standard_normal(Gm.shape))
+            v = self._psd(G, p)
+            v[~ok] = np.nan
+            out[n] = v
+        return out
+
+    @staticmethod
+    def _psd(G, p):
+        return p.block_sum(np.abs(G) ** 2) / p.count * 2.0 / (p.fs * p.sw2)
+
+    # data ----------------------------------------------------------------------------
+    def observed(self):
+        return {n: self._psd(p.G, p) for n, p in zip(self._names, self._prep, strict=True)}
+
+    def obs_dims(self):
+        return {n: [f"freq_{r.label}"] for n, r in zip(self._names, self.runs, strict=True)}
+
+    def coords(self):
+        return {f"freq_{r.label}": p.f_block for r, p in zip(self.runs, self._prep,
+                                                               strict=True)}
+
+    def constant_data(self):
+        out = {}
+        for r, p in zip(self.runs, self._prep, strict=True):
+            out[f"band_hz_{r.label}"] = np.array(r.rf.band_hz)
+            out[f"noise_ratio_{r.label}"] = np.array(r.rf.noise_ratio)
+            out[f"bins_per_block_{r.label}"] = p.count
+        return out
+
+    def constant_dims(self):
+        d = {}
+        for r in self.runs:
+            d[f"band_hz_{r.label}"] = ["band_edge"]
+            d[f"noise_ratio_{r.label}"] = []
+            d[f"bins_per_block_{r.label}"] = [f"freq_{r.label}"]
+        return d
+
+    def noise_sd(self, theta_full) -> Mapping[str, np.ndarray]:
+        """sqrt(S_k / sum(taper^2)): the per-sample-equivalent noise sd of the residual at
+        each bin (N), ``{G_<run>: (N, n_bins)}`` -- for plots and checks."""
+        res, _ = self._evaluate(theta_full)
+        return {n: np.sqrt(S / p.sw2) for n, p, (_, _, S) in zip(self._names, self._prep,
+                                                                 res, strict=True)}
