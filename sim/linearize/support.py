@@ -15,8 +15,8 @@ from ..errors import ParameterError
 
 __all__ = ["supports", "unsupported_reason", "classify"]
 
-_REASON = ("a non-linear element with internal states other than Bouc-Wen (e.g. Berg "
-           "friction): Gaussian equivalent linearisation handles stateless elements, "
+_REASON = ("a non-linear element with internal states other than Bouc-Wen: Gaussian "
+           "equivalent linearisation handles stateless elements, "
            "linear elements with states and Bouc-Wen (Wen's method) only -- use the time "
            "simulation (sim.integrate.simulate, frf_method='simulated' or the time-domain "
            "likelihood)")
