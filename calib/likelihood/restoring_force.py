@@ -74,6 +74,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import PurePath
 
+import numba
 import numpy as np
 from scipy import fft as sfft
 from scipy.signal.windows import tukey
@@ -123,6 +124,39 @@ class RFRun:
     sigma_a: float = 0.0
     sigma_b: float = 0.0
     sigma_x: float = 0.0
+    raw: np.ndarray | None = None
+
+
+@numba.njit(parallel=True, error_model="numpy", cache=False)
+def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2, component,
+               block_of, out):
+    """Fused block log-likelihood: per set and bin R = G - (k XW + c VW + Gx),
+    K = k + i w c + Kx, S (module doc), out[set, block] += -log(pi S) - |R|^2 / S."""
+    N, nb = out.shape[0], G.shape[0]
+    lpi = math.log(math.pi)
+    for j in numba.prange(N):
+        for q in range(out.shape[1]):
+            out[j, q] = 0.0
+        for i in range(nb):
+            gm = kl[j] * XW[i] + cl[j] * VW[i]
+            kk = kl[j] + 1j * om[i] * cl[j]
+            if extra:
+                gm += Gx[j, i]
+                kk += Kx[j, i]
+            r = G[i] - gm
+            if component:
+                v = sf2 + sx2 * (kk.real**2 + kk.imag**2)
+            else:
+                w2 = om[i] * om[i]
+                d = m1 - kk / w2
+                v = sf2 + sa2 * (d.real**2 + d.imag**2) + sb2 * (kk.real**2 + kk.imag**2) \
+                    / (w2 * w2)
+            v *= sw2
+            out[j, block_of[i]] += -lpi - math.log(v) - (r.real**2 + r.imag**2) / v
+
+
+def _mirror(x):
+    return np.concatenate([x, x[..., ::-1]], axis=-1)
 
 
 class _Prepared:
@@ -181,10 +215,14 @@ class RestoringForceLikelihood(Likelihood):
         substeps: RK4 steps per sample for state-carrying elements (default 4).
         chunk: parameter sets evaluated together (memory ~ chunk x 50 bytes x samples).
         max_abs_dx: |dx| bound (m) beyond which a set is MULTIVALUED (default none).
+        quasi_static: for stateless non-linear isolators, iterations completing the
+            motion below the band from the model's low-frequency force balance
+            (:meth:`_completed_force`; default 2, 0: off; state-carrying isolators: off).
     """
 
     def __init__(self, runs, isolator, *, block_hz: float = 1.0, taper: float = 0.1,
-                 substeps: int = 4, chunk: int = 128, max_abs_dx=None):
+                 substeps: int = 4, chunk: int = 128, max_abs_dx=None,
+                 quasi_static: int = 2):
         runs = list(runs)
         if not runs or not all(isinstance(r, RFRun) for r in runs):
             raise ParameterError("runs", "a non-empty sequence of RFRun", runs)
@@ -205,6 +243,12 @@ class RestoringForceLikelihood(Likelihood):
         self.block_hz, self.taper = float(block_hz), float(taper)
         self.substeps, self.chunk = int(substeps), max(1, int(chunk))
         self.max_abs_dx = max_abs_dx
+        if int(quasi_static) != quasi_static or quasi_static < 0:
+            raise ParameterError("quasi_static", "an iteration count >= 0", quasi_static)
+        if quasi_static and any(r.raw is None for r in runs):
+            raise ParameterError("runs", "RFRun.raw records for quasi_static > 0 (or "
+                                 "quasi_static=0)")
+        self._qs_iter = int(quasi_static)
         self._prep = [_Prepared(r, self.block_hz, self.taper) for r in self.runs]
         ks, cs = isolator.linear_indices()
         self._ks, self._cs = list(ks), list(cs)
@@ -298,8 +342,9 @@ class RestoringForceLikelihood(Likelihood):
                         skipped[lab] = f"no automatic band: {e}"
                         continue
             rf = restoring_force_from_run(dataset, r, m1=mass, band_hz=band, edge_s=edge_s)
+            raw = r.plus_x(fsen.name) if kind != "component" else r.plus_x(xsen.name)
             out.append(RFRun(lab, rf, kind, m1=float(mass or 0.0), sigma_f=sf, sigma_a=sa,
-                             sigma_b=sb, sigma_x=sx))
+                             sigma_b=sb, sigma_x=sx, raw=raw))
         if not out:
             raise DatasetFormatError("dataset.toml", "runs", "at least one run with a usable "
                                      f"restoring-force band (skipped: {skipped})")
@@ -310,24 +355,40 @@ class RestoringForceLikelihood(Likelihood):
     # model ---------------------------------------------------------------------------
     def _model(self, t: np.ndarray, r: int):
         """(G_model (N, nb), K (N, nb) linear(ised) stiffness, ok (N,)) for run r."""
+        kl, cl, Gx, Kx, ok = self._model_parts(t, r)
+        p = self._prep[r]
+        Gm = kl[:, None] * p.XW + cl[:, None] * p.VW
+        K = kl[:, None] + 1j * p.om * cl[:, None]
+        if Gx is not None:
+            Gm = Gm + Gx
+            K = K + Kx
+        return Gm, K, ok
+
+    def _model_parts(self, t: np.ndarray, r: int):
+        """k_lin, c_lin (N,), the other elements' model force and BLA stiffness at the
+        bins (N, nb) (None for a closed-form isolator) and ok (N,)."""
         p = self._prep[r]
         N = t.shape[0]
         kl = t[:, self._ks].sum(axis=1) if self._ks else np.zeros(N)
         cl = t[:, self._cs].sum(axis=1) if self._cs else np.zeros(N)
-        Glin = kl[:, None] * p.XW + cl[:, None] * p.VW
-        Klin = kl[:, None] + 1j * p.om * cl[:, None]
         ok = (self.iso.validate_theta(t) == THETA_OK) & np.all(np.isfinite(t), axis=1)
         if self._closed:
-            return Glin, Klin, ok
+            return kl, cl, None, None, ok
+        Glin = kl[:, None] * p.XW + cl[:, None] * p.VW
         Gm = np.zeros_like(Glin)
-        rf = self.runs[r].rf
+        run = self.runs[r]
+        rf = run.rf
         idx = np.flatnonzero(ok)
+        qs = self._qs_iter if self.iso.n_states == 0 else 0
         for s in range(0, idx.size, self.chunk):
             j = idx[s:s + self.chunk]
-            g, st, _ = component_force_batch(self.iso, t[j], rf.dx, rf.dv, rf.fs_hz,
-                                             substeps=self.substeps,
-                                             max_abs_dx=self.max_abs_dx)
-            good = st == 0
+            if qs:
+                g, good = self._completed_force(t[j], kl[j], cl[j], r, qs)
+            else:
+                g, st, _ = component_force_batch(self.iso, t[j], rf.dx, rf.dv, rf.fs_hz,
+                                                 substeps=self.substeps,
+                                                 max_abs_dx=self.max_abs_dx)
+                good = st == 0
             Gj = p.dft(p.band(g))
             good &= np.all(np.isfinite(Gj), axis=1)
             Gm[j] = np.where(good[:, None], Gj, 0.0)
@@ -337,7 +398,59 @@ class RestoringForceLikelihood(Likelihood):
         num = p.block_sum(D * np.conj(p.XW))
         den = p.block_sum(np.abs(p.XW) ** 2)
         Krem = (num / den)[:, p.block_of]
-        return Gm, Klin + Krem, ok
+        return kl, cl, D, Krem, ok
+
+    def _stateless(self, t, x, v):
+        """Force (n, N) of a stateless isolator along per-set motions and ok (n,):
+        MULTIVALUED (static tangent < 0, or |dx| > max_abs_dx) and non-finite -> False."""
+        th = t[:, None, :]
+        with np.errstate(all="ignore"):
+            g = self.iso.force(th, x, v)
+            kt = self.iso.tangent(th, x, np.zeros_like(x))[0]
+        ok = np.all(np.isfinite(g), axis=1) & np.all(kt >= 0.0, axis=1)
+        if self.max_abs_dx is not None:
+            ok &= np.all(np.abs(x) <= self.max_abs_dx, axis=1)
+        return g, ok
+
+    def _completed_force(self, t, kl, cl, r: int, n_iter: int):
+        """Stateless model force along the measured motion completed below the band.
+
+        The motion below f_lo is not measurable, but a non-linear law still feels it (an
+        asymmetric stiffness shifts the mean position by ~ -k2 <dx^2> / k_d and the slow
+        envelope of dx^2 modulates the stiffness). S.d.o.f.: the missing part x_s (the
+        complement L = 1 - W of the band window below f_lo, DC included) follows from the
+        low-frequency force balance of the model with the measured force,
+        L[m1 a_s + g(dx + x_s, dv + v_s)] = L[f1], solved by ``quasi_static`` Newton-type
+        steps with the linear dynamic stiffness k - m1 w^2 + i w c. Component test: x_s
+        is the measured displacement's own low part L[x].
+        """
+        run, p = self.runs[r], self._prep[r]
+        rf = run.rf
+        n = rf.n
+        lo = rf.band_hz[0]
+        f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
+        L = np.where(f2 < lo, 1.0 - p.W2n, 0.0)
+        iw = 2j * np.pi * f2
+        if run.kind == "component":
+            Xs = L * sfft.rfft(_mirror(run.raw), axis=-1)
+            Xs = np.broadcast_to(Xs, (t.shape[0], Xs.size))
+            n_iter = 0
+        else:
+            Fl = L * sfft.rfft(_mirror(run.raw), axis=-1)
+            Kd = kl[:, None] - run.m1 * (2 * np.pi * f2) ** 2 + iw * cl[:, None]
+            Xs = np.zeros((t.shape[0], f2.size), complex)
+        x, v = rf.dx[None, :], rf.dv[None, :]
+        for it in range(n_iter + 1):
+            xs = sfft.irfft(Xs, 2 * n, axis=-1)[:, :n]
+            vs = sfft.irfft(iw * Xs, 2 * n, axis=-1)[:, :n]
+            g, ok = self._stateless(t, x + xs, v + vs)
+            if it == n_iter:
+                return g, ok
+            Gl = L * sfft.rfft(_mirror(g), axis=-1)
+            with np.errstate(all="ignore"):
+                Xs = Xs + np.where(L > 0, (Fl - Gl + run.m1 * (2 * np.pi * f2) ** 2 * Xs
+                                           * L) / Kd, 0.0)
+        return g, ok
 
     def _variance(self, K, r: int):
         run, p = self.runs[r], self._prep[r]
@@ -365,12 +478,22 @@ class RestoringForceLikelihood(Likelihood):
     def log_likelihood_pointwise(self, theta_full):
         """(N, P) -> (N, n_obs): per run and frequency block the sum of the bins' complex
         Gaussian log densities; -inf rows where invalid."""
-        res, ok = self._evaluate(theta_full)
+        t = self._check_theta(theta_full)
+        N = t.shape[0]
         blocks = []
-        with np.errstate(all="ignore"):
-            for p, (_, R, S) in zip(self._prep, res, strict=True):
-                lb = -_LOG_PI - np.log(S) - (R.real**2 + R.imag**2) / S
-                blocks.append(p.block_sum(lb))
+        ok = np.ones(N, bool)
+        empty = np.zeros((1, 1), complex)
+        for r, (run, p) in enumerate(zip(self.runs, self._prep, strict=True)):
+            kl, cl, Gx, Kx, okr = self._model_parts(t, r)
+            ok &= okr
+            o = np.zeros((N, p.starts.size))
+            extra = Gx is not None
+            _ll_blocks(p.G, p.XW, p.VW, p.om, np.ascontiguousarray(kl, float),
+                       np.ascontiguousarray(cl, float), Gx if extra else empty,
+                       Kx if extra else empty, extra, run.sigma_f**2, run.sigma_a**2,
+                       run.sigma_b**2, run.sigma_x**2, run.m1, p.sw2,
+                       run.kind == "component", p.block_of, o)
+            blocks.append(o)
         out = np.concatenate(blocks, axis=1)
         out[~ok] = -np.inf
         out[~np.isfinite(out)] = -np.inf
