@@ -558,9 +558,15 @@ class RestoringForceLikelihood(Likelihood):
             d[f"bins_per_block_{r.label}"] = [f"freq_{r.label}"]
         return d
 
-    def noise_sd(self, theta_full) -> Mapping[str, np.ndarray]:
-        """sqrt(S_k / sum(taper^2)): the per-sample-equivalent noise sd of the residual at
-        each bin (N), ``{G_<run>: (N, n_bins)}`` -- for plots and checks."""
+    def noise_variance(self, theta_full) -> Mapping[str, np.ndarray]:
+        """S_k, the predicted variance of the residual DFT values (N^2, module doc),
+        ``{G_<run>: (N, n_bins)}``."""
         res, _ = self._evaluate(theta_full)
-        return {n: np.sqrt(S / p.sw2) for n, p, (_, _, S) in zip(self._names, self._prep,
-                                                                 res, strict=True)}
+        return {n: S for n, (_, _, S) in zip(self._names, res, strict=True)}
+
+    def bins(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(bin frequencies (n_bins,) Hz, block index of every bin) of observable name."""
+        if name not in self._names:
+            raise ParameterError("name", "an observable: " + ", ".join(self._names), name)
+        p = self._prep[self._names.index(name)]
+        return p.f.copy(), p.block_of.copy()

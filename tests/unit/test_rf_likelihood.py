@@ -1,0 +1,171 @@
+"""Restoring-force likelihood (calib.likelihood.restoring_force).
+
+Synthetic data from the virtual rig (independent of the likelihood: exponential
+integrator of the rig, anti-alias/decimation, white sensor noise of declared r.m.s.);
+the tests check the *statistics* the noise model predicts (|z|^2 ~ Exp(1) per bin, block
+sums ~ Gamma(n_b, 1)) and the invalid-set / bad-input answers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from calib.likelihood.restoring_force import RestoringForceLikelihood
+from sim.effects import BoucWen, LinearSpring, PolynomialStiffness, ViscousDamper
+from sim.errors import DatasetFormatError, ParameterError
+from sim.virtual_rig import simulate_plan
+from sim.virtual_rig.plan import Plan
+
+PLANS = Path(__file__).resolve().parents[2] / "studies" / "plans"
+TRUE = np.array([81.0e3, 20.0])  # k_d N/m, c N s/m of hidden_none.toml
+
+
+def make_dataset(tmp, name="none", *, levels=(0.3, 1.0, 2.0), duration=8.0, seed=3,
+                 oversample=8):
+    """A short virtual-rig data set of the hidden-effect plan ``name`` and its truth.
+
+    oversample 8 (not the plans' 4): at 2 N the rig's own integration error near
+    resonance is visible in the equation error at the ~-80 dB level of the noise.
+    """
+    doc = tomllib.loads((PLANS / f"hidden_{name}.toml").read_text())
+    doc["seed"] = seed
+    doc["runs"][0]["levels"] = list(levels)
+    doc["runs"][0]["duration_s"] = duration
+    doc["simulation"] = {"oversample": oversample}
+    plan = Plan.from_dict(doc)
+    ds, _ = simulate_plan(plan, Path(tmp) / f"{name}-{seed}")
+    return ds, plan
+
+
+@pytest.fixture(scope="module")
+def linear_data(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("rf"))
+
+
+@pytest.fixture(scope="module")
+def linear_lik(linear_data):
+    ds, _ = linear_data
+    return RestoringForceLikelihood.from_dataset(ds, LinearSpring() + ViscousDamper())
+
+
+def test_standardised_residuals_at_truth_are_unit_complex_gaussian(linear_lik):
+    z = linear_lik.residuals(TRUE[None])
+    all2 = np.concatenate([np.abs(v[0]) ** 2 for v in z.values()])
+    n = all2.size
+    assert n > 1500
+    # E|z|^2 = 1, sd of the mean 1/sqrt(n) for Exp(1) variables
+    assert abs(all2.mean() - 1.0) < 4.0 / np.sqrt(n)
+    for v in z.values():
+        a = np.abs(v[0]) ** 2
+        assert abs(a.mean() - 1.0) < 4.5 / np.sqrt(a.size)
+        # circular: real and imaginary parts equally loaded, uncorrelated
+        re, im = v[0].real, v[0].imag
+        assert abs(np.mean(re**2) - np.mean(im**2)) < 5.0 / np.sqrt(a.size)
+        assert abs(np.mean(re * im)) < 3.0 / np.sqrt(a.size)
+    # |z|^2 ~ Exp(1) per bin (KS on the pooled bins)
+    assert stats.kstest(all2, "expon").pvalue > 1e-3
+
+
+def test_block_terms_follow_gamma_of_the_block_size(linear_lik):
+    t = TRUE[None]
+    ll = linear_lik.split_pointwise(linear_lik.log_likelihood_pointwise(t))
+    z = linear_lik.residuals(t)
+    var = linear_lik.noise_variance(t)
+    pit = []
+    for name in linear_lik.obs_names:
+        f, blk = linear_lik.bins(name)
+        S = var[name][0]
+        T = -ll[name][0] - np.bincount(blk, np.log(np.pi * S))   # = sum_b |z|^2
+        n_b = np.bincount(blk).astype(float)
+        assert np.allclose(T, np.bincount(blk, np.abs(z[name][0]) ** 2), rtol=1e-9)
+        pit.append(stats.gamma.cdf(T, n_b))
+    pit = np.concatenate(pit)
+    assert pit.size > 60
+    assert stats.kstest(pit, "uniform").pvalue > 1e-3
+
+
+def test_wrong_stiffness_is_seen_and_noise_scale_enters_as_predicted(linear_data):
+    ds, _ = linear_data
+    iso = LinearSpring() + ViscousDamper()
+    lik = RestoringForceLikelihood.from_dataset(ds, iso)
+    ll0 = lik.log_likelihood(TRUE[None])[0]
+    ll1 = lik.log_likelihood((TRUE * [1.01, 1.0])[None])[0]
+    assert ll0 - ll1 > 100.0  # 1 % in k_d at > 60 dB SNR
+    # doubling the declared accelerometer noise (the dominant one) divides |z|^2 by ~4
+    lik2 = RestoringForceLikelihood.from_dataset(ds, iso, noise_rms={"a1": 0.1})
+    a = np.concatenate([np.abs(v[0]) ** 2 for v in lik2.residuals(TRUE[None]).values()])
+    assert abs(a.mean() - 0.25) < 0.25 * 5.0 / np.sqrt(a.size)
+
+
+def test_observables_shapes_and_coordinates(linear_lik):
+    lik = linear_lik
+    obs = lik.observed()
+    assert set(obs) == set(lik.obs_names)
+    pred = lik.predict(np.stack([TRUE, TRUE * 1.001]), rng=1)
+    cs = lik.coords()
+    for n in lik.obs_names:
+        (d,) = lik.obs_dims()[n]
+        assert pred[n].shape == (2,) + obs[n].shape == (2, cs[d].size)
+        # a replicated force spectrum scatters around the measured one
+        rel = pred[n][0] / obs[n]
+        assert 0.5 < np.median(rel) < 2.0
+    assert lik.n_obs == sum(v.size for v in obs.values())
+    assert lik.n_obs <= 1000
+
+
+def test_invalid_sets_give_minus_inf_rows_never_nan(linear_data, linear_lik):
+    t = np.array([TRUE, [-81.0e3, 20.0], [np.nan, 20.0], TRUE * 1.0001])
+    ll = linear_lik.log_likelihood_pointwise(t)
+    assert not np.any(np.isnan(ll))
+    assert np.all(np.isfinite(ll[[0, 3]]))
+    assert np.all(ll[[1, 2]] == -np.inf)
+    ds, _ = linear_data
+    # asymmetric stiffness with a negative static tangent inside the motion: MULTIVALUED
+    iso = LinearSpring() + ViscousDamper() + PolynomialStiffness()
+    lik = RestoringForceLikelihood.from_dataset(ds, iso, runs=[2])
+    th = np.array([[81.0e3, 20.0, 0.0, 0.0], [81.0e3, 20.0, -5.0e10, 0.0]])
+    ll = lik.log_likelihood_pointwise(th)
+    assert np.all(np.isfinite(ll[0])) and np.all(ll[1] == -np.inf)
+    # hysteresis: violated constraint (gamma_bw > beta) and a stiff, unstable state step
+    iso = LinearSpring() + ViscousDamper() + BoucWen()
+    lik = RestoringForceLikelihood.from_dataset(ds, iso, runs=[2])
+    th = np.array([[81.0e3, 20.0, 4.0e3, 2.0e4, 1.0e4, 1.0],
+                   [81.0e3, 20.0, 4.0e3, 2.0e4, 3.0e4, 1.0],
+                   [81.0e3, 20.0, 4.0e3, 1.0e12, 0.0, 1.0]])
+    ll = lik.log_likelihood_pointwise(th)
+    assert not np.any(np.isnan(ll))
+    assert np.all(np.isfinite(ll[0])) and np.all(ll[1:] == -np.inf)
+
+
+def test_bad_input_errors_name_what_is_wrong(linear_data):
+    ds, _ = linear_data
+    iso = LinearSpring() + ViscousDamper()
+    mdof = types.SimpleNamespace(rig=types.SimpleNamespace(kind="mdof"), sensors=(),
+                                 runs=())
+    with pytest.raises(ParameterError, match="spectral"):
+        RestoringForceLikelihood.from_dataset(mdof, iso)
+    keep = tuple(s for s in ds.sensors if s.quantity != "acceleration")
+    no_acc = dataclasses.replace(ds, sensors=keep, runs=tuple(
+        dataclasses.replace(r, data={s.name: r.data[s.name] for s in keep}, sensors=keep)
+        for r in ds.runs))
+    with pytest.raises(DatasetFormatError, match="acceleration"):
+        RestoringForceLikelihood.from_dataset(no_acc, iso)
+    undeclared = dataclasses.replace(ds, sensors=tuple(
+        dataclasses.replace(s, noise_rms=None) if s.name == "a1" else s
+        for s in ds.sensors))
+    with pytest.raises(DatasetFormatError, match=r"sensors\[a1\]\.noise_rms"):
+        RestoringForceLikelihood.from_dataset(undeclared, iso)
+    # a supplied value replaces the missing declaration
+    lik = RestoringForceLikelihood.from_dataset(undeclared, iso, noise_rms={"a1": 0.05})
+    assert np.all(np.isfinite(lik.log_likelihood(TRUE[None])))
+    with pytest.raises(ParameterError, match="noise_rms"):
+        RestoringForceLikelihood.from_dataset(ds, iso, noise_rms={"acc": 0.05})
+    with pytest.raises(ParameterError, match="theta_full"):
+        RestoringForceLikelihood.from_dataset(ds, iso).log_likelihood(np.ones((2, 3)))
