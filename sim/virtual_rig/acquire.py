@@ -1,4 +1,4 @@
-"""The virtual data acquisition: anti-alias filtering + decimation, component force law.
+"""The virtual data acquisition: anti-alias filtering + decimation.
 
 * :func:`decimate_periodic` -- random runs: the simulated record is one period of the
   steady-state response to a periodic band-limited force, so the ideal anti-alias filter
@@ -9,21 +9,18 @@
   every output sample (pre- and post-roll), evaluated only at the output samples (polyphase,
   ``scipy.signal.upfirdn``). Pass band flat within 1e-5 up to 0.8 fs/2, >= 100 dB
   attenuation above 1.2 fs/2 (what folds into the pass band), -6 dB at fs/2.
-* :func:`component_force` -- the force of an isolator under imposed relative motion
-  (dx, dv): the numpy force law for stateless compositions; for compositions with internal
-  states, z' from the compiled kernel integrated by classical RK4 on the fine grid (half
-  steps from the fine waveform), with the event kernel after every step.
+* the component rig's force-cell signal is the isolator's force law along the imposed
+  motion, :func:`sim.integrate.simulate_component` (no anti-alias filter; see the runner).
 """
 
 from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from scipy import signal
 
-__all__ = ["aa_filter", "decimate_periodic", "decimate_fir", "component_force",
+__all__ = ["aa_filter", "decimate_periodic", "decimate_fir", "fir_half_length",
            "AA_RIPPLE_DB", "AA_PASSBAND", "AA_STOPBAND"]
 
 AA_RIPPLE_DB = 100.0
@@ -64,70 +61,3 @@ def decimate_fir(y: np.ndarray, r: int, start: int, n: int) -> np.ndarray:
     out = signal.upfirdn(h, seg, 1, r)
     k0 = 2 * half // r
     return out[k0:k0 + n]
-
-
-@numba.njit(cache=False)
-def _rk4_states(kern, ev, has_ev, theta, dxh, dvh, z0, h, G, Z, zmax):
-    """RK4 for z' on a grid of half steps (dxh, dvh have 2 N - 1 points): G, Z at steps."""
-    nz = z0.size
-    z = z0.copy()
-    k1 = np.zeros(nz)
-    k2 = np.zeros(nz)
-    k3 = np.zeros(nz)
-    k4 = np.zeros(nz)
-    zt = np.zeros(nz)
-    N = G.size
-    for i in range(N):
-        j = 2 * i
-        G[i] = kern(theta, dxh[j], dvh[j], z, k1)
-        Z[i, :] = z
-        if not math.isfinite(G[i]):
-            return i
-        for q in range(nz):
-            if not (abs(z[q]) <= zmax):
-                return i
-        if i == N - 1:
-            break
-        for q in range(nz):
-            zt[q] = z[q] + 0.5 * h * k1[q]
-        kern(theta, dxh[j + 1], dvh[j + 1], zt, k2)
-        for q in range(nz):
-            zt[q] = z[q] + 0.5 * h * k2[q]
-        kern(theta, dxh[j + 1], dvh[j + 1], zt, k3)
-        for q in range(nz):
-            zt[q] = z[q] + h * k3[q]
-        kern(theta, dxh[j + 2], dvh[j + 2], zt, k4)
-        for q in range(nz):
-            z[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-        if has_ev:
-            ev(theta, dxh[j + 2], dvh[j + 2], z)
-    return N
-
-
-def component_force(iso, theta, dx_half, dv_half, h, zmax=1e12):
-    """Isolator force G (N) under imposed motion, and its states.
-
-    Args:
-        iso: ``sim.effects.Isolator``; theta: (n_params,).
-        dx_half, dv_half: relative displacement (m) and velocity (m/s) at half steps,
-            shape (2 N - 1,): samples 0, h/2, h, ... (N steps of length h, s).
-        zmax: |z| bound beyond which the state integration is declared diverged.
-
-    Returns:
-        (G (N,), Z (N, n_states), n_valid): n_valid < N if the states diverged (a step too
-        long for a stiff state: raise ``[simulation] substeps``/``oversample``).
-    """
-    dxs, dvs = dx_half[::2], dv_half[::2]
-    if iso.n_states == 0:
-        G = np.asarray(iso.force(theta, dxs, dvs), dtype=float)
-        return G, np.zeros((G.size, 0)), int(G.size)
-    N = dxs.size
-    G = np.zeros(N)
-    Z = np.zeros((N, iso.n_states))
-    ev = iso.event_kernel()
-    n_valid = _rk4_states(iso.kernel(), ev, bool(iso.has_events),
-                          np.ascontiguousarray(theta, dtype=float),
-                          np.ascontiguousarray(dx_half), np.ascontiguousarray(dv_half),
-                          np.ascontiguousarray(iso.initial_state(), dtype=float), float(h),
-                          G, Z, float(zmax))
-    return G, Z, int(n_valid)

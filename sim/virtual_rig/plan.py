@@ -72,9 +72,11 @@ class SimulationOptions:
     """``[simulation]``: integration and acquisition settings (all optional).
 
     Attributes:
-        oversample: integration rate / sample rate r (integer >= 1, default 4): the
-            excitation is band-limited-interpolated to r * fs, integrated there and
-            anti-aliased back to fs.
+        oversample: integration rate / sample rate r (integer >= 1) or "auto" (the
+            default): the excitation is band-limited-interpolated to r * fs, integrated
+            there and anti-aliased back to fs; "auto" doubles r from 4 per run until the
+            records are converged against the sensor noise (:mod:`sim.virtual_rig._motion`;
+            component rigs: 4).
         substeps: integrator steps per oversampled sample (default 1).
         preroll_s: settling time simulated before random and sine records (s); None:
             automatic (runner docs).
@@ -83,7 +85,7 @@ class SimulationOptions:
         run_format: "npz" (default) or "csv" run files.
     """
 
-    oversample: int = 4
+    oversample: int | str = "auto"
     substeps: int = 1
     preroll_s: float | None = None
     max_abs_dx_m: float | None = None
@@ -320,9 +322,13 @@ def _simulation(f, d):
     _table(f, "simulation", d)
     _only(f, "simulation.", d, _SIM)
     kw = {}
-    for k in ("oversample", "substeps"):
-        if k in d:
-            kw[k] = _int(f, "simulation." + k, d[k], 1)
+    if "oversample" in d and d["oversample"] != "auto":
+        v = d["oversample"]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise _err(f, "simulation.oversample", '"auto" or an integer >= 1', v)
+        kw["oversample"] = int(v)
+    if "substeps" in d:
+        kw["substeps"] = _int(f, "simulation.substeps", d["substeps"], 1)
     if "preroll_s" in d:
         kw["preroll_s"] = _num(f, "simulation.preroll_s", d["preroll_s"], unit="s",
                                allow_zero=True)

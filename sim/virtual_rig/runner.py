@@ -5,8 +5,9 @@
 Per run (sdof / mdof):
 
 1. the ideal excitation f1 at fs from :mod:`sim.excitation` (seeded), interpolated to the
-   integration grid r fs (``[simulation] oversample`` r, default 4; see
-   :mod:`sim.virtual_rig.waveforms`), with a pre-roll before random and sine records so
+   integration grid r fs (``[simulation] oversample`` r; default "auto": doubled from 4
+   until the records are converged against the sensor noise, :mod:`sim.virtual_rig._motion`;
+   see :mod:`sim.virtual_rig.waveforms`), with a pre-roll before random and sine records so
    the rig is in steady state when acquisition starts (auto: ln(1e6) / sigma_min, sigma_min
    the slowest decay rate -Re(lambda) of the linear part's modes, between 1 s and 20 s);
 2. Eq. 7 integrated by the compiled exponential integrator (``sim.integrate.simulate``) at
@@ -21,7 +22,9 @@ Per run (sdof / mdof):
 
 Component rigs: the imposed relative displacement dx(t) (the base sensor; ``level`` in m)
 and the force-cell signal G(dx, dv, z), the isolator's force law sampled at the sample
-instants (no anti-alias filter: the instantaneous force law is the quantity under test).
+instants (no anti-alias filter: the instantaneous force law is the quantity under test),
+by :func:`sim.integrate.simulate_component` on the grid r fs (r = oversample x substeps;
+"auto": 4) with the analytic dx(t), dv(t) of the waveform.
 
 Seeds: run ``file`` with master seed s (the plan's, or the run's own ``seed``) uses
 SeedSequence([s, crc32(file), 0]) for its excitation and SeedSequence([s, crc32(file), 1,
@@ -48,11 +51,11 @@ from ..beam.fe import deflection, mdof_structure, with_linear_isolator
 from ..dataset import Dataset, Run, read_dataset, write_dataset
 from ..dataset.rig import rig_from_dataset
 from ..errors import DatasetFormatError, IntegrationError, ParameterError
-from ..integrate import simulate
+from ..integrate import Status, simulate_component
 from ..measure.noise import add_sensor_noise
 from ..rigs import SdofRig
 from ..structure import sdof_structure
-from . import acquire
+from ._motion import AUTO_START, simulate_motion
 from .plan import PLAN_FORMAT, Plan, load_plan
 from .waveforms import fine_waveform, run_excitation
 
@@ -186,65 +189,62 @@ def _simulate_run(plan, run, structure, weights, modes):
     seeds = run_seeds(plan.seed if run.seed is None else run.seed, run.file, plan.sensors)
     exc = run_excitation(run, seeds["excitation"])
     kind = plan.rig.kind
-    # component: no rig dynamics, the states are integrated on the grid r * substeps
-    r = so.oversample * (so.substeps if kind == "component" else 1)
     fs = run.sample_rate_hz
     pre_s = _preroll(plan, run, modes)
-    half = 0 if (run.excitation == "random" or kind == "component") else \
-        acquire.fir_half_length(r)
-    n_pre = int(round(pre_s * r * fs)) + half
-    wf = fine_waveform(exc, run, 2 * r if kind == "component" else r,
-                       2 * n_pre if kind == "component" else n_pre, 2 * half)
-    n = wf.n
+    n = exc.f.size
     data, info = {}, {"file": run.file, "excitation": run.excitation, "level": run.level,
                       "level_unit": "m" if kind == "component" else "N",
                       "sample_rate_hz": fs, "n_samples": n, "duration_s": n / fs,
-                      "preroll_s": n_pre / (r * fs) - half / (r * fs),
-                      "integration_rate_hz": r * fs * (1 if kind == "component" else
-                                                       so.substeps), "seeds": seeds}
+                      "seeds": seeds}
+
+    def fail(status, t, message):
+        _fail(run, status, t, message)
+
     if kind == "component":
-        h = 1.0 / (r * fs)
-        G, Z, n_valid = acquire.component_force(plan.isolator, plan.theta, wf.u, wf.du, h)
-        rec = slice(n_pre, n_pre + r * n, r)
-        if n_valid < G.size:
-            _fail(run, "DIVERGED", (n_valid - n_pre) * h,
-                  "internal states diverged (raise [simulation] substeps/oversample)")
-        dx, dv = wf.u[::2], wf.du[::2]
+        # no rig dynamics: the states are integrated on the grid r * substeps by
+        # sim.integrate.simulate_component (RK4 along the cubic Hermite interpolant of
+        # the analytic dx, dv; "auto" = the default 4, RK4 converges at fourth order)
+        over = AUTO_START if so.oversample == "auto" else int(so.oversample)
+        r = over * so.substeps
+        n_pre = int(round(pre_s * r * fs))
+        wf = fine_waveform(exc, run, r, n_pre, 0)
+        comp = simulate_component(plan.isolator, plan.theta, wf.u, r * fs, dv=wf.du,
+                                  substeps=1, max_abs_dx=so.max_abs_dx_m)
+        if not comp.ok:
+            hint = " (raise [simulation] substeps/oversample)" if comp.status in (
+                Status.DIVERGED, Status.UNSTABLE_STEP) else ""
+            fail(Status(comp.status).name, (comp.n_valid - n_pre) / (r * fs),
+                 comp.message + hint)
+        dx, dv, G = wf.u, wf.du, comp.G
         kx = plan.isolator.tangent(plan.theta, dx, np.zeros_like(dx),
-                                   Z if plan.isolator.n_states else None)[0]
+                                   comp.z if plan.isolator.n_states else None)[0]
         bad = np.flatnonzero(~(kx > 0))
         if bad.size:
-            _fail(run, "MULTIVALUED", (bad[0] - n_pre) * h, "static tangent dG/d(dx) <= 0 "
-                  f"at dx = {dx[bad[0]]:.6g} m (Eq. 8 beyond |gamma|_m: the force law is "
-                  "no longer single-valued)")
+            fail("MULTIVALUED", (bad[0] - n_pre) / (r * fs), "static tangent dG/d(dx) <= 0 "
+                 f"at dx = {dx[bad[0]]:.6g} m (Eq. 8 beyond |gamma|_m: the force law is "
+                 "no longer single-valued)")
+        rec = slice(n_pre, n_pre + r * n, r)
         sig = {"force": G[rec], ("base", 0): dx[rec], ("base", 1): dv[rec],
-               ("base", 2): wf.ddu[::2][rec]}
+               ("base", 2): wf.ddu[rec]}
         for s in plan.sensors:
             data[s.name] = sig["force"] if s.quantity == "force" else \
                 sig[("base", _ORDER[s.quantity])]
         dx_rec, g_rec = dx[n_pre:n_pre + r * n], G[n_pre:n_pre + r * n]
-        info["status"] = "OK"
+        info.update(preroll_s=n_pre / (r * fs), integration_rate_hz=r * fs,
+                    oversample=over, status="OK")
     else:
-        need = {o for _, o in weights.values()}
-        record = tuple(k for k, o in (("x", 0), ("v", 1), ("a", 2)) if o in need) or ("x",)
-        fs_f = r * fs
-        sim = simulate(structure, plan.isolator, plan.theta, wf.u, fs_f,
-                       substeps=so.substeps, record=record, max_abs_dx=so.max_abs_dx_m,
-                       max_abs_x=so.max_abs_x_m)
-        if not sim.ok:
-            _fail(run, sim.status_name, (sim.n_valid - n_pre) / fs_f, sim.message)
-        arrays = {0: sim.x, 1: sim.v, 2: sim.a}
+        mo = simulate_motion(plan, run, structure, weights, exc, pre_s, fail)
+        r, sim = mo.r, mo.sim
+        data.update(mo.data)
         for s in plan.sensors:
             if s.quantity == "force":
                 data[s.name] = np.array(exc.f, dtype=float)
-                continue
-            w, o = weights[s.name]
-            y = arrays[o] @ w
-            if wf.periodic:
-                data[s.name] = acquire.decimate_periodic(y[n_pre:n_pre + r * n], r, n)
-            else:
-                data[s.name] = acquire.decimate_fir(y, r, n_pre, n)
-        dx_rec, g_rec = sim.dx[n_pre:n_pre + r * n], sim.G[n_pre:n_pre + r * n]
+        info.update(preroll_s=(mo.n_pre - mo.half) / (r * fs),
+                    integration_rate_hz=r * fs * so.substeps, oversample=r)
+        if mo.check is not None:
+            info["oversample_check"] = mo.check
+        dx_rec = sim.dx[mo.n_pre:mo.n_pre + r * n]
+        g_rec = sim.G[mo.n_pre:mo.n_pre + r * n]
         info.update(status=sim.status_name, steps=int(sim.steps))
         info["ideal_force_rms_n"] = float(np.sqrt(np.mean(exc.f**2)))
     info.update(dx_rms_m=float(np.sqrt(np.mean(dx_rec**2))),
@@ -392,7 +392,8 @@ def _truth(plan, rig, structure, k_lin, c_lin, modes, infos, out) -> dict:
         "runs": infos,
         "simulation": {
             "integrator": "sim.integrate.simulate (compiled exponential integrator)"
-            if structure is not None else "component force law (sim.virtual_rig.acquire)",
+            if structure is not None else "component force law "
+            "(sim.integrate.simulate_component)",
             "oversample": plan.simulation.oversample,
             "substeps": plan.simulation.substeps,
             "anti_alias": "random: ideal DFT brick wall at fs/2 on the steady-state period;"
