@@ -37,10 +37,13 @@ model force through its linear(ised) stiffness K(w), so inside the band
 component: r_noise = F_n - K X_n, S_k = sum(taper^2) [sigma_F^2 + sigma_X^2 |K(w_k)|^2].
 Under a correct model R_k ~ CN(0, S_k) (circular complex Gaussian), log p = -log(pi S_k)
 - |R_k|^2 / S_k. K(w) per parameter set: k + i w c of the LinearSpring / ViscousDamper
-terms exactly, plus for every other element its best linear approximation along the
-measured motion, the block average sum G_e X* / sum |X|^2 over each frequency block (for a
-Gaussian motion and a stateless law this is E[dG/dx], the mean tangent, by Price's theorem:
-the sensitivity to a small independent error in dx). Near resonance |m1 w^2 - K| is small,
+terms and of the other linear elements (Maxwell, Prony, fractional) exactly, plus the best
+linear approximation of the non-linear elements along the measured motion, the
+least-squares fit G_nl ~ (a' + i a'' + i w b) X over the band (for a Gaussian motion and a
+stateless law a' + i w b is E[dG/dx] + i w E[dG/dv], the mean tangent, by Price's theorem:
+the sensitivity to a small independent error in dx; a'' the hysteretic loss stiffness;
+one smooth law over the band, robust in bins where X is noise but the law's harmonics are
+not). Near resonance |m1 w^2 - K| is small,
 so a stiffness left out of K would misplace the noise notch. The noise r.m.s. values are the
 data set's declared sensor ``noise_rms``; an undeclared one is an error naming the sensor
 (a free white noise level would misdescribe a noise spectrum that varies by 40-50 dB over
@@ -83,6 +86,7 @@ from calib.discrepancy.restoring_force import (
     RestoringForce,
     auto_band,
     band_window,
+    component_restoring_force,
     restoring_force_from_run,
 )
 from sim.effects import Isolator
@@ -305,7 +309,12 @@ class RestoringForceLikelihood(Likelihood):
 
         fsen, sf = sensor("force", "m1")
         if kind == "component":
-            xsen, sx = sensor("displacement", "m1")
+            # restoring_force_from_run wants the displacement at m1; the virtual rig's
+            # component data carry the imposed dx on a sensor at "base" (sim.virtual_rig)
+            xsen, sx = sensor("displacement", "m1", required=False)
+            x_at_base = xsen is None
+            if x_at_base:
+                xsen, sx = sensor("displacement", "base")
             asen = bsen = None
             sa = sb = 0.0
         else:
@@ -341,7 +350,21 @@ class RestoringForceLikelihood(Likelihood):
                             raise
                         skipped[lab] = f"no automatic band: {e}"
                         continue
-            rf = restoring_force_from_run(dataset, r, m1=mass, band_hz=band, edge_s=edge_s)
+            try:
+                if kind == "component" and x_at_base:
+                    rf = component_restoring_force(
+                        r.plus_x(fsen.name), r.plus_x(xsen.name), r.sample_rate_hz,
+                        band_hz=band, noise_force=sf, noise_displacement=sx, edge_s=edge_s,
+                        excitation=r.excitation, frequency_hz=r.frequency_hz,
+                        level_rms_n=r.level_rms_n, name=r.file)
+                else:
+                    rf = restoring_force_from_run(dataset, r, m1=mass, band_hz=band,
+                                                  edge_s=edge_s)
+            except ParameterError as e:  # e.g. a record too short for the window's edges
+                if runs is not None:
+                    raise
+                skipped[lab] = f"no reconstruction: {e}"
+                continue
             raw = r.plus_x(fsen.name) if kind != "component" else r.plus_x(xsen.name)
             out.append(RFRun(lab, rf, kind, m1=float(mass or 0.0), sigma_f=sf, sigma_a=sa,
                              sigma_b=sb, sigma_x=sx, raw=raw))
@@ -379,13 +402,16 @@ class RestoringForceLikelihood(Likelihood):
         run = self.runs[r]
         rf = run.rf
         idx = np.flatnonzero(ok)
-        qs = self._qs_iter if self.iso.n_states == 0 else 0
+        qs = self._qs_iter if self.iso.n_states == 0 and run.kind != "component" else 0
+        x, v = rf.dx, rf.dv
+        if run.kind == "component" and self._qs_iter:
+            x, v = self._measured_completion(r)
         for s in range(0, idx.size, self.chunk):
             j = idx[s:s + self.chunk]
             if qs:
                 g, good = self._completed_force(t[j], kl[j], cl[j], r, qs)
             else:
-                g, st, _ = component_force_batch(self.iso, t[j], rf.dx, rf.dv, rf.fs_hz,
+                g, st, _ = component_force_batch(self.iso, t[j], x, v, rf.fs_hz,
                                                  substeps=self.substeps,
                                                  max_abs_dx=self.max_abs_dx)
                 good = st == 0
@@ -393,12 +419,31 @@ class RestoringForceLikelihood(Likelihood):
             good &= np.all(np.isfinite(Gj), axis=1)
             Gm[j] = np.where(good[:, None], Gj, 0.0)
             ok[j[~good]] = False
-        # best linear approximation of the non-closed-form part, per block (module doc)
         D = Gm - Glin
-        num = p.block_sum(D * np.conj(p.XW))
-        den = p.block_sum(np.abs(p.XW) ** 2)
-        Krem = (num / den)[:, p.block_of]
-        return kl, cl, D, Krem, ok
+        return kl, cl, D, self._bla(t, D, p), ok
+
+    def _bla(self, t, D, p):
+        """Linear(ised) stiffness (N, nb) of the non-closed-form part D of the model force
+        (module doc): other linear elements exactly (their complex stiffness), the rest by
+        the least-squares fit D ~ (a' + i a'' + i w b) X over the band (a', a'', b real per
+        set) -- the mean tangent for a stateless law, robust where X has no signal."""
+        K = np.zeros(D.shape, complex)
+        for e, ps in zip(self.iso.elements, self.iso.param_slices, strict=True):
+            if e.linear and type(e) not in (LinearSpring, ViscousDamper):
+                kw = {"exact": False} if getattr(e, "_has_exact_option", False) else {}
+                with np.errstate(all="ignore"):
+                    K += e.complex_stiffness(t[:, ps], p.f, **kw)
+        Dn = D - K * p.XW
+        X, om = p.XW, p.om
+        x2 = np.abs(X) ** 2
+        s0, s1, s2 = np.sum(x2), np.sum(om * x2), np.sum(om**2 * x2)
+        c = Dn * np.conj(X)
+        ar = np.sum(c.real, axis=1) / s0
+        r2, r3 = np.sum(c.imag, axis=1), np.sum(om * c.imag, axis=1)
+        det = s0 * s2 - s1**2 + 1e-12 * s0 * s2  # ridge: a narrow band confounds a'', b
+        ai = (s2 * r2 - s1 * r3) / det
+        b = (s0 * r3 - s1 * r2) / det
+        return K + ar[:, None] + 1j * (ai[:, None] + om * b[:, None])
 
     def _stateless(self, t, x, v):
         """Force (n, N) of a stateless isolator along per-set motions and ok (n,):
@@ -422,7 +467,8 @@ class RestoringForceLikelihood(Likelihood):
         low-frequency force balance of the model with the measured force,
         L[m1 a_s + g(dx + x_s, dv + v_s)] = L[f1], solved by ``quasi_static`` Newton-type
         steps with the linear dynamic stiffness k - m1 w^2 + i w c. Component test: x_s
-        is the measured displacement's own low part L[x].
+        is the measured displacement itself (:meth:`_measured_completion`, for every
+        isolator, with or without states).
         """
         run, p = self.runs[r], self._prep[r]
         rf = run.rf
@@ -431,14 +477,9 @@ class RestoringForceLikelihood(Likelihood):
         f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
         L = np.where(f2 < lo, 1.0 - p.W2n, 0.0)
         iw = 2j * np.pi * f2
-        if run.kind == "component":
-            Xs = L * sfft.rfft(_mirror(run.raw), axis=-1)
-            Xs = np.broadcast_to(Xs, (t.shape[0], Xs.size))
-            n_iter = 0
-        else:
-            Fl = L * sfft.rfft(_mirror(run.raw), axis=-1)
-            Kd = kl[:, None] - run.m1 * (2 * np.pi * f2) ** 2 + iw * cl[:, None]
-            Xs = np.zeros((t.shape[0], f2.size), complex)
+        Fl = L * sfft.rfft(_mirror(run.raw), axis=-1)
+        Kd = kl[:, None] - run.m1 * (2 * np.pi * f2) ** 2 + iw * cl[:, None]
+        Xs = np.zeros((t.shape[0], f2.size), complex)
         x, v = rf.dx[None, :], rf.dv[None, :]
         for it in range(n_iter + 1):
             xs = sfft.irfft(Xs, 2 * n, axis=-1)[:, :n]
@@ -451,6 +492,17 @@ class RestoringForceLikelihood(Likelihood):
                 Xs = Xs + np.where(L > 0, (Fl - Gl + run.m1 * (2 * np.pi * f2) ** 2 * Xs
                                            * L) / Kd, 0.0)
         return g, ok
+
+    def _measured_completion(self, r: int):
+        """Component test: the measured displacement itself (all of it, below and above
+        the band) and its spectral derivative -- the transform component_restoring_force
+        uses for dx, dv (a periodic DFT), so that inside the band the motion is dx, dv."""
+        run = self.runs[r]
+        rf = run.rf
+        n = rf.n
+        X = np.fft.rfft(run.raw)
+        v = np.fft.irfft(2j * np.pi * np.fft.rfftfreq(n, 1.0 / rf.fs_hz) * X, n)
+        return np.ascontiguousarray(run.raw, dtype=float), np.ascontiguousarray(v)
 
     def _variance(self, K, r: int):
         run, p = self.runs[r], self._prep[r]

@@ -169,3 +169,23 @@ def test_bad_input_errors_name_what_is_wrong(linear_data):
         RestoringForceLikelihood.from_dataset(ds, iso, noise_rms={"acc": 0.05})
     with pytest.raises(ParameterError, match="theta_full"):
         RestoringForceLikelihood.from_dataset(ds, iso).log_likelihood(np.ones((2, 3)))
+
+
+def test_component_test_noise_calibration_with_measured_low_band(tmp_path):
+    """Component plan (Eq. 8 + Maxwell, displacement imposed at the base sensor)."""
+    doc = tomllib.loads((PLANS / "component-isolator-1.toml").read_text())
+    doc["runs"][0]["levels"] = [3e-4]  # one 2-s sine run: too short for the edges
+    doc["runs"][1]["duration_s"] = 6.0
+    plan = Plan.from_dict(doc)
+    ds, _ = simulate_plan(plan, tmp_path / "comp")
+    lik = RestoringForceLikelihood.from_dataset(ds, plan.isolator)
+    # the 2-s sine record is shorter than the window's two 2-s edges: left out
+    assert len(lik.runs) == 1 and all("edge_s" in v for v in lik.skipped.values())
+    assert len(lik.skipped) == 1
+    (z,) = lik.residuals(plan.theta[None]).values()
+    a = np.abs(z[0]) ** 2
+    assert abs(a.mean() - 1.0) < 4.0 / np.sqrt(a.size)
+    # without the measured motion below the band the power-law stiffness misfits
+    lik0 = RestoringForceLikelihood.from_dataset(ds, plan.isolator, quasi_static=0)
+    (z0,) = lik0.residuals(plan.theta[None]).values()
+    assert np.mean(np.abs(z0[0]) ** 2) > 3.0
