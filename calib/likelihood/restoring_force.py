@@ -159,6 +159,29 @@ def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2
             out[j, block_of[i]] += -lpi - math.log(v) - (r.real**2 + r.imag**2) / v
 
 
+_STATELESS: dict = {}
+
+
+def _make_stateless(kern, tan):
+    @numba.njit(parallel=True, error_model="numpy", cache=False)
+    def run(thetas, x, v, check, max_dx, G, ok):
+        for j in numba.prange(x.shape[0]):
+            z = np.zeros(1)
+            zd = np.zeros(1)
+            th = thetas[j]
+            good = True
+            for k in range(x.shape[1]):
+                g = kern(th, x[j, k], v[j, k], z, zd)
+                G[j, k] = g
+                if check:
+                    kt, _ = tan(th, x[j, k], 0.0, z)
+                    if not (kt >= 0.0 and math.isfinite(g)) or abs(x[j, k]) > max_dx:
+                        good = False
+            ok[j] = good
+
+    return run
+
+
 def _mirror(x):
     return np.concatenate([x, x[..., ::-1]], axis=-1)
 
@@ -445,17 +468,21 @@ class RestoringForceLikelihood(Likelihood):
         b = (s0 * r3 - s1 * r2) / det
         return K + ar[:, None] + 1j * (ai[:, None] + om * b[:, None])
 
-    def _stateless(self, t, x, v):
-        """Force (n, N) of a stateless isolator along per-set motions and ok (n,):
-        MULTIVALUED (static tangent < 0, or |dx| > max_abs_dx) and non-finite -> False."""
-        th = t[:, None, :]
-        with np.errstate(all="ignore"):
-            g = self.iso.force(th, x, v)
-            kt = self.iso.tangent(th, x, np.zeros_like(x))[0]
-        ok = np.all(np.isfinite(g), axis=1) & np.all(kt >= 0.0, axis=1)
-        if self.max_abs_dx is not None:
-            ok &= np.all(np.abs(x) <= self.max_abs_dx, axis=1)
-        return g, ok
+    def _stateless(self, t, x, v, check=True):
+        """Force (n, N) of a stateless isolator along per-set motions (n, N) and ok (n,):
+        MULTIVALUED (static tangent < 0, or |dx| > max_abs_dx) and non-finite -> False
+        (checked when ``check``). Compiled: the isolator's own kernels, sets in parallel."""
+        kern, tan = self.iso.kernel(), self.iso.tangent_kernel()
+        fn = _STATELESS.get((kern, tan))
+        if fn is None:
+            fn = _STATELESS[(kern, tan)] = _make_stateless(kern, tan)
+        x = np.ascontiguousarray(np.broadcast_to(x, np.broadcast_shapes(x.shape, v.shape)))
+        v = np.ascontiguousarray(np.broadcast_to(v, x.shape))
+        G = np.empty(x.shape)
+        ok = np.ones(x.shape[0], dtype=np.bool_)
+        mdx = math.inf if self.max_abs_dx is None else float(self.max_abs_dx)
+        fn(np.ascontiguousarray(t, dtype=float), x, v, bool(check), mdx, G, ok)
+        return G, ok
 
     def _completed_force(self, t, kl, cl, r: int, n_iter: int):
         """Stateless model force along the measured motion completed below the band.
@@ -473,24 +500,25 @@ class RestoringForceLikelihood(Likelihood):
         run, p = self.runs[r], self._prep[r]
         rf = run.rf
         n = rf.n
-        lo = rf.band_hz[0]
         f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
-        L = np.where(f2 < lo, 1.0 - p.W2n, 0.0)
+        m = int(np.searchsorted(f2, rf.band_hz[0]))  # bins below f_lo: the only ones of x_s
+        f2 = f2[:m]
+        L = 1.0 - p.W2n[:m]
         iw = 2j * np.pi * f2
-        Fl = L * sfft.rfft(_mirror(run.raw), axis=-1)
+        Fl = L * sfft.rfft(_mirror(run.raw))[:m]
         Kd = kl[:, None] - run.m1 * (2 * np.pi * f2) ** 2 + iw * cl[:, None]
-        Xs = np.zeros((t.shape[0], f2.size), complex)
+        Xs = np.zeros((t.shape[0], m), complex)
         x, v = rf.dx[None, :], rf.dv[None, :]
         for it in range(n_iter + 1):
-            xs = sfft.irfft(Xs, 2 * n, axis=-1)[:, :n]
-            vs = sfft.irfft(iw * Xs, 2 * n, axis=-1)[:, :n]
-            g, ok = self._stateless(t, x + xs, v + vs)
+            # irfft zero-pads the m low bins to the full 2n-point spectrum
+            xs = sfft.irfft(Xs, 2 * n, axis=-1)[:, :n] if it else 0.0
+            vs = sfft.irfft(iw * Xs, 2 * n, axis=-1)[:, :n] if it else 0.0
+            g, ok = self._stateless(t, x + xs, v + vs, check=it == n_iter)
             if it == n_iter:
                 return g, ok
-            Gl = L * sfft.rfft(_mirror(g), axis=-1)
+            Gl = L * sfft.rfft(_mirror(g), axis=-1)[:, :m]
             with np.errstate(all="ignore"):
-                Xs = Xs + np.where(L > 0, (Fl - Gl + run.m1 * (2 * np.pi * f2) ** 2 * Xs
-                                           * L) / Kd, 0.0)
+                Xs = Xs + (Fl - Gl + run.m1 * (2 * np.pi * f2) ** 2 * L * Xs) / Kd
         return g, ok
 
     def _measured_completion(self, r: int):
