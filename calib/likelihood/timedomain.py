@@ -13,18 +13,27 @@ with one free noise sd ``sigma_<channel>`` per channel (unit of the channel; giv
 half-normal prior, :meth:`TimeDomainLikelihood.noise_params`).
 
 Discretisation (:class:`RigSimulator`). The measured force, sampled at fs, is interpolated
-to the integration rate r fs (``oversample`` r, default 4 like the virtual rig): by
-zero-padding its DFT for periodic records (exact band-limited interpolation of one period
-of a periodic excitation, e.g. ``sim.excitation.random_force``), otherwise by a polyphase
-FIR (``scipy.signal.resample_poly``). The integrator treats the input as piecewise linear
-between fine samples (relative FRF error ~ (pi f / (r fs))^2 / 3 at worst, 0.5 % at 50 Hz for
-r fs = 1024 Hz; raise ``oversample`` for high-SNR data). Periodic records pre-roll with the
-record's own end (``preroll_s``, default ln(1e6) / slowest decay rate of the linear part at
-a reference parameter set, 0.5-20 s), so the simulated record is in the same steady state
-as the measured one; non-periodic records start at rest and their first ``skip_s``
-seconds are not compared (default: the pre-roll time, the settling time of the linear
-part). The fine response is low-passed and decimated back to fs (ideal DFT brick wall
-for periodic records, polyphase FIR otherwise).
+to the integration rate r fs (``oversample`` r): by zero-padding its DFT for periodic
+records (exact band-limited interpolation of one period of a periodic excitation, e.g.
+``sim.excitation.random_force``), otherwise by a polyphase FIR
+(``scipy.signal.resample_poly``). The integrator treats the input as piecewise linear
+between fine samples (relative FRF error ~ (pi f / (r fs))^2 / 3 at worst, 0.5 % at 50 Hz
+for r fs = 1024 Hz). Default ``oversample="auto"``: the model is Richardson-extrapolated,
+yhat = (4 y_2r - y_r) / 3 (``extrapolate``; the h^2 term cancels), and r is the smallest
+power of two whose step-halving change of the model records at the reference parameters
+is below ``oversample_tol`` (0.1) in the noise-sd norm of the *whole* data (a bound on the
+bias of every parameter in posterior sd), chosen once at construction and reported in
+``RigSimulator.oversample_check`` (+ a log line, + ``constant_data()["oversample"]``); see
+:mod:`calib.likelihood._td_oversample`. An integer ``oversample`` is the plain
+first-order-hold model at r (``extrapolate=True`` to extrapolate it). Long, high-SNR records
+need it: 5 x 16 s at 256 Hz, 2 mm/s^2 noise -- plain r = 4 biases c by 160 sd, plain
+"auto" needs r = 256, the extrapolated model r = 8 (+ 16): 10x fewer steps. Periodic records
+pre-roll with the record's own end (``preroll_s``, default ln(1e6) / slowest decay rate of
+the linear part at a reference parameter set, 0.5-20 s), so the simulated record is in the
+same steady state as the measured one; non-periodic records start at rest and their first
+``skip_s`` seconds are not compared (default: the pre-roll time, the settling time of the
+linear part). The fine response is low-passed and decimated back to fs (ideal DFT brick
+wall for periodic records, polyphase FIR otherwise).
 
 Optional decimation (``decimate`` q): measured and simulated responses are low-passed at
 fs / (2 q) by the same ideal DFT brick wall (periodic records) or FIR, then decimated.
@@ -55,13 +64,19 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import signal
 
 from sim.effects import Param, Prior
 from sim.errors import ParameterError
 from sim.integrate import Status, simulate_batch
 from sim.structure import LinearStructure
 
+from ._td_oversample import (
+    _brickwall,
+    _fir_down,
+    _upsample,
+    check_noise_sd,
+    choose_oversample,
+)
 from .base import Likelihood
 from .spectral import (
     RigStructure,
@@ -80,37 +95,6 @@ _LOG_2PI = math.log(2.0 * math.pi)
 _PREROLL_MIN_S, _PREROLL_MAX_S = 0.5, 20.0
 
 
-def _brickwall(y, q: int, n_out: int):
-    """Ideal low-pass at fs_out / 2 and decimation of periodic records y (..., q n_out)."""
-    if q == 1:
-        return np.array(y[..., :n_out], dtype=float)
-    Y = np.fft.rfft(y, axis=-1)[..., : n_out // 2 + 1] / q
-    if n_out % 2 == 0:
-        Y[..., -1] = Y[..., -1].real
-    return np.fft.irfft(Y, n_out, axis=-1)
-
-
-def _fir_down(y, q: int, n_out: int):
-    if q == 1:
-        return np.array(y[..., :n_out], dtype=float)
-    return signal.resample_poly(y, 1, q, axis=-1)[..., :n_out]
-
-
-def _upsample(f, r: int, periodic: bool):
-    """Band-limited interpolation of f (n,) to r n samples (see module doc)."""
-    if r == 1:
-        return np.array(f, dtype=float)
-    n = f.size
-    if periodic:
-        F = np.fft.rfft(f)
-        Fp = np.zeros(r * n // 2 + 1, dtype=complex)
-        Fp[:F.size] = F * r
-        if n % 2 == 0:
-            Fp[n // 2] = 0.0
-        return np.fft.irfft(Fp, r * n)
-    return signal.resample_poly(f, r, 1)[: r * n]
-
-
 class RigSimulator:
     """Responses of rig + isolator to the runs' measured forces, batched over theta.
 
@@ -120,19 +104,30 @@ class RigSimulator:
         channels: :class:`calib.likelihood.spectral.ResponseChannel` sequence.
         runs: :class:`RunData` sequence.
         rig_params: free rig parameter names (columns after the isolator's).
-        oversample: integration rate / sample rate r (integer >= 1).
+        oversample: integration rate / sample rate r (integer >= 1) or "auto" (default;
+            module doc): the chosen r is ``self.r``, the check ``self.oversample_check``.
+        extrapolate: Richardson model (4 y_2r - y_r) / 3 (two integrations, at r and 2 r);
+            default: True for "auto", False for an integer ``oversample``.
         substeps, order, max_abs_dx, max_abs_x: passed to ``simulate_batch``.
         preroll_s: pre-roll of periodic records (s); default from ``reference_theta``.
-        reference_theta: isolator parameters for the default pre-roll (default
-            ``isolator.default_theta()``).
+        reference_theta: isolator parameters for the default pre-roll and the "auto"
+            check (default ``isolator.default_theta()``; the rig at its nominal values).
         threads: integrator threads (default: all cores).
+        noise_sd: "auto" check: noise sd per channel at the sample rate fs (channel
+            units; a number or one per channel); default: the r.m.s. residual at the
+            reference parameters (an upper bound, ``_td_oversample``).
+        oversample_tol: "auto" threshold of the step-halving change in noise-sd norm.
+        max_oversample: largest r tried by "auto" (a power of two; 512).
 
-    ``simulate_run(theta_full (N, P), r) -> (y (N, n_channels, n) at fs, ok (N,))``.
+    ``simulate_run(theta_full (N, P), i) -> (y (N, n_channels, n) at fs, ok (N,))`` for
+    run index i.
     """
 
     def __init__(self, structure, isolator, channels, runs, *, rig_params=(),
-                 oversample: int = 4, substeps=None, order: int = 3, max_abs_dx=None,
-                 max_abs_x: float = 1.0, preroll_s=None, reference_theta=None, threads=None):
+                 oversample: int | str = "auto", substeps=None, order: int = 3,
+                 max_abs_dx=None, max_abs_x: float = 1.0, preroll_s=None,
+                 reference_theta=None, threads=None, noise_sd=None,
+                 oversample_tol: float = 0.1, max_oversample: int = 512, extrapolate=None):
         self.iso = _as_iso(isolator)
         self.cols = _Columns(self.iso, rig_params)
         if isinstance(structure, LinearStructure):
@@ -146,27 +141,92 @@ class RigSimulator:
         else:
             raise ParameterError("structure", "a LinearStructure or a RigStructure builder",
                                  type(structure).__name__)
-        if isinstance(oversample, bool) or int(oversample) != oversample or oversample < 1:
-            raise ParameterError("oversample", "an integer >= 1 (integration rate / fs)",
-                                 oversample)
-        self.r = int(oversample)
+        auto = isinstance(oversample, str) and oversample == "auto"
+        if not auto and (isinstance(oversample, bool | str) or int(oversample) != oversample
+                         or oversample < 1):
+            raise ParameterError("oversample", '"auto" or an integer >= 1 (integration '
+                                 'rate / fs)', oversample)
         self.channels, self.runs = tuple(channels), tuple(runs)
+        noise_sd = check_noise_sd(noise_sd, len(self.channels))
+        self.extrapolate = auto if extrapolate is None else bool(extrapolate)
         self.kw = dict(substeps=substeps, order=order, max_abs_dx=max_abs_dx,
                        max_abs_x=max_abs_x, threads=threads)
         orders = {ch.order for ch in self.channels}
         self.record = tuple(k for k, o in (("x", 0), ("v", 1), ("a", 2)) if o in orders)
         self.preroll_s = self._default_preroll(reference_theta) if preroll_s is None \
             else float(preroll_s)
-        self._fine = []
+        self._fines, self._refs = {}, {}
+        if self._st is not None:
+            self._w = [np.asarray(ch.weights(self._st)) for ch in self.channels]
+        if auto:
+            self.r, self.oversample_check = choose_oversample(
+                lambda r: self._reference_model(reference_theta, r),
+                [np.stack([run.responses[ch.name] for ch in self.channels])
+                 for run in self.runs], noise_sd, oversample_tol, max_oversample)
+        else:
+            self.r = int(oversample)
+            self.oversample_check = {"mode": "given", "oversample": self.r}
+        self.oversample_check["extrapolate"] = self.extrapolate
+        self._fine = self._fine_for(self.r)
+        self._fine2 = self._fine_for(2 * self.r) if self.extrapolate else None
+        self._fines, self._refs = {}, {}  # the check's other rates are not needed any more
+
+    def _fine_for(self, r: int):
+        """Per run: (force on the grid r fs with the periodic pre-roll, n_pre)."""
+        if r in self._fines:
+            return self._fines[r]
+        out = []
         for run in self.runs:
-            u = _upsample(run.force, self.r, run.periodic)
-            n_pre = int(round(self.preroll_s * self.r * run.fs_hz)) if run.periodic else 0
+            u = _upsample(run.force, r, run.periodic)
+            n_pre = int(round(self.preroll_s * r * run.fs_hz)) if run.periodic else 0
             if n_pre:
                 reps = -(-n_pre // u.size)
                 u = np.concatenate([np.tile(u, reps)[-n_pre:], u])
-            self._fine.append((np.ascontiguousarray(u), n_pre))
-        if self._st is not None:
-            self._w = [np.asarray(ch.weights(self._st)) for ch in self.channels]
+            out.append((np.ascontiguousarray(u), n_pre))
+        self._fines[r] = out
+        return out
+
+    def _reference_model(self, theta, r: int):
+        """The model's records at oversample r (plain or extrapolated) at the reference."""
+        y1, ok1 = self._reference_records(theta, r)
+        if not self.extrapolate:
+            return y1, ok1
+        y2, ok2 = self._reference_records(theta, 2 * r)
+        return [(4.0 * b - a) / 3.0 for a, b in zip(y1, y2, strict=True)], ok1 and ok2
+
+    def _reference_records(self, theta, r: int):
+        """Channel records [(C, n)] of every run at the reference isolator parameters and
+        the nominal rig, integrated at r fs; and whether every run simulated (cached)."""
+        if r in self._refs:
+            return self._refs[r]
+        st = self._st if self._st is not None else self.builder({})
+        th = self.iso.default_theta() if theta is None else np.asarray(theta, float)
+        W = [np.asarray(ch.weights(st)) for ch in self.channels]
+        fine = self._fine_for(r)
+        out, ok = [], True
+        for i in range(len(self.runs)):
+            y, good = self._records(st, W, th[None, :], i, r, fine[i])
+            out.append(y[0])
+            ok = ok and bool(good[0]) and bool(np.all(np.isfinite(y)))
+        self._refs[r] = out, ok
+        return out, ok
+
+    def _records(self, st, W, th_iso, i: int, r: int, fine):
+        """(y (N, C, n) at fs, simulation OK (N,)) of run i for isolator rows th_iso."""
+        run = self.runs[i]
+        n = run.n_samples
+        u, n_pre = fine
+        b = simulate_batch(st, self.iso, th_iso, u, r * run.fs_hz, record=self.record,
+                           **self.kw)
+        good = b.status == Status.OK
+        arrays = {0: b.x, 1: b.v, 2: b.a}
+        y = np.zeros((th_iso.shape[0], len(self.channels), n))
+        for c, (ch, w) in enumerate(zip(self.channels, W, strict=True)):
+            A = arrays[ch.order][:, n_pre:n_pre + r * n]
+            yf = A @ w if w.ndim == 1 else np.einsum("nkd,nd->nk", A, w)
+            ys = _brickwall(yf, r, n) if run.periodic else _fir_down(yf, r, n)
+            y[:, c] = np.where(good[:, None], ys, 0.0)
+        return y, good
 
     def _default_preroll(self, theta):
         st = self._st if self._st is not None else self.builder({})
@@ -200,18 +260,15 @@ class RigSimulator:
             return y, ok
         sub = t[idx]
         st = self.structure(sub)
-        u, n_pre = self._fine[r]
-        b = simulate_batch(st, self.iso, sub[:, :self.cols.n_iso], u, self.r * run.fs_hz,
-                           record=self.record, **self.kw)
-        good = b.status == Status.OK
-        arrays = {0: b.x, 1: b.v, 2: b.a}
         W = self._w if st is self._st else [np.asarray(ch.weights(st))
                                             for ch in self.channels]
-        for c, (ch, w) in enumerate(zip(self.channels, W, strict=True)):
-            A = arrays[ch.order][:, n_pre:n_pre + self.r * n]
-            yf = A @ w if w.ndim == 1 else np.einsum("nkd,nd->nk", A, w)
-            ys = _brickwall(yf, self.r, n) if run.periodic else _fir_down(yf, self.r, n)
-            y[idx, c] = np.where(good[:, None], ys, 0.0)
+        th = sub[:, :self.cols.n_iso]
+        yr, good = self._records(st, W, th, r, self.r, self._fine[r])
+        if self.extrapolate:
+            # Richardson: the h^2 term of the first-order-hold error cancels
+            y2, good2 = self._records(st, W, th, r, 2 * self.r, self._fine2[r])
+            yr, good = (4.0 * y2 - yr) / 3.0, good & good2
+        y[idx] = yr
         ok[idx] = good & np.all(np.isfinite(y[idx]), axis=(1, 2))
         y[~ok] = 0.0
         return y, ok
@@ -233,7 +290,8 @@ class TimeDomainLikelihood(Likelihood):
         skip_s: seconds dropped at the start of every record; default None: 0 for
             periodic records, the simulator's pre-roll (settling) time for the others,
             which start from rest.
-        **simulator: options of :class:`RigSimulator` (oversample, preroll_s, ...).
+        **simulator: options of :class:`RigSimulator` (oversample -- default "auto" --,
+            noise_sd, oversample_tol, preroll_s, ...).
 
     ``param_names``: isolator parameters, ``rig_params``, then the noise sds.
     """
@@ -287,10 +345,16 @@ class TimeDomainLikelihood(Likelihood):
                      runs=None, channels=None, n_elements: int = 4, reduction="rotations",
                      periodic=None, **options):
         """Build from a :class:`sim.dataset.Dataset` (its random runs, motion sensors);
-        ``rig`` defaults to :func:`calib.likelihood.spectral.rig_of_dataset`."""
+        ``rig`` defaults to :func:`calib.likelihood.spectral.rig_of_dataset`. The "auto"
+        oversample check uses the sensors' declared ``noise_rms`` as ``noise_sd`` when
+        every response channel declares one > 0 (and no ``noise_sd`` is given)."""
         rig = rig_of_dataset(dataset, rig_overrides, reduction=reduction) if rig is None \
             else rig
         chans = channels_from_dataset(dataset, channels)
+        sens = {s.name: getattr(s, "noise_rms", None) for s in dataset.sensors}
+        declared = [sens.get(c.name) for c in chans]
+        if "noise_sd" not in options and all(d is not None and d > 0 for d in declared):
+            options["noise_sd"] = declared
         rd = runs_from_dataset(dataset, runs, [c.name for c in chans], periodic=periodic)
         st = RigStructure(rig, rig_params, n_elements=n_elements, reduction=reduction)
         return cls(rd, st if rig_params else st.fixed(), isolator, chans,
@@ -409,6 +473,7 @@ class TimeDomainLikelihood(Likelihood):
             f = self._reduce(run.force, run, skip, L, nb)
             out[f"force_{run.label}"] = f
             out[f"level_rms_n_{run.label}"] = np.array(run.level_rms_n)
+        out["oversample"] = np.array(self.sim.r)  # integration rate / fs (chosen or given)
         return out
 
     def constant_dims(self):
@@ -416,6 +481,7 @@ class TimeDomainLikelihood(Likelihood):
         for run in self.runs:
             d[f"force_{run.label}"] = [f"block_{run.label}", f"sample_{run.label}"]
             d[f"level_rms_n_{run.label}"] = []
+        d["oversample"] = []
         return d
 
     def residuals(self, theta_full):

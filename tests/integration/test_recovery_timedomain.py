@@ -1,11 +1,17 @@
 """Recovery of known isolator parameters with the time-domain (output-error) likelihood.
 
 Ground truth: virtual-rig data sets (``sim.virtual_rig``) at the five levels of Table 2,
-random records at 256 Hz (force white to 100 Hz), accelerometer noise 2 mm/s^2. The
-likelihood integrates at the virtual rig's default rate (oversample 4: 1024 Hz) -- the
-same first-order-hold discretisation as the data, whose error (~(pi f / 1024 Hz)^2 / 3,
-tests/unit/test_timedomain_likelihood.py) would otherwise exceed the posterior sd of these
-very informative records; responses are compared after decimation by 2 (128 Hz).
+random records at 256 Hz (force white to 100 Hz), accelerometer noise 2 mm/s^2; responses
+are compared after decimation by 2 (128 Hz).
+
+Default discretisation (``test_long_record_default_oversample_is_unbiased_in_c``): data
+from the rig's default "auto" integration (converged, like a real rig's continuous time)
+and the likelihood's default ``oversample="auto"`` (Richardson model, rate chosen against
+the noise over the whole data): on 5 x 16 s the MAP of c is within 2 sd of the truth and its
+discretisation bias -- the MAP on the noise-free twin of the data -- is < 0.5 sd, where the
+old default (plain first-order hold at oversample 4) is biased by > 10 sd. The other tests
+keep the matched discretisation of before (rig and likelihood both plain at oversample 4:
+the same first-order-hold model as the data, cheap enough for emcee runs).
 
 Acceptance: 90 % intervals contain the truth, medians within 2 posterior sd (a real emcee
 run for the linear s.d.o.f. rig, the Laplace approximation elsewhere), and interval widths
@@ -69,6 +75,38 @@ def test_interval_width_shrinks_like_one_over_sqrt_n(tmp_path_factory, sdof_shor
     check_recovery(laplace_draws(x4, c4), truth, ["k_d", "c", "sigma"])
     ratio = np.sqrt(np.diag(c1) / np.diag(c4))
     np.testing.assert_allclose(ratio, 2.0, rtol=0.15)
+
+
+@pytest.fixture(scope="module")
+def sdof_long_pair(tmp_path_factory):
+    """5 x 16 s at the rig's default (converged) integration, with and without the sensor
+    noise: identical forces (the excitation seeds do not depend on the noise)."""
+    return tuple(make_dataset(tmp_path_factory, f"td-sdof-16s-auto-{n}",
+                              plan("sdof", LIN, duration=16.0, oversample="auto", noise=n))
+                 for n in (2e-3, 0.0))
+
+
+def test_long_record_default_oversample_is_unbiased_in_c(sdof_long_pair):
+    noisy, clean = sdof_long_pair
+    lik = TimeDomainLikelihood.from_dataset(noisy, linear_model(), decimate=2)  # defaults
+    chk = lik.sim.oversample_check
+    assert chk["converged"] and chk["noise_sd"] == [2e-3]  # the sensors' declared noise
+    (x, cov), truth = _linear_laplace(lik)
+    sd = np.sqrt(np.diag(cov))
+    assert abs(x[1] - truth[1]) < 2 * sd[1], (x[1], truth[1], sd[1])
+
+    def bias_in_sd(**kw):
+        # the noise-free twin: the MAP moves only by the model's discretisation error
+        lc = TimeDomainLikelihood.from_dataset(clean, linear_model(), decimate=2,
+                                               noise_sd=2e-3, **kw)
+        def f(z):
+            return lc.log_likelihood(np.column_stack([z, np.full(len(z), SIGMA)]))
+        xc, _ = laplace(f, truth[:2] * [1.0002, 1.002], truth[:2] * [1e-4, 1e-3])
+        return (xc[1] - truth[1]) / sd[1]
+
+    assert abs(bias_in_sd()) < 0.5
+    # the check can fail: the old default, plain first-order hold at oversample 4
+    assert abs(bias_in_sd(oversample=4)) > 10.0
 
 
 @pytest.mark.slow

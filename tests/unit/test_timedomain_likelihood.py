@@ -197,6 +197,61 @@ def test_non_periodic_record_starts_at_rest_and_skips_the_transient():
     np.testing.assert_allclose(r.std(axis=-1) / s0, 1.0, atol=0.2)
 
 
+@pytest.mark.parametrize("extrapolate", [False, True], ids=["plain", "richardson"])
+def test_auto_oversample_is_within_tol_noise_sd_of_the_exact_steady_state(extrapolate):
+    # "auto" promises a model whose discretisation error over the whole record is about
+    # tol = 0.1 noise sd (norm of all samples) at the reference parameters: checked against
+    # the frequency-domain steady state, for two noise levels. Plain first-order hold:
+    # the step-halving changes fall by 4 per doubling (second order) and 10x less noise
+    # needs >= 2x the rate; Richardson: by >= 8 per doubling (the h^2 term is gone).
+    f = _force(5, duration=8.0)
+    ref = _exact(f)
+    rs = []
+    for sd in (1e-2, 1e-3):
+        sim = RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, ref)],
+                           noise_sd=sd, reference_theta=[KD, C], extrapolate=extrapolate)
+        chk = sim.oversample_check
+        assert chk["converged"] and chk["oversample"] == sim.r and sim.r >= 2
+        y, ok = sim.simulate_run(np.array([[KD, C]]), 0)
+        assert ok.all()
+        assert np.linalg.norm(y[0, 0] - ref) / sd < 0.15, (sd, sim.r)
+        ch = np.array([c[1] for c in chk["changes"]])
+        ratio = (ch[:-1] / ch[1:])[-2:]  # the last two doublings (asymptotic range)
+        if extrapolate:
+            assert np.all(ratio > 8.0), ratio
+        else:
+            assert np.all((ratio > 3.0) & (ratio < 5.0)), ratio
+        rs.append(sim.r)
+    assert rs[1] >= 2 * rs[0] if not extrapolate else rs[1] >= rs[0]
+
+
+def test_auto_oversample_noise_estimate_reporting_and_validation():
+    # without noise_sd the check uses the r.m.s. residual at the reference parameters:
+    # at the true parameters that is the sensor noise
+    s0 = 0.02
+    f = _force(6, duration=8.0)
+    a = _exact(f) + s0 * np.random.default_rng(2).standard_normal(f.size)
+    lik = TimeDomainLikelihood([_run(f, a)], ST, linear_model(), [ResponseChannel("a1")],
+                               reference_theta=[KD, C])
+    chk = lik.sim.oversample_check
+    assert chk["noise_sd_source"].startswith("residual")
+    assert abs(chk["noise_sd"][0] / s0 - 1.0) < 0.05
+    assert lik.constant_data()["oversample"] == lik.sim.r and lik.sim.extrapolate
+    assert lik.constant_dims()["oversample"] == []
+    given = RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, a)],
+                         oversample=8)
+    assert given.r == 8 and not given.extrapolate
+    for bad in (0.0, -1.0, [1.0, 2.0], "x"):
+        with pytest.raises(Exception, match="noise_sd"):
+            RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, a)],
+                         noise_sd=bad)
+    for kw, name in (({"oversample_tol": 0.0}, "oversample_tol"),
+                     ({"max_oversample": 100}, "max_oversample"),
+                     ({"oversample": "fine"}, "oversample")):
+        with pytest.raises(Exception, match=name):
+            RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, a)], **kw)
+
+
 def test_validation_names_the_field():
     f = _force(0)
     with pytest.raises(Exception, match="block_s"):
