@@ -4,7 +4,9 @@ Data (per run). The isolator force G, relative displacement dx and velocity dv a
 reconstructed from the measurements (:func:`calib.discrepancy.restoring_force.
 restoring_force_from_run`; Masri & Caughey's restoring-force surface): s.d.o.f. rig
 G = W(f1 - m1 a1), dx = W A1 / (i w)^2, dv = W A1 / (i w) (band window W over
-``band_hz``); component test G = W(f), dx = W(x), dv = i w dx. M.d.o.f. data are refused
+``band_hz``); component test G = W(f), dx = W(x), dv = i w dx (the displacement sensor at
+"m1", or, the virtual rig's convention, the imposed dx on a sensor at "base"). M.d.o.f.
+data are refused
 (the beam motion at the isolator is interpolated between sensors, an error the noise
 model below does not describe): use the spectral likelihood there.
 
@@ -14,14 +16,24 @@ the band (DC, harmonics). States z (Maxwell, Bouc-Wen, Berg, Prony, fractional) 
 integrated along (dx, dv) from rest (:func:`sim.integrate.component.component_force_batch`,
 compiled RK4, ``substeps`` per sample); the start-up transient lies in the discarded ends.
 An isolator made only of LinearSpring and ViscousDamper terms is evaluated in closed form
-(G_model = k W(dx) + c W(dv), linear in theta: microseconds per set).
+(G_model = k W(dx) + c W(dv), linear in theta: ~0.1 ms per set and 32-s run).
+
+Motion outside the band (``quasi_static``). A non-linear law also feels the motion the band
+removes: an asymmetric stiffness k2 dx^2 shifts the mean position by ~ -k2 <dx^2> / k_d and
+the slow envelope of dx^2 modulates the stiffness, a misfit of 26 x the noise at 2 N with the
+hidden_polynomial_stiffness plan at its true parameters. Component test: the model is
+driven by the measured displacement itself (all of it). S.d.o.f., stateless laws: the part
+below f_lo is completed from the model's own low-frequency force balance with the measured
+force (:meth:`RestoringForceLikelihood._completed_force`, 2 iterations: misfit 1.07).
+S.d.o.f. with states (Bouc-Wen, Berg, ...): not completed (hysteresis depends on dv, whose
+low-frequency part is small).
 
 Observations. The residual r = G - G_model over the valid span of the record (away from
 the window's edge transients, ``RestoringForce.valid``) is multiplied by a Tukey taper
 (``taper`` = tapered fraction, default 0.1) and Fourier transformed; R_k at the bins inside
-the pass band (W = 1) are the data. For white noise the taper makes neighbouring bins
-nearly uncorrelated (correlation = DFT of taper^2 at one bin: 0.4 % for 0.1) while keeping
-the leakage of the strongly coloured noise (below) small.
+the pass band (W = 1) are the data. For white noise neighbouring bins are correlated by the
+DFT of taper^2 at one bin (6.6 % for 0.1; their |R_k|^2 by 0.4 %): treated as independent,
+while the taper keeps the leakage of the strongly coloured noise (below) small.
 
 Noise model (derivation). The virtual rig and real acquisition add white sensor noise
 *after* the anti-alias filter / decimation (``sim.virtual_rig.runner``: noise_rms per sample
@@ -61,9 +73,8 @@ PSD peak where S_aa >= ``auto_snr`` x the noise PSD (:func:`calib.discrepancy.
 restoring_force.auto_band`; default snr 30). A run with no such band is left out
 (``skipped``) -- its dx would be noise-dominated, and a non-linear (in particular a
 hysteretic) law driven by noise motion misfits although it is the true law (errors in
-variables). Motion outside the band still acts on a non-linear isolator but is not
-measurable (quasi-static motion below f_lo, e.g. the mean offset an asymmetric stiffness
-causes): it limits how exactly any law can reproduce the measured force at high SNR.
+variables). Above f_hi (and for state-carrying laws below f_lo) the missing motion limits
+how exactly any law can reproduce the measured force at high SNR.
 
 Invalid sets (out of the isolator's bounds, a MULTIVALUED / DIVERGED / UNSTABLE_STEP
 state integration, non-finite values) give a row of -inf, never NaN.
@@ -72,164 +83,31 @@ state integration, non-finite values) give a row of -inf, never NaN.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping
-from dataclasses import dataclass
-from pathlib import PurePath
 
-import numba
 import numpy as np
 from scipy import fft as sfft
-from scipy.signal.windows import tukey
 
-from calib.discrepancy.restoring_force import (
-    RestoringForce,
-    auto_band,
-    band_window,
-    component_restoring_force,
-    restoring_force_from_run,
-)
 from sim.effects import Isolator
 from sim.effects.base import THETA_OK, Element
 from sim.effects.linear import LinearSpring, ViscousDamper
-from sim.errors import DatasetFormatError, ParameterError
+from sim.errors import ParameterError
 from sim.integrate.component import component_force_batch
 
+from ._rf_data import (
+    _STATELESS,
+    RFRun,
+    _ll_blocks,
+    _make_stateless,
+    _mirror,
+    _Prepared,
+    rf_runs_from_dataset,
+)
 from .base import Likelihood
 
 __all__ = ["RestoringForceLikelihood", "RFRun"]
 
 _LOG_PI = math.log(math.pi)
-
-
-def _label(run, i: int) -> str:
-    """Observable-safe run name: the run file's stem (as the spectral likelihood)."""
-    stem = PurePath(run.file).stem if getattr(run, "file", None) else f"run{i}"
-    return re.sub(r"[^0-9A-Za-z_]", "_", stem) or f"run{i}"
-
-
-@dataclass(frozen=True)
-class RFRun:
-    """One run's reconstructed restoring force and its noise (SI).
-
-    Attributes:
-        label: name used in observable names; rf: the :class:`RestoringForce`.
-        kind: "sdof" or "component"; m1: isolated mass (kg, s.d.o.f.).
-        sigma_f: force noise r.m.s. (N); sigma_a: accelerometer noise at m1 (m/s^2,
-            s.d.o.f.); sigma_b: base accelerometer (m/s^2, 0 if none); sigma_x:
-            displacement noise (m, component).
-    """
-
-    label: str
-    rf: RestoringForce
-    kind: str
-    m1: float = 0.0
-    sigma_f: float = 0.0
-    sigma_a: float = 0.0
-    sigma_b: float = 0.0
-    sigma_x: float = 0.0
-    raw: np.ndarray | None = None
-
-
-@numba.njit(parallel=True, error_model="numpy", cache=False)
-def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2, component,
-               block_of, out):
-    """Fused block log-likelihood: per set and bin R = G - (k XW + c VW + Gx),
-    K = k + i w c + Kx, S (module doc), out[set, block] += -log(pi S) - |R|^2 / S."""
-    N, nb = out.shape[0], G.shape[0]
-    lpi = math.log(math.pi)
-    for j in numba.prange(N):
-        for q in range(out.shape[1]):
-            out[j, q] = 0.0
-        for i in range(nb):
-            gm = kl[j] * XW[i] + cl[j] * VW[i]
-            kk = kl[j] + 1j * om[i] * cl[j]
-            if extra:
-                gm += Gx[j, i]
-                kk += Kx[j, i]
-            r = G[i] - gm
-            if component:
-                v = sf2 + sx2 * (kk.real**2 + kk.imag**2)
-            else:
-                w2 = om[i] * om[i]
-                d = m1 - kk / w2
-                v = sf2 + sa2 * (d.real**2 + d.imag**2) + sb2 * (kk.real**2 + kk.imag**2) \
-                    / (w2 * w2)
-            v *= sw2
-            out[j, block_of[i]] += -lpi - math.log(v) - (r.real**2 + r.imag**2) / v
-
-
-_STATELESS: dict = {}
-
-
-def _make_stateless(kern, tan):
-    @numba.njit(parallel=True, error_model="numpy", cache=False)
-    def run(thetas, x, v, check, max_dx, G, ok):
-        for j in numba.prange(x.shape[0]):
-            z = np.zeros(1)
-            zd = np.zeros(1)
-            th = thetas[j]
-            good = True
-            for k in range(x.shape[1]):
-                g = kern(th, x[j, k], v[j, k], z, zd)
-                G[j, k] = g
-                if check:
-                    kt, _ = tan(th, x[j, k], 0.0, z)
-                    if not (kt >= 0.0 and math.isfinite(g)) or abs(x[j, k]) > max_dx:
-                        good = False
-            ok[j] = good
-
-    return run
-
-
-def _mirror(x):
-    return np.concatenate([x, x[..., ::-1]], axis=-1)
-
-
-class _Prepared:
-    """Per-run constants: taper, bins, blocks, spectra of the measured signals."""
-
-    def __init__(self, run: RFRun, block_hz: float, taper: float):
-        rf = run.rf
-        idx = np.flatnonzero(rf.valid)
-        self.i0, self.i1 = int(idx[0]), int(idx[-1]) + 1
-        nv = self.i1 - self.i0
-        self.n, self.nv, self.fs = rf.n, nv, rf.fs_hz
-        self.w = tukey(nv, taper) if taper > 0 else np.ones(nv)
-        self.sw2 = float(np.sum(self.w**2))
-        f = np.fft.rfftfreq(nv, 1.0 / rf.fs_hz)
-        lo, hi = rf.band_hz
-        self.bins = np.flatnonzero((f >= lo) & (f <= hi) & (f > 0))
-        if self.bins.size == 0:
-            raise ParameterError("band_hz", f"a band containing DFT bins of run "
-                                 f"'{run.label}'", rf.band_hz)
-        self.f = f[self.bins]
-        self.om = 2.0 * np.pi * self.f
-        blk = np.floor((self.f - self.f[0]) / block_hz).astype(int)
-        _, self.starts = np.unique(blk, return_index=True)
-        self.block_of = np.searchsorted(self.starts, np.arange(self.f.size), side="right") - 1
-        self.f_block = np.add.reduceat(self.f, self.starts) / np.diff(
-            np.append(self.starts, self.f.size))
-        self.count = np.diff(np.append(self.starts, self.f.size)).astype(float)
-        _, self.W2n = band_window(2 * rf.n, rf.fs_hz, rf.band_hz)
-        self.G = self.dft(rf.G)
-        self.XW = self.dft(self.band(rf.dx))
-        self.VW = self.dft(self.band(rf.dv))
-
-    def band(self, x):
-        """W applied over the last axis (mirror extension, as the reconstruction)."""
-        n = self.n
-        y = np.concatenate([x, x[..., ::-1]], axis=-1)
-        return sfft.irfft(sfft.rfft(y, axis=-1) * self.W2n, 2 * n, axis=-1)[..., :n]
-
-    def dft(self, x):
-        """Tapered DFT of the valid span at the band bins, (..., n_bins) complex."""
-        seg = x[..., self.i0:self.i1] * self.w
-        return sfft.rfft(seg, axis=-1)[..., self.bins]
-
-    def block_sum(self, v):
-        return np.add.reduceat(v, self.starts, axis=-1)
-
 
 class RestoringForceLikelihood(Likelihood):
     """Complex Gaussian likelihood of the restoring-force equation error (module doc).
@@ -300,100 +178,9 @@ class RestoringForceLikelihood(Likelihood):
             noise_rms: ``{sensor name: r.m.s.}`` supplying / overriding declared noise.
             **options: :class:`RestoringForceLikelihood` options (block_hz, taper, ...).
         """
-        kind = dataset.rig.kind
-        if kind == "mdof":
-            raise ParameterError("dataset", "an s.d.o.f. or component data set: the "
-                                 "m.d.o.f. beam motion at the isolator is interpolated "
-                                 "between beam sensors, an error this noise model does not "
-                                 "describe -- use the spectral likelihood "
-                                 "(calib.likelihood.spectral.SpectralLikelihood)", kind)
-        over = dict(noise_rms or {})
-        names = {s.name for s in dataset.sensors}
-        for k in over:
-            if k not in names:
-                raise ParameterError("noise_rms", "sensor names of the data set ("
-                                     + ", ".join(sorted(names)) + ")", k)
-
-        def sensor(q, at, required=True):
-            for s in dataset.sensors:
-                if s.quantity == q and s.at == at:
-                    sig = over.get(s.name, s.noise_rms)
-                    if sig is None:
-                        raise DatasetFormatError(
-                            "dataset.toml", f"sensors[{s.name}].noise_rms",
-                            "the sensor's noise r.m.s. (the restoring-force likelihood's "
-                            "noise model needs it; or pass noise_rms={"
-                            f"'{s.name}': value}})", None)
-                    return s, float(sig)
-            if required:
-                raise DatasetFormatError("dataset.toml", "sensors", f"a '{q}' sensor at "
-                                         f"'{at}' for the restoring force")
-            return None, 0.0
-
-        fsen, sf = sensor("force", "m1")
-        if kind == "component":
-            # restoring_force_from_run wants the displacement at m1; the virtual rig's
-            # component data carry the imposed dx on a sensor at "base" (sim.virtual_rig)
-            xsen, sx = sensor("displacement", "m1", required=False)
-            x_at_base = xsen is None
-            if x_at_base:
-                xsen, sx = sensor("displacement", "base")
-            asen = bsen = None
-            sa = sb = 0.0
-        else:
-            asen, sa = sensor("acceleration", "m1")
-            bsen, sb = sensor("acceleration", "base", required=False)
-            sx = 0.0
-        mass = dataset.rig.m1_kg if m1 is None else m1
-        sel = []
-        for i, r in enumerate(dataset.runs):
-            if runs is None or i in runs or r.file in runs:
-                sel.append(i)
-        if not sel:
-            raise DatasetFormatError("dataset.toml", "runs", f"the runs {runs}")
-        out, skipped = [], {}
-        for i in sel:
-            r = dataset.runs[i]
-            lab = _label(r, i)
-            band = band_hz
-            if isinstance(band_hz, str):
-                if band_hz != "auto":
-                    raise ParameterError("band_hz", "'auto' or (f_lo, f_hi) in Hz", band_hz)
-                band = None
-                if kind != "component":
-                    a = r.plus_x(asen.name)
-                    s = sa
-                    if bsen is not None:
-                        a = a - r.plus_x(bsen.name)
-                        s = math.hypot(sa, sb)
-                    try:
-                        band = auto_band(a, r.sample_rate_hz, s, snr=auto_snr)
-                    except ParameterError as e:
-                        if runs is not None:
-                            raise
-                        skipped[lab] = f"no automatic band: {e}"
-                        continue
-            try:
-                if kind == "component" and x_at_base:
-                    rf = component_restoring_force(
-                        r.plus_x(fsen.name), r.plus_x(xsen.name), r.sample_rate_hz,
-                        band_hz=band, noise_force=sf, noise_displacement=sx, edge_s=edge_s,
-                        excitation=r.excitation, frequency_hz=r.frequency_hz,
-                        level_rms_n=r.level_rms_n, name=r.file)
-                else:
-                    rf = restoring_force_from_run(dataset, r, m1=mass, band_hz=band,
-                                                  edge_s=edge_s)
-            except ParameterError as e:  # e.g. a record too short for the window's edges
-                if runs is not None:
-                    raise
-                skipped[lab] = f"no reconstruction: {e}"
-                continue
-            raw = r.plus_x(fsen.name) if kind != "component" else r.plus_x(xsen.name)
-            out.append(RFRun(lab, rf, kind, m1=float(mass or 0.0), sigma_f=sf, sigma_a=sa,
-                             sigma_b=sb, sigma_x=sx, raw=raw))
-        if not out:
-            raise DatasetFormatError("dataset.toml", "runs", "at least one run with a usable "
-                                     f"restoring-force band (skipped: {skipped})")
+        out, skipped = rf_runs_from_dataset(dataset, runs=runs, band_hz=band_hz,
+                                            auto_snr=auto_snr, edge_s=edge_s, m1=m1,
+                                            noise_rms=noise_rms)
         lik = cls(out, isolator, **options)
         lik.skipped = skipped
         return lik
