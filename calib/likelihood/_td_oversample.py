@@ -42,6 +42,8 @@ from sim.errors import ParameterError
 __all__ = ["choose_oversample", "check_noise_sd"]
 
 _LOG = logging.getLogger("calib.likelihood.timedomain")
+#: oversample used when the reference parameters never simulate (the former default)
+_FALLBACK = 4
 
 
 def check_noise_sd(noise_sd, n_channels: int):
@@ -90,20 +92,23 @@ def choose_oversample(records, measured, noise_sd, tol: float, max_r: int):
     chosen, reason = None, ""
     while chosen is None:
         nxt, ok2 = records(2 * r)
-        if not (ok and ok2):
-            # the reference parameters fail to simulate: no check possible; the largest
-            # rate tried so far is kept and the report says why
-            chosen, reason = r, "simulation at the reference parameters failed"
-            break
-        sig = noise_sd if noise_sd is not None else _residual_sd(measured, nxt)
-        d2 = sum(np.sum((a - b) ** 2, axis=-1) for a, b in zip(prev, nxt, strict=True))
-        change = float(math.sqrt(np.sum(d2 / sig ** 2)))
-        rep["changes"].append([r, change])
-        rep["noise_sd"] = [float(s) for s in sig]
-        if change < tol:
-            chosen, reason = r, "converged"
+        if ok and ok2:
+            sig = noise_sd if noise_sd is not None else _residual_sd(measured, nxt)
+            d2 = sum(np.sum((a - b) ** 2, axis=-1) for a, b in zip(prev, nxt, strict=True))
+            change = float(math.sqrt(np.sum(d2 / sig ** 2)))
+            rep["changes"].append([r, change])
+            rep["noise_sd"] = [float(s) for s in sig]
+            if change < tol:
+                chosen, reason = r, "converged"
+            elif 2 * r >= max_r:
+                chosen, reason = 2 * r, (f"max_oversample {max_r} reached before the check "
+                                         "passed")
         elif 2 * r >= max_r:
-            chosen, reason = 2 * r, f"max_oversample {max_r} reached before the check passed"
+            # the reference parameters never simulate (a status other than OK at every
+            # rate tried, e.g. Eq. 8 multi-valued at the top level): no check possible
+            chosen, reason = _FALLBACK, ("simulation at the reference parameters failed at "
+                                         f"every rate up to {max_r}: the fallback")
+        # a failure at a coarse rate only (UNSTABLE_STEP of a stiff remainder) -> go on
         prev, ok, r = nxt, ok2, 2 * r
     rep.update(oversample=int(chosen), converged=reason == "converged", reason=reason)
     msg = (f"time-domain oversample {chosen} ({reason}; step-halving change "

@@ -241,6 +241,12 @@ def test_auto_oversample_noise_estimate_reporting_and_validation():
     given = RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, a)],
                          oversample=8)
     assert given.r == 8 and not given.extrapolate
+    # reference parameters that never simulate (|x| beyond max_abs_x at every rate): no
+    # check is possible, the former default 4 is used and the report says why
+    stuck = RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, a)],
+                         noise_sd=s0, max_abs_x=1e-9, max_oversample=8)
+    assert stuck.r == 4 and not stuck.oversample_check["converged"]
+    assert "failed" in stuck.oversample_check["reason"]
     for bad in (0.0, -1.0, [1.0, 2.0], "x"):
         with pytest.raises(Exception, match="noise_sd"):
             RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, a)],
