@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import emcee
 import numpy as np
+from scipy.special import ndtri
 
 __all__ = ["IsocalSamplingWarning", "Diagnostics", "check", "rhat_ensembles", "ess",
            "import_arviz"]
@@ -53,15 +54,50 @@ def rhat_ensembles(chain: np.ndarray) -> np.ndarray:
     Returns:
         (n_free,) R-hat (NaN where undefined, e.g. a constant parameter).
     """
-    az = import_arviz()
     chain = np.asarray(chain, dtype=float)
     e, d, w, p = chain.shape
     x = chain.reshape(e, d * w, p)  # draw-major: the ensemble's states in time order
     out = np.empty(p)
     with np.errstate(invalid="ignore", divide="ignore"):
         for j in range(p):
-            out[j] = float(az.rhat(x[..., j], method="rank"))
+            xj = x[..., j]
+            if e >= 2 and d * w >= 4 and not np.isnan(xj).any():
+                out[j] = _rank_rhat(xj)
+            else:  # the edge cases exactly as arviz handles them
+                out[j] = float(import_arviz().rhat(xj, method="rank"))
     return out
+
+
+def _rank_rhat(x: np.ndarray) -> float:
+    """``arviz.rhat(x, method="rank")`` of x (n_chains >= 2, n_draws >= 4, no NaN) in
+    one sort per half instead of scipy's ``rankdata`` + ``norm.ppf`` (same formulas:
+    split chains, average ranks of ties, Blom's 3/8 offset, max of bulk and folded tail;
+    Vehtari et al. 2021). The stopping rule evaluates it at every check."""
+    half = x.shape[1] // 2
+    split = np.concatenate([x[:, :half], x[:, -half:]])
+    bulk = _rhat_plain(_z_scale(split))
+    tail = _rhat_plain(_z_scale(np.abs(split - np.median(split))))
+    return float(max(bulk, tail))
+
+
+def _z_scale(a: np.ndarray) -> np.ndarray:
+    """Normal scores of the average ranks of all of ``a`` (ties share their mean rank)."""
+    flat = a.ravel()
+    n = flat.size
+    order = np.argsort(flat)  # ties get their mean rank below: stability is irrelevant
+    xs = flat[order]
+    start = np.flatnonzero(np.r_[True, xs[1:] != xs[:-1]])
+    cnt = np.diff(np.r_[start, n])
+    rank = np.empty(n)
+    rank[order] = np.repeat(start + (cnt + 1) / 2.0, cnt)
+    return ndtri((rank - 0.375) / (n - 0.75 + 1.0)).reshape(a.shape)
+
+
+def _rhat_plain(a: np.ndarray) -> float:
+    n = a.shape[1]
+    b = n * np.var(np.mean(a, axis=1), ddof=1)
+    w = np.mean(np.var(a, axis=1, ddof=1))
+    return float(np.sqrt((b / w + n - 1) / n))
 
 
 def ess(chain: np.ndarray, method: str = "bulk") -> np.ndarray:

@@ -155,6 +155,7 @@ class CalibrationProblem:
                                                model_error=self.spec.model_error)
         self.space = self.spec.space(self.likelihood.error_names)
         self.log_post = LogPosterior(self.space, self.likelihood)
+        self.sampling_transform = _pivot_transform(self)
 
     def simulate(self, theta, rng=None) -> dict[str, np.ndarray]:
         """Replicated observations at free parameters ``theta`` (n_free,), SI: the model's
@@ -193,6 +194,41 @@ class CalibrationProblem:
                 "model": self.spec.describe(),
                 "rig": {k: (float(v) if np.ndim(v) == 0 else np.asarray(v).tolist())
                         for k, v in self.rig.parameters().items()}}
+
+
+def _pivot_transform(pb):
+    """The sampling coordinates of :mod:`calib.reparam` for an s.d.o.f. rig with Eq. 8
+    (closed-form path) whose k_d, alpha and gamma / eps_gamma are free, else None. The
+    pivots are the r.m.s. deflections of the *linear* model (k = m1 (2 pi f)^2,
+    c = 2 zeta m1 2 pi f from the lowest level's tabulated f_n, zeta) at the lowest and
+    highest level: where the data pin the equivalent stiffness down."""
+    pr, obs = pb.predictor, pb.observations
+    if not (pr.fast_power and obs.levels.size >= 2):
+        return None
+    ks, _ = pr.iso.linear_indices()
+    if len(ks) != 1:
+        return None
+    names = [pr.param_names[j] for j in (ks[0], pr._ia, pr._ia + 1)]
+    if not all(n in pb.space.names for n in names):
+        return None
+    low = (obs.level_index == 0) & (obs.mode == 1)
+    kind = np.array(obs.kind)
+    f0, z0 = obs.value[low & (kind == "f")], obs.value[low & (kind == "zeta")]
+    if f0.size == 0 or z0.size == 0:
+        return None
+    from .likelihood.modal_predict import _sdof_variance
+    from .reparam import PowerLawPivots
+    m = float(np.asarray(pb.rig.m1, float))
+    w = 2.0 * math.pi * float(f0[0])
+    k, c = m * w * w, 2.0 * float(z0[0]) * m * w
+    lo, hi = pr.band
+    sig = [math.sqrt(max(_sdof_variance(k, c, m, float(F) ** 2 / (hi - lo), 2 * math.pi * lo,
+                                        2 * math.pi * hi), 0.0))
+           for F in (obs.levels[0], obs.levels[-1])]
+    if not (np.all(np.isfinite(sig)) and 0.0 < sig[0] < sig[1]):
+        return None
+    return PowerLawPivots(*(pb.space.index(n) for n in names), sig[0], sig[1],
+                          pr.gamma_ref_m)
 
 
 def default_likelihood(dataset) -> str:
@@ -271,7 +307,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
               min_tau_multiple: float = 50.0, check_every: int = 100, n_starts: int = 8,
               executor=None, progress: bool = False, report: bool = True,
               checkpoint: bool = False, max_predictive: int = 400,
-              moves=None) -> CalibrationResult:
+              moves=None, reparametrise: bool = True) -> CalibrationResult:
     """Calibrate: MAP, identifiability, MCMC, diagnostics, posterior.nc + summary.json +
     report.html in ``out_dir`` (module docstring).
 
@@ -284,6 +320,8 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         progress: one status line per check on stderr.
         report: write report.html; checkpoint: HDF5 chain file ``chain.h5`` (resumable).
         moves: emcee moves (default: the stretch move).
+        reparametrise: sample in the problem's ``sampling_transform`` coordinates when it
+            has one (:mod:`calib.reparam`: same posterior, shorter autocorrelation).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -311,6 +349,8 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
                  max_steps=max_steps, min_tau_multiple=min_tau_multiple,
                  check_every=check_every, init=init, seed=s_run, executor=executor,
                  progress=progress, moves=moves,
+                 transform=getattr(problem, "sampling_transform", None) if reparametrise
+                 else None,
                  backend_path=str(out / "chain.h5") if checkpoint else None)
     res.map = m
     diag = check(res, min_tau_multiple=min_tau_multiple)

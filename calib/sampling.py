@@ -53,12 +53,17 @@ from sim.errors import DatasetFormatError, IsocalError, ParameterError
 from ._lockstep import _commit, _fast_moves, _lockstep, _run_block, _Walkers
 from .executors import as_executor
 from .posterior import EvalCounts, LogPosterior
+from .reparam import TransformedPosterior
 from .space import ParameterSpace
 
 __all__ = ["SamplingError", "MapResult", "SamplingResult", "find_map", "initial_ball",
            "sample"]
 
 _BIG = 1e300
+#: MAP starts stay in-process when they would take less than this in total (s)
+_SERIAL_MAP_S = 2.0
+#: a lock-step batch faster than this (s) in-process is not split over the executor
+_MIN_CHUNK_S = 0.01
 _CONFIG_ATTR = "isocal_config"
 _COUNTS_ATTR = "isocal_counts"
 _HISTORY_ATTR = "isocal_tau_history"
@@ -144,7 +149,9 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
     posterior (invalid-region draws only fill up). Each start runs L-BFGS-B, and a
     Nelder-Mead rescue when L-BFGS-B fails, on z = to_unconstrained(theta), so bounds are
     respected and -inf regions are walls (+1e300). Starts are mapped over ``executor``
-    (serial by default).
+    (serial by default); with a parallel executor the first start runs in-process and
+    the others are mapped only when they would take more than ``_SERIAL_MAP_S`` = 2 s
+    serially (worker start-up costs seconds; the optima are the same either way).
 
     Args:
         log_post: the :class:`LogPosterior`.
@@ -165,7 +172,21 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
     finite = np.isfinite(log_post.evaluate(cand)[0])
     pick = np.concatenate([np.flatnonzero(finite), np.flatnonzero(~finite)])[:n_starts]
     starts = space.to_unconstrained(cand[pick])
-    res = as_executor(executor).map(_Optimise(log_post), list(starts))
+    ex = as_executor(executor)
+    opt = _Optimise(log_post)
+    if ex.n_workers > 1 and n_starts > 1:
+        # a worker's first task pays its start-up (imports, numba compilation: seconds);
+        # with a cheap model the whole search is faster in-process. Time the first
+        # start here and map the others only if they are worth it (same optima).
+        import time
+        t0 = time.perf_counter()
+        res = [opt(starts[0])]
+        if (n_starts - 1) * (time.perf_counter() - t0) < _SERIAL_MAP_S:
+            res += [opt(z0) for z0 in starts[1:]]
+        else:
+            res += ex.map(opt, list(starts[1:]))
+    else:
+        res = ex.map(opt, list(starts))
     z = np.array([r[0] for r in res])
     f = np.array([r[1] for r in res])
     if not np.any(f < _BIG):
@@ -305,6 +326,7 @@ class SamplingResult:
     map: MapResult | None = None
     backend_path: str | None = None
     has_blobs: bool = True
+    transform: object = None
 
     @property
     def n_ensembles(self) -> int:
@@ -319,14 +341,22 @@ class SamplingResult:
 
     def get_chain(self, discard: int | None = None, thin: int = 1) -> np.ndarray:
         """(n_ensembles, n_draws, n_walkers, n_free) after discarding ``discard`` (default
-        ``burn``) steps and keeping every ``thin``-th."""
-        return np.stack([b.get_chain(discard=self._d(discard), thin=thin)
-                         for b in self.backends])
+        ``burn``) steps and keeping every ``thin``-th, in the model's coordinates
+        (``names``; a sampling ``transform`` is undone)."""
+        x = np.stack([b.get_chain(discard=self._d(discard), thin=thin)
+                      for b in self.backends])
+        return x if self.transform is None else self.transform.to_model(x)[0]
 
     def get_log_prob(self, discard: int | None = None, thin: int = 1) -> np.ndarray:
-        """(n_ensembles, n_draws, n_walkers) log posterior of the stored states."""
-        return np.stack([b.get_log_prob(discard=self._d(discard), thin=thin)
-                         for b in self.backends])
+        """(n_ensembles, n_draws, n_walkers) log posterior density of the stored states
+        in the model's coordinates (the sampling transform's log-Jacobian removed)."""
+        lp = np.stack([b.get_log_prob(discard=self._d(discard), thin=thin)
+                       for b in self.backends])
+        if self.transform is None:
+            return lp
+        z = np.stack([b.get_chain(discard=self._d(discard), thin=thin)
+                      for b in self.backends])
+        return lp - self.transform.to_model(z)[1]
 
     def get_loglik(self, discard: int | None = None, thin: int = 1) -> np.ndarray | None:
         """(n_ensembles, n_draws, n_walkers, n_obs) pointwise log-likelihood blobs."""
@@ -348,11 +378,39 @@ class SamplingResult:
 # --------------------------------------------------------------------------------------
 # The sampler
 # --------------------------------------------------------------------------------------
-def _tau(backend, discard: int) -> np.ndarray:
-    """(n_free,) integrated autocorrelation time (steps) of the chain after ``discard``."""
+def _model_chain(backend, discard: int, transform=None) -> np.ndarray:
+    """A backend's chain after ``discard`` in the model's coordinates."""
     x = backend.get_chain(discard=discard)
+    return x if transform is None else transform.to_model(x)[0]
+
+
+def _tau(backend, discard: int, transform=None) -> np.ndarray:
+    """(n_free,) integrated autocorrelation time (steps) of the chain after ``discard``
+    (model coordinates: the parameters reported)."""
+    x = _model_chain(backend, discard, transform)
     with np.errstate(invalid="ignore", divide="ignore"):  # frozen walkers: NaN, not a crash
-        return emcee.autocorr.integrated_time(x, c=5, tol=0, quiet=True)
+        return _integrated_time(x, c=5.0)
+
+
+def _integrated_time(x: np.ndarray, c: float = 5.0) -> np.ndarray:
+    """``emcee.autocorr.integrated_time(x, c, tol=0, quiet=True)`` of x (n_steps,
+    n_walkers, n_free) with one real FFT over all walkers and parameters instead of one
+    complex FFT per walker and parameter (same estimator: walker-averaged normalised
+    autocorrelation, Sokal's window c tau; emcee pads to 2 next_pow_two(n), any padding
+    >= 2 n - 1 gives the same linear autocorrelation; ~2x faster at every check)."""
+    from scipy import fft as sfft
+    n_t = x.shape[0]
+    n = sfft.next_fast_len(2 * n_t, real=True)  # any zero padding >= 2 n_t - 1 is exact
+    y = np.ascontiguousarray(np.transpose(x - np.mean(x, axis=0), (1, 2, 0)))  # time last
+    F = sfft.rfft(y, n=n, axis=-1)
+    acf = sfft.irfft(F.real ** 2 + F.imag ** 2, n=n, axis=-1)[..., :n_t]
+    acf /= acf[..., :1]
+    taus = (2.0 * np.cumsum(np.mean(acf, axis=0), axis=-1) - 1.0).T  # (n_t, n_free)
+    out = np.empty(x.shape[2])
+    for d in range(x.shape[2]):
+        m = np.arange(n_t) < c * taus[:, d]
+        out[d] = taus[np.argmin(m) if np.any(m) else n_t - 1, d]
+    return out
 
 
 def _read_attrs(path, *keys):
@@ -376,7 +434,8 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
            rhat_max: float | None = 1.01, init="map", ball_scale: float = 1e-3,
            n_starts: int = 8, backend_path: str | os.PathLike | None = None, seed=None,
            executor=None, pool=None, n_chunks: int | None = None, moves=None,
-           store_blobs: bool = True, progress: bool = False) -> SamplingResult:
+           store_blobs: bool = True, progress: bool = False,
+           transform=None) -> SamplingResult:
     """Sample the posterior with ``n_ensembles`` independent emcee ensembles.
 
     Args:
@@ -402,10 +461,18 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         seed: int, Generator or None (recorded as ``seed_entropy``).
         executor, pool: anything :func:`calib.executors.as_executor` takes (``pool`` is an
             alias kept for emcee users).
-        n_chunks: chunks per walker batch (default: the executor's worker count).
+        n_chunks: chunks per walker batch (default: the executor's worker count, or 1
+            when the lock-step engine measures one in-process evaluation of a batch below
+            ``_MIN_CHUNK_S`` = 10 ms: pickling and IPC would cost more than the model;
+            same chains either way).
         moves: emcee moves (default stretch move).
         store_blobs: store pointwise log-likelihoods as blobs (memory: n_obs per state).
         progress: print one status line per check to stderr.
+        transform: sampling coordinates (e.g. :class:`calib.reparam.PowerLawPivots`,
+            ``to_model(z) -> (theta, log|J|)``, ``to_sampling(theta)``): the walkers move
+            in z with the density of z (log-Jacobian added), so the posterior of theta is
+            unchanged; ``init``, the stopping rule (tau, R-hat) and the result's getters
+            are in theta. The HDF5 file stores z. None: sample theta itself.
 
     Returns:
         :class:`SamplingResult`.
@@ -437,6 +504,9 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
     cfg = {"n_walkers": n_walkers, "n_ensembles": n_ensembles, "names": list(space.names),
            "check_every": check_every, "store_blobs": bool(store_blobs),
            "n_obs": log_post.n_obs}
+    if transform is not None:
+        cfg["coordinates"] = transform.describe()
+    lp_z = log_post if transform is None else TransformedPosterior(log_post, transform)
     root = _seed_root(seed)
     counts0 = EvalCounts()
     history: list = []
@@ -458,6 +528,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
             _write_attrs(path, **{_CONFIG_ATTR: {**cfg, "seed_entropy": str(root.entropy)}})
     init_rng, rstates = _streams(root, n_ensembles)
 
+    n_chunks_arg = n_chunks
     n_chunks = max(1, int(n_chunks or ex.n_workers))
     fast = _fast_moves(moves)
     counts_start = EvalCounts(**vars(log_post.counts))
@@ -467,7 +538,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
               else emcee.backends.Backend())
         if fast is None:  # moves the lock-step engine does not know: emcee itself
             samplers.append(emcee.EnsembleSampler(
-                n_walkers, nd, _EmceeLogProb(log_post, ex, n_chunks, store_blobs),
+                n_walkers, nd, _EmceeLogProb(lp_z, ex, n_chunks, store_blobs),
                 vectorize=True, moves=moves, backend=be,
                 blobs_dtype=log_post.blobs_dtype if store_blobs else None))
             be = samplers[-1].backend
@@ -480,9 +551,11 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
     if fresh:
         starts, map_res = _initial_positions(init, log_post, space, n_walkers, n_ensembles,
                                              ball_scale, n_starts, init_rng, ex)
+        if transform is not None:
+            starts = transform.to_sampling(starts)
     states = {}
     for e in fresh:
-        lp, ll, _ = log_post.evaluate(starts[e])
+        lp, ll, _ = lp_z.evaluate(starts[e])
         if not np.all(np.isfinite(lp)):
             raise SamplingError(f"ensemble {e}: {np.sum(~np.isfinite(lp))} initial walkers "
                                 f"have a non-finite log posterior", partial=starts[e])
@@ -503,7 +576,9 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
             st = states[e] if e in states else backends[e].get_last_sample()
             ll = st.blobs["loglik"] if store_blobs else None
             walkers.append(_Walkers(st.coords, st.log_prob, ll, st.random_state))
-        evaluate = _BatchEval(log_post, ex, n_chunks)
+        if n_chunks_arg is None and n_chunks > 1:
+            n_chunks = _cheaper_chunking(lp_z, n_chunks, walkers)
+        evaluate = _BatchEval(lp_z, ex, n_chunks)
 
     def advance(e, to):
         s = samplers[e]
@@ -517,12 +592,12 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         """The convergence check at ``cur`` (reads the backends only: thread-safe)."""
         hist = [h for h in hist if h[0] < cur]
         b = _window(cur, hist, burn, burn_tau)
-        tau = np.array([_tau(be, b) for be in backends])
+        tau = np.array([_tau(be, b, transform) for be in backends])
         tmax = _nanmax(tau)
         conv = False
         if n_steps is None:
             conv = _converged(backends, cur, b, tmax, hist, min_tau_multiple,
-                              burn is not None, burn_tau, tau_rtol, rhat_max)
+                              burn is not None, burn_tau, tau_rtol, rhat_max, transform)
         return hist, b, tau, tmax, conv
 
     tau, converged, b = np.full((n_ensembles, nd), np.nan), False, 0
@@ -593,7 +668,24 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         names=space.names, units=space.units, backends=backends,
         burn=burn_final, n_steps=cur, converged=converged, tau=tau, tau_history=history,
         counts=counts, seed_entropy=int(root.entropy), map=map_res, backend_path=path,
-        has_blobs=bool(store_blobs))
+        has_blobs=bool(store_blobs), transform=transform)
+
+
+def _cheaper_chunking(lp, n_chunks, walkers, repeats=3) -> int:
+    """1 or ``n_chunks``: 1 when one in-process evaluation of a lock-step batch (every
+    ensemble's half-ensemble; best of ``repeats``, uncounted) takes less than
+    ``_MIN_CHUNK_S``: then pickling the posterior to the workers and back costs more
+    than the model (and a fresh pool's first task costs seconds). Changes the speed
+    only, never the numbers."""
+    import time
+    h = walkers[0].coords.shape[0] // 2
+    batch = np.concatenate([w.coords[:h] for w in walkers])
+    t_one = math.inf
+    for _ in range(int(repeats)):
+        t0 = time.perf_counter()
+        lp.evaluate(batch)
+        t_one = min(t_one, time.perf_counter() - t0)
+    return 1 if t_one < _MIN_CHUNK_S else int(n_chunks)
 
 
 def _diff(a: EvalCounts, b: EvalCounts) -> EvalCounts:
@@ -616,7 +708,7 @@ def _window(cur, history, burn, burn_tau) -> int:
 
 
 def _converged(backends, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
-               rhat_max) -> bool:
+               rhat_max, transform=None) -> bool:
     """The stopping rule; tau was measured on the window [b, it) the result will keep."""
     if not math.isfinite(tmax) or not history:
         return False
@@ -630,7 +722,7 @@ def _converged(backends, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
     if rhat_max is not None and len(backends) > 1:
         from .diagnostics import rhat_ensembles
 
-        chain = np.stack([be.get_chain(discard=b) for be in backends])
+        chain = np.stack([_model_chain(be, b, transform) for be in backends])
         if not np.all(rhat_ensembles(chain) < rhat_max):
             return False
     return True

@@ -89,6 +89,7 @@ class ParameterSpace:
         self._free_pos = np.array([order.index(n) for n in names], dtype=int)
         self._fixed_pos = np.array([order.index(n) for n in fixed], dtype=int)
         self._fixed_val = np.array(list(fixed.values()), dtype=float)
+        self._lp = _vector_prior(self.priors)
 
     # -- basic properties --------------------------------------------------------------
     @property
@@ -119,6 +120,18 @@ class ParameterSpace:
     def log_prior(self, theta) -> np.ndarray:
         """Joint log prior density, theta (..., n_free) -> (...,); -inf outside support."""
         theta = self._check(theta)
+        if self._lp is not None:  # all columns at once (a sampler calls this per step)
+            lo, hi, olo, ohi, const, qi, mu, sd, li = self._lp
+            inside = (np.where(olo, theta > lo, theta >= lo)
+                      & np.where(ohi, theta < hi, theta <= hi))  # False for NaN
+            vals = np.broadcast_to(const, theta.shape).copy()
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                if qi.size:
+                    vals[..., qi] += -0.5 * ((theta[..., qi] - mu) / sd) ** 2
+                if li.size:
+                    vals[..., li] += -np.log(theta[..., li])
+            vals = np.where(inside & ~np.isnan(vals), vals, -np.inf)
+            return np.sum(vals, axis=-1)
         out = np.zeros(theta.shape[:-1])
         for j, p in enumerate(self.priors):
             out = out + p.logpdf(theta[..., j])
@@ -197,6 +210,29 @@ class ParameterSpace:
 
     def __repr__(self) -> str:
         return f"ParameterSpace(free={self.names}, fixed={self.fixed}, order={self.order})"
+
+
+def _vector_prior(priors):
+    """Column arrays of the priors' log densities (:class:`Distribution` kernels of
+    calib.priors: supports, open ends, normalising constants) for a one-pass
+    ``log_prior``; None when a prior is not a plain Distribution of a known kind."""
+    quad, logk = ("normal", "truncnormal", "halfnormal"), ("log-uniform",)
+    need = ("support", "_open", "_const", "_log_mass", "kind", "args")
+    if not all(type(p) is Distribution and all(hasattr(p, a) for a in need)
+               and p.kind in quad + logk + ("uniform",) for p in priors):
+        return None
+    lo = np.array([p.support[0] for p in priors], float)
+    hi = np.array([p.support[1] for p in priors], float)
+    olo = np.array([p._open[0] for p in priors], bool)
+    ohi = np.array([p._open[1] for p in priors], bool)
+    const = np.array([p._const - p._log_mass for p in priors], float)
+    qi = np.array([j for j, p in enumerate(priors) if p.kind in quad], np.intp)
+    mu = np.array([0.0 if priors[j].kind == "halfnormal" else priors[j].args[0]
+                   for j in qi], float)
+    sd = np.array([priors[j].args[0] if priors[j].kind == "halfnormal"
+                   else priors[j].args[1] for j in qi], float)
+    li = np.array([j for j, p in enumerate(priors) if p.kind in logk], np.intp)
+    return lo, hi, olo, ohi, const, qi, mu, sd, li
 
 
 def _parse_free(item) -> tuple[str, str, Distribution]:

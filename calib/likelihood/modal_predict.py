@@ -80,6 +80,16 @@ class ModalPredictor:
         if self.fast_power:
             k = types.index(PowerLawStiffness)
             self._ia = self.iso.param_slices[k].start  # alpha; gamma is next
+            # the fused kernel's validity test (these three elements have no joint
+            # constraints: validate_theta == every parameter inside its Param bounds)
+            ps = self.iso.params
+            self._fp_lo = np.array([p.bounds[0] for p in ps], float)
+            self._fp_hi = np.array([p.bounds[1] for p in ps], float)
+            self._fp_strict = np.array([p.strict for p in ps], np.bool_)
+            self._fp_inf = np.array([p.allow_inf for p in ps], np.bool_)
+            ks, cs = self.iso.linear_indices()
+            self._fp_k = np.array(ks, np.intp)
+            self._fp_c = np.array(cs, np.intp)
         self._structure = None if self.rig_params else self._build_structure(rig)
         self._lin_cache = None
         if self.kind == "sdof" and self.n_modes != 1:
@@ -125,6 +135,8 @@ class ModalPredictor:
         return t
 
     def __call__(self, theta_full):
+        if self.fast_power:
+            return self._fused(theta_full)
         t = self.physical(theta_full)
         N, L, M = t.shape[0], self.levels.size, self.n_modes
         f = np.zeros((N, L, M))
@@ -206,6 +218,33 @@ class ModalPredictor:
         ok = np.zeros((N, L), np.bool_)
         _sdof_power_kernel(k_lin, c_lin, m, alpha, gamma, G0, 2 * np.pi * lo, 2 * np.pi * hi,
                            self.tol, self.max_iter, f, z, ok)
+        return f[..., None], z[..., None], ok
+
+    def _fused(self, theta_full):
+        """The s.d.o.f. Eq. 8 path in one compiled call per batch (validity, eps -> gamma,
+        fixed point): the same answers as the generic route through :meth:`physical`,
+        ``validate_theta`` and :meth:`_sdof_power`, without its ~15 array passes."""
+        t = np.ascontiguousarray(theta_full, dtype=float)
+        N, L = t.shape[0], self.levels.size
+        f = np.zeros((N, L))
+        z = np.zeros((N, L))
+        ok = np.zeros((N, L), np.bool_)
+        if N == 0:
+            return f[..., None], z[..., None], ok
+        if self.rig_params:
+            over = self._rig_batch(t)
+            m = np.broadcast_to(np.asarray(over.m1, float), (N,))
+            rig_ok = np.all(t[:, self.rig_cols] > 0, axis=1)
+        else:
+            m = np.full(N, float(np.asarray(self.rig.m1, float)))
+            rig_ok = np.ones(N, np.bool_)
+        lo, hi = self.band
+        _fused_kernel(t, self.n_iso, self._fp_lo, self._fp_hi, self._fp_strict, self._fp_inf,
+                      self._fp_k, self._fp_c, self._ia,
+                      0.0 if self.gamma_ref_m is None else self.gamma_ref_m,
+                      np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(rig_ok),
+                      self.levels ** 2 / (hi - lo), 2 * np.pi * lo, 2 * np.pi * hi,
+                      self.tol, self.max_iter, f, z, ok)
         return f[..., None], z[..., None], ok
 
     def _generic(self, t):
@@ -315,6 +354,57 @@ def _sdof_power_kernel(k_lin, c, m, alpha, gamma, G0, w_lo, w_hi, tol, max_iter,
             f_out[n, lv] = wn / (2.0 * math.pi)
             z_out[n, lv] = zeta
             ok_out[n, lv] = True
+
+
+@numba.njit(cache=False)
+def _fused_kernel(t, n_iso, lo, hi, strict, allow_inf, kcols, ccols, ia, x_ref, m, rig_ok,
+                  G0, w_lo, w_hi, tol, max_iter, f_out, z_out, ok_out):
+    """Per set n: isolator parameters inside their bounds (``Param.inside``) and every
+    column finite, k_lin / c_lin summed, gamma = eps k_lin / x_ref^(alpha-1) when
+    x_ref > 0, then :func:`_sdof_power_kernel` for that set (f, zeta, ok per level)."""
+    P = t.shape[1]
+    one_k = np.empty(1)
+    one_c = np.empty(1)
+    one_a = np.empty(1)
+    one_g = np.empty(1)
+    one_m = 0.0
+    for n in range(t.shape[0]):
+        valid = rig_ok[n]
+        for j in range(P):
+            v = t[n, j]
+            if j < n_iso:
+                if np.isnan(v) or (np.isinf(v) and not allow_inf[j]):
+                    valid = False
+                if strict[j, 0]:
+                    if not v > lo[j]:
+                        valid = False
+                elif not v >= lo[j]:
+                    valid = False
+                if strict[j, 1]:
+                    if not v < hi[j]:
+                        valid = False
+                elif not v <= hi[j]:
+                    valid = False
+            elif not np.isfinite(v):
+                valid = False
+        if not valid:
+            continue
+        k = 0.0
+        for j in kcols:
+            k += t[n, j]
+        c = 0.0
+        for j in ccols:
+            c += t[n, j]
+        a = t[n, ia]
+        g = t[n, ia + 1]
+        if x_ref > 0.0:
+            g = g * k / x_ref ** (a - 1.0)
+            if not np.isfinite(g):
+                continue
+        one_k[0], one_c[0], one_a[0], one_g[0] = k, c, a, g
+        one_m = m[n]
+        _sdof_power_kernel(one_k, one_c, one_m, one_a, one_g, G0, w_lo, w_hi, tol,
+                           max_iter, f_out[n:n + 1], z_out[n:n + 1], ok_out[n:n + 1])
 
 
 def power_law_names(iso: Isolator, gamma_ref_m=None):

@@ -203,6 +203,23 @@ class ModalTableLikelihood(Likelihood):
             raise ParameterError("predictor.n_modes", f">= {observations.n_modes} (the "
                                  "highest observed mode)", predictor.n_modes)
         self._li = np.where(observations.level_index < 0, 0, observations.level_index)
+        self._prepare()
+
+    def _prepare(self):
+        """Flat gathers for :meth:`log_likelihood_pointwise` (output column order: the
+        blocks f then zeta), fixed sds and log normalisers when there is no error scale."""
+        order = np.concatenate(list(self._blocks.values()))
+        self._order = order
+        self._is_f = np.array([k == "f" for k, sel in self._blocks.items()
+                               for _ in sel], bool)
+        self._g_li, self._g_mi = self._li[order], self.obs.mode[order] - 1
+        self._g_y, self._g_s2 = self.obs.value[order], self.obs.sd[order] ** 2
+        self._g_err = None
+        if self._err_cols:
+            self._g_err = np.concatenate([np.full(sel.size, self._err_cols.get(k, -1))
+                                          for k, sel in self._blocks.items()])
+        self._g_const = -np.log(self.obs.sd[order]) - 0.5 * _LOG_2PI
+        self._lev = np.unique(self._li)
 
     # model ---------------------------------------------------------------------------
     def predict_mean(self, theta_full):
@@ -229,19 +246,19 @@ class ModalTableLikelihood(Likelihood):
     def log_likelihood_pointwise(self, theta_full):
         """(N, P) -> (N, n_obs) Gaussian log densities; -inf rows where invalid."""
         t = self._check_theta(theta_full)
-        mu, ok = self.predict_mean(t)
-        sd = self._sds(t)
-        out = np.full((t.shape[0], self.n_obs), -np.inf)
-        i = 0
-        if self._err_cols:
-            ok = ok & np.all(np.stack([t[:, j] >= 0 for j in self._err_cols.values()]),
-                             axis=0)
-        for k, sel in self._blocks.items():
-            r = (self.obs.value[sel][None, :] - mu[k]) / sd[k]
-            ll = -0.5 * r * r - np.log(sd[k]) - 0.5 * _LOG_2PI
-            out[ok, i:i + sel.size] = ll[ok]
-            i += sel.size
-        return out
+        f, z, okl = self.predictor(t[:, :len(self.predictor.param_names)])
+        ok = np.all(okl[:, self._lev], axis=1)
+        mu = np.where(self._is_f, f[:, self._g_li, self._g_mi], z[:, self._g_li, self._g_mi])
+        r = self._g_y - mu
+        if self._g_err is None:
+            ll = self._g_const - 0.5 * (r * r) / self._g_s2
+        else:
+            e = np.where(self._g_err >= 0, t[:, np.maximum(self._g_err, 0)], 0.0)
+            s2 = self._g_s2 + e * e
+            ll = -0.5 * (r * r) / s2 - 0.5 * np.log(s2) - 0.5 * _LOG_2PI
+            ok &= np.all(t[:, list(self._err_cols.values())] >= 0, axis=1)
+        ll[~ok] = -np.inf
+        return ll
 
     def predict(self, theta_full, rng=None):
         mu, ok = self.predict_mean(theta_full)
@@ -295,4 +312,5 @@ class ModalTableLikelihood(Likelihood):
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
         new.obs = obs
+        new._prepare()
         return new
