@@ -138,6 +138,7 @@ class _Prepared:
         self.G = self.dft(rf.G)
         self.XW = self.dft(self.band(rf.dx))
         self.VW = self.dft(self.band(rf.dv))
+        self.DX2 = None  # rfft of the mirrored dx, on demand (linear state elements)
 
     def band(self, x):
         """W applied over the last axis (mirror extension, as the reconstruction)."""

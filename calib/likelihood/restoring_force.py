@@ -158,6 +158,7 @@ class RestoringForceLikelihood(Likelihood):
         ks, cs = isolator.linear_indices()
         self._ks, self._cs = list(ks), list(cs)
         self._closed = all(type(e) in (LinearSpring, ViscousDamper) for e in isolator)
+        self._linear = all(e.linear for e in isolator)
         self._names = [f"G_{r.label}" for r in self.runs]
         self.skipped: dict[str, str] = {}
 
@@ -218,6 +219,11 @@ class RestoringForceLikelihood(Likelihood):
             x, v = self._measured_completion(r)
         for s in range(0, idx.size, self.chunk):
             j = idx[s:s + self.chunk]
+            if self._linear and run.kind != "component":
+                Gm[j], good = self._linear_force(t[j], r)
+                if np.all(good):
+                    continue
+                j = j[~good]  # e.g. k_m = 0 (tau = c_m / k_m infinite): integrate these
             if qs:
                 g, good = self._completed_force(t[j], kl[j], cl[j], r, qs)
             else:
@@ -231,6 +237,22 @@ class RestoringForceLikelihood(Likelihood):
             ok[j[~good]] = False
         D = Gm - Glin
         return kl, cl, D, self._bla(t, D, p), ok
+
+    def _linear_force(self, t, r: int):
+        """Linear isolator with states (Maxwell, Prony, fractional): the steady-state
+        model force of the (mirror-extended) record in the frequency domain, exactly
+        W K(w) DX, as its time-domain model (fractional: the Prony approximation)."""
+        p, rf = self._prep[r], self.runs[r].rf
+        n = rf.n
+        if p.DX2 is None:
+            p.DX2 = sfft.rfft(_mirror(rf.dx))
+        f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
+        with np.errstate(all="ignore"):
+            K2 = self.iso.complex_stiffness(t, f2, exact=False)
+            g = sfft.irfft(K2 * (p.W2n * p.DX2), 2 * n, axis=-1)[:, :n]
+            G = p.dft(g)
+        good = np.all(np.isfinite(G), axis=1)
+        return np.where(good[:, None], G, 0.0), good
 
     def _bla(self, t, D, p):
         """Linear(ised) stiffness (N, nb) of the non-closed-form part D of the model force

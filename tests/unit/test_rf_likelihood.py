@@ -189,3 +189,25 @@ def test_component_test_noise_calibration_with_measured_low_band(tmp_path):
     lik0 = RestoringForceLikelihood.from_dataset(ds, plan.isolator, quasi_static=0)
     (z0,) = lik0.residuals(plan.theta[None]).values()
     assert np.mean(np.abs(z0[0]) ** 2) > 3.0
+
+
+def test_maxwell_frequency_domain_force_equals_integrated_states(linear_data):
+    """The linear-state path (W K(w) DX, steady state) against RK4 integration of the
+    Maxwell state along the measured motion: the same log-likelihood to 1e-4 of its
+    misfit, the same ranking of parameter sets to 1e-3."""
+    from sim.effects import Maxwell
+
+    ds, _ = linear_data
+    iso = LinearSpring() + ViscousDamper() + Maxwell()
+    th = np.array([[81.0e3, 20.0, 300.0, 1.5], [81.0e3, 19.0, 1.0e3, 5.0],
+                   [81.0e3, 20.0, 0.0, 1.0]])  # k_m = 0: the nested linear model
+    spec = RestoringForceLikelihood.from_dataset(ds, iso, runs=[1])
+    rk4 = RestoringForceLikelihood.from_dataset(ds, iso, runs=[1])
+    rk4._linear = False  # force the time-integration path
+    a, b = spec.log_likelihood(th), rk4.log_likelihood(th)
+    lin = RestoringForceLikelihood.from_dataset(ds, LinearSpring() + ViscousDamper(),
+                                                runs=[1])
+    ll0 = lin.log_likelihood(TRUE[None])[0]
+    assert np.all(np.isfinite(a)) and abs(a[2] - ll0) < 1e-6 * abs(ll0)
+    assert np.all(np.abs(a - b) < 1e-4 * np.abs(a - ll0) + 1.0), (a, b, ll0)
+    assert abs((a[0] - a[1]) - (b[0] - b[1])) < 1e-3 * abs(a[0] - a[1]), (a, b)
