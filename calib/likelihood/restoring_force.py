@@ -366,24 +366,29 @@ class RestoringForceLikelihood(Likelihood):
 
     def log_likelihood_pointwise(self, theta_full):
         """(N, P) -> (N, n_obs): per run and frequency block the sum of the bins' complex
-        Gaussian log densities; -inf rows where invalid."""
+        Gaussian log densities; -inf rows where invalid. Sets are evaluated in chunks of
+        ``chunk`` (memory ~ chunk x bins, not N x bins)."""
         t = self._check_theta(theta_full)
         N = t.shape[0]
-        blocks = []
+        out = np.empty((N, self.n_obs))
         ok = np.ones(N, bool)
         empty = np.zeros((1, 1), complex)
-        for r, (run, p) in enumerate(zip(self.runs, self._prep, strict=True)):
-            kl, cl, Gx, Kx, okr = self._model_parts(t, r)
-            ok &= okr
-            o = np.zeros((N, p.starts.size))
-            extra = Gx is not None
-            _ll_blocks(p.G, p.XW, p.VW, p.om, np.ascontiguousarray(kl, float),
-                       np.ascontiguousarray(cl, float), Gx if extra else empty,
-                       Kx if extra else empty, extra, run.sigma_f**2, run.sigma_a**2,
-                       run.sigma_b**2, run.sigma_x**2, run.m1, p.sw2,
-                       run.kind == "component", p.block_of, o)
-            blocks.append(o)
-        out = np.concatenate(blocks, axis=1)
+        step = N if self._closed else self.chunk
+        for a in range(0, N, step):
+            tc = t[a:a + step]
+            col = 0
+            for r, (run, p) in enumerate(zip(self.runs, self._prep, strict=True)):
+                kl, cl, Gx, Kx, okr = self._model_parts(tc, r)
+                ok[a:a + step] &= okr
+                o = np.zeros((tc.shape[0], p.starts.size))
+                extra = Gx is not None
+                _ll_blocks(p.G, p.XW, p.VW, p.om, np.ascontiguousarray(kl, float),
+                           np.ascontiguousarray(cl, float), Gx if extra else empty,
+                           Kx if extra else empty, extra, run.sigma_f**2, run.sigma_a**2,
+                           run.sigma_b**2, run.sigma_x**2, run.m1, p.sw2,
+                           run.kind == "component", p.block_of, o)
+                out[a:a + step, col:col + o.shape[1]] = o
+                col += o.shape[1]
         out[~ok] = -np.inf
         out[~np.isfinite(out)] = -np.inf
         return out
