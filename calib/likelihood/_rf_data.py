@@ -106,7 +106,13 @@ def _make_stateless(kern, tan):
 
 
 def _mirror(x):
-    return np.concatenate([x, x[..., ::-1]], axis=-1)
+    """Even extension (x, reversed x) over the last axis, length 2n (a new array)."""
+    x = np.asarray(x, dtype=float)
+    n = x.shape[-1]
+    y = np.empty(x.shape[:-1] + (2 * n,))
+    y[..., :n] = x
+    y[..., n:] = x[..., ::-1]
+    return y
 
 
 class _Prepared:
@@ -143,8 +149,12 @@ class _Prepared:
     def band(self, x):
         """W applied over the last axis (mirror extension, as the reconstruction)."""
         n = self.n
-        y = np.concatenate([x, x[..., ::-1]], axis=-1)
-        return sfft.irfft(sfft.rfft(y, axis=-1) * self.W2n, 2 * n, axis=-1)[..., :n]
+        y = np.empty(np.shape(x)[:-1] + (2 * n,))
+        y[..., :n] = x
+        y[..., n:] = y[..., n - 1::-1]
+        Y = sfft.rfft(y, axis=-1, overwrite_x=True)
+        Y *= self.W2n
+        return sfft.irfft(Y, 2 * n, axis=-1, overwrite_x=True)[..., :n]
 
     def dft(self, x):
         """Tapered DFT of the valid span at the band bins, (..., n_bins) complex."""

@@ -325,7 +325,7 @@ class RestoringForceLikelihood(Likelihood):
             g, ok = self._stateless(t, x + xs, v + vs, check=it == n_iter)
             if it == n_iter:
                 return g, ok
-            Gl = L * sfft.rfft(_mirror(g), axis=-1)[:, :m]
+            Gl = L * sfft.rfft(_mirror(g), axis=-1, overwrite_x=True)[:, :m]
             with np.errstate(all="ignore"):
                 Xs = Xs + (Fl - Gl + run.m1 * (2 * np.pi * f2) ** 2 * L * Xs) / Kd
         return g, ok
