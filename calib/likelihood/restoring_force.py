@@ -79,11 +79,11 @@ how exactly any law can reproduce the measured force at high SNR.
 Invalid sets (out of the isolator's bounds, a MULTIVALUED / DIVERGED / UNSTABLE_STEP
 state integration, non-finite values) give a row of -inf, never NaN.
 
-Cost per parameter set and 32-s, 512-Hz run (2 shared cores, load ~4.5; /tmp benchmark in
-the C1 report): LinearSpring + ViscousDamper 0.1-0.2 ms (closed form, fused numba
-kernel); + Maxwell ~4 ms (frequency domain); + CubicDamping 4-9 ms (compiled law, two
-completion passes, FFTs); + Bouc-Wen ~6 ms (RK4 states, 4 substeps: 2 substeps change
-the log-likelihood by ~7 at the hidden_bouc_wen truth, 8 by 0.06).
+Cost per parameter set and 32-s, 512-Hz run (benchmarks/bench_rf_likelihood.py; 2 shared
+cores, load ~4.5): LinearSpring + ViscousDamper 0.14-0.3 ms (closed form, fused numba
+kernel); + Maxwell 3-4 ms (frequency domain); + CubicDamping 4-10 ms (compiled law, two
+completion passes: 9 FFTs of 2n points); + Bouc-Wen 3-7 ms (RK4 states, 4 substeps:
+2 substeps change the log-likelihood by ~7 at the hidden_bouc_wen truth, 8 by 0.06).
 """
 
 from __future__ import annotations
