@@ -363,9 +363,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     nc = out / "posterior.nc"
     if nc.exists():
         os.remove(nc)
-    save(idata, nc)
-    from .results import load
-    idata = load(nc)
+    save(idata, nc)  # the summary below reads the same arrays the file now holds
     summary = {
         "format": "isocal-summary/1",
         "problem": problem.describe(),

@@ -198,3 +198,34 @@ def test_table_without_modal_data_is_an_error():
     from sim.errors import ParameterError
     with pytest.raises(ParameterError, match="likelihood.modes"):
         ModalObservations.from_table(t, kind_sdof=True, modes=[2])
+
+
+def test_fused_eq8_path_equals_the_stepwise_route_and_honours_free_m1():
+    """The compiled s.d.o.f. Eq. 8 path equals eps -> gamma (``physical``) +
+    ``validate_theta`` + the closed-form kernel set by set (invalid sets included), and
+    a free rig mass m1 changes f_n like sqrt(m_a / m_b) in the linear limit."""
+    iso = paper_model()
+    rig = SdofRig(m1=M1, k_d=8e4)
+    names = ("k_d", "c", "alpha", "eps_gamma")
+    pred = ModalPredictor(rig, iso, names, levels=LEVELS, gamma_ref_m=1e-5)
+    rng = np.random.default_rng(2)
+    th = np.array([8.1e4, 44.7, 2.0, 0.04]) * (1 + 0.4 * rng.standard_normal((500, 4)))
+    th[::7, 2] = 0.9  # alpha <= 1: out of bounds
+    th[::11, 3] = np.nan
+    th[::13, 1] = -1.0  # c < 0
+    th[::17, 3] = 5.0  # k_eq <= 0
+    f, z, ok = pred(th)
+    phys = pred.physical(th)
+    valid = (iso.validate_theta(phys) == 0) & np.all(np.isfinite(phys), axis=1)
+    f2, z2, ok2 = np.zeros_like(f), np.zeros_like(z), np.zeros_like(ok)
+    i = np.flatnonzero(valid)
+    fs, zs, oks = pred._sdof_power(phys[i])
+    f2[i], z2[i], ok2[i] = np.where(oks[..., None], fs, 0), np.where(oks[..., None], zs, 0), oks
+    assert 0.3 < ok.mean() < 0.95 and np.array_equal(ok, ok2)
+    assert np.allclose(f, f2, rtol=1e-13, atol=0) and np.allclose(z, z2, rtol=1e-13, atol=0)
+    assert np.all(ok[::7] == 0) and np.all(ok[::13] == 0)
+    pm = ModalPredictor(rig, iso, ("k_d", "c", "alpha", "gamma", "m1"), ("m1",),
+                        levels=LEVELS)
+    fm, _, okm = pm(np.array([[8e4, 40.0, 2.0, 0.0, 1.0], [8e4, 40.0, 2.0, 0.0, 4.0]]))
+    assert okm.all() and np.allclose(fm[0] / fm[1], 2.0, rtol=1e-12)
+    assert np.allclose(fm[0, :, 0], math.sqrt(8e4 / 1.0) / (2 * math.pi), rtol=1e-12)

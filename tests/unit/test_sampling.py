@@ -150,3 +150,31 @@ def test_bad_settings_are_rejected_by_name():
         sample(lp, n_walkers=3, n_steps=10)
     with pytest.raises(ParameterError, match="init"):
         sample(lp, n_walkers=8, n_ensembles=2, n_steps=10, init=np.zeros((1, 8, 2)))
+
+
+def test_fast_tau_and_rhat_equal_emcee_and_arviz_and_ar1_theory():
+    """The stopping rule's tau (one FFT for all walkers) equals emcee's integrated_time,
+    and both give the AR(1) value (1 + phi) / (1 - phi); the rank R-hat across ensembles
+    equals arviz's (ties included: rejected moves repeat states)."""
+    import emcee
+
+    from calib.diagnostics import import_arviz, rhat_ensembles
+    from calib.sampling import _integrated_time
+
+    rng = np.random.default_rng(4)
+    phi, n, w = 0.9, 20000, 8
+    e = rng.standard_normal((n, w, 2))
+    x = np.empty_like(e)
+    x[0] = e[0]
+    for t in range(1, n):
+        x[t] = phi * x[t - 1] + e[t]
+    tau = _integrated_time(x)
+    assert np.allclose(tau, emcee.autocorr.integrated_time(x, c=5, tol=0, quiet=True),
+                       rtol=1e-10)
+    assert np.allclose(tau, (1 + phi) / (1 - phi), rtol=0.1)
+    az = import_arviz()
+    chain = np.round(x[:4000].reshape(4, 1000, w, 2), 1)  # 4 "ensembles", many ties
+    chain[1] += 2.0  # one shifted ensemble (~1 sd): R-hat well above 1
+    ref = [float(az.rhat(chain.reshape(4, -1, 2)[..., j], method="rank")) for j in range(2)]
+    got = rhat_ensembles(chain)
+    assert np.allclose(got, ref, rtol=1e-12) and np.all(got > 1.01)

@@ -86,3 +86,26 @@ def test_errors_name_the_parameter():
     sp = ParameterSpace([K, C])
     with pytest.raises(ParameterError, match=r"\(\.\.\., 2\)"):
         sp.log_prior(np.zeros((3, 3)))
+
+
+def test_one_pass_log_prior_equals_the_sum_of_the_priors():
+    """The vectorised log_prior equals the sum of each Distribution.logpdf (every kind,
+    truncation to bounds, an open bound, NaN and values outside the support)."""
+    sp = ParameterSpace([K, C, ETA, ("u", Prior("uniform", (-1.0, 2.0))),
+                         ("t", Prior("truncnormal", (1.0, 2.0, 0.0, 3.0))),
+                         Param("alpha", "1", "exponent", 2.0, (1.0, math.inf),
+                               Prior("uniform", (1.0, 3.0)), (True, False))])
+    rng = np.random.default_rng(0)
+    x = sp.sample_prior(4000, rng) * (1 + 0.3 * rng.standard_normal((4000, sp.n_free)))
+    x[::7, 0] = np.nan
+    x[::11, 2] = 1.0  # eta's upper bound, closed
+    x[::13, 5] = 1.0  # alpha's lower bound, open: -inf
+    x[::17, 1] = np.inf
+    ref = sum(p.logpdf(x[:, j]) for j, p in enumerate(sp.priors))
+    got = sp.log_prior(x)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref)) and not np.isnan(got).any()
+    fin = np.isfinite(ref)
+    assert 0.2 < fin.mean() < 0.9
+    assert np.allclose(got[fin], ref[fin], rtol=1e-14, atol=0)
+    assert np.all(got[13::13 * 17] == -np.inf)
+    assert sp.log_prior(x[1]).shape == ()
