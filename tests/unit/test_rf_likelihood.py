@@ -211,3 +211,16 @@ def test_maxwell_frequency_domain_force_equals_integrated_states(linear_data):
     assert np.all(np.isfinite(a)) and abs(a[2] - ll0) < 1e-6 * abs(ll0)
     assert np.all(np.abs(a - b) < 1e-4 * np.abs(a - ll0) + 1.0), (a, b, ll0)
     assert abs((a[0] - a[1]) - (b[0] - b[1])) < 1e-3 * abs(a[0] - a[1]), (a, b)
+
+
+def test_log_posterior_of_a_model_spec_uses_the_likelihood(linear_lik):
+    """The calibration machinery: spec space + LogPosterior, pointwise blobs per block."""
+    from calib.models import builtin_spec
+    from calib.posterior import LogPosterior
+
+    spec = builtin_spec("linear", model_error=False, gamma_ref_m=None)
+    lp = LogPosterior(spec.space(()), linear_lik)
+    val, blobs = lp(np.array([TRUE, TRUE * [1.0, 1.05], [-1.0, 20.0]]))
+    assert np.isfinite(val[0]) and val[0] > val[1] and val[2] == -np.inf
+    assert blobs["loglik"].shape == (3, linear_lik.n_obs)
+    assert np.allclose(blobs["loglik"][0].sum(), linear_lik.log_likelihood(TRUE[None])[0])
