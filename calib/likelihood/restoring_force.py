@@ -321,9 +321,15 @@ class RestoringForceLikelihood(Likelihood):
         L = 1.0 - p.W2n[:m]
         iw = 2j * np.pi * f2
         Fl = L * sfft.rfft(_mirror(run.raw))[:m]
-        Kd = kl[:, None] - run.m1 * (2 * np.pi * f2) ** 2 + iw * cl[:, None]
-        Xs = np.zeros((t.shape[0], m), complex)
         x, v = rf.dx[None, :], rf.dv[None, :]
+        ks = kl
+        if np.any(kl <= 0):  # no LinearSpring: the law's mean static tangent along dx
+            with np.errstate(all="ignore"):
+                kt = self.iso.tangent(t[:, None, :], x, np.zeros_like(x))[0]
+            ks = np.where(kl > 0, kl, np.nan_to_num(np.mean(kt, axis=-1)))
+        Kd = ks[:, None] - run.m1 * (2 * np.pi * f2) ** 2 + iw * cl[:, None]
+        Kd[np.abs(Kd) == 0] = np.inf  # no static stiffness at all: no completion
+        Xs = np.zeros((t.shape[0], m), complex)
         for it in range(n_iter + 1):
             # irfft zero-pads the m low bins to the full 2n-point spectrum
             xs = sfft.irfft(Xs, 2 * n, axis=-1)[:, :n] if it else 0.0
