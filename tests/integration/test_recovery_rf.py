@@ -24,8 +24,8 @@ PLANS = Path(__file__).resolve().parents[2] / "studies" / "plans"
 
 def make_dataset(tmp, name, *, levels=(0.3, 1.0, 2.0), duration=8.0, seed=5,
                  oversample=8):
-    """Short virtual-rig data of plan hidden_<name> (oversample 8: the plans' 4 leaves
-    an integration error visible near resonance at 2 N, see tests/unit/test_rf_likelihood)."""
+    """Short virtual-rig data of plan hidden_<name> (fixed oversample 8: with 4 an
+    integration error is visible near resonance at 2 N, see tests/unit/test_rf_likelihood)."""
     doc = tomllib.loads((PLANS / f"hidden_{name}.toml").read_text())
     doc["seed"] = seed
     doc["runs"][0]["levels"] = list(levels)

@@ -31,8 +31,9 @@ def make_dataset(tmp, name="none", *, levels=(0.3, 1.0, 2.0), duration=8.0, seed
                  oversample=8):
     """A short virtual-rig data set of the hidden-effect plan ``name`` and its truth.
 
-    oversample 8 (not the plans' 4): at 2 N the rig's own integration error near
-    resonance is visible in the equation error at the ~-80 dB level of the noise.
+    A fixed oversample 8 (fast, deterministic): with 4 (the virtual rig's former default)
+    the rig's own integration error near resonance at 2 N is visible in the equation
+    error, whose noise there is ~80 dB below the force (c biased by ~9 sd on 32-s data).
     """
     doc = tomllib.loads((PLANS / f"hidden_{name}.toml").read_text())
     doc["seed"] = seed
