@@ -181,19 +181,27 @@ def check(result, *, rhat_max: float = 1.01, min_tau_multiple: float = 50.0,
                          "for diagnostics")
     tau = np.empty((n_ens, n_free))
     reliable = True
-    for e in range(n_ens):
-        try:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                tau[e] = emcee.autocorr.integrated_time(chain[e], tol=min_tau_multiple)
-        except emcee.autocorr.AutocorrError as err:
-            tau[e] = err.tau
-            reliable = False
+    t_run = getattr(result, "tau", None)
+    if t_run is not None and np.shape(t_run) == tau.shape and np.all(np.isfinite(t_run)):
+        # the stopping rule's last check measured tau on exactly this window (same
+        # estimator as emcee's integrated_time, c = 5): reused, not recomputed
+        tau[:] = t_run
+        reliable = not np.any(min_tau_multiple * tau > n_kept)
+    else:
+        for e in range(n_ens):
+            try:
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    tau[e] = emcee.autocorr.integrated_time(chain[e], tol=min_tau_multiple)
+            except emcee.autocorr.AutocorrError as err:
+                tau[e] = err.tau
+                reliable = False
     tmax = float(np.nanmax(tau)) if np.any(np.isfinite(tau)) else float("nan")
     n_over_tau = n_kept / tmax if tmax > 0 else float("nan")
     if not reliable or not n_over_tau >= min_tau_multiple:
         msgs.append(f"chain too short: N/tau = {n_over_tau:.1f} < {min_tau_multiple:g} "
                     f"(tau_max = {tmax:.1f} steps, N = {n_kept} kept steps); run longer")
-    rhat = rhat_ensembles(chain)
+    rhat = getattr(result, "rhat", None)  # the stopping rule's, same window, if it has one
+    rhat = rhat_ensembles(chain) if rhat is None else np.asarray(rhat, float)
     if n_ens < 2:
         msgs.append("one ensemble only: R-hat checks within-ensemble drift, not mixing "
                     "between independent ensembles; use n_ensembles >= 2")

@@ -308,6 +308,9 @@ class SamplingResult:
         tau: (n_ensembles, n_free) autocorrelation times (steps) at the last check.
         tau_history: [(iteration, tau_max)] at every check.
         counts: :class:`calib.posterior.EvalCounts` over the whole run (incl. resumed).
+        transform: the sampling coordinates (None: theta itself); the getters undo it.
+        rhat: (n_free,) R-hat across ensembles on the kept window when the stopping rule
+            computed it at the final check (converged runs), else None.
         seed_entropy: the root SeedSequence entropy; re-running with it reproduces the run.
         map: the :class:`MapResult` used for initialisation (None otherwise).
         backend_path: the HDF5 checkpoint file or None.
@@ -327,6 +330,7 @@ class SamplingResult:
     backend_path: str | None = None
     has_blobs: bool = True
     transform: object = None
+    rhat: object = None
 
     @property
     def n_ensembles(self) -> int:
@@ -597,10 +601,12 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         conv = False
         if n_steps is None:
             conv = _converged(backends, cur, b, tmax, hist, min_tau_multiple,
-                              burn is not None, burn_tau, tau_rtol, rhat_max, transform)
+                              burn is not None, burn_tau, tau_rtol, rhat_max, transform,
+                              out=last)
         return hist, b, tau, tmax, conv
 
     tau, converged, b = np.full((n_ensembles, nd), np.nan), False, 0
+    last: dict = {}  # R-hat of the final check's window, for calib.diagnostics.check
     cur = int(min(be.iteration for be in backends))
     pool_ = None
     try:
@@ -668,7 +674,8 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         names=space.names, units=space.units, backends=backends,
         burn=burn_final, n_steps=cur, converged=converged, tau=tau, tau_history=history,
         counts=counts, seed_entropy=int(root.entropy), map=map_res, backend_path=path,
-        has_blobs=bool(store_blobs), transform=transform)
+        has_blobs=bool(store_blobs), transform=transform,
+        rhat=last.get("rhat") if converged else None)
 
 
 def _cheaper_chunking(lp, n_chunks, walkers, repeats=3) -> int:
@@ -708,7 +715,7 @@ def _window(cur, history, burn, burn_tau) -> int:
 
 
 def _converged(backends, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
-               rhat_max, transform=None) -> bool:
+               rhat_max, transform=None, out=None) -> bool:
     """The stopping rule; tau was measured on the window [b, it) the result will keep."""
     if not math.isfinite(tmax) or not history:
         return False
@@ -723,7 +730,10 @@ def _converged(backends, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
         from .diagnostics import rhat_ensembles
 
         chain = np.stack([_model_chain(be, b, transform) for be in backends])
-        if not np.all(rhat_ensembles(chain) < rhat_max):
+        rh = rhat_ensembles(chain)
+        if out is not None:
+            out["rhat"] = rh
+        if not np.all(rh < rhat_max):
             return False
     return True
 

@@ -356,7 +356,7 @@ def _sdof_power_kernel(k_lin, c, m, alpha, gamma, G0, w_lo, w_hi, tol, max_iter,
             ok_out[n, lv] = True
 
 
-@numba.njit(cache=False)
+@numba.njit(cache=False, nogil=True)  # the convergence-check thread runs meanwhile
 def _fused_kernel(t, n_iso, lo, hi, strict, allow_inf, kcols, ccols, ia, x_ref, m, rig_ok,
                   G0, w_lo, w_hi, tol, max_iter, f_out, z_out, ok_out):
     """Per set n: isolator parameters inside their bounds (``Param.inside``) and every
