@@ -12,8 +12,12 @@ builds them). :func:`calibrate` runs, in order:
 
 1. MAP by multi-start optimisation (``calib.sampling.find_map``);
 2. identifiability at the MAP (``calib.identifiability``: warning + summary.json);
-3. ensemble MCMC from a ball around the MAP of 0.1 x the local (Fisher + prior) posterior
-   sd, ``n_ensembles`` independent ensembles, adaptive length (``calib.sampling.sample``);
+3. ensemble MCMC started from draws of the local Gaussian (Fisher + prior) posterior at
+   the MAP with half its sd, correlations included (the tight ball of 0.1 x the local sd
+   when that covariance is unusable; why: :func:`_local_gaussian_init`), in the problem's
+   ``sampling_transform`` coordinates when it has one (:mod:`calib.reparam`, same
+   posterior), ``n_ensembles`` independent ensembles, adaptive length
+   (``calib.sampling.sample``);
 4. diagnostics (``calib.diagnostics.check``: R-hat across ensembles, ESS, tau,
    acceptance; a warning when any fails);
 5. ``posterior.nc`` (arviz InferenceData), ``summary.json`` and ``report.html`` in out_dir.
@@ -343,8 +347,11 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     scale = np.where(scale > 0, scale, 1e-6 * np.maximum(np.abs(m.theta), 1.0))
     nw = n_walkers or max(32, 4 * space.n_free)
     nw += nw % 2
-    init = np.stack([initial_ball(m.theta, scale, nw, s_ball, space, lp)
-                     for _ in range(int(n_ensembles))])
+    init = _local_gaussian_init(m.theta, ident, psd, scale, nw, int(n_ensembles), s_ball,
+                                space, lp)
+    if init is None:  # no usable local covariance: the tight ball
+        init = np.stack([initial_ball(m.theta, scale, nw, s_ball, space, lp)
+                         for _ in range(int(n_ensembles))])
     res = sample(lp, space, n_walkers=nw, n_ensembles=n_ensembles, n_steps=n_steps,
                  max_steps=max_steps, min_tau_multiple=min_tau_multiple,
                  check_every=check_every, init=init, seed=s_run, executor=executor,
@@ -385,6 +392,52 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
     return CalibrationResult(idata=idata, summary=summary, paths=paths, sampling=res,
                              diagnostics=diag, identifiability=ident)
+
+
+def _local_gaussian_init(center, ident, psd, scale, n_walkers, n_ensembles, rng, space,
+                         log_post, shrink=0.5, max_rounds=100):
+    """Start positions (n_ensembles, n_walkers, n_free) drawn from the local Gaussian
+    posterior at the MAP (Fisher + prior: sd = relative_sd x prior sd, the report's
+    correlation) with ``shrink`` x its sd; parameters the report does not cover (e.g.
+    model-error scales) get the tight-ball ``scale``. Draws with a non-finite log
+    posterior are redrawn. None when the covariance is not usable.
+
+    Why: walkers started ~0.5 sd from the MAP along the posterior's correlations are
+    near stationarity, so the burn-in the stopping rule discards (3 tau) holds the whole
+    transient. From a ball of <= 0.1 sd (and <= 1e-3 prior sd) the ensembles expand for
+    a few hundred steps; a burn-in of 3 tau then alternately includes and excludes that
+    transient, tau jumps between checks and the tau-stability test fails for thousands
+    of steps (bench_calibrate, seeds 1-3: 2700 / 6600 / 4100 steps with the ball, 2900 /
+    2800 / 2500 with these draws; same tau ~50 at the end)."""
+    try:
+        idx = np.array([space.index(n) for n in ident.names], dtype=int)
+        sd = np.asarray(ident.relative_sd, float) * psd[idx]
+        cov = np.asarray(ident.correlation, float) * np.outer(sd, sd)
+        L = np.linalg.cholesky(cov) if idx.size else np.zeros((0, 0))
+    except (ParameterError, np.linalg.LinAlgError, ValueError):
+        return None
+    if not (np.all(np.isfinite(L)) and np.all(sd > 0)):
+        return None
+    nd = center.size
+    rest = np.setdiff1d(np.arange(nd), idx)
+    out = np.empty((n_ensembles, n_walkers, nd))
+    for e in range(n_ensembles):
+        todo = np.arange(n_walkers)
+        for _ in range(max_rounds):
+            n = rng.standard_normal((todo.size, nd))
+            x = np.repeat(center[None], todo.size, axis=0)
+            x[:, idx] += shrink * n[:, idx] @ L.T
+            x[:, rest] += scale[rest] * n[:, rest]
+            ok = np.isfinite(space.log_prior(x))
+            if np.any(ok):
+                ok[ok] = np.isfinite(log_post.evaluate(x[ok])[0])
+            out[e, todo[ok]] = x[ok]
+            todo = todo[~ok]
+            if todo.size == 0:
+                break
+        else:
+            return None
+    return out
 
 
 def add_derived(idata, problem) -> list[str]:

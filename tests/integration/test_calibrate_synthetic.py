@@ -84,3 +84,24 @@ def test_mdof_eq8_recovers_through_sim_linearize(tmp_path):
     eps = 3.0e8 * pb.spec.gamma_ref_m ** (alpha - 1) / k
     _recover(pb, np.array([k, 44.7, alpha, eps]), tmp_path, seed=3, n_steps=1200,
              n_ensembles=2, n_walkers=16, n_starts=3)
+
+
+def test_start_positions_follow_half_the_local_gaussian_posterior():
+    """calibrate's walkers start as draws of N(MAP, (0.5)^2 Sigma), Sigma the local
+    Fisher + prior covariance: sd and correlations of many draws match it."""
+    from calib.identifiability import fisher_identifiability
+    from calib.problem import _local_gaussian_init
+
+    pb = CalibrationProblem(_dataset("sdof-isolator-1", LEVELS, [1]),
+                            builtin_spec("paper", model_error=False))
+    truth = np.array([8.1e4, 44.7, 2.0, 3.0e8 * 1e-5 / 8.1e4])
+    syn = pb.with_observed(pb.simulate(truth, rng=3))
+    ident = fisher_identifiability(syn.likelihood, syn.space, truth, warn=False)
+    psd = np.array([p.std for p in syn.space.priors])
+    x = _local_gaussian_init(truth, ident, psd, 1e-3 * psd, 1000, 2,
+                             np.random.default_rng(1), syn.space, syn.log_post)
+    x = x.reshape(-1, 4)
+    sd = ident.relative_sd * psd
+    assert np.allclose(x.std(axis=0), 0.5 * sd, rtol=0.1)
+    assert np.allclose(np.corrcoef(x.T), ident.correlation, atol=0.1)
+    assert np.allclose(x.mean(axis=0), truth, atol=0.1 * sd)
