@@ -12,12 +12,12 @@ builds them). :func:`calibrate` runs, in order:
 
 1. MAP by multi-start optimisation (``calib.sampling.find_map``);
 2. identifiability at the MAP (``calib.identifiability``: warning + summary.json);
-3. ensemble MCMC started from draws of the local Gaussian (Fisher + prior) posterior at
-   the MAP with half its sd, correlations included (the tight ball of 0.1 x the local sd
-   when that covariance is unusable; why: :func:`_local_gaussian_init`), in the problem's
-   ``sampling_transform`` coordinates when it has one (:mod:`calib.reparam`, same
-   posterior), ``n_ensembles`` independent ensembles, adaptive length
-   (``calib.sampling.sample``);
+3. ensemble MCMC from a ball around the MAP of 0.1 x the local (Fisher + prior) posterior
+   sd (at most 1e-3 prior sd) -- or, when the problem has a ``sampling_transform``
+   (:mod:`calib.reparam`: near-Gaussian coordinates, same posterior), sampled in those
+   coordinates from draws of the local Gaussian posterior with half its sd,
+   correlations included (why: :func:`_local_gaussian_init`) --, ``n_ensembles``
+   independent ensembles, adaptive length (``calib.sampling.sample``);
 4. diagnostics (``calib.diagnostics.check``: R-hat across ensembles, ESS, tau,
    acceptance; a warning when any fails);
 5. ``posterior.nc`` (arviz InferenceData), ``summary.json`` and ``report.html`` in out_dir.
@@ -347,17 +347,19 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     scale = np.where(scale > 0, scale, 1e-6 * np.maximum(np.abs(m.theta), 1.0))
     nw = n_walkers or max(32, 4 * space.n_free)
     nw += nw % 2
-    init = _local_gaussian_init(m.theta, ident, psd, scale, nw, int(n_ensembles), s_ball,
-                                space, lp)
-    if init is None:  # no usable local covariance: the tight ball
+    transform = getattr(problem, "sampling_transform", None) if reparametrise else None
+    init = None
+    if transform is not None:  # near-Gaussian sampling coordinates: local Gaussian starts
+        init = _local_gaussian_init(m.theta, ident, psd, scale, nw, int(n_ensembles),
+                                    s_ball, space, lp)
+    if init is None:  # elsewhere (or no usable local covariance): the tight ball
         init = np.stack([initial_ball(m.theta, scale, nw, s_ball, space, lp)
                          for _ in range(int(n_ensembles))])
     res = sample(lp, space, n_walkers=nw, n_ensembles=n_ensembles, n_steps=n_steps,
                  max_steps=max_steps, min_tau_multiple=min_tau_multiple,
                  check_every=check_every, init=init, seed=s_run, executor=executor,
                  progress=progress, moves=moves,
-                 transform=getattr(problem, "sampling_transform", None) if reparametrise
-                 else None,
+                 transform=transform,
                  backend_path=str(out / "chain.h5") if checkpoint else None)
     res.map = m
     diag = check(res, min_tau_multiple=min_tau_multiple)
@@ -408,7 +410,11 @@ def _local_gaussian_init(center, ident, psd, scale, n_walkers, n_ensembles, rng,
     a few hundred steps; a burn-in of 3 tau then alternately includes and excludes that
     transient, tau jumps between checks and the tau-stability test fails for thousands
     of steps (bench_calibrate, seeds 1-3: 2700 / 6600 / 4100 steps with the ball, 2900 /
-    2800 / 2500 with these draws; same tau ~50 at the end)."""
+    2800 / 2500 with these draws; same tau ~50 at the end). Used only with a sampling
+    transform (:mod:`calib.reparam`), where the posterior is close to Gaussian: sampling
+    the curved (k_d, c, alpha, eps_gamma) directly from these draws ran 20000 steps
+    without converging (tau ~400; walkers started off the curved ridge), so every
+    other problem keeps the tight ball."""
     try:
         idx = np.array([space.index(n) for n in ident.names], dtype=int)
         sd = np.asarray(ident.relative_sd, float) * psd[idx]
