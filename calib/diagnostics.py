@@ -109,12 +109,77 @@ def ess(chain: np.ndarray, method: str = "bulk") -> np.ndarray:
     Returns:
         (n_free,) effective sample sizes.
     """
-    az = import_arviz()
     chain = np.asarray(chain, dtype=float)
     e, d, w, p = chain.shape
     x = chain.transpose(0, 2, 1, 3).reshape(e * w, d, p)
+    out = np.empty(p)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.array([float(az.ess(x[..., j], method=method)) for j in range(p)])
+        for j in range(p):
+            xj = x[..., j]
+            if method in ("bulk", "tail") and d >= 4 and np.all(np.isfinite(xj)):
+                out[j] = _ess_bulk(xj) if method == "bulk" else _ess_tail(xj)
+            else:
+                out[j] = float(import_arviz().ess(xj, method=method))
+    return out
+
+
+# arviz 0.2x's bulk / tail ESS (Vehtari et al. 2021) in numpy: the same formulas as
+# arviz.stats.diagnostics._ess_bulk / _ess_tail / _ess, without scipy's rankdata and
+# norm.ppf and with the autocorrelations of all lags computed at once (check runs them
+# on the full kept chain of every parameter)
+def _split(x: np.ndarray) -> np.ndarray:
+    half = x.shape[1] // 2
+    return np.concatenate([x[:, :half], x[:, -half:]])
+
+
+def _ess_bulk(x: np.ndarray) -> float:
+    return _ess_geyer(_z_scale(_split(x)))
+
+
+def _ess_tail(x: np.ndarray) -> float:
+    lo, hi = np.quantile(x, [0.05, 0.95])  # type 7, as arviz's mquantiles(1, 1)
+    return min(_ess_geyer(_split(x <= lo).astype(float)),
+               _ess_geyer(_split(x <= hi).astype(float)))
+
+
+def _ess_geyer(a: np.ndarray) -> float:
+    """ESS of (n_chain, n_draw) by Geyer's initial positive + monotone sequences."""
+    if np.max(a) - np.min(a) < np.finfo(float).resolution:
+        return float(a.size)
+    m, n = a.shape
+    from scipy.fft import next_fast_len
+
+    nf = next_fast_len(2 * n)
+    y = a - a.mean(axis=1, keepdims=True)
+    f = np.fft.rfft(y, n=nf, axis=1)
+    f *= np.conjugate(f)
+    acov = np.fft.irfft(f, n=nf, axis=1)[:, :n] / n
+    mean_var = np.mean(acov[:, 0]) * n / (n - 1.0)
+    var_plus = mean_var * (n - 1.0) / n
+    if m > 1:
+        var_plus += np.var(a.mean(axis=1), ddof=1)
+    rho = 1.0 - (mean_var - acov.mean(axis=0)) / var_plus
+    r = np.zeros(n)
+    r[0] = even = 1.0
+    r[1] = odd = rho[1]
+    t = 1
+    while t < n - 3 and even + odd > 0.0:
+        even, odd = rho[t + 1], rho[t + 2]
+        if even + odd >= 0:
+            r[t + 1], r[t + 2] = even, odd
+        t += 2
+    max_t = t - 2
+    if even > 0:
+        r[max_t + 1] = even
+    t = 1
+    while t <= max_t - 2:
+        if r[t + 1] + r[t + 2] > r[t - 1] + r[t]:
+            r[t + 1] = r[t + 2] = (r[t - 1] + r[t]) / 2.0
+        t += 2
+    size = m * n
+    tau = -1.0 + 2.0 * np.sum(r[:max_t + 1]) + np.sum(r[max_t + 1:max_t + 2])
+    tau = max(tau, 1.0 / np.log10(size))
+    return float("nan") if np.isnan(r).any() else float(size / tau)
 
 
 @dataclass

@@ -178,3 +178,11 @@ def test_fast_tau_and_rhat_equal_emcee_and_arviz_and_ar1_theory():
     ref = [float(az.rhat(chain.reshape(4, -1, 2)[..., j], method="rank")) for j in range(2)]
     got = rhat_ensembles(chain)
     assert np.allclose(got, ref, rtol=1e-12) and np.all(got > 1.01)
+    # bulk / tail ESS (walkers as chains) equal arviz's; AR(1): ESS ~ N (1 - phi) / (1 + phi)
+    from calib.diagnostics import ess
+
+    ch = x[None]  # one ensemble of 8 walkers
+    for m in ("bulk", "tail"):
+        ref = [float(az.ess(x[..., j].T, method=m)) for j in range(2)]
+        assert np.allclose(ess(ch, m), ref, rtol=1e-10)
+    assert np.allclose(ess(ch, "bulk"), n * w * (1 - phi) / (1 + phi), rtol=0.15)
