@@ -11,16 +11,45 @@ half-ensemble) against a Python loop calling it one parameter set at a time (emc
 lock-step engine of ``calib.sampling`` (one log-posterior batch for all ensembles per
 half-step, bit-identical chains). The ratios, not the absolute times, are portable.
 
-Measured (2026-12-13 03:32 UTC, 2 cores shared with other jobs, load average ~3.3):
-vectorised 45 k sets/s vs scalar loop 3.0 k sets/s (x15); reduced MCMC naive 7.8 s vs
-engine 0.29 s (x27); full run 22.5 s (was 38.5-55 s with emcee driving each ensemble)
-for 5600 steps, tau_max 102, N/tau 51.9, R-hat max 1.003 - the same chains and stopping
-point as before. The 10 s target is NOT met on this loaded machine: the stopping rule
-needs 53 tau ~ 5400 steps (tau ~ 100 from the alpha-eps_gamma ridge; DE/DE-snooker moves
-give tau ~ 122, no better), the log posterior is ~80 % of the sampling time (~1 ms per
-step for 2 x 64 sets), the tau/R-hat checks (~0.3 s each at the end) run on the second
-core while the next block is sampled, and calibrate's post-processing (arviz import,
-diagnostics.check, InferenceData, netCDF) adds ~3 s.
+With ``--processes N`` the pool's workers start up (interpreter, numpy/scipy/numba/calib
+imports, ~2 s CPU each) before the clock, like this script's own imports. calibrate then
+keeps the work in-process anyway: the MAP starts take < 2 s serially and one lock-step
+batch (64 sets) < 10 ms, below a pool round trip (``calib.sampling._SERIAL_MAP_S``,
+``_MIN_CHUNK_S``); the second core runs the convergence checks (tau, R-hat) on a thread
+while the next block is sampled. ``--compare-coordinates`` repeats the full run sampling
+(k_d, c, alpha, eps_gamma) directly (``reparametrise=False``).
+
+Measured 2026-12-13 05:22 UTC, 2 cores shared with the other engineers' jobs (load
+average 3.8-4.1 before/after), ``--processes 2 --compare-coordinates``: full run 7.5 s
+wall, 7.3 s CPU of this process (both threads; workers idle), 2400 steps, tau_max 43.7,
+N/tau 51.8, R-hat max 1.0016, burn 136; tau per parameter (k_d, c, alpha, eps_gamma) =
+(40.2, 41.6, 43.7, 38.6) steps. Sampling (k_d, c, alpha, eps_gamma) directly in the same
+code: 3300 steps, tau (60.0, 59.6, 60.9, 59.8). Repeats at load ~4-5: 5.9 s and 7.5 s
+wall. Reduced problems: vectorised 39 k sets/s vs scalar loop 9.4 k sets/s (x4.2: the
+compiled Eq. 8 path made the scalar baseline faster too); reduced MCMC naive 2.84 s vs
+engine 0.24 s (x11.7); naive baseline extrapolated to 2400 steps 34 s (x4.5 the full
+run). The 10 s target is met on this loaded machine.
+
+Before: 22.5 s for 5600 steps, tau_max 102 (03:32 UTC, load ~3.3); the same code at
+04:22 UTC (load rising to 3.4) took 89 s, 16 ms per step: every half-step's 64 sets went
+through the 2-process pool (pickling the posterior per task). What changed (calib/reparam.py and calib/problem.py docstrings have the measurements):
+(1) the sampler moves in (k_eq(sigma_lo), c, alpha, k_eq(sigma_hi)), the equivalent
+stiffnesses at the data's lowest / highest r.m.s. deflection, with the log-Jacobian (same
+posterior); tau per parameter on 6000 fixed steps: (57, 48, 62, 63) direct vs
+(46, 48, 45, 43) pivots, a 4-D Gaussian through the same engine gives (45, 47, 45, 48).
+A single pivot (eps at the geometric-mean deflection, x the Gaussian moment c(alpha))
+made it worse: (89, 53, 102, 104). (2) in those coordinates the walkers start from half
+the local Gaussian posterior instead of a ball of <= 1e-3 prior sd: the 3-tau burn-in
+then holds the whole start-up transient (seeds 1-3: 2700 / 6600 / 4100 steps with the
+ball, 2900 / 2800 / 2500 now). (3) per step: one compiled call per batch for the
+s.d.o.f. Eq. 8 prediction (validity, eps -> gamma, fixed point), a one-pass log prior
+and log-likelihood: 1.1 ms CPU per step (4 x 32 walkers, sampling alone); no pool round
+trips for cheap batches and MAP starts (above). (4) checks:
+tau with one real FFT over all walkers, rank R-hat and bulk/tail ESS in numpy (arviz's
+formulas, equal to 1e-10), diagnostics.check reuses the rule's tau and R-hat, no netCDF
+re-read. Not done: 16 walkers per ensemble (0.76 vs 1.14 ms CPU per step) -- with 16 the
+stopping rule cycles (tau alternates ~55 / ~270 between checks as the 3-tau burn-in
+drops / keeps a slow start-up excursion) and never stops in 6000-20000 steps.
 """
 
 from __future__ import annotations

@@ -21,7 +21,10 @@ tau on the last 4000): max tau over ensembles (k_d, c, alpha, eps_gamma) = (57, 
 steps sampling (k_d, c, alpha, eps_gamma); (46, 48, 45, 43) sampling (k_lo, c, alpha,
 k_hi); a 4-D standard Gaussian through the same engine gives (45, 47, 45, 48): the
 ridge's excess is gone. A single pivot (eps at the geometric-mean deflection, times
-c(alpha)) made it worse: (89, 53, 102, 104).
+c(alpha)) made it worse: (89, 53, 102, 104). Full adaptive run of the benchmark (stopping
+rule 50 tau, R-hat < 1.01): 3300 steps, tau_max 60.9 sampling eps_gamma directly; 2400
+steps, tau_max 43.7 in these coordinates (with the local-Gaussian starts of
+``calib.problem._local_gaussian_init``; 2800 steps from the tight ball).
 """
 
 from __future__ import annotations
