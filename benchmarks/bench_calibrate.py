@@ -32,7 +32,8 @@ run). The 10 s target is met on this loaded machine.
 
 Before: 22.5 s for 5600 steps, tau_max 102 (03:32 UTC, load ~3.3); the same code at
 04:22 UTC (load rising to 3.4) took 89 s, 16 ms per step: every half-step's 64 sets went
-through the 2-process pool (pickling the posterior per task). What changed (calib/reparam.py and calib/problem.py docstrings have the measurements):
+through the 2-process pool (pickling the posterior per task). What changed
+(calib/reparam.py and calib/problem.py docstrings have the measurements):
 (1) the sampler moves in (k_eq(sigma_lo), c, alpha, k_eq(sigma_hi)), the equivalent
 stiffnesses at the data's lowest / highest r.m.s. deflection, with the log-Jacobian (same
 posterior); tau per parameter on 6000 fixed steps: (57, 48, 62, 63) direct vs
