@@ -42,7 +42,7 @@ A single pivot (eps at the geometric-mean deflection, x the Gaussian moment c(al
 made it worse: (89, 53, 102, 104). (2) in those coordinates the walkers start from half
 the local Gaussian posterior instead of a ball of <= 1e-3 prior sd: the 3-tau burn-in
 then holds the whole start-up transient (seeds 1-3: 2700 / 6600 / 4100 steps with the
-ball, 2900 / 2800 / 2500 now). (3) per step: one compiled call per batch for the
+ball, 2400 / 2800 / 2500 now). (3) per step: one compiled call per batch for the
 s.d.o.f. Eq. 8 prediction (validity, eps -> gamma, fixed point), a one-pass log prior
 and log-likelihood: 1.1 ms CPU per step (4 x 32 walkers, sampling alone); no pool round
 trips for cheap batches and MAP starts (above). (4) checks:

@@ -409,8 +409,8 @@ def _local_gaussian_init(center, ident, psd, scale, n_walkers, n_ensembles, rng,
     transient. From a ball of <= 0.1 sd (and <= 1e-3 prior sd) the ensembles expand for
     a few hundred steps; a burn-in of 3 tau then alternately includes and excludes that
     transient, tau jumps between checks and the tau-stability test fails for thousands
-    of steps (bench_calibrate, seeds 1-3: 2700 / 6600 / 4100 steps with the ball, 2900 /
-    2800 / 2500 with these draws; same tau ~50 at the end). Used only with a sampling
+    of steps (bench_calibrate problem, calibrate seeds 1-3: 2700 / 6600 / 4100 steps with
+    the ball, 2400 / 2800 / 2500 with these draws; tau ~45-55 at the end). Used only with a sampling
     transform (:mod:`calib.reparam`), where the posterior is close to Gaussian: sampling
     the curved (k_d, c, alpha, eps_gamma) directly from these draws ran 20000 steps
     without converging (tau ~400; walkers started off the curved ridge), so every
