@@ -180,6 +180,7 @@ class CalibrationProblem:
         new.likelihood = self.likelihood.with_observed(values)
         new.observations = new.likelihood.obs
         new.log_post = LogPosterior(self.space, new.likelihood)
+        new.sampling_transform = _pivot_transform(new)  # pivots from the new values
         return new
 
     def describe(self) -> dict:

@@ -141,3 +141,38 @@ def test_incompatible_checkpoint_is_rejected(tmp_path):
         sample(lp, n_steps=10, backend_path=path, **{**KW, "n_walkers": 10})
     with pytest.raises(ParameterError, match="seed"):
         sample(lp, n_steps=10, backend_path=path, **{**KW, "seed": 7})
+
+
+def test_resume_in_sampling_coordinates_equals_the_uninterrupted_run(tmp_path):
+    """With a sampling transform (calib.reparam pivots) the HDF5 file stores the sampling
+    coordinates: a run stopped at 50 steps and resumed to 100 equals the uninterrupted
+    run bit for bit (chain in the model's coordinates and log posterior); a different
+    transform is refused."""
+    import dataclasses
+
+    from calib.models import builtin_spec
+    from calib.paper import load_bundled
+    from calib.problem import CalibrationProblem
+    from calib.reparam import PowerLawPivots
+    from sim.dataset import ModalTable
+
+    ds = load_bundled("sdof-isolator-1")
+    t = ModalTable(level_rms_n=[0.05, 0.5, 2.0], mode=[1] * 3, frequency_hz=[39.0] * 3,
+                   damping_ratio=[0.068] * 3)
+    pb = CalibrationProblem(dataclasses.replace(ds, modal=t),
+                            builtin_spec("paper", model_error=False))
+    truth = np.array([8.1e4, 44.7, 2.0, 0.037])
+    pb = pb.with_observed(pb.simulate(truth, rng=2))
+    init = truth * (1 + 1e-3 * np.random.default_rng(0).standard_normal((2, 10, 4)))
+    kw = dict(n_walkers=10, n_ensembles=2, seed=5, check_every=25, init=init,
+              transform=pb.sampling_transform)
+    ref = sample(pb.log_post, n_steps=100, **kw)
+    path = str(tmp_path / "chain.h5")
+    sample(pb.log_post, n_steps=50, backend_path=path, **kw)
+    res = sample(pb.log_post, n_steps=100, backend_path=path, **kw)
+    assert np.array_equal(res.get_chain(discard=0), ref.get_chain(discard=0))
+    assert np.array_equal(res.get_log_prob(discard=0), ref.get_log_prob(discard=0))
+    T = pb.sampling_transform
+    other = PowerLawPivots(0, 2, 3, 2 * T.sigma_lo_m, T.sigma_hi_m, T.gamma_ref_m)
+    with pytest.raises(DatasetFormatError):
+        sample(pb.log_post, n_steps=150, backend_path=path, **{**kw, "transform": other})
