@@ -19,16 +19,19 @@ batch (64 sets) < 10 ms, below a pool round trip (``calib.sampling._SERIAL_MAP_S
 while the next block is sampled. ``--compare-coordinates`` repeats the full run sampling
 (k_d, c, alpha, eps_gamma) directly (``reparametrise=False``).
 
-Measured 2026-12-13 05:22 UTC, 2 cores shared with the other engineers' jobs (load
-average 3.8-4.1 before/after), ``--processes 2 --compare-coordinates``: full run 7.5 s
-wall, 7.3 s CPU of this process (both threads; workers idle), 2400 steps, tau_max 43.7,
-N/tau 51.8, R-hat max 1.0016, burn 136; tau per parameter (k_d, c, alpha, eps_gamma) =
-(40.2, 41.6, 43.7, 38.6) steps. Sampling (k_d, c, alpha, eps_gamma) directly in the same
-code: 3300 steps, tau (60.0, 59.6, 60.9, 59.8). Repeats at load ~4-5: 5.9 s and 7.5 s
-wall. Reduced problems: vectorised 39 k sets/s vs scalar loop 9.4 k sets/s (x4.2: the
-compiled Eq. 8 path made the scalar baseline faster too); reduced MCMC naive 2.84 s vs
-engine 0.24 s (x11.7); naive baseline extrapolated to 2400 steps 34 s (x4.5 the full
-run). The 10 s target is met on this loaded machine.
+Measured 2026-12-13 05:33 UTC, 2 cores shared with the other engineers' jobs (load
+average 3.6 before, 2.9 after), ``--processes 2 --compare-coordinates``: full run 7.2 s
+wall, 9.1 s CPU of this process (both threads; workers idle), 3000 steps, tau_max 48.4,
+N/tau 58.8, R-hat max 1.0017, burn 152; tau per parameter (k_d, c, alpha, eps_gamma) =
+(46.8, 43.1, 47.6, 48.4) steps. Sampling (k_d, c, alpha, eps_gamma) directly in the same
+code: 3300 steps, tau (60.0, 59.6, 60.9, 59.8). Earlier runs of the same path at load
+~4-5: 5.9 s and 7.5 s wall (2400 steps). Over calibrate seeds 0-3 (bench problem):
+3000 / 2600 / 2800 / 2700 steps, tau_max 48 / 48 / 51 / 46 in pivot coordinates vs
+3300 / 3600 / 5200 / 4900 steps, tau_max 61 / 62 / 97 / 71 sampled directly. Reduced
+problems: vectorised 121 k sets/s vs scalar loop 13 k sets/s (x9.2); reduced MCMC naive
+2.88 s vs engine 0.23 s (x12.3); naive baseline extrapolated to 3000 steps 43 s (x6.0
+the full run; the compiled Eq. 8 path made the scalar baseline faster too). The 10 s
+target is met on this loaded machine.
 
 Before: 22.5 s for 5600 steps, tau_max 102 (03:32 UTC, load ~3.3); the same code at
 04:22 UTC (load rising to 3.4) took 89 s, 16 ms per step: every half-step's 64 sets went
@@ -42,7 +45,7 @@ A single pivot (eps at the geometric-mean deflection, x the Gaussian moment c(al
 made it worse: (89, 53, 102, 104). (2) in those coordinates the walkers start from half
 the local Gaussian posterior instead of a ball of <= 1e-3 prior sd: the 3-tau burn-in
 then holds the whole start-up transient (seeds 1-3: 2700 / 6600 / 4100 steps with the
-ball, 2400 / 2800 / 2500 now). (3) per step: one compiled call per batch for the
+ball, 2600 / 2800 / 2700 now). (3) per step: one compiled call per batch for the
 s.d.o.f. Eq. 8 prediction (validity, eps -> gamma, fixed point), a one-pass log prior
 and log-likelihood: 1.1 ms CPU per step (4 x 32 walkers, sampling alone); no pool round
 trips for cheap batches and MAP starts (above). (4) checks:

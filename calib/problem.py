@@ -411,7 +411,7 @@ def _local_gaussian_init(center, ident, psd, scale, n_walkers, n_ensembles, rng,
     a few hundred steps; a burn-in of 3 tau then alternately includes and excludes that
     transient, tau jumps between checks and the tau-stability test fails for thousands
     of steps (bench_calibrate problem, calibrate seeds 1-3: 2700 / 6600 / 4100 steps with
-    the ball, 2400 / 2800 / 2500 with these draws; tau ~45-55 at the end). Used only with a sampling
+    the ball, 2600 / 2800 / 2700 with these draws; tau ~45-55 at the end). Used only with a sampling
     transform (:mod:`calib.reparam`), where the posterior is close to Gaussian: sampling
     the curved (k_d, c, alpha, eps_gamma) directly from these draws ran 20000 steps
     without converging (tau ~400; walkers started off the curved ridge), so every

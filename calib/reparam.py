@@ -22,9 +22,10 @@ steps sampling (k_d, c, alpha, eps_gamma); (46, 48, 45, 43) sampling (k_lo, c, a
 k_hi); a 4-D standard Gaussian through the same engine gives (45, 47, 45, 48): the
 ridge's excess is gone. A single pivot (eps at the geometric-mean deflection, times
 c(alpha)) made it worse: (89, 53, 102, 104). Full adaptive run of the benchmark (stopping
-rule 50 tau, R-hat < 1.01): 3300 steps, tau_max 60.9 sampling eps_gamma directly; 2400
-steps, tau_max 43.7 in these coordinates (with the local-Gaussian starts of
-``calib.problem._local_gaussian_init``; 2800 steps from the tight ball).
+rule 50 tau, R-hat < 1.01), calibrate seeds 0-3: 3300 / 3600 / 5200 / 4900 steps,
+tau_max 61 / 62 / 97 / 71 sampling eps_gamma directly; 3000 / 2600 / 2800 / 2700 steps,
+tau_max 48 / 48 / 51 / 46 in these coordinates (with the local-Gaussian starts of
+``calib.problem._local_gaussian_init``).
 """
 
 from __future__ import annotations
