@@ -33,24 +33,51 @@ Design (see also ``calib.diagnostics``):
 * Parallelism: each batch of walkers (all ensembles' half-ensembles) is split into
   ``n_chunks`` chunks mapped over the executor (``calib.executors``), so results do not
   depend on it; with one chunk (serial default) the log posterior is called directly.
+
+Layout (one responsibility per module; every name is importable from here):
+``calib._sampling_start`` (seeds and streams, MAP, balls, ``init``),
+``calib._sampling_eval`` (log-posterior batches over the executor),
+``calib._sampling_convergence`` (tau, burn-in window, stopping rule),
+``calib._sampling_backend`` (HDF5 checkpoint attributes, resume check),
+``calib._lockstep`` (the engine); this module: :func:`sample` and :class:`SamplingResult`.
 """
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import sys
 from dataclasses import dataclass, field
 
 import emcee
-import h5py
 import numpy as np
-from scipy import optimize
 
-from sim.errors import DatasetFormatError, IsocalError, ParameterError
+from sim.errors import ParameterError
 
+# ``x as x``: names that moved to the split-off modules and that other code (tests,
+# benchmarks) imports from ``calib.sampling``, re-exported.
 from ._lockstep import _commit, _fast_moves, _lockstep, _run_block, _Walkers
+from ._sampling_backend import _CONFIG_ATTR as _CONFIG_ATTR
+from ._sampling_backend import _COUNTS_ATTR, _HISTORY_ATTR, _open_checkpoint, _write_attrs
+from ._sampling_backend import _read_attrs as _read_attrs
+from ._sampling_convergence import _converged, _nanmax, _tau, _window
+from ._sampling_convergence import _integrated_time as _integrated_time
+from ._sampling_convergence import _model_chain as _model_chain
+from ._sampling_eval import _MIN_CHUNK_S as _MIN_CHUNK_S
+from ._sampling_eval import _BatchEval, _cheaper_chunking, _EmceeLogProb
+from ._sampling_eval import _EvalChunk as _EvalChunk
+from ._sampling_start import _BIG as _BIG
+from ._sampling_start import _SERIAL_MAP_S as _SERIAL_MAP_S
+from ._sampling_start import (
+    MapResult,
+    SamplingError,
+    _initial_positions,
+    _seed_root,
+    _streams,
+    find_map,
+    initial_ball,
+)
+from ._sampling_start import _NegLogPostZ as _NegLogPostZ
+from ._sampling_start import _Optimise as _Optimise
 from .executors import as_executor
 from .posterior import EvalCounts, LogPosterior
 from .reparam import TransformedPosterior
@@ -58,238 +85,6 @@ from .space import ParameterSpace
 
 __all__ = ["SamplingError", "MapResult", "SamplingResult", "find_map", "initial_ball",
            "sample"]
-
-_BIG = 1e300
-#: MAP starts stay in-process when they would take less than this in total (s)
-_SERIAL_MAP_S = 2.0
-#: a lock-step batch faster than this (s) in-process is not split over the executor
-_MIN_CHUNK_S = 0.01
-_CONFIG_ATTR = "isocal_config"
-_COUNTS_ATTR = "isocal_counts"
-_HISTORY_ATTR = "isocal_tau_history"
-
-
-class SamplingError(IsocalError, RuntimeError):
-    """Sampling cannot start or continue (e.g. no finite initial walker); ``.partial``
-    holds whatever was computed."""
-
-    def __init__(self, message: str, partial: object = None):
-        self.partial = partial
-        super().__init__(message)
-
-
-def _seed_root(seed) -> np.random.SeedSequence:
-    """The one adapter of user randomness: int/None/SeedSequence/Generator -> SeedSequence."""
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    if isinstance(seed, np.random.Generator):
-        return np.random.SeedSequence(int(seed.integers(0, 2**63 - 1)))
-    if seed is None or isinstance(seed, (int, np.integer)):
-        return np.random.SeedSequence(None if seed is None else int(seed))
-    raise ParameterError("seed", "an int, a numpy Generator, a SeedSequence or None", seed)
-
-
-def _streams(root: np.random.SeedSequence, n_ensembles: int):
-    kids = root.spawn(n_ensembles + 1)
-    init = np.random.Generator(np.random.PCG64(kids[0]))
-    states = [np.random.RandomState(np.random.MT19937(k)).get_state() for k in kids[1:]]
-    return init, states
-
-
-# --------------------------------------------------------------------------------------
-# MAP
-# --------------------------------------------------------------------------------------
-@dataclass
-class MapResult:
-    """Best of a multi-start optimisation. theta (n_free,) SI; log_prob its log posterior;
-    starts (n_starts, n_free) and values (n_starts,) the local optima found."""
-
-    theta: np.ndarray
-    log_prob: float
-    starts: np.ndarray
-    values: np.ndarray
-
-
-class _NegLogPostZ:
-    """-log p(theta(z) | y) in the unconstrained space (picklable; +BIG where -inf)."""
-
-    def __init__(self, log_post: LogPosterior):
-        self.log_post = log_post
-
-    def __call__(self, z):
-        theta = self.log_post.space.from_unconstrained(np.atleast_2d(z))
-        lp = self.log_post.evaluate(theta)[0][0]
-        return float(-lp) if np.isfinite(lp) else _BIG
-
-
-class _Optimise:
-    def __init__(self, log_post: LogPosterior):
-        self.f = _NegLogPostZ(log_post)
-
-    def __call__(self, z0):
-        best = (np.asarray(z0, float), self.f(z0))
-        for method in ("L-BFGS-B", "Nelder-Mead"):
-            try:
-                r = optimize.minimize(self.f, best[0], method=method,
-                                      options={"maxiter": 2000})
-            except (ValueError, FloatingPointError):
-                continue
-            if np.isfinite(r.fun) and r.fun <= best[1]:
-                best = (np.asarray(r.x, float), float(r.fun))
-            if r.success and best[1] < _BIG:
-                break  # Nelder-Mead only rescues failed / wall-bound gradient runs
-        return best
-
-
-def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=None,
-             n_starts: int = 8, executor=None) -> MapResult:
-    """Maximum a posteriori point by multi-start optimisation from prior draws.
-
-    Starts are the first ``n_starts`` of ``20 n_starts`` prior draws with a finite log
-    posterior (invalid-region draws only fill up). Each start runs L-BFGS-B, and a
-    Nelder-Mead rescue when L-BFGS-B fails, on z = to_unconstrained(theta), so bounds are
-    respected and -inf regions are walls (+1e300). Starts are mapped over ``executor``
-    (serial by default); with a parallel executor the first start runs in-process and
-    the others are mapped only when they would take more than ``_SERIAL_MAP_S`` = 2 s
-    serially (worker start-up costs seconds; the optima are the same either way).
-
-    Args:
-        log_post: the :class:`LogPosterior`.
-        space: its parameter space (default ``log_post.space``).
-        rng: seed / Generator for the prior draws.
-        n_starts: number of starts (>= 1).
-        executor: anything :func:`calib.executors.as_executor` accepts.
-
-    Raises:
-        SamplingError: no start reached a finite log posterior.
-    """
-    space = space or log_post.space
-    if int(n_starts) < 1:
-        raise ParameterError("n_starts", "at least 1 start", n_starts)
-    rng = np.random.default_rng(rng)
-    n_starts = int(n_starts)
-    cand = space.sample_prior(20 * n_starts, rng)
-    finite = np.isfinite(log_post.evaluate(cand)[0])
-    pick = np.concatenate([np.flatnonzero(finite), np.flatnonzero(~finite)])[:n_starts]
-    starts = space.to_unconstrained(cand[pick])
-    ex = as_executor(executor)
-    opt = _Optimise(log_post)
-    if ex.n_workers > 1 and n_starts > 1:
-        # a worker's first task pays its start-up (imports, numba compilation: seconds);
-        # with a cheap model the whole search is faster in-process. Time the first
-        # start here and map the others only if they are worth it (same optima).
-        import time
-        t0 = time.perf_counter()
-        res = [opt(starts[0])]
-        if (n_starts - 1) * (time.perf_counter() - t0) < _SERIAL_MAP_S:
-            res += [opt(z0) for z0 in starts[1:]]
-        else:
-            res += ex.map(opt, list(starts[1:]))
-    else:
-        res = ex.map(opt, list(starts))
-    z = np.array([r[0] for r in res])
-    f = np.array([r[1] for r in res])
-    if not np.any(f < _BIG):
-        raise SamplingError("find_map: no start reached a finite log posterior",
-                            partial=space.from_unconstrained(starts))
-    i = int(np.argmin(f))
-    thetas = space.from_unconstrained(z)
-    return MapResult(theta=thetas[i], log_prob=-f[i], starts=thetas,
-                     values=np.where(f < _BIG, -f, -np.inf))
-
-
-def initial_ball(center, scale, n_walkers: int, rng=None, space: ParameterSpace | None = None,
-                 log_post: LogPosterior | None = None, max_tries: int = 1000) -> np.ndarray:
-    """A tight Gaussian ball of walkers around ``center``, all inside the support.
-
-    Args:
-        center: (n_free,) e.g. the MAP, SI.
-        scale: standard deviation, scalar or (n_free,), SI units of each parameter.
-        n_walkers: number of walkers.
-        rng: seed / Generator.
-        space: if given, draws outside the prior support are redrawn.
-        log_post: if given, draws with a non-finite log posterior are redrawn.
-        max_tries: redraw rounds before giving up.
-
-    Returns:
-        (n_walkers, n_free) positions.
-
-    Raises:
-        SamplingError: not enough valid walkers after ``max_tries`` rounds.
-    """
-    center = np.asarray(center, dtype=float).ravel()
-    scale = np.broadcast_to(np.asarray(scale, dtype=float), center.shape)
-    if not np.all(np.isfinite(scale) & (scale > 0)):
-        raise ParameterError("scale", "finite ball standard deviations > 0", scale.tolist())
-    rng = np.random.default_rng(rng)
-    out = np.empty((int(n_walkers), center.size))
-    todo = np.arange(int(n_walkers))
-    for _ in range(int(max_tries)):
-        out[todo] = center + scale * rng.standard_normal((todo.size, center.size))
-        ok = np.ones(todo.size, bool)
-        if space is not None:
-            ok &= np.isfinite(space.log_prior(out[todo]))
-        if log_post is not None and np.any(ok):
-            ok[ok] = np.isfinite(log_post.evaluate(out[todo][ok])[0])
-        todo = todo[~ok]
-        if todo.size == 0:
-            return out
-    raise SamplingError(f"initial_ball: {todo.size} of {n_walkers} walkers outside the "
-                        f"support after {max_tries} rounds; reduce scale", partial=out)
-
-
-# --------------------------------------------------------------------------------------
-# emcee glue
-# --------------------------------------------------------------------------------------
-class _EvalChunk:
-    def __init__(self, log_post):
-        self.log_post = log_post
-
-    def __call__(self, theta):
-        return self.log_post.evaluate(theta)
-
-
-class _EmceeLogProb:
-    """emcee ``vectorize=True`` callable: chunk walkers over the executor, count in the
-    main process, return per-walker (log_prob, loglik) pairs (or bare log_probs)."""
-
-    def __init__(self, log_post, executor, n_chunks, blobs):
-        self.log_post, self.executor, self.blobs = log_post, executor, blobs
-        self.n_chunks = max(1, int(n_chunks))
-        self.fn = _EvalChunk(log_post)
-
-    def __call__(self, p):
-        chunks = [c for c in np.array_split(np.asarray(p), self.n_chunks) if len(c)]
-        res = self.executor.map(self.fn, chunks)
-        lp = np.concatenate([r[0] for r in res])
-        for r in res:
-            self.log_post.counts.add(r[2])
-        if not self.blobs:
-            return lp
-        ll = np.concatenate([r[1] for r in res])
-        return list(zip(lp, ll, strict=True))
-
-
-class _BatchEval:
-    """Lock-step engine evaluator: (n, n_free) -> (log_prob (n,), loglik (n, n_obs)).
-    One direct call when serial; else ``n_chunks`` chunks mapped over the executor.
-    Counts are accumulated in the main process."""
-
-    def __init__(self, log_post, executor, n_chunks):
-        self.log_post, self.executor, self.n_chunks = log_post, executor, int(n_chunks)
-        self.fn = _EvalChunk(log_post)
-
-    def __call__(self, p):
-        if self.n_chunks == 1:
-            lp, ll, c = self.log_post.evaluate(p)
-            self.log_post.counts.add(c)
-            return lp, ll
-        chunks = [c for c in np.array_split(p, self.n_chunks) if len(c)]
-        res = self.executor.map(self.fn, chunks)
-        for r in res:
-            self.log_post.counts.add(r[2])
-        return (np.concatenate([r[0] for r in res]),
-                np.concatenate([r[1] for r in res]))
 
 
 # --------------------------------------------------------------------------------------
@@ -382,55 +177,6 @@ class SamplingResult:
 # --------------------------------------------------------------------------------------
 # The sampler
 # --------------------------------------------------------------------------------------
-def _model_chain(backend, discard: int, transform=None) -> np.ndarray:
-    """A backend's chain after ``discard`` in the model's coordinates."""
-    x = backend.get_chain(discard=discard)
-    return x if transform is None else transform.to_model(x)[0]
-
-
-def _tau(backend, discard: int, transform=None) -> np.ndarray:
-    """(n_free,) integrated autocorrelation time (steps) of the chain after ``discard``
-    (model coordinates: the parameters reported)."""
-    x = _model_chain(backend, discard, transform)
-    with np.errstate(invalid="ignore", divide="ignore"):  # frozen walkers: NaN, not a crash
-        return _integrated_time(x, c=5.0)
-
-
-def _integrated_time(x: np.ndarray, c: float = 5.0) -> np.ndarray:
-    """``emcee.autocorr.integrated_time(x, c, tol=0, quiet=True)`` of x (n_steps,
-    n_walkers, n_free) with one real FFT over all walkers and parameters instead of one
-    complex FFT per walker and parameter (same estimator: walker-averaged normalised
-    autocorrelation, Sokal's window c tau; emcee pads to 2 next_pow_two(n), any padding
-    >= 2 n - 1 gives the same linear autocorrelation; ~2x faster at every check)."""
-    from scipy import fft as sfft
-    n_t = x.shape[0]
-    n = sfft.next_fast_len(2 * n_t, real=True)  # any zero padding >= 2 n_t - 1 is exact
-    y = np.ascontiguousarray(np.transpose(x - np.mean(x, axis=0), (1, 2, 0)))  # time last
-    F = sfft.rfft(y, n=n, axis=-1)
-    acf = sfft.irfft(F.real ** 2 + F.imag ** 2, n=n, axis=-1)[..., :n_t]
-    acf /= acf[..., :1]
-    taus = (2.0 * np.cumsum(np.mean(acf, axis=0), axis=-1) - 1.0).T  # (n_t, n_free)
-    out = np.empty(x.shape[2])
-    for d in range(x.shape[2]):
-        m = np.arange(n_t) < c * taus[:, d]
-        out[d] = taus[np.argmin(m) if np.any(m) else n_t - 1, d]
-    return out
-
-
-def _read_attrs(path, *keys):
-    if not os.path.exists(path):
-        return [None] * len(keys)
-    with h5py.File(path, "r") as f:
-        vals = [f.attrs.get(k) for k in keys]
-    return [json.loads(v) if v is not None else None for v in vals]
-
-
-def _write_attrs(path, **values):
-    with h5py.File(path, "a") as f:
-        for k, v in values.items():
-            f.attrs[k] = json.dumps(v)
-
-
 def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
            n_walkers: int | None = None, n_ensembles: int = 4, n_steps: int | None = None,
            min_tau_multiple: float = 50.0, check_every: int = 100, max_steps: int = 20000,
@@ -516,20 +262,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
     history: list = []
     path = None if backend_path is None else os.fspath(backend_path)
     if path is not None:
-        old, cnt, hist = _read_attrs(path, _CONFIG_ATTR, _COUNTS_ATTR, _HISTORY_ATTR)
-        if old is not None:
-            for k, v in cfg.items():
-                if old.get(k) != v:
-                    raise DatasetFormatError(path, f"{_CONFIG_ATTR}.{k}",
-                                             f"{v!r} to resume this run", old.get(k))
-            if seed is not None and int(old["seed_entropy"]) != int(root.entropy):
-                raise ParameterError("seed", f"the seed of the run stored in {path} "
-                                     f"(entropy {old['seed_entropy']}) or None")
-            root = np.random.SeedSequence(int(old["seed_entropy"]))
-            counts0 = EvalCounts(**cnt) if cnt else EvalCounts()
-            history = [(int(h[0]), float(h[1])) for h in hist or []]
-        else:
-            _write_attrs(path, **{_CONFIG_ATTR: {**cfg, "seed_entropy": str(root.entropy)}})
+        root, counts0, history = _open_checkpoint(path, cfg, seed, root)
     init_rng, rstates = _streams(root, n_ensembles)
 
     n_chunks_arg = n_chunks
@@ -678,91 +411,5 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         rhat=last.get("rhat") if converged else None)
 
 
-def _cheaper_chunking(lp, n_chunks, walkers, repeats=3) -> int:
-    """1 or ``n_chunks``: 1 when one in-process evaluation of a lock-step batch (every
-    ensemble's half-ensemble; best of ``repeats``, uncounted) takes less than
-    ``_MIN_CHUNK_S``: then pickling the posterior to the workers and back costs more
-    than the model (and a fresh pool's first task costs seconds). Changes the speed
-    only, never the numbers."""
-    import time
-    h = walkers[0].coords.shape[0] // 2
-    batch = np.concatenate([w.coords[:h] for w in walkers])
-    t_one = math.inf
-    for _ in range(int(repeats)):
-        t0 = time.perf_counter()
-        lp.evaluate(batch)
-        t_one = min(t_one, time.perf_counter() - t0)
-    return 1 if t_one < _MIN_CHUNK_S else int(n_chunks)
-
-
 def _diff(a: EvalCounts, b: EvalCounts) -> EvalCounts:
     return EvalCounts(**{k: getattr(a, k) - getattr(b, k) for k in vars(a)})
-
-
-def _nanmax(x) -> float:
-    x = np.asarray(x, dtype=float)
-    return float(np.max(x[np.isfinite(x)])) if np.any(np.isfinite(x)) else float("nan")
-
-
-def _window(cur, history, burn, burn_tau) -> int:
-    """Burn-in (steps) for the check at ``cur``: the user's, else burn_tau x the tau of
-    the previous check, capped at half the chain (the first check uses half)."""
-    if burn is not None:
-        return int(burn) if int(burn) < cur else cur // 2
-    if history and math.isfinite(history[-1][1]):
-        return int(min(cur // 2, math.ceil(burn_tau * history[-1][1])))
-    return cur // 2
-
-
-def _converged(backends, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
-               rhat_max, transform=None, out=None) -> bool:
-    """The stopping rule; tau was measured on the window [b, it) the result will keep."""
-    if not math.isfinite(tmax) or not history:
-        return False
-    if not user_burn and b < burn_tau * tmax:
-        return False
-    if it - b < mult * tmax:
-        return False
-    prev = history[-1][1]
-    if not (math.isfinite(prev) and abs(tmax - prev) / tmax < rtol):
-        return False
-    if rhat_max is not None and len(backends) > 1:
-        from .diagnostics import rhat_ensembles
-
-        chain = np.stack([_model_chain(be, b, transform) for be in backends])
-        rh = rhat_ensembles(chain)
-        if out is not None:
-            out["rhat"] = rh
-        if not np.all(rh < rhat_max):
-            return False
-    return True
-
-
-def _initial_positions(init, log_post, space, n_walkers, n_ensembles, ball_scale, n_starts,
-                       rng, ex):
-    nd = space.n_free
-    if isinstance(init, str) and init == "map":
-        m = find_map(log_post, space, rng, n_starts=n_starts, executor=ex)
-        scale = ball_scale * np.array([p.std for p in space.priors])
-        scale = np.where(scale > 0, scale, ball_scale * np.maximum(np.abs(m.theta), 1.0))
-        return np.stack([initial_ball(m.theta, scale, n_walkers, rng, space, log_post)
-                         for _ in range(n_ensembles)]), m
-    if isinstance(init, str) and init == "prior":
-        out = np.empty((n_ensembles, n_walkers, nd))
-        for e in range(n_ensembles):
-            pos = space.sample_prior(n_walkers, rng)
-            for _ in range(1000):
-                bad = ~np.isfinite(log_post.evaluate(pos)[0])
-                if not bad.any():
-                    break
-                pos[bad] = space.sample_prior(int(bad.sum()), rng)
-            else:
-                raise SamplingError("init='prior': could not draw walkers with a finite "
-                                    "log posterior", partial=pos)
-            out[e] = pos
-        return out, None
-    arr = np.asarray(init, dtype=float)
-    if arr.shape != (n_ensembles, n_walkers, nd):
-        raise ParameterError("init", f"'map', 'prior' or an array of shape "
-                             f"({n_ensembles}, {n_walkers}, {nd})", f"shape {arr.shape}")
-    return arr.copy(), None
