@@ -94,22 +94,32 @@ class TargetZ(BatchTarget):
         return self.lp.space.from_unconstrained(np.atleast_2d(u) * self.scale)
 
     def _log_target(self, u):
-        z = u * self.scale
+        return self.batch_pointwise(u)[0]
+
+    def batch_pointwise(self, u):
+        """(log target (M,), pointwise log-likelihood (M, n_obs)) at u (M, n): one call."""
+        z = np.atleast_2d(np.asarray(u, float)) * self.scale
         th = self.lp.space.from_unconstrained(z)
-        v = self.lp.evaluate(th)[0]
-        return np.where(np.isfinite(v), v + log_jacobian(self.lp.space, z), -np.inf)
+        v, ll = self.lp.evaluate(th)[:2]
+        return np.where(np.isfinite(v), v + log_jacobian(self.lp.space, z), -np.inf), ll
 
 
-def optimise(target, z0, h=1e-5, *, maxiter: int = 1000):
+def optimise(target, z0, h=1e-5, *, maxiter: int = 1000, gtol: float = 1.0):
     """Minimise ``-log target`` from ``z0``.
 
     L-BFGS-B with a batched central-difference gradient (step ``h``, one vectorised call of
-    2n + 1 points per step); Nelder-Mead from the best point when L-BFGS-B fails.
+    2n + 1 points per step; one-sided on an axis whose other stencil point is outside the
+    support). When it stops on "no reduction" with a gradient still above ``gtol`` (its
+    first line-search step, of length ~1 in z, went into the -inf region), it restarts
+    with 10x and 100x shorter first steps; Nelder-Mead from the best point when an
+    L-BFGS-B search fails.
 
     Args:
         target: a :class:`BatchTarget` (``batch`` and ``__call__``).
         z0: (n,) start. h: finite-difference step (target coordinates).
         maxiter: L-BFGS-B iterations (Nelder-Mead gets twice as many).
+        gtol: largest |d log target / dz| accepted at an L-BFGS-B optimum (at a mode of
+            curvature -H the point is ~ gtol / H from it: 1e-3 sd for H = 1e6).
 
     Returns:
         (z, f): the best point and its ``-log target`` (``BIG``: no finite point found).
@@ -120,28 +130,52 @@ def optimise(target, z0, h=1e-5, *, maxiter: int = 1000):
 
     def fg(z):
         v = target.batch(np.vstack([z, z + E, z - E]))
-        if not np.all(np.isfinite(v)):
-            f = -v[0] if np.isfinite(v[0]) else BIG
-            return f, np.zeros(n)
-        return -v[0], -(v[1:n + 1] - v[n + 1:]) / (2 * h)
+        if not np.isfinite(v[0]):
+            return BIG, np.zeros(n)
+        vp, vm = v[1:n + 1], v[n + 1:]
+        fp, fm = np.isfinite(vp), np.isfinite(vm)
+        # one-sided differences where a stencil point left the support (a bound within h):
+        # a zero gradient there would stop L-BFGS-B at a point that is not a mode
+        g = np.where(fp & fm, (vp - vm) / (2 * h),
+                     np.where(fp, (vp - v[0]) / h, np.where(fm, (v[0] - vm) / h, 0.0)))
+        return -v[0], -g
+
+    def lbfgs(zb, c):
+        # in w with z = zb + c w: L-BFGS-B's first step has length ~1 in w, i.e. c in z
+        r = optimize.minimize(lambda w: _scaled(fg(zb + c * w), c), np.zeros(n), jac=True,
+                              method="L-BFGS-B", options={"maxiter": int(maxiter)})
+        return r, zb + c * np.asarray(r.x, float)
 
     best = (z0, target(z0))
-    for method in ("L-BFGS-B", "Nelder-Mead"):
+    for c in (1.0, 0.1, 0.01):
         try:
-            if method == "L-BFGS-B":
-                r = optimize.minimize(fg, best[0], jac=True, method=method,
-                                      options={"maxiter": int(maxiter)})
-            else:
-                r = optimize.minimize(target, best[0], method=method,
-                                      options={"maxiter": 2 * int(maxiter), "xatol": 1e-6,
-                                               "fatol": 1e-6})
+            r, z = lbfgs(best[0], c)
         except (ValueError, FloatingPointError):
-            continue
+            r = None
+        if r is not None and np.isfinite(r.fun) and r.fun <= best[1]:
+            best = (z, float(r.fun))
+        if r is None or not r.success:
+            break  # a failed search: Nelder-Mead below
+        # "converged" with a large gradient: the line search's first step (length ~c)
+        # hit the -inf wall and L-BFGS-B saw no reduction; retry with a 10x shorter one
+        if best[1] < BIG and np.max(np.abs(fg(best[0])[1])) <= gtol:
+            return best
+    if r is not None and r.success and best[1] < BIG:
+        return best
+    try:
+        r = optimize.minimize(target, best[0], method="Nelder-Mead",
+                              options={"maxiter": 2 * int(maxiter), "xatol": 1e-6,
+                                       "fatol": 1e-6})
         if np.isfinite(r.fun) and r.fun <= best[1]:
             best = (np.asarray(r.x, float), float(r.fun))
-        if r.success and best[1] < BIG:
-            break
+    except (ValueError, FloatingPointError):
+        pass
     return best
+
+
+def _scaled(fgz, c):
+    f, g = fgz
+    return f, c * g
 
 
 def hessian(target, z, h=1e-3):

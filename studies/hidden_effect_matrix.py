@@ -10,11 +10,17 @@ simulates the plan with that seed, ``calib.discrepancy.loop.diagnose`` runs from
 * it is selected (significant) first,
 * the error after adding it is <= 1.2 (1.0 = measurement noise),
 
-and, for the null plan, in how many seeds nothing is selected. Jobs (effect, seed) are
+and, for the null plan, in how many seeds nothing is selected; with ``--max-iterations``
+>= 2 also in how many seeds the true effect is the *only* one selected ("only"). The loop
+runs with its default likelihood for the data set
+(``calib.discrepancy.builder.default_likelihood``: restoring-force on the s.d.o.f. plans,
+spectral on the m.d.o.f. clamp plan; ``--likelihood`` overrides), and ``--fast`` uses
+the cheap options of whichever likelihood that is. Jobs (effect, seed) are
 mapped over ``calib.executors`` (``--workers N``: a process pool), so the study scales
 out (a Dask client works the same way through ``as_executor``).
 
     python studies/hidden_effect_matrix.py --seeds 10 --workers 2 [--effects maxwell none]
+        [--fast] [--max-iterations 1] [--likelihood spectral] [--json rows.json]
 """
 
 from __future__ import annotations
@@ -49,15 +55,25 @@ CASES = {
 }
 
 
+#: cheap options per likelihood kind (``--fast``): every third FRF bin for spectral (the
+#: Hann-window bins 3 apart are independent); the restoring-force blocks are already
+#: independent; fewer importance draws and no SINDy for every kind
+FAST = {"spectral": {"bin_stride": 3}, "restoring-force": {}, "modal-table": {}}
+FAST_COMMON = {"n_proposal": 800, "sindy": False}
+
+
 class Job:
     """Picklable: one (effect, seed) cell of the matrix."""
 
-    def __init__(self, max_iterations=2, n_draws=300, options=None):
+    def __init__(self, max_iterations=2, n_draws=300, fast=False, likelihood=None,
+                 oversample=16):
         self.max_iterations, self.n_draws = max_iterations, n_draws
-        self.options = dict(options or {})
+        self.fast, self.likelihood = bool(fast), likelihood
+        self.oversample = oversample
 
     def __call__(self, item):
         slug, seed = item
+        from calib.discrepancy.builder import default_likelihood
         from calib.discrepancy.loop import diagnose, strip_model_error
         from sim.virtual_rig import simulate_plan
         from sim.virtual_rig.plan import Plan
@@ -65,58 +81,94 @@ class Job:
         true, opts = CASES[slug]
         doc = tomllib.loads((PLANS / f"hidden_{slug}.toml").read_text())
         doc["seed"] = int(seed)
+        if self.oversample:
+            doc.setdefault("simulation", {})["oversample"] = int(self.oversample)
         t0 = time.time()
+        kind = self.likelihood
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "ds"
             try:
                 simulate_plan(Plan.from_dict(doc), out)
+                kind = kind or default_likelihood(out)
                 opts = dict(opts)
                 model = strip_model_error("linear")
                 if "rig_overrides" in opts:
                     model = dataclasses.replace(model, rig_overrides=opts.pop("rig_overrides"))
+                if kind == "restoring-force":
+                    opts.pop("band_hz", None)  # the FRF band of the spectral case
+                extra = {**FAST[kind], **FAST_COMMON} if self.fast else {}
                 d = diagnose(out, model, max_iterations=self.max_iterations, seed=seed,
-                             n_draws=self.n_draws, **{**opts, **self.options})
+                             n_draws=self.n_draws, likelihood=kind, **{**opts, **extra})
             except Exception as e:  # noqa: BLE001 - a failed cell is a result of the study
-                return {"effect": slug, "seed": seed, "failed": f"{type(e).__name__}: {e}"}
+                return {"effect": slug, "seed": seed, "likelihood": kind,
+                        "failed": f"{type(e).__name__}: {e}"}
         ranked = [c.effect for c in d.candidates if c.evaluable]
         first = d.candidates[0] if d.candidates else None
         err_after = None
         if true is not None:
             hit = next((c for c in d.candidates if c.effect == true), None)
             err_after = hit.error_after if hit is not None and hit.evaluable else None
-        return {"effect": slug, "seed": seed, "true": true,
+        return {"effect": slug, "seed": seed, "true": true, "likelihood": d.settings["likelihood"],
                 "ranked_first": bool(first is not None and first.effect == true),
                 "rank": ranked.index(true) + 1 if true in ranked else None,
                 "selected": list(d.selected),
                 "selected_first": bool(d.selected[:1] == [true]) if true else None,
+                "only_true": (d.selected == [true]) if true else None,
                 "error_before": d.iterations[0]["error"], "error_after": err_after,
                 "null_ok": (not d.selected) if true is None else None,
                 "evaluable": bool(true is None or true in ranked),
+                "not_evaluable_reason": next((c.reason for c in d.candidates
+                                              if c.effect == true and not c.evaluable), ""),
+                "rounds": [[{"effect": c.effect, "delta_elpd": c.delta_elpd,
+                             "se": c.delta_elpd_se, "error_after": c.error_after,
+                             "significant": c.significant} for c in r if c.evaluable]
+                           for r in d.rounds],
                 "seconds": time.time() - t0}
 
 
-def table(rows) -> str:
-    out = [f"{'hidden effect':22s} {'n':>3s} {'first':>6s} {'select':>6s} "
-           f"{'err<=1.2':>8s} {'null ok':>7s}  note"]
+def table(rows, multi=False) -> str:
+    """The matrix table; ``multi``: also the "only" column (true effect alone selected)."""
+    out = [f"{'hidden effect':22s} {'lik':>5s} {'n':>3s} {'first':>6s} {'select':>6s} "
+           f"{'err<=1.2':>8s} {'null ok':>7s}" + (f" {'only':>6s}" if multi else "")
+           + "  note"]
     for slug in CASES:
         rs = [r for r in rows if r["effect"] == slug]
         if not rs:
             continue
         ok = [r for r in rs if "failed" not in r]
+        lk = "/".join(sorted({str(r.get("likelihood"))[:4] for r in rs}))
         note = ""
         if len(ok) < len(rs):
             note = "failed: " + rs[[("failed" in r) for r in rs].index(True)]["failed"][:60]
         elif ok and not all(r["evaluable"] for r in ok):
-            note = "not evaluable by the linearised spectral likelihood"
+            bad = next(r for r in ok if not r["evaluable"])
+            note = "not evaluable: " + (bad.get("not_evaluable_reason") or "")[:60]
         if CASES[slug][0] is None:
-            out.append(f"{slug:22s} {len(rs):3d} {'':>6s} {'':>6s} {'':>8s} "
-                       f"{sum(r['null_ok'] for r in ok):4d}/{len(rs):<2d}  {note}")
+            out.append(f"{slug:22s} {lk:>5s} {len(rs):3d} {'':>6s} {'':>6s} {'':>8s} "
+                       f"{sum(r['null_ok'] for r in ok):4d}/{len(rs):<2d}"
+                       + (f" {'':>6s}" if multi else "") + f"  {note}")
             continue
         n1 = sum(r["ranked_first"] for r in ok)
         ns = sum(bool(r["selected_first"]) for r in ok)
         ne = sum(r["error_after"] is not None and r["error_after"] <= 1.2 for r in ok)
-        out.append(f"{slug:22s} {len(rs):3d} {n1:3d}/{len(rs):<2d} {ns:3d}/{len(rs):<2d} "
-                   f"{ne:5d}/{len(rs):<2d} {'':>7s}  {note}")
+        no = sum(bool(r.get("only_true")) for r in ok)
+        out.append(f"{slug:22s} {lk:>5s} {len(rs):3d} {n1:3d}/{len(rs):<2d} "
+                   f"{ns:3d}/{len(rs):<2d} {ne:5d}/{len(rs):<2d} {'':>7s}"
+                   + (f" {no:3d}/{len(rs):<2d}" if multi else "") + f"  {note}")
+    return "\n".join(out)
+
+
+def ranked_lines(rows) -> str:
+    """Per cell and round: the ranked candidates with delta ELPD +- se (for diagnosis)."""
+    out = []
+    for r in rows:
+        if "failed" in r:
+            out.append(f"{r['effect']} seed {r['seed']}: failed {r['failed']}")
+            continue
+        for i, rd in enumerate(r["rounds"]):
+            items = ", ".join(f"{c['effect']} {c['delta_elpd']:.1f}+-{c['se']:.1f}"
+                              f"{'*' if c['significant'] else ''}" for c in rd[:4])
+            out.append(f"{r['effect']} seed {r['seed']} round {i + 1}: {items}")
     return "\n".join(out)
 
 
@@ -129,15 +181,29 @@ def main(argv=None):
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--fast", action="store_true",
-                    help="every third FRF bin, 800 importance draws, no SINDy (~3x cheaper)")
+                    help="cheap options of the likelihood used (spectral: every third FRF "
+                    "bin), 800 importance draws, no SINDy (~3x cheaper)")
+    ap.add_argument("--likelihood", default=None,
+                    choices=("restoring-force", "spectral", "modal-table"),
+                    help="override the loop's default likelihood for every data set")
+    ap.add_argument("--oversample", type=int, default=16,
+                    help="virtual-rig integration rate / sample rate (default 16: the "
+                    "plans' 4 leaves a first-order-hold error that biases c by ~0.1 %%, "
+                    "~9 sd of the restoring-force likelihood on 32-s records; 0: the plan's)")
+    ap.add_argument("--ranked", action="store_true",
+                    help="also print the ranked candidates (delta ELPD +- se) of each cell")
     a = ap.parse_args(argv)
     items = [(e, s) for e in a.effects
              for s in range(a.first_seed, a.first_seed + a.seeds)]
-    fast = {"bin_stride": 3, "n_proposal": 800, "sindy": False} if a.fast else {}
     ex = PoolExecutor(processes=a.workers) if a.workers > 1 else SerialExecutor()
+    t0 = time.time()
     with ex:
-        rows = ex.map(Job(a.max_iterations, options=fast), items)
-    print(table(rows))
+        rows = ex.map(Job(a.max_iterations, fast=a.fast, likelihood=a.likelihood,
+                           oversample=a.oversample), items)
+    if a.ranked:
+        print(ranked_lines(rows))
+    print(table(rows, multi=a.max_iterations > 1))
+    print(f"{len(items)} cells in {time.time() - t0:.0f} s wall")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
     return rows

@@ -14,9 +14,11 @@ and writes report.html + diagnosis.json. At the end the fitted parameters are co
 with the truth (calib/data/hidden/hidden-maxwell.truth.json), which the loop never sees.
 The same as the command line:
 
-    isocal diagnose calib/data/hidden/hidden-maxwell --model linear --out diagnose-out
+    isocal diagnose calib/data/hidden/hidden-maxwell --model linear --out diagnose-out \
+        --likelihood spectral
 
-    python studies/walkthrough.py [--out DIR] [--workers N]   (N = 1: serial)
+    python studies/walkthrough.py [--out DIR] [--workers N] [--likelihood KIND]
+        (N = 1: serial; KIND: spectral by default, or restoring-force)
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from calib.discrepancy.builder import default_likelihood  # noqa: E402
 from calib.discrepancy.loop import diagnose  # noqa: E402
 from calib.discrepancy.report import write_report  # noqa: E402
 from calib.executors import PoolExecutor, SerialExecutor  # noqa: E402
@@ -42,15 +45,27 @@ def main(argv=None):
     ap.add_argument("--out", default="walkthrough-out")
     ap.add_argument("--workers", type=int, default=2,
                     help="processes for the candidate fits (default 2: the 2-core budget)")
+    ap.add_argument("--likelihood", default=None,
+                    choices=("restoring-force", "spectral"),
+                    help="default spectral (see main; the command line's default for these "
+                    "data is restoring-force)")
     a = ap.parse_args(argv)
     t0 = time.time()
     ex = PoolExecutor(processes=a.workers) if a.workers > 1 else SerialExecutor()
+    # spectral by default here, not the loop's default for these data (restoring-force):
+    # with Bouc-Wen and Berg friction in the library, the restoring-force candidates with
+    # integrated states cost ~5 min each on the 2-core machine (the walkthrough's budget
+    # is 5 min); the Maxwell case is seen by both likelihoods
+    kind = a.likelihood or "spectral"
+    print(f"likelihood: {kind} (the loop's default for these data: "
+          f"{default_likelihood(DATA)})", flush=True)
+    # spectral: every third FRF bin (exactly independent for Hann windows, see
+    # calib.likelihood.spectral); 1000 importance draws: the same ranking at ~half the
+    # cost of the defaults
+    opts = {"bin_stride": 3} if kind == "spectral" else {}
     with ex:
-        # every third FRF bin (exactly independent for Hann windows, see
-        # calib.likelihood.spectral) and 1000 importance draws: the same ranking at ~half
-        # the cost of the defaults
         d = diagnose(DATA, "linear", executor=ex, max_iterations=2, seed=0,
-                     bin_stride=3, n_proposal=1000,
+                     likelihood=kind, n_proposal=1000, **opts,
                      progress=lambda s: print(s, flush=True))
     js, page = write_report(d, a.out)
     print()

@@ -22,8 +22,11 @@ def register(sub) -> None:
     p.add_argument("--model", default="linear",
                    help="baseline: built-in 'linear' or 'paper', or a TOML model spec")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--likelihood", choices=("spectral", "modal-table"), default=None,
-                   help="default: spectral with random runs, else modal-table")
+    p.add_argument("--likelihood", choices=("restoring-force", "spectral", "modal-table"),
+                   default=None,
+                   help="default: restoring-force for s.d.o.f./component random runs with "
+                   "force and motion sensors of declared noise, spectral for other random "
+                   "runs (m.d.o.f.), modal-table for table-only data")
     p.add_argument("--candidates", nargs="+", default=None, metavar="EFFECT",
                    help="effect names to try (default: the library)")
     p.add_argument("--k-se", type=float, default=None,

@@ -21,7 +21,8 @@ from ..models import ModelSpec, resolve_model
 from ..problem import CalibrationProblem, load_dataset
 from . import ranking
 
-__all__ = ["as_spec", "strip_model_error", "LikelihoodBuilder", "normalised_errors"]
+__all__ = ["as_spec", "strip_model_error", "LikelihoodBuilder", "normalised_errors",
+           "default_likelihood", "reconstructable", "KINDS"]
 
 
 def as_spec(model) -> ModelSpec:
@@ -57,30 +58,94 @@ def strip_model_error(spec) -> ModelSpec:
     return dataclasses.replace(spec, free=free, model_error=False)
 
 
+KINDS = ("restoring-force", "spectral", "modal-table")
+
+
+def _sensor(ds, quantity, at):
+    return next((x for x in ds.sensors if x.quantity == quantity and x.at == at), None)
+
+
+def reconstructable(dataset) -> tuple[bool, str]:
+    """(True, "") when the isolator force of the data set's random runs can be
+    reconstructed for the restoring-force likelihood, else (False, why).
+
+    s.d.o.f.: force and acceleration at m1, both with a declared ``noise_rms`` (the
+    likelihood's noise model propagates them; an undeclared one is an error there) and
+    ``rig.m1_kg``; component: force at m1 and displacement at m1 (or the imposed one at
+    "base") with declared noise; m.d.o.f.: never (the beam motion at the isolator is
+    interpolated, and boundary effects need the modal view of the spectral likelihood).
+    """
+    ds = load_dataset(dataset)
+    kind = ds.rig.kind
+    if not any(r.excitation == "random" for r in ds.runs):
+        return False, "no random runs"
+    if kind == "mdof":
+        return False, ("m.d.o.f. rig: the beam's boundary and modes are seen by the "
+                       "spectral likelihood")
+    motion = ("acceleration", ("m1",)) if kind == "sdof" else ("displacement", ("m1", "base"))
+    for q, ats in (("force", ("m1",)), motion):
+        sen = next((s for s in (_sensor(ds, q, at) for at in ats) if s is not None), None)
+        if sen is None:
+            return False, f"no {q} sensor at {' or '.join(ats)}"
+        if sen.noise_rms is None:
+            return False, f"{q} sensor '{sen.name}' has no declared noise_rms"
+    if kind == "sdof" and ds.rig.m1_kg is None:
+        return False, "rig.m1_kg (the isolated mass) is not declared"
+    return True, ""
+
+
+def default_likelihood(dataset) -> str:
+    """The likelihood kind the loop uses on a data set when none is given.
+
+    * ``"restoring-force"``: s.d.o.f./component data whose random runs allow the force
+      reconstruction (:func:`reconstructable`): an equation error on the isolator force
+      sees even (x^2) and hysteretic terms that H1 FRFs barely see (a quadratic stiffness
+      enters H1 at O(k2^2)), and integrates state elements along the measured motion;
+    * ``"spectral"``: other data with random runs (m.d.o.f.: boundary effects such as
+      clamp compliance change the beam modes, not the isolator force);
+    * ``"modal-table"``: table-only data (``modal.csv``).
+    """
+    ds = load_dataset(dataset)
+    if not any(r.excitation == "random" for r in ds.runs):
+        return "modal-table"
+    return "restoring-force" if reconstructable(ds)[0] else "spectral"
+
+
 class LikelihoodBuilder:
     """Picklable: data set + likelihood kind -> (likelihood, space) for any spec.
 
     Args:
         dataset: :class:`sim.dataset.Dataset`, path or bundled name.
-        likelihood: "spectral", "modal-table" or None (spectral when the set has random
-            runs, else modal-table).
-        options: likelihood options (spectral: band_hz, nperseg, bin_stride, ...;
-            modal-table: modes, band_hz, ...).
+        likelihood: "restoring-force", "spectral", "modal-table" or None
+            (:func:`default_likelihood`).
+        options: likelihood options, passed through (restoring-force: band_hz, block_hz,
+            ...; spectral: band_hz, nperseg, bin_stride, ...; modal-table: modes,
+            band_hz, ...).
     """
 
     def __init__(self, dataset, likelihood: str | None = None, **options):
         self.dataset = load_dataset(dataset)
         has_random = any(r.excitation == "random" for r in self.dataset.runs)
-        kind = likelihood or ("spectral" if has_random else "modal-table")
-        if kind not in ("spectral", "modal-table"):
-            raise ParameterError("likelihood", '"spectral" or "modal-table"', kind)
-        if kind == "spectral" and not has_random:
-            raise ParameterError("likelihood", "a data set with random runs for the spectral "
+        kind = likelihood or default_likelihood(self.dataset)
+        if kind not in KINDS:
+            raise ParameterError("likelihood", " or ".join(f'"{k}"' for k in KINDS), kind)
+        if kind in ("spectral", "restoring-force") and not has_random:
+            raise ParameterError("likelihood", f"a data set with random runs for the {kind} "
                                  "likelihood (use modal-table for table data)", kind)
+        if kind == "restoring-force":
+            ok, why = reconstructable(self.dataset)
+            if not ok:
+                raise ParameterError("likelihood", "a data set whose isolator force can be "
+                                     f"reconstructed for restoring-force ({why}); use "
+                                     "spectral", kind)
         self.kind = kind
         self.options = options
-        if kind == "spectral":
-            lv = [r.level_rms_n for r in self.dataset.runs if r.excitation == "random"]
+        self.skipped: dict = {}
+        if kind != "modal-table":
+            use = [r for r in self.dataset.runs if r.excitation == "random"]
+            if kind == "restoring-force":
+                use = self._rf_usable(use)
+            lv = [r.level_rms_n for r in use]
             self.levels = np.array(sorted(set(float(v) for v in lv)))
         else:
             lv = np.asarray(self.dataset.modal.level_rms_n, float)
@@ -118,6 +183,8 @@ class LikelihoodBuilder:
     def __call__(self, spec: ModelSpec, levels=None):
         """(likelihood, space) of ``spec`` on all levels or the level indices given."""
         ds = self.dataset
+        if self.kind == "restoring-force":
+            return self._restoring_force(spec, levels)
         if self.kind == "spectral":
             from ..likelihood.spectral import SpectralLikelihood
             if getattr(spec, "gamma_ref_m", None) is not None:
@@ -147,6 +214,48 @@ class LikelihoodBuilder:
             ds = dataclasses.replace(ds, modal=sub)
         prob = CalibrationProblem(ds, spec, **self.options)
         return prob.likelihood, prob.space
+
+    def _rf_usable(self, runs):
+        """The random runs the restoring-force likelihood keeps: it leaves out runs
+        without a usable band (noise-dominated motion: ``skipped``, with the reason)
+        when it picks runs itself; probed once with the linear model."""
+        from sim.effects import linear_model
+
+        from ..likelihood.restoring_force import RestoringForceLikelihood
+        probe = RestoringForceLikelihood.from_dataset(self.dataset, linear_model(),
+                                                      runs=None, **self.options)
+        self.skipped = dict(probe.skipped)
+        self._rf_files = {rr.rf.name for rr in probe.runs}
+        keep = [r for r in runs if r.file in self._rf_files]
+        if not keep:
+            raise ParameterError("likelihood", "random runs the restoring-force likelihood "
+                                 f"can use (skipped: {self.skipped}); use spectral",
+                                 "restoring-force")
+        return keep
+
+    def _random_runs(self, levels):
+        """Indices of the random runs on the level indices given (None: every level);
+        restoring-force: only the runs it can use (:meth:`_rf_usable`)."""
+        keep = set(self.levels.tolist() if levels is None
+                   else self.levels[np.asarray(levels)].tolist())
+        return [i for i, r in enumerate(self.dataset.runs) if r.excitation == "random"
+                and float(r.level_rms_n) in keep and (self.kind != "restoring-force"
+                                                       or r.file in self._rf_files)]
+
+    def _restoring_force(self, spec, levels):
+        from ..likelihood.restoring_force import RestoringForceLikelihood
+        if spec.rig_free:
+            raise ParameterError("model", "no free rig parameters with the restoring-force "
+                                 "likelihood (the isolator force does not depend on the "
+                                 "rig; use spectral)", ", ".join(spec.rig_free))
+        if getattr(spec, "gamma_ref_m", None) is not None:
+            raise ParameterError("gamma_ref_m", "no eps_gamma reparametrisation with the "
+                                 "restoring-force likelihood (set gamma_ref_m = \"none\")",
+                                 spec.gamma_ref_m)
+        lik = RestoringForceLikelihood.from_dataset(self.dataset, spec.isolator,
+                                                    runs=self._random_runs(levels),
+                                                    **self.options)
+        return lik, spec.space(())
 
     def rig(self, spec):
         from ..likelihood.spectral import rig_of_dataset

@@ -62,15 +62,43 @@ class ModelFit:
 
 
 
+def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int) -> list:
+    """Starts of a warm-started fit: the parameters in ``start`` at their values, the new
+    ones at their prior's 0.05 and 0.5 quantiles and at ``n_screen`` prior draws; the
+    ``n_keep`` points of highest log posterior (one batched evaluation) are kept.
+
+    Why a screen: a new element's parameters can enter the data only jointly (Bouc-Wen:
+    k_bw with the yield displacement ~ (beta + gamma_bw)^(-1/n)); fixed quantiles may sit
+    on a plateau where the effect is off and the optimiser stays there.
+    """
+    space = lp.space
+    q = np.array([np.full(space.n_free, 0.05), np.full(space.n_free, 0.5)])
+    th = space.ppf(q)
+    known = [j for j, n in enumerate(space.names) if n in start and np.isfinite(start[n])]
+    if len(known) < space.n_free and n_screen > 0:
+        th = np.vstack([th, space.sample_prior(int(n_screen), rng)])
+    for j in known:
+        th[:, j] = start[space.names[j]]
+    if len(known) == space.n_free:
+        return [th[0]]
+    v = lp.evaluate(th)[0]
+    v = np.where(np.isfinite(v), v, -np.inf)
+    order = np.argsort(-v, kind="stable")[:max(1, int(n_keep))]
+    return [th[i] for i in order]
+
+
 def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rng=0,
-              n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6) -> ModelFit:
+              n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6,
+              n_screen: int = 256, n_keep: int = 2) -> ModelFit:
     """Calibrate ``spec``: MAP, Laplace + importance sampling, LOO, errors (module doc).
 
     Args:
         builder: the data (:class:`LikelihoodBuilder`).
         spec: the model (as given; :func:`diagnose` strips model-error scales).
-        start: warm start ``{name: value}``; parameters not in it start at their prior's
-            0.05 and 0.5 quantiles (two starts). None: multi-start MAP from prior draws.
+        start: warm start ``{name: value}``; parameters not in it start at the best
+            ``n_keep`` (log posterior) of their prior's 0.05 and 0.5 quantiles and
+            ``n_screen`` prior draws (:func:`_warm_starts`). None: multi-start MAP from
+            prior draws (``n_starts``).
         rng: seed. n_draws: posterior draws kept; n_proposal: importance-sampling draws.
     """
     spec = resolve_model(spec)
@@ -82,14 +110,7 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
         m = find_map(lp, rng=rng, n_starts=n_starts)
         starts = [m.theta]
     else:
-        starts = []
-        for q in (0.05, 0.5):
-            u = np.full(space.n_free, q)
-            th = space.ppf(u[None])[0]
-            for j, n in enumerate(space.names):
-                if n in start and np.isfinite(start[n]):
-                    th[j] = start[n]
-            starts.append(th)
+        starts = _warm_starts(lp, start, rng, n_screen, n_keep)
     best = None
     for th in starts:
         z0 = tz.to_u(np.asarray(th, float))[0]
@@ -112,7 +133,8 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
         g = rng.standard_normal((n_proposal, zmap.size))
         chi = rng.chisquare(df, n_proposal)
         z = zmap + (g @ L.T) / np.sqrt(chi / df)[:, None]
-        tgt = tz.batch(z)
+        tgt, ll_z = tz.batch_pointwise(z)
+        tgt = np.where(np.isfinite(tgt), tgt, -np.inf)
         k = int(np.argmax(np.where(np.isfinite(tgt), tgt, -np.inf)))
         # guard: a proposal above the "MAP" means the optimiser stopped early; restart
         # from it (at most twice) so that the Laplace centre is the mode
@@ -133,7 +155,7 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
     u = (rng.random() + np.arange(n_draws)) / n_draws
     idx = np.minimum(np.searchsorted(np.cumsum(p), u), n_proposal - 1)
     theta = tz.to_theta(z[idx])
-    ll = lp.evaluate(theta)[1]
+    ll = ll_z[idx]  # the pointwise terms of the resampled proposals (same points)
     ok = np.all(np.isfinite(ll), axis=1)
     theta, ll = theta[ok], ll[ok]
     tmap = tz.to_theta(zmap)[0]

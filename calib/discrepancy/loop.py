@@ -25,14 +25,20 @@
    delta > k se, delta > min_elpd, error falls); repeat until nothing is significant or
    ``max_iterations``.
 
-Likelihoods: ``"spectral"`` (default when the data set has random runs: H1 FRFs per run,
+Likelihoods (:func:`calib.discrepancy.builder.default_likelihood` picks one per data
+set): ``"restoring-force"`` (s.d.o.f./component random runs with force and motion sensors
+of declared noise: the equation error of the reconstructed isolator force,
+:class:`calib.likelihood.restoring_force.RestoringForceLikelihood`, which sees even and
+hysteretic terms that H1 FRFs barely see), ``"spectral"`` (other random runs, e.g. the
+m.d.o.f. rig whose boundary effects change the beam modes: H1 FRFs per run,
 :class:`calib.likelihood.spectral.SpectralLikelihood`, equivalent linearisation per
 level) or ``"modal-table"`` (the data set's ``modal.csv``, e.g. the paper's Tables 2-3:
-:class:`calib.likelihood.modal_table.ModalTableLikelihood`). Model-error scales are
-removed from the specs by default: the loop looks for the physics a misfit reveals,
-which a free model-error sd would absorb; errors are relative to the measurement noise
-(``model_error=True`` keeps them, for table data that no candidate fits to the printed
-rounding).
+:class:`calib.likelihood.modal_table.ModalTableLikelihood`). Which candidates a
+likelihood can evaluate: :func:`calib.discrepancy.candidates.evaluability`. Model-error
+scales are removed from the specs by default: the loop looks for the physics a misfit
+reveals, which a free model-error sd would absorb; errors are relative to the measurement
+noise (``model_error=True`` keeps them, for table data that no candidate fits to the
+printed rounding).
 """
 
 from __future__ import annotations
@@ -230,7 +236,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         candidates: effect names / instances / Candidates to try (default: the library,
             :func:`calib.discrepancy.candidates.library_candidates`).
         extra_candidates: added to the default list (user elements, SINDy candidates).
-        likelihood: "spectral" / "modal-table" / None (auto, see LikelihoodBuilder).
+        likelihood: "restoring-force" / "spectral" / "modal-table" / None (auto:
+            :func:`calib.discrepancy.builder.default_likelihood`).
         k_se, min_elpd: significance rule (:func:`calib.discrepancy.ranking.significant`).
         max_iterations: maximum effects adopted.
         seed: seed of every fit (same seed, same diagnosis).

@@ -2,6 +2,9 @@
 version of studies/hidden_effect_matrix.py): the hidden effect ranks first and is
 selected, its parameter is recovered and the error falls to the noise level; with no
 hidden effect nothing is selected; ``isocal diagnose`` writes diagnosis.json/report.html.
+The s.d.o.f. default is the restoring-force likelihood; cubic damping is also checked with
+the spectral one; asymmetric quadratic stiffness and Bouc-Wen (nearly invisible in H1) are
+detected by the default.
 """
 
 import argparse
@@ -25,20 +28,27 @@ def _dataset(tmp, name, seed, levels=(0.1, 0.6, 2.0), duration=16.0):
     doc["seed"] = seed
     doc["runs"][0]["levels"] = list(levels)
     doc["runs"][0]["duration_s"] = duration
+    # integration at 16 x the sample rate: the plans' 4 leaves a first-order-hold error
+    # that the restoring-force likelihood resolves (c biased by ~0.1 %, many sd)
+    doc.setdefault("simulation", {})["oversample"] = 16
     out = Path(tmp) / f"{name}-{seed}"
     simulate_plan(Plan.from_dict(doc), out)
     return out, doc["isolator"]["params"]
 
 
 CANDS = ["cubic_damping", "maxwell"]
-#: a cheap configuration: resonance band only, independent bins, small draws
-FAST = {"band_hz": (20.0, 60.0), "bin_stride": 3, "n_draws": 200, "n_proposal": 600,
-        "n_starts": 3, "sindy": False}
+#: a cheap configuration: small draws, no SINDy; spectral: resonance band only,
+#: independent bins
+FAST = {"n_draws": 200, "n_proposal": 600, "n_starts": 3, "sindy": False}
+FAST_LIK = {"restoring-force": {}, "spectral": {"band_hz": (20.0, 60.0), "bin_stride": 3}}
 
 
-def test_hidden_cubic_damping_detected(tmp_path):
+@pytest.mark.parametrize("likelihood", ["restoring-force", "spectral"])
+def test_hidden_cubic_damping_detected(tmp_path, likelihood):
     ds, truth = _dataset(tmp_path, "cubic_damping", 11)
-    d = diagnose(ds, "linear", candidates=CANDS, max_iterations=1, seed=0, **FAST)
+    d = diagnose(ds, "linear", candidates=CANDS, max_iterations=1, seed=0,
+                 likelihood=likelihood, **FAST, **FAST_LIK[likelihood])
+    assert d.settings["likelihood"] == likelihood
     first = d.candidates[0]
     assert first.effect == "cubic_damping"
     assert d.selected == ["cubic_damping"]
@@ -54,11 +64,30 @@ def test_hidden_cubic_damping_detected(tmp_path):
 def test_no_hidden_effect_selects_nothing(tmp_path):
     ds, truth = _dataset(tmp_path, "none", 12)
     d = diagnose(ds, "linear", candidates=CANDS, max_iterations=1, seed=0, **FAST)
+    assert d.settings["likelihood"] == "restoring-force"  # the s.d.o.f. default
     assert d.selected == []
     assert len(d.iterations) == 1
     assert d.iterations[0]["error"] <= 1.2
     kd = d.baseline_fit.theta_map["k_d"]
     assert kd == pytest.approx(truth["k_d"], rel=0.02)
+
+
+@pytest.mark.parametrize("name, cands, key, rel", [
+    # even (x^2) stiffness: H1 sees it only at O(k2^2), the restoring force at O(k2)
+    ("polynomial_stiffness", ["polynomial_stiffness", "cubic_damping", "maxwell"], "k2", 0.2),
+    # hysteresis, integrated along the measured motion (~minutes: slow); k_bw is
+    # identifiable on its own
+    pytest.param("bouc_wen", ["bouc_wen", "polynomial_stiffness", "maxwell"], "k_bw", 0.5,
+                 marks=pytest.mark.slow),
+])
+def test_hidden_even_and_hysteretic_effects_detected(tmp_path, name, cands, key, rel):
+    ds, truth = _dataset(tmp_path, name, 21, levels=(0.6, 2.0))
+    d = diagnose(ds, "linear", candidates=cands, max_iterations=1, seed=0, **FAST)
+    first = d.candidates[0]
+    assert first.effect == name, [(c.effect, c.delta_elpd) for c in d.candidates]
+    assert d.selected == [name]
+    assert first.error_after <= 1.2 < first.error_before
+    assert first.params[key] == pytest.approx(truth[key], rel=rel)
 
 
 def test_cli_writes_stable_json_and_html(tmp_path):

@@ -1,0 +1,86 @@
+"""calib.discrepancy.builder: which likelihood the loop uses on which data, and the
+restoring-force builder's run bookkeeping (noise-dominated runs left out, level split)."""
+
+import dataclasses
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.discrepancy.builder import LikelihoodBuilder, default_likelihood, reconstructable
+from calib.discrepancy.candidates import add_effect
+from calib.discrepancy.loop import strip_model_error
+from sim.errors import ParameterError
+from sim.virtual_rig import simulate_plan
+from sim.virtual_rig.plan import Plan
+
+PLANS = Path(__file__).resolve().parents[2] / "studies" / "plans"
+
+
+def _plan(name, *, levels, duration, **edit):
+    doc = tomllib.loads((PLANS / f"hidden_{name}.toml").read_text())
+    doc["runs"][0]["levels"] = list(levels)
+    doc["runs"][0]["duration_s"] = duration
+    for k, v in edit.items():
+        doc[k] = v
+    return doc
+
+
+@pytest.fixture(scope="module")
+def sdof(tmp_path_factory):
+    out = tmp_path_factory.mktemp("b") / "sdof"
+    simulate_plan(Plan.from_dict(_plan("none", levels=(0.02, 0.6, 2.0), duration=8.0)), out)
+    return out
+
+
+def test_default_likelihood_follows_the_data():
+    # bundled data: paper tables only -> modal-table; the hidden-maxwell s.d.o.f. random
+    # runs with declared force and accelerometer noise -> restoring-force
+    assert default_likelihood("sdof-isolator-1") == "modal-table"
+    assert default_likelihood("mdof-isolator-2") == "modal-table"
+    root = Path(__file__).resolve().parents[2]
+    assert default_likelihood(root / "calib/data/hidden/hidden-maxwell") == "restoring-force"
+
+
+def test_mdof_and_undeclared_noise_fall_back_to_spectral(tmp_path):
+    doc = _plan("clamp_compliance", levels=(1.0,), duration=2.0)
+    simulate_plan(Plan.from_dict(doc), tmp_path / "mdof")
+    assert default_likelihood(tmp_path / "mdof") == "spectral"
+    ok, why = reconstructable(tmp_path / "mdof")
+    assert not ok and "m.d.o.f." in why
+    with pytest.raises(ParameterError, match="spectral"):
+        LikelihoodBuilder(tmp_path / "mdof", "restoring-force")
+    doc = _plan("none", levels=(1.0,), duration=2.0)
+    ds, _ = simulate_plan(Plan.from_dict(doc), tmp_path / "sdof")
+    # the accelerometer's noise not declared (a data set from another source)
+    sensors = tuple(dataclasses.replace(x, noise_rms=None) if x.name == "a1" else x
+                    for x in ds.sensors)
+    ds = dataclasses.replace(ds, sensors=sensors)
+    ok, why = reconstructable(ds)
+    assert not ok and "a1" in why and "noise_rms" in why
+    assert default_likelihood(ds) == "spectral"
+
+
+def test_restoring_force_builder_leaves_out_noise_dominated_runs(sdof):
+    # 0.02 N r.m.s. white force: the response is below 30 x the accelerometer noise PSD
+    # everywhere, so the run has no usable band; the levels (and the held-out split) are
+    # the two others
+    b = LikelihoodBuilder(sdof)
+    assert b.kind == "restoring-force"
+    np.testing.assert_allclose(b.levels, [0.6, 2.0])
+    assert len(b.skipped) == 1 and "band" in next(iter(b.skipped.values()))
+    train, test = b.level_split()
+    lik, space = b(strip_model_error("linear"), levels=train)
+    assert len(lik.runs) == 1 and lik.runs[0].rf.level_rms_n == pytest.approx(0.6)
+    # clamp compliance frees a rig parameter: refused by name, pointing to spectral
+    spec = add_effect(strip_model_error("linear"), "clamp_compliance")
+    with pytest.raises(ParameterError, match="spectral"):
+        b(spec)
+
+
+def test_spectral_builder_keeps_every_random_run(sdof):
+    b = LikelihoodBuilder(sdof, "spectral", bin_stride=3)
+    np.testing.assert_allclose(b.levels, [0.02, 0.6, 2.0])
+    lik, _ = b(strip_model_error("linear"), levels=[0, 2])
+    assert len(lik.obs_names) == 2
