@@ -19,6 +19,7 @@ from calib.discrepancy.candidates import (
 from calib.models import builtin_spec
 from sim.effects import CubicDamping, CustomElement
 from sim.errors import ParameterError
+from sim.linearize import supports
 
 
 def _normal_mean_draws(y, sigma, S, rng):
@@ -140,6 +141,9 @@ def test_add_effect_and_library():
     assert "clamp_compliance" not in [c.name for c in library_candidates(
         base, "mdof", likelihood="restoring-force", include_unevaluable=False)]
     assert {"bouc_wen", "berg_friction"} <= {c.name for c in rf}
+    # spectral: exactly what the linearisation supports (Bouc-Wen by Wen's method)
+    for n in ("bouc_wen", "berg_friction", "maxwell", "cubic_damping"):
+        assert as_candidate(n).evaluable == supports(as_candidate(n).effect), n
     with pytest.raises(ParameterError, match="likelihood"):
         as_candidate("maxwell", likelihood="time-domain")
     clamp = add_effect(base, "clamp_compliance")
