@@ -14,8 +14,8 @@
    batched likelihood evaluation of ~2000 sets instead of an emcee run.
 2. **Candidates** (:mod:`calib.discrepancy.candidates`): every evaluable effect of the
    library not in the model (plus the user's and SINDy's), each added to the model and
-   re-calibrated warm-started from the current MAP (new parameters from their prior's
-   quantiles 0.05 and 0.5: two starts).
+   re-calibrated warm-started from the current MAP (new parameters from the best two of
+   their prior's 0.05 / 0.5 quantiles and 256 prior draws by log posterior).
 3. **Ranking** (:mod:`calib.discrepancy.ranking`): delta ELPD-LOO +- se against the
    current model (paired, as ``arviz.compare``), the normalised error before/after per
    observable, the error on held-out runs (fit on every other level, ascending; predict
