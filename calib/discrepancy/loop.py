@@ -257,6 +257,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     builder = LikelihoodBuilder(dataset, likelihood, **options)
     ex = as_executor(executor)
     say = progress or (lambda s: None)
+    for run, why in (getattr(builder, "skipped", {}) or {}).items():
+        say(f"run {run} left out of the {builder.kind} likelihood: {why}")
     spec = as_spec(model) if model_error else strip_model_error(model)
     current = fit_model(builder, spec, rng=seed, n_draws=n_draws, n_proposal=n_proposal,
                         n_starts=n_starts)
@@ -320,5 +322,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                                "likelihood": builder.kind,
                                "levels_rms_n": builder.levels.tolist(), "seed": seed,
                                "n_draws": n_draws, "dataset": builder.dataset.name,
+                               # runs the likelihood could not use, with the reason: a
+                               # user must see what was left out, never lose it silently
+                               "skipped_runs": dict(getattr(builder, "skipped", {}) or {}),
                                "sindy": sindy_p})
 

@@ -119,6 +119,8 @@ def write_html(diagnosis, path) -> Path:
                   for i, it in enumerate(d["iterations"]))
     sel = ", ".join(d["selected"]) or "nothing significant: the baseline explains the data"
     s = d.get("settings", {})
+    skipped = "".join(f"<p>Run <b>{e(str(k))}</b> left out: {e(str(v))}.</p>"
+                      for k, v in (s.get("skipped_runs") or {}).items())
     doc = f"""<!DOCTYPE html><html><head><meta charset="utf-8">
 <title>isocal diagnose: {e(str(s.get('dataset', '')))}</title>
 <style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}
@@ -127,7 +129,7 @@ font-size:13px;vertical-align:top}}th{{background:#eee}}</style></head><body>
 <h1>Discrepancy diagnosis: {e(str(s.get('dataset', '')))}</h1>
 <p>Baseline model <b>{e(str(d['baseline']))}</b>; likelihood {e(str(s.get('likelihood')))};
 levels {e(", ".join(f"{x * 1e3:.4g} mN" for x in s.get('levels_rms_n', [])))}.</p>
-<p><b>Selected:</b> {e(sel)}.</p>
+{skipped}<p><b>Selected:</b> {e(sel)}.</p>
 <p>Significance: ΔELPD &gt; {s.get('k_se')} se and ΔELPD &gt; {s.get('min_elpd')} and the
 error falls. Error = normalised r.m.s. residual (1.0 = measurement noise).</p>
 <h2>Error history</h2>{error_history_svg(d['iterations'])}

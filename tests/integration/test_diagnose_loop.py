@@ -65,6 +65,9 @@ def test_no_hidden_effect_selects_nothing(tmp_path):
     ds, truth = _dataset(tmp_path, "none", 12)
     d = diagnose(ds, "linear", candidates=CANDS, max_iterations=1, seed=0, **FAST)
     assert d.settings["likelihood"] == "restoring-force"  # the s.d.o.f. default
+    # nothing silently dropped: each of the 3 runs is a level used or a run reported skipped
+    assert len(d.settings["levels_rms_n"]) + len(d.settings["skipped_runs"]) == 3
+    assert all("band" in why for why in d.settings["skipped_runs"].values())
     assert d.selected == []
     assert len(d.iterations) == 1
     assert d.iterations[0]["error"] <= 1.2
