@@ -146,7 +146,10 @@ def main(argv=None):
         spec.log_likelihood(np.array([list(TRUTH.values())]))  # compile outside timing
         t_s, _ = _posterior("spectral, frf_method='simulated' (Student-t)", spec,
                             a.walkers, a.steps)
-        td = TimeDomainLikelihood.from_dataset(ds, paper_model(), oversample=4, decimate=2)
+        # the default integration rate ("auto": Richardson-extrapolated, converged against the
+        # noise) -- what a user gets; the plain 4x model is biased on converged data
+        td = TimeDomainLikelihood.from_dataset(ds, paper_model(), decimate=2)
+        print(f"time domain: oversample {td.sim.r} (extrapolated: {td.sim.extrapolate})")
         td.log_likelihood(np.array([[*TRUTH.values(), NOISE]]))  # compile outside timing
         t_t, n_t = _posterior("time domain (compiled batch simulation, 1024 Hz)", td,
                               a.walkers, a.steps)
