@@ -15,6 +15,12 @@ log-probability -- one parameter set at a time, the scipy reference integrator
 likelihood; the ratio is printed and used to extrapolate the naive cost of the full run.
 
 Usage: python benchmarks/bench_likelihoods.py [--steps N] [--walkers W]
+
+Measured 2026-12-13 06:46 UTC (2 cores, load ~3 from a parallel test run): spectral
+linearised 9.7 s, simulated 169 s; time domain at its default integration rate (auto:
+Richardson, r = 8 and 16) 303 s -- over the 180 s target (it was 128 s at the plain 4x,
+which is biased on converged data); naive scipy baseline 7648x slower per set. These are
+300 fixed steps x 12 walkers, not the 50-tau stopping rule.
 """
 
 from __future__ import annotations
