@@ -70,6 +70,20 @@ class ComponentSimulation:
         return self.status == Status.OK
 
 
+def _stepping(iso, substeps, z0, max_abs_dx):
+    """Checked (substeps, n_states, z0, |dx| bound) shared by the single and batched
+    component simulations."""
+    m = 4 if substeps is None else substeps
+    if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
+        raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
+    nz = iso.n_states
+    z0 = iso.initial_state() if z0 is None else _vector("z0", z0, nz, "state units")
+    z0 = np.ascontiguousarray(np.asarray(z0, float).reshape(nz))
+    mdx = math.inf if max_abs_dx is None else _positive("max_abs_dx", max_abs_dx, "m",
+                                                        allow_inf=True)
+    return m, nz, z0, mdx
+
+
 def simulate_component(isolator, theta, dx, fs_hz, *, dv=None, substeps=None,
                        method="compiled", z0=None, max_abs_dx=None,
                        rtol=1e-10) -> ComponentSimulation:
@@ -97,14 +111,7 @@ def simulate_component(isolator, theta, dx, fs_hz, *, dv=None, substeps=None,
     fs = _positive("fs_hz", fs_hz, "Hz")
     if method not in ("compiled", "reference"):
         raise ParameterError("method", "'compiled' or 'reference'", method)
-    m = 4 if substeps is None else substeps
-    if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
-        raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
-    nz = iso.n_states
-    z0 = iso.initial_state() if z0 is None else _vector("z0", z0, nz, "state units")
-    z0 = np.ascontiguousarray(np.asarray(z0, float).reshape(nz))
-    mdx = math.inf if max_abs_dx is None else _positive("max_abs_dx", max_abs_dx, "m",
-                                                        allow_inf=True)
+    m, nz, z0, mdx = _stepping(iso, substeps, z0, max_abs_dx)
     N = x.size
     t = np.arange(N) / fs
     if dv is None:
@@ -167,14 +174,7 @@ def component_force_batch(isolator, thetas, dx, dv, fs_hz, *, substeps=None, z0=
     if v.size != x.size:
         raise ParameterError("dv", f"the same length as dx ({x.size})", v.size)
     fs = _positive("fs_hz", fs_hz, "Hz")
-    m = 4 if substeps is None else substeps
-    if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
-        raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
-    nz = iso.n_states
-    z0 = iso.initial_state() if z0 is None else _vector("z0", z0, nz, "state units")
-    z0 = np.ascontiguousarray(np.asarray(z0, float).reshape(nz))
-    mdx = math.inf if max_abs_dx is None else _positive("max_abs_dx", max_abs_dx, "m",
-                                                        allow_inf=True)
+    m, nz, z0, mdx = _stepping(iso, substeps, z0, max_abs_dx)
     N = x.size
     t = np.arange(N) / fs
     coef = np.ascontiguousarray(CubicHermiteSpline(t, x, v).c.T)
