@@ -9,6 +9,10 @@ studies that run many independent calibrations.
 * :class:`FuturesExecutor` -- any ``concurrent.futures.Executor`` (threads or processes).
 * :class:`DaskExecutor` -- a Dask ``distributed.Client``: ``client.map`` + ``gather``.
 
+Every adapter also has ``imap_unordered(fn, items)``: an iterator of ``(index, result)``
+pairs in completion order, for long studies that report (and save) each result as it
+finishes instead of waiting for the slowest item.
+
 :func:`as_executor` adapts whatever the user passes (``None``, one of the above, a pool,
 a futures executor, a Dask client, or any object with ``map``). Results always come back
 as a list in the order of ``items``; ``fn`` and the items must be picklable for process
@@ -46,6 +50,12 @@ class Executor(abc.ABC):
     def map(self, fn, items) -> list:
         """``[fn(x) for x in items]``, possibly in parallel, in input order."""
 
+    def imap_unordered(self, fn, items):
+        """Yield ``(i, fn(items[i]))`` as each finishes (completion order; every ``i``
+        once). This default waits for the whole ``map``; backends that can report
+        earlier override it. An exception of ``fn`` is raised when its result is due."""
+        yield from enumerate(self.map(fn, items))
+
     def close(self) -> None:
         """Release owned resources (no-op for borrowed pools/clients)."""
         return None
@@ -68,6 +78,10 @@ class SerialExecutor(Executor):
 
     def map(self, fn, items) -> list:
         return [fn(x) for x in items]
+
+    def imap_unordered(self, fn, items):
+        for i, x in enumerate(items):
+            yield i, fn(x)
 
     def __getstate__(self):
         return {}
@@ -99,6 +113,10 @@ class PoolExecutor(Executor):
 
     def map(self, fn, items) -> list:
         return list(self.pool.map(fn, list(items)))
+
+    def imap_unordered(self, fn, items):
+        # chunksize 1: each item is reported as soon as it is done
+        yield from self.pool.imap_unordered(_Indexed(fn), enumerate(items), chunksize=1)
 
     def close(self) -> None:
         if self._owned:
@@ -134,6 +152,15 @@ class FuturesExecutor(Executor):
     def map(self, fn, items) -> list:
         return list(self.executor.map(fn, list(items)))
 
+    def imap_unordered(self, fn, items):
+        index = {self.executor.submit(fn, x): i for i, x in enumerate(items)}
+        try:
+            for fut in cf.as_completed(index):
+                yield index[fut], fut.result()
+        finally:  # a caller that stops early (or an error) leaves no queued work behind
+            for fut in index:
+                fut.cancel()
+
     def close(self) -> None:
         if self._owned:
             self.executor.shutdown(wait=True)
@@ -164,6 +191,31 @@ class DaskExecutor(Executor):
             return []
         futures = self.client.map(fn, items, pure=False)
         return list(self.client.gather(futures))
+
+    def imap_unordered(self, fn, items):
+        from distributed import as_completed
+
+        items = list(items)
+        if not items:
+            return
+        futures = self.client.map(fn, items, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}  # pure=False: unique keys
+        try:
+            for fut in as_completed(futures):
+                yield index[fut.key], fut.result()
+        finally:
+            self.client.cancel(futures)
+
+
+class _Indexed:
+    """Picklable ``(i, x) -> (i, fn(x))``: tags pool results with their item's index."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __call__(self, pair):
+        i, x = pair
+        return i, self.fn(x)
 
 
 class _MapAdapter(Executor):
