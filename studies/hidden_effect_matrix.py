@@ -17,10 +17,14 @@ runs with its default likelihood for the data set
 spectral on the m.d.o.f. clamp plan; ``--likelihood`` overrides), and ``--fast`` uses
 the cheap options of whichever likelihood that is. Jobs (effect, seed) are
 mapped over ``calib.executors`` (``--workers N``: a process pool), so the study scales
-out (a Dask client works the same way through ``as_executor``).
+out (a Dask client works the same way through ``as_executor``). Each cell prints a
+one-line summary as it finishes (cells done / total, elapsed time, ETA) and is saved to
+``--json`` at once, so a killed run keeps its finished cells; ``--resume`` runs only the
+cells not yet in that file (it refuses a file computed with other options;
+``--retry-failed`` also re-runs its failed cells).
 
     python studies/hidden_effect_matrix.py --seeds 10 --workers 2 [--effects maxwell none]
-        [--fast] [--max-iterations 1] [--likelihood spectral] [--json rows.json]
+        [--fast] [--max-iterations 1] [--likelihood spectral] [--json rows.json [--resume]]
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import tempfile
 import time
@@ -172,13 +177,76 @@ def ranked_lines(rows) -> str:
     return "\n".join(out)
 
 
+def _settings(a) -> dict:
+    """The options that change a cell's result (a resumed file must share them)."""
+    return {"max_iterations": a.max_iterations, "fast": bool(a.fast),
+            "likelihood": a.likelihood, "oversample": a.oversample}
+
+
+def _order(row):
+    slugs = list(CASES)
+    return (slugs.index(row["effect"]) if row["effect"] in slugs else len(slugs),
+            row["seed"])
+
+
+def load_rows(path: Path, settings: dict) -> list:
+    """Rows of an earlier run in ``path`` (for ``--resume``); a row computed with other
+    ``settings`` is an error naming the file, the cell and the option."""
+    try:
+        rows = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise SystemExit(f"--resume: {path} is not valid JSON ({e})") from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) and "effect" in r
+                                             and "seed" in r for r in rows):
+        raise SystemExit(f"--resume: {path} must hold a list of rows with 'effect' and "
+                         "'seed' (the --json output of this study)")
+    for r in rows:
+        for k, v in (r.get("settings") or {}).items():
+            if k in settings and v != settings[k]:
+                raise SystemExit(f"--resume: {path} cell {r['effect']} seed {r['seed']} was "
+                                 f"run with {k}={v!r}, this run has {k}={settings[k]!r}")
+    return rows
+
+
+def _write_rows(path: Path, rows) -> None:
+    # write-then-rename: a run killed while writing leaves the previous complete file
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(sorted(rows, key=_order), indent=1))
+    os.replace(tmp, path)
+
+
+def summary_line(row) -> str:
+    """One line per finished cell: what the loop found there."""
+    head = f"{row['effect']} seed {row['seed']} ({str(row.get('likelihood'))[:4]})"
+    if "failed" in row:
+        return f"{head}: FAILED {row['failed'][:100]}"
+    sel = ",".join(row["selected"]) or "-"
+    after = "" if row.get("error_after") is None else f" -> {row['error_after']:.2f}"
+    if row["true"] is None:
+        verdict = "null ok" if row["null_ok"] else "null FAILED"
+    else:
+        verdict = f"rank {row['rank'] or '-'}, first {'yes' if row['ranked_first'] else 'no'}"
+    return (f"{head}: {verdict}, selected [{sel}], error {row['error_before']:.2f}{after}, "
+            f"{row['seconds']:.0f} s")
+
+
+def _clock(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    return f"{m // 60:d}:{m % 60:02d}:{s:02d}"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--effects", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--max-iterations", type=int, default=2)
-    ap.add_argument("--json", default=None, help="also write the rows to this file")
+    ap.add_argument("--json", default=None,
+                    help="write the rows to this file, rewritten as each cell finishes")
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the rows already in --json and run only the missing cells")
+    ap.add_argument("--retry-failed", action="store_true",
+                    help="with --resume: run the cells that failed in the file again")
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--fast", action="store_true",
                     help="cheap options of the likelihood used (spectral: every third FRF "
@@ -193,19 +261,49 @@ def main(argv=None):
     ap.add_argument("--ranked", action="store_true",
                     help="also print the ranked candidates (delta ELPD +- se) of each cell")
     a = ap.parse_args(argv)
+    if a.resume and not a.json:
+        ap.error("--resume needs --json FILE (the rows of the earlier run)")
+    settings = _settings(a)
+    path = Path(a.json) if a.json else None
     items = [(e, s) for e in a.effects
              for s in range(a.first_seed, a.first_seed + a.seeds)]
+    kept = []
+    if a.resume and path.exists():
+        kept = load_rows(path, settings)
+        if a.retry_failed:
+            kept = [r for r in kept if "failed" not in r]
+    elif path is not None and path.exists():
+        print(f"note: {path} is replaced (use --resume to keep its rows)", flush=True)
+    done = {(r["effect"], r["seed"]) for r in kept}
+    todo = [it for it in items if it not in done]
+    n_total = len(items)
+    n_done = n_total - len(todo)
+    if kept:
+        print(f"resume: {n_done} of {n_total} cells already in {path}, {len(todo)} to run",
+              flush=True)
     ex = PoolExecutor(processes=a.workers) if a.workers > 1 else SerialExecutor()
+    job = Job(a.max_iterations, fast=a.fast, likelihood=a.likelihood,
+              oversample=a.oversample)
     t0 = time.time()
+    new = []
     with ex:
-        rows = ex.map(Job(a.max_iterations, fast=a.fast, likelihood=a.likelihood,
-                           oversample=a.oversample), items)
+        for _, row in ex.imap_unordered(job, todo):
+            row["settings"] = settings
+            new.append(row)
+            if path is not None:
+                _write_rows(path, kept + new)
+            elapsed = time.time() - t0
+            eta = elapsed / len(new) * (len(todo) - len(new))
+            print(f"[{n_done + len(new):{len(str(n_total))}d}/{n_total} "
+                  f"{100 * (n_done + len(new)) / n_total:3.0f}%] {summary_line(row)} "
+                  f"| elapsed {_clock(elapsed)}, ETA {_clock(eta)}", flush=True)
+    want = set(items)
+    rows = sorted((r for r in kept + new if (r["effect"], r["seed"]) in want), key=_order)
     if a.ranked:
         print(ranked_lines(rows))
     print(table(rows, multi=a.max_iterations > 1))
-    print(f"{len(items)} cells in {time.time() - t0:.0f} s wall")
-    if a.json:
-        Path(a.json).write_text(json.dumps(rows, indent=1))
+    print(f"{len(new)} cells run in {time.time() - t0:.0f} s wall"
+          + (f", {n_done} resumed from {path}" if n_done else ""))
     return rows
 
 
