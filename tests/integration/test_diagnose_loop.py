@@ -9,32 +9,13 @@ detected by the default.
 
 import argparse
 import json
-import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _virtual import loop_dataset as _dataset
 
 from calib.cli import diagnose_cmd
 from calib.discrepancy.loop import diagnose
-from sim.virtual_rig import simulate_plan
-from sim.virtual_rig.plan import Plan
-
-PLANS = Path(__file__).resolve().parents[2] / "studies" / "plans"
-
-
-def _dataset(tmp, name, seed, levels=(0.1, 0.6, 2.0), duration=16.0):
-    doc = tomllib.loads((PLANS / f"hidden_{name}.toml").read_text())
-    doc["seed"] = seed
-    doc["runs"][0]["levels"] = list(levels)
-    doc["runs"][0]["duration_s"] = duration
-    # integration at 16 x the sample rate: the plans' 4 leaves a first-order-hold error
-    # that the restoring-force likelihood resolves (c biased by ~0.1 %, many sd)
-    doc.setdefault("simulation", {})["oversample"] = 16
-    out = Path(tmp) / f"{name}-{seed}"
-    simulate_plan(Plan.from_dict(doc), out)
-    return out, doc["isolator"]["params"]
-
 
 CANDS = ["cubic_damping", "maxwell"]
 #: a cheap configuration: small draws, no SINDy; spectral: resonance band only,

@@ -7,34 +7,12 @@ under test.
 
 from __future__ import annotations
 
-import tomllib
-from pathlib import Path
-
 import numpy as np
 import pytest
+from _virtual import make_dataset
 
 from calib.likelihood.restoring_force import RestoringForceLikelihood
 from sim.effects import BoucWen, LinearSpring, PolynomialStiffness, ViscousDamper
-from sim.virtual_rig import simulate_plan
-from sim.virtual_rig.plan import Plan
-
-PLANS = Path(__file__).resolve().parents[2] / "studies" / "plans"
-
-
-
-def make_dataset(tmp, name, *, levels=(0.3, 1.0, 2.0), duration=8.0, seed=5,
-                 oversample=8):
-    """Short virtual-rig data of plan hidden_<name> (fixed oversample 8: with 4 an
-    integration error is visible near resonance at 2 N, see tests/unit/test_rf_likelihood)."""
-    doc = tomllib.loads((PLANS / f"hidden_{name}.toml").read_text())
-    doc["seed"] = seed
-    doc["runs"][0]["levels"] = list(levels)
-    doc["runs"][0]["duration_s"] = duration
-    doc["simulation"] = {"oversample": oversample}
-    plan = Plan.from_dict(doc)
-    ds, _ = simulate_plan(plan, Path(tmp) / f"{name}-{seed}")
-    return ds, plan
-
 
 LIN = LinearSpring() + ViscousDamper()
 POLY = LIN + PolynomialStiffness()

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _virtual import make_dataset
 from scipy import stats
 
 from calib.likelihood.restoring_force import RestoringForceLikelihood
@@ -25,24 +26,6 @@ from sim.virtual_rig.plan import Plan
 
 PLANS = Path(__file__).resolve().parents[2] / "studies" / "plans"
 TRUE = np.array([81.0e3, 20.0])  # k_d N/m, c N s/m of hidden_none.toml
-
-
-def make_dataset(tmp, name="none", *, levels=(0.3, 1.0, 2.0), duration=8.0, seed=3,
-                 oversample=8):
-    """A short virtual-rig data set of the hidden-effect plan ``name`` and its truth.
-
-    A fixed oversample 8 (fast, deterministic): with 4 (the virtual rig's former default)
-    the rig's own integration error near resonance at 2 N is visible in the equation
-    error, whose noise there is ~80 dB below the force (c biased by ~9 sd on 32-s data).
-    """
-    doc = tomllib.loads((PLANS / f"hidden_{name}.toml").read_text())
-    doc["seed"] = seed
-    doc["runs"][0]["levels"] = list(levels)
-    doc["runs"][0]["duration_s"] = duration
-    doc["simulation"] = {"oversample": oversample}
-    plan = Plan.from_dict(doc)
-    ds, _ = simulate_plan(plan, Path(tmp) / f"{name}-{seed}")
-    return ds, plan
 
 
 @pytest.fixture(scope="module")
