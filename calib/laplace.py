@@ -29,7 +29,7 @@ from scipy import optimize
 from scipy.special import expit
 
 __all__ = ["BIG", "log_jacobian", "TargetZ", "BatchTarget", "optimise", "hessian",
-           "laplace", "LaplaceResult"]
+           "grad_hess", "newton", "NewtonResult", "laplace", "LaplaceResult"]
 
 #: the value of ``-log f`` outside the support (a wall for the optimisers)
 BIG = 1e300
@@ -212,6 +212,121 @@ def hessian(target, z, h=1e-3):
                 # (importance weights correct the rest); never a NaN curvature
                 H[i, i] = -1.0 / (hv[i] * hv[i])
     return H
+
+
+def grad_hess(target, z, h):
+    """Gradient and Hessian of ``log target`` at ``z`` from ONE batched call of
+    1 + 2n + n(n-1) points (n = 6: 43 instead of the cross stencil's 85): z, z +- h_i e_i
+    and z +- (h_i e_i + h_j e_j) for i < j;
+    H_ij = (f(++) + f(--) - f(+i) - f(-i) - f(+j) - f(-j) + 2 f0) / (2 h_i h_j), second
+    order like the cross stencil. The support guard of :func:`hessian`: a stencil point
+    outside gives a one-sided gradient, a zero off-diagonal term and a diagonal
+    ``-1/h^2``.
+
+    Returns:
+        (f0, g (n,), H (n, n), ok): f0 = log target at z (-inf outside), ok: every
+        stencil point was finite.
+    """
+    z = np.asarray(z, float)
+    n = z.size
+    hv = np.broadcast_to(np.asarray(h, float), (n,)).copy()
+    E = np.diag(hv)
+    iu, ju = np.triu_indices(n, 1)
+    D = E[iu] + E[ju]
+    v = target.batch(np.vstack([z, z + E, z - E, z + D, z - D]))
+    f0, vp, vm = v[0], v[1:n + 1], v[n + 1:2 * n + 1]
+    dp, dm = v[2 * n + 1:2 * n + 1 + iu.size], v[2 * n + 1 + iu.size:]
+    if not np.isfinite(f0):
+        return -np.inf, np.zeros(n), -np.eye(n), False
+    fp, fm = np.isfinite(vp), np.isfinite(vm)
+    H = np.zeros((n, n))
+    both = fp & fm
+    okd = np.isfinite(dp) & np.isfinite(dm) & both[iu] & both[ju]
+    with np.errstate(invalid="ignore"):  # -inf - -inf where a point left: masked below
+        g = np.where(both, (vp - vm) / (2 * hv),
+                     np.where(fp, (vp - f0) / hv, np.where(fm, (f0 - vm) / hv, 0.0)))
+        H[np.diag_indices(n)] = np.where(both, (vp - 2 * f0 + vm) / (hv * hv),
+                                         -1.0 / (hv * hv))
+        hij = (dp + dm - vp[iu] - vm[iu] - vp[ju] - vm[ju] + 2 * f0) / (2 * hv[iu] * hv[ju])
+    H[iu, ju] = H[ju, iu] = np.where(okd, hij, 0.0)
+    return float(f0), g, H, bool(np.all(np.isfinite(v)))
+
+
+@dataclass
+class NewtonResult:
+    """:func:`newton`'s answer: ``z`` the mode, ``f`` = -log target there (``BIG``: no
+    finite point), ``H`` the Hessian of log target at ``z`` (stencil step ``h``; None when
+    the L-BFGS-B fallback produced ``z``), ``converged``: Newton decrement below ``tol``,
+    ``n_iter``: Newton iterations."""
+
+    z: np.ndarray
+    f: float
+    H: np.ndarray | None
+    h: np.ndarray
+    converged: bool
+    n_iter: int
+
+
+def newton(target, z0, *, h=1e-3, tol: float = 1e-4, maxiter: int = 30,
+           fallback: bool = True) -> NewtonResult:
+    """Maximise ``log target`` from ``z0`` by damped Newton steps on batched FD derivatives.
+
+    Why: the loop's posteriors are close to Gaussian in the scaled unconstrained
+    coordinates (many observations, few parameters), where Newton converges in a few
+    steps; L-BFGS-B needs tens to hundreds of (2n + 1)-point gradients on the strongly
+    correlated axes (a stiffness and the new element's), and its gtol in log-density
+    units is no distance to the mode. Each step costs one :func:`grad_hess` call
+    (1 + 2n + n(n-1) sets) and one batched line search of 4 sets (step 1, 1/4, 1/16,
+    1/64 of the Newton step). A saddle or a non-concave region is handled by the
+    absolute values of the curvature eigenvalues (floored at 1e-8 of the largest), so
+    every step goes uphill. The stencil step follows the curvature: 0.2 posterior sd per
+    axis from the previous Hessian (within [1e-7, 0.1]), so that the final Hessian is
+    the Laplace one at the scale that matters (as :func:`laplace`).
+
+    Stops when the Newton decrement lambda^2 = g' (-H)^-1 g (twice the expected gain to
+    the mode of the local quadratic; lambda is the distance to it in sd units) is below
+    ``tol`` -- 1e-4: 0.01 sd. ``fallback``: when no step improves while lambda^2 is
+    still large (a wall, a non-smooth region), :func:`optimise` continues from the best
+    point.
+    """
+    z = np.asarray(z0, float).copy()
+    n = z.size
+    hv = np.broadcast_to(np.asarray(h, float), (n,)).copy()
+    alphas = np.array([1.0, 0.25, 1.0 / 16, 1.0 / 64])
+    f0, g, H, _ = grad_hess(target, z, hv)
+    if not np.isfinite(f0):
+        if not fallback:
+            return NewtonResult(z, BIG, None, hv, False, 0)
+        zz, ff = optimise(target, z)
+        return NewtonResult(zz, ff, None, hv, False, 0)
+    it, lam2 = -1, np.inf
+    for it in range(int(maxiter)):
+        w, V = np.linalg.eigh(-0.5 * (H + H.T))
+        wa = np.maximum(np.abs(w), 1e-8 * max(1e-300, float(np.max(np.abs(w)))))
+        p = V @ ((V.T @ g) / wa)
+        lam2 = float(g @ p)
+        hv_new = np.clip(0.2 * np.sqrt(np.einsum("ij,j,ij->i", V, 1.0 / wa, V)), 1e-7, 0.1)
+        if lam2 < tol and np.all(w > 0):
+            return NewtonResult(z, -f0, H, hv, True, it)
+        trial = z + alphas[:, None] * p
+        vt = target.batch(trial)
+        k = int(np.argmax(np.where(np.isfinite(vt), vt, -np.inf)))
+        if not (np.isfinite(vt[k]) and vt[k] > f0):
+            break  # no step uphill: the FD noise floor or a wall
+        z = trial[k]
+        # a step much shorter than the stencil (converged) keeps the step; else refine it
+        hv = hv_new
+        f0, g, H, _ = grad_hess(target, z, hv)
+        if not np.isfinite(f0):
+            break
+    w = np.linalg.eigvalsh(-0.5 * (H + H.T))
+    conv = bool(np.all(w > 0) and lam2 < 100 * tol)
+    if conv or not fallback:
+        return NewtonResult(z, -f0 if np.isfinite(f0) else BIG, H, hv, conv, it + 1)
+    zz, ff = optimise(target, z)
+    if ff <= -f0:
+        return NewtonResult(zz, ff, None, hv, False, it + 1)
+    return NewtonResult(z, -f0, H, hv, False, it + 1)
 
 
 @dataclass

@@ -1,12 +1,19 @@
 """Calibrating one model for the discrepancy loop: MAP, Laplace + importance sampling, LOO.
 
 :func:`fit_model` (the loop's step 1, see :mod:`calib.discrepancy.loop`): MAP in the scaled
-unconstrained coordinates of :class:`calib.laplace.TargetZ`, a multivariate-t Laplace
-proposal (df = 5) at the mode, PSIS-smoothed importance weights (``arviz.psislw``),
-``n_draws`` draws by systematic resampling, their pointwise log-likelihood -> PSIS-LOO.
-:func:`heldout_error` refits on the training levels and predicts the others;
+unconstrained coordinates of :class:`calib.laplace.TargetZ` by damped Newton steps on
+batched finite-difference derivatives (:func:`calib.laplace.newton`: one call of
+1 + 2n + n(n-1) sets per step, stopped at 0.01 posterior sd; L-BFGS-B / Nelder-Mead only
+as its rescue), from the screened warm starts or the multi-start MAP; the final Newton
+Hessian (stencil 0.2 sd) is the Laplace one. A multivariate-t Laplace proposal (df = 5)
+at the mode, PSIS-smoothed importance weights (``arviz.psislw``), adaptive in size
+(:func:`_proposal`: 400 draws, doubled up to ``n_proposal`` only while Pareto k > 0.7 or
+the ESS < n_draws / 2), ``n_draws`` draws by systematic resampling, their pointwise
+log-likelihood -> PSIS-LOO. :func:`heldout_error` refits on the training levels by
+Newton from the full-data MAP (a few steps) and predicts the others;
 :func:`level_trend` is the fitted model's f_1 / zeta_1 change over the levels (for the
-physical reading of a candidate).
+physical reading of a candidate). ``benchmarks/bench_loop_fit_counts.py`` counts the
+parameter sets per phase.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import numpy as np
 from sim.errors import ParameterError
 
 from ..diagnostics import import_arviz
-from ..laplace import BIG, TargetZ, hessian, optimise
+from ..laplace import BIG, TargetZ, hessian, newton
 from ..likelihood.modal_table import ModalPredictor
 from ..models import ModelSpec, resolve_model
 from ..posterior import LogPosterior
@@ -87,9 +94,56 @@ def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int) -> list:
     return [th[i] for i in order]
 
 
+def _proposal(tz, zmap, H, rng, n_draws, n_max, n_min, df=5.0):
+    """Multivariate-t (df) Laplace proposal at ``zmap`` with covariance -H^-1, PSIS
+    weights; adaptive size: ``n_min`` draws first, doubled (up to ``n_max``) while the
+    Pareto k > 0.7 or the importance ESS < n_draws / 2.
+
+    Why adaptive: with k <= 0.7 the PSIS estimate has converged at these sizes (Vehtari
+    et al. 2024, "Pareto smoothed importance sampling"), and an ESS of n_draws / 2 keeps
+    the resampled draws' Monte Carlo error of ELPD-LOO small against its se; a fixed
+    2000 draws pays 5x that on every good Laplace fit.
+
+    Returns:
+        z (N, n), log target (N,) (-inf outside), pointwise ll (N, n_obs), Cholesky
+        factor, log weights, khat, normalised smoothed weights p (N,), ESS.
+    """
+    w, V = np.linalg.eigh(-0.5 * (H + H.T))
+    w = np.maximum(w, 1e-8 * max(1.0, float(np.max(np.abs(w)))))
+    cov = (V / w) @ V.T
+    L = np.linalg.cholesky(cov + 1e-300 * np.eye(zmap.size))
+    az = import_arviz()
+    zs, ts, lls = [], [], []
+    n_max = max(int(n_max), 2)
+    m = min(max(int(n_min), 2), n_max)
+    while True:
+        g = rng.standard_normal((m, zmap.size))
+        chi = rng.chisquare(df, m)
+        zb = zmap + (g @ L.T) / np.sqrt(chi / df)[:, None]
+        tb, llb = tz.batch_pointwise(zb)
+        zs.append(zb)
+        ts.append(np.where(np.isfinite(tb), tb, -np.inf))
+        lls.append(llb)
+        z, tgt, ll = np.vstack(zs), np.concatenate(ts), np.vstack(lls)
+        d = np.linalg.solve(L, (z - zmap).T).T
+        logq = -0.5 * (df + zmap.size) * np.log1p(np.sum(d * d, axis=1) / df)
+        lw = np.where(np.isfinite(tgt), tgt - logq, -np.inf)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            lws, khat = az.psislw(lw - np.max(lw[np.isfinite(lw)]))
+        p = np.exp(lws - np.max(lws))
+        p /= p.sum()
+        ess = 1.0 / float(np.sum(p * p))
+        n = z.shape[0]
+        if (float(khat) <= 0.7 and ess >= 0.5 * n_draws) or n >= n_max:
+            return z, tgt, ll, L, lw, float(khat), p, ess
+        m = min(n, n_max - n)  # double the draws
+
+
 def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rng=0,
               n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6,
-              n_screen: int = 256, n_keep: int = 2) -> ModelFit:
+              n_screen: int = 256, n_keep: int = 2,
+              n_proposal_min: int = 400) -> ModelFit:
     """Calibrate ``spec``: MAP, Laplace + importance sampling, LOO, errors (module doc).
 
     Args:
@@ -99,7 +153,9 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
             ``n_keep`` (log posterior) of their prior's 0.05 and 0.5 quantiles and
             ``n_screen`` prior draws (:func:`_warm_starts`). None: multi-start MAP from
             prior draws (``n_starts``).
-        rng: seed. n_draws: posterior draws kept; n_proposal: importance-sampling draws.
+        rng: seed. n_draws: posterior draws kept; n_proposal: most importance-sampling
+            draws; n_proposal_min: the first batch (more only when the weights are poor,
+            :func:`_proposal`).
     """
     spec = resolve_model(spec)
     rng = np.random.default_rng(rng)
@@ -116,44 +172,29 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
         z0 = tz.to_u(np.asarray(th, float))[0]
         if not np.all(np.isfinite(z0)):
             continue
-        r = optimise(tz, z0)
-        if best is None or r[1] < best[1]:
+        r = newton(tz, z0)
+        if best is None or r.f < best.f:
             best = r
-    if best is None or not best[1] < BIG:
+    if best is None or not best.f < BIG:
         raise ParameterError("start", f"a start with a finite posterior for model "
                              f"'{spec.name}'")
-    df = 5.0
     for attempt in range(3):
-        zmap = best[0]
-        H = hessian(tz, zmap)
-        w, V = np.linalg.eigh(-0.5 * (H + H.T))
-        w = np.maximum(w, 1e-8 * max(1.0, float(np.max(np.abs(w)))))
-        cov = (V / w) @ V.T
-        L = np.linalg.cholesky(cov + 1e-300 * np.eye(zmap.size))
-        g = rng.standard_normal((n_proposal, zmap.size))
-        chi = rng.chisquare(df, n_proposal)
-        z = zmap + (g @ L.T) / np.sqrt(chi / df)[:, None]
-        tgt, ll_z = tz.batch_pointwise(z)
-        tgt = np.where(np.isfinite(tgt), tgt, -np.inf)
-        k = int(np.argmax(np.where(np.isfinite(tgt), tgt, -np.inf)))
+        zmap = best.z
+        # the Newton iterate's Hessian (stencil 0.2 sd) is the Laplace one; a fallback
+        # point (L-BFGS-B) has none: the cross stencil at the default step
+        H = best.H if best.H is not None else hessian(tz, zmap)
+        z, tgt, ll_z, L, lw, khat, p, ess = _proposal(tz, zmap, H, rng, n_draws,
+                                                      n_proposal, n_proposal_min)
+        k = int(np.argmax(tgt))
         # guard: a proposal above the "MAP" means the optimiser stopped early; restart
         # from it (at most twice) so that the Laplace centre is the mode
-        if attempt == 2 or not tgt[k] > -best[1] + 1e-6:
+        if attempt == 2 or not tgt[k] > -best.f + 1e-6:
             break
-        r = optimise(tz, z[k])
-        best = r if r[1] < -tgt[k] else (z[k], float(-tgt[k]))
-    d = np.linalg.solve(L, (z - zmap).T).T
-    logq = -0.5 * (df + zmap.size) * np.log1p(np.sum(d * d, axis=1) / df)
-    lw = np.where(np.isfinite(tgt), tgt - logq, -np.inf)
-    az = import_arviz()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        lws, khat = az.psislw(lw - np.max(lw[np.isfinite(lw)]))
-    p = np.exp(lws - np.max(lws))
-    p /= p.sum()
+        best = newton(tz, z[k])  # uphill steps only: at least as high as z[k]
+    n_prop = z.shape[0]
     # systematic resampling (low variance) of n_draws draws
     u = (rng.random() + np.arange(n_draws)) / n_draws
-    idx = np.minimum(np.searchsorted(np.cumsum(p), u), n_proposal - 1)
+    idx = np.minimum(np.searchsorted(np.cumsum(p), u), n_prop - 1)
     theta = tz.to_theta(z[idx])
     ll = ll_z[idx]  # the pointwise terms of the resampled proposals (same points)
     ok = np.all(np.isfinite(ll), axis=1)
@@ -162,10 +203,10 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
     full = space.full_theta(tmap[None])
     perm = [space.order.index(n) for n in lik.param_names]
     errs = normalised_errors(lik, full[:, perm])
-    ess = 1.0 / float(np.sum(p * p))
     return ModelFit(spec, space.names, dict(zip(space.names, tmap.tolist(), strict=True)),
                     theta, ranking.loo(ll), errs, float(khat),
-                    {"is_ess": ess, "n_obs": int(lik.n_obs), "log_post_map": -best[1]})
+                    {"is_ess": ess, "n_obs": int(lik.n_obs), "log_post_map": -best.f,
+                     "n_proposal": int(n_prop)})
 
 
 def heldout_error(builder, spec, theta_map) -> float | None:
@@ -177,7 +218,9 @@ def heldout_error(builder, spec, theta_map) -> float | None:
     lp = LogPosterior(space, lik)
     tz = TargetZ(lp)
     th = np.array([theta_map[n] for n in space.names])
-    z, f = optimise(tz, tz.to_u(th)[0])
+    # from the full-data MAP: the training-level mode is a few Newton steps away
+    r = newton(tz, tz.to_u(th)[0])
+    z, f = r.z, r.f
     if not f < BIG:
         return None
     lik_t, space_t = builder(spec, levels=test)

@@ -10,12 +10,16 @@
    ``n_draws`` posterior draws. Justification: the posteriors of these physical models
    are close to Gaussian in the log/logit coordinates at the data sizes of a test
    campaign; the importance weights correct the residual skew and their Pareto k (kept
-   in ``ModelFit.is_pareto_k``, > 0.7: unreliable) says when it does not. It costs one
-   batched likelihood evaluation of ~2000 sets instead of an emcee run.
+   in ``ModelFit.is_pareto_k``, > 0.7: unreliable) says when it does not. The MAP is
+   refined by damped Newton steps on batched finite differences whose last Hessian is
+   the Laplace one, and the proposal starts at 400 draws and grows (to ``n_proposal``)
+   only while k > 0.7 or the ESS is low (:mod:`calib.discrepancy.fitting`): a fit costs
+   ~1000-2000 parameter sets instead of an emcee run.
 2. **Candidates** (:mod:`calib.discrepancy.candidates`): every evaluable effect of the
    library not in the model (plus the user's and SINDy's), each added to the model and
    re-calibrated warm-started from the current MAP (new parameters from the best two of
-   their prior's 0.05 / 0.5 quantiles and 256 prior draws by log posterior).
+   their prior's 0.05 / 0.5 quantiles and 256 prior draws by log posterior, each refined
+   by Newton; the better mode is kept).
 3. **Ranking** (:mod:`calib.discrepancy.ranking`): delta ELPD-LOO +- se against the
    current model (paired, as ``arviz.compare``), the normalised error before/after per
    observable, the error on held-out runs (fit on every other level, ascending; predict
@@ -241,7 +245,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         k_se, min_elpd: significance rule (:func:`calib.discrepancy.ranking.significant`).
         max_iterations: maximum effects adopted.
         seed: seed of every fit (same seed, same diagnosis).
-        n_draws: posterior draws per model; n_proposal: importance-sampling draws;
+        n_draws: posterior draws per model; n_proposal: most importance-sampling draws
+            per fit (400 first, more only when the weights are poor);
             n_starts: MAP starts of the baseline fit.
         sindy: run the SINDy term search once on the baseline (run data only; default:
             when the data set has random runs and the model no free rig parameter); its
