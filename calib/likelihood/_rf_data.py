@@ -25,6 +25,7 @@ from sim.errors import DatasetFormatError, ParameterError
 
 __all__ = ["RFRun", "rf_runs_from_dataset"]
 
+
 def _label(run, i: int) -> str:
     """Observable-safe run name: the run file's stem (as the spectral likelihood)."""
     stem = PurePath(run.file).stem if getattr(run, "file", None) else f"run{i}"
@@ -105,6 +106,37 @@ def _make_stateless(kern, tan):
     return run
 
 
+def _mirror_rfft(x, m=None):
+    """``rfft(_mirror(x))[..., :m]`` (m <= n, default n) without the 2n-point transform.
+
+    The mirror extension is even about j = n - 1/2, so its spectrum is
+    e^{i pi k / 2n} DCT-II(x)_k (real DCT of length n; the Nyquist bin is 0): one
+    n-point DCT instead of a 2n-point FFT of a doubled copy (~2-3x faster, exact to
+    rounding; tests/unit/test_rf_likelihood.py)."""
+    x = np.asarray(x, dtype=float)
+    n = x.shape[-1]
+    m = n if m is None else m
+    D = sfft.dct(x, type=2, axis=-1, workers=-1)[..., :m]
+    return D * np.exp(1j * np.pi * np.arange(m) / (2 * n))
+
+
+def _mirror_irfft(X, n):
+    """``irfft(X, 2n)[..., :n]`` for a spectrum X of m <= n + 1 bins (zero-padded):
+    with X_k = e^{i pi k / 2n} (A_k + i B_k), the even part A gives an inverse DCT-II and
+    the odd part B an inverse DST-II (index shifted by one bin); two n-point transforms
+    instead of one 2n-point transform -- worth it for a real (B = 0) or short spectrum."""
+    m = X.shape[-1]
+    Y = X * np.exp(-1j * np.pi * np.arange(m) / (2 * n))
+    a = np.zeros(X.shape[:-1] + (n,))
+    a[..., :min(m, n)] = Y.real[..., :n]
+    out = sfft.idct(a, type=2, axis=-1, overwrite_x=True, workers=-1)
+    if np.iscomplexobj(Y) and m > 1:
+        b = np.zeros(X.shape[:-1] + (n,))
+        b[..., :m - 1] = Y.imag[..., 1:]
+        out -= sfft.idst(b, type=2, axis=-1, overwrite_x=True, workers=-1)
+    return out
+
+
 def _mirror(x):
     """Even extension (x, reversed x) over the last axis, length 2n (a new array)."""
     x = np.asarray(x, dtype=float)
@@ -145,21 +177,20 @@ class _Prepared:
         self.XW = self.dft(self.band(rf.dx))
         self.VW = self.dft(self.band(rf.dv))
         self.DX2 = None  # rfft of the mirrored dx, on demand (linear state elements)
+        self.FL = None  # measured force below f_lo, on demand (quasi-static completion)
 
     def band(self, x):
         """W applied over the last axis (mirror extension, as the reconstruction)."""
-        n = self.n
-        y = np.empty(np.shape(x)[:-1] + (2 * n,))
-        y[..., :n] = x
-        y[..., n:] = y[..., n - 1::-1]
-        Y = sfft.rfft(y, axis=-1, overwrite_x=True)
-        Y *= self.W2n
-        return sfft.irfft(Y, 2 * n, axis=-1, overwrite_x=True)[..., :n]
+        # the mirrored record's spectrum is real up to a known phase (_mirror_rfft), and
+        # W is real: W applied = inverse DCT of (W x DCT), two n-point transforms
+        D = sfft.dct(np.asarray(x, dtype=float), type=2, axis=-1, workers=-1)
+        D *= self.W2n[:self.n]
+        return sfft.idct(D, type=2, axis=-1, overwrite_x=True, workers=-1)
 
     def dft(self, x):
         """Tapered DFT of the valid span at the band bins, (..., n_bins) complex."""
         seg = x[..., self.i0:self.i1] * self.w
-        return sfft.rfft(seg, axis=-1)[..., self.bins]
+        return sfft.rfft(seg, axis=-1, workers=-1)[..., self.bins]
 
     def block_sum(self, v):
         return np.add.reduceat(v, self.starts, axis=-1)

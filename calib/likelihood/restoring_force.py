@@ -106,6 +106,8 @@ from ._rf_data import (
     _ll_blocks,
     _make_stateless,
     _mirror,
+    _mirror_irfft,
+    _mirror_rfft,
     _Prepared,
     rf_runs_from_dataset,
 )
@@ -320,7 +322,9 @@ class RestoringForceLikelihood(Likelihood):
         f2 = f2[:m]
         L = 1.0 - p.W2n[:m]
         iw = 2j * np.pi * f2
-        Fl = L * sfft.rfft(_mirror(run.raw))[:m]
+        if p.FL is None or p.FL.shape[0] != m:  # the measured force's part below f_lo
+            p.FL = L * _mirror_rfft(run.raw, m)
+        Fl = p.FL
         x, v = rf.dx[None, :], rf.dv[None, :]
         ks = kl
         if np.any(kl <= 0):  # no LinearSpring: the law's mean static tangent along dx
@@ -331,13 +335,13 @@ class RestoringForceLikelihood(Likelihood):
         Kd[np.abs(Kd) == 0] = np.inf  # no static stiffness at all: no completion
         Xs = np.zeros((t.shape[0], m), complex)
         for it in range(n_iter + 1):
-            # irfft zero-pads the m low bins to the full 2n-point spectrum
-            xs = sfft.irfft(Xs, 2 * n, axis=-1)[:, :n] if it else 0.0
-            vs = sfft.irfft(iw * Xs, 2 * n, axis=-1)[:, :n] if it else 0.0
+            # the m low bins zero-padded to the mirrored record's 2n-point spectrum
+            xs = _mirror_irfft(Xs, n) if it else 0.0
+            vs = _mirror_irfft(iw * Xs, n) if it else 0.0
             g, ok = self._stateless(t, x + xs, v + vs, check=it == n_iter)
             if it == n_iter:
                 return g, ok
-            Gl = L * sfft.rfft(_mirror(g), axis=-1, overwrite_x=True)[:, :m]
+            Gl = L * _mirror_rfft(g, m)
             with np.errstate(all="ignore"):
                 Xs = Xs + (Fl - Gl + run.m1 * (2 * np.pi * f2) ** 2 * L * Xs) / Kd
         return g, ok

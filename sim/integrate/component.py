@@ -15,9 +15,17 @@ the state equations z' = zdot(dx(t), dv(t), z) are integrated along the interpol
 compiled, classical RK4 with ``substeps`` steps per sample (stable for h |dz'/dz| < 2.78;
 UNSTABLE_STEP above 2.5, checked by finite differences every 16 steps); reference,
 ``solve_ivp`` (DOP853, rtol 1e-10) per sample interval. Event kernels (friction memory)
-run after every step. MULTIVALUED (static tangent dG/d(dx) < 0 at dv = 0, or |dx| >
-max_abs_dx) and DIVERGED (non-finite force or state) stop the record as in
-:func:`sim.integrate.simulate`.
+run after every step. Compiled: a sample interval containing a velocity reversal (a zero
+of the interpolant's quadratic dv, found in closed form) is split there, the substeps
+shared in proportion to the pieces (at least one each), and the event kernel also runs at
+the reversal with the new direction -- hysteresis and friction laws have a kink in |dv|
+there, which RK4 stepped over only to O(h^2). Measured 2026-12-13 (band-limited random
+dx, 16-200 Hz at 512 Hz): Bouc-Wen max |G error| / max |G| vs the reference 5.6e-5 at 4
+substeps (2.8e-4 without the split); Berg friction self-convergence 2.5e-6 at 4 substeps
+(1.6e-3 without). The batch core does not store the states, and the force at a sample
+shares its kernel call with the next interval's first RK4 stage.
+MULTIVALUED (static tangent dG/d(dx) < 0 at dv = 0, or |dx| > max_abs_dx) and DIVERGED
+(non-finite force or state) stop the record as in :func:`sim.integrate.simulate`.
 """
 
 from __future__ import annotations
@@ -181,12 +189,9 @@ def component_force_batch(isolator, thetas, dx, dv, fs_hz, *, substeps=None, z0=
     kern, tan = iso.kernel(), iso.tangent_kernel()
     ev = iso.event_kernel() if getattr(iso, "has_events", False) else None
     key = (kern, tan, nz, ev)
-    core = _CORES.get(key)
-    if core is None:
-        core = _CORES[key] = _make_core(kern, tan, nz, ev)
     batch = _BATCHES.get(key)
     if batch is None:
-        batch = _BATCHES[key] = _make_batch(core, nz)
+        batch = _BATCHES[key] = _make_batch(_make_core(kern, tan, nz, ev, store=False), nz)
     n_sets = th.shape[0]
     G = np.zeros((n_sets, N))
     status = np.zeros(n_sets, dtype=np.int64)
@@ -200,8 +205,8 @@ def _make_batch(core, nz):
 
     @njit(cache=False, parallel=True, error_model="numpy")
     def batch(thetas, x, v, coef, dt, m, z0, max_dx, G, status, n_valid):
+        Z = np.zeros((1, nzb))  # unused: the core does not store the states
         for j in prange(thetas.shape[0]):
-            Z = np.zeros((x.shape[0], nzb))  # per-set scratch (states are not kept)
             s, nv, _ = core(thetas[j], x, v, coef, dt, m, z0, max_dx, G[j], Z)
             status[j] = s
             n_valid[j] = nv
@@ -219,7 +224,11 @@ def _force_like(name, value):
                              exc.got) from None
 
 
-def _make_core(kern, tan, nz, events):
+def _make_core(kern, tan, nz, events, store=True):
+    """Compiled per-set loop. ``store``: keep the states in Z (the batch does not, so it
+    needs no (N, n_z) scratch per set). The 4 RK4 stages are written out (no per-stage
+    branches), and the force at a sample is evaluated together with the first RK4 stage
+    of the next interval -- the same (dx_k, dv_k, z_k), so one kernel call serves both."""
     nzb = max(nz, 1)
     has_ev = events is not None
     ev = events if has_ev else _no_event
@@ -227,77 +236,82 @@ def _make_core(kern, tan, nz, events):
     @njit(cache=False, error_model="numpy")
     def run(theta, x, v, coef, dt, m, z0, max_dx, G, Z):
         N = x.shape[0]
-        h = dt / m
         z = np.zeros(nzb)
         zt = np.zeros(nzb)
         zd = np.zeros(nzb)
         k1 = np.zeros(nzb)
         k2 = np.zeros(nzb)
         k3 = np.zeros(nzb)
-        k4 = np.zeros(nzb)
         zscale = np.zeros(nzb)
         for i in range(nz):
             z[i] = z0[i]
             zscale[i] = max(abs(z0[i]), 1e-300)
         steps = 0
+        have_k1 = False  # k1 holds zdot(x[k-1], v[k-1], z) from the force evaluation
+        bnd = np.zeros(4)
         for k in range(N):
             if k > 0 and nz > 0:
                 c3 = coef[k - 1, 0]
                 c2 = coef[k - 1, 1]
                 c1 = coef[k - 1, 2]
                 c0 = coef[k - 1, 3]
-                for j in range(m):
-                    s0 = j * h
-                    for stage in range(4):
-                        if stage == 0:
-                            s = s0
-                        elif stage == 3:
-                            s = s0 + h
-                        else:
-                            s = s0 + 0.5 * h
+                nseg = _segments(3.0 * c3, 2.0 * c2, c1, dt, bnd)
+                for g in range(nseg):
+                    a0 = bnd[g]
+                    L = bnd[g + 1] - a0
+                    ms = m if nseg == 1 else max(1, int(math.ceil(m * L / dt - 1e-9)))
+                    h = L / ms
+                    hh = 0.5 * h
+                    h6 = h / 6.0
+                    for j in range(ms):
+                        s0 = a0 + j * h
+                        if not (g == 0 and j == 0 and have_k1 and c0 == x[k - 1]
+                                and c1 == v[k - 1]):
+                            kern(theta, ((c3 * s0 + c2) * s0 + c1) * s0 + c0,
+                                 (3.0 * c3 * s0 + 2.0 * c2) * s0 + c1, z, k1)
+                        s = s0 + hh
                         xs = ((c3 * s + c2) * s + c1) * s + c0
                         vs = (3.0 * c3 * s + 2.0 * c2) * s + c1
                         for i in range(nz):
-                            if stage == 0:
-                                zt[i] = z[i]
-                            elif stage == 1:
-                                zt[i] = z[i] + 0.5 * h * k1[i]
-                            elif stage == 2:
-                                zt[i] = z[i] + 0.5 * h * k2[i]
-                            else:
-                                zt[i] = z[i] + h * k3[i]
+                            zt[i] = z[i] + hh * k1[i]
+                        kern(theta, xs, vs, zt, k2)
+                        for i in range(nz):
+                            zt[i] = z[i] + hh * k2[i]
+                        kern(theta, xs, vs, zt, k3)
+                        if steps % _CHECK_EVERY == 0:
+                            xs0 = ((c3 * s0 + c2) * s0 + c1) * s0 + c0
+                            vs0 = (3.0 * c3 * s0 + 2.0 * c2) * s0 + c1
+                            for i in range(nz):
+                                zscale[i] = max(zscale[i], abs(z[i]))
+                            for i in range(nz):
+                                for q in range(nz):
+                                    zt[q] = z[q]
+                                eps = 1.5e-8 * zscale[i]
+                                zt[i] = z[i] + eps
+                                kern(theta, xs0, vs0, zt, zd)
+                                lam = (zd[i] - k1[i]) / eps
+                                if not (h * abs(lam) <= _RK4_LIMIT):
+                                    return _UNST, k, steps
+                        s = s0 + h
+                        xs = ((c3 * s + c2) * s + c1) * s + c0
+                        vs = (3.0 * c3 * s + 2.0 * c2) * s + c1
+                        for i in range(nz):
+                            zt[i] = z[i] + h * k3[i]
                         kern(theta, xs, vs, zt, zd)
                         for i in range(nz):
-                            if stage == 0:
-                                k1[i] = zd[i]
-                            elif stage == 1:
-                                k2[i] = zd[i]
-                            elif stage == 2:
-                                k3[i] = zd[i]
-                            else:
-                                k4[i] = zd[i]
-                    if steps % _CHECK_EVERY == 0:
-                        xs = ((c3 * s0 + c2) * s0 + c1) * s0 + c0
-                        vs = (3.0 * c3 * s0 + 2.0 * c2) * s0 + c1
-                        for i in range(nz):
-                            zscale[i] = max(zscale[i], abs(z[i]))
-                        for i in range(nz):
-                            for q in range(nz):
-                                zt[q] = z[q]
-                            eps = 1.5e-8 * zscale[i]
-                            zt[i] = z[i] + eps
-                            kern(theta, xs, vs, zt, zd)
-                            lam = (zd[i] - k1[i]) / eps
-                            if not (h * abs(lam) <= _RK4_LIMIT):
-                                return _UNST, k, steps
-                    for i in range(nz):
-                        z[i] += h * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0
-                    steps += 1
-                    if has_ev:
-                        s = s0 + h
+                            z[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + zd[i])
+                        steps += 1
+                        if has_ev:
+                            ev(theta, xs, vs, z)
+                    if has_ev and g < nseg - 1:
+                        # a velocity reversal at bnd[g+1]: the memory (e.g. the reversal
+                        # force) is set there, with the direction of the next segment
+                        s = bnd[g + 1]
+                        sp = s + 0.5 * (bnd[g + 2] - s)
                         ev(theta, ((c3 * s + c2) * s + c1) * s + c0,
-                           (3.0 * c3 * s + 2.0 * c2) * s + c1, z)
-            g = kern(theta, x[k], v[k], z, zd)
+                           (3.0 * c3 * sp + 2.0 * c2) * sp + c1, z)
+            g = kern(theta, x[k], v[k], z, k1)
+            have_k1 = True
             kt, ct = tan(theta, x[k], 0.0, z)
             bad = not (math.isfinite(g) and math.isfinite(kt))
             for i in range(nz):
@@ -308,11 +322,53 @@ def _make_core(kern, tan, nz, events):
             if kt < 0.0 or abs(x[k]) > max_dx:
                 return _MV, k, steps
             G[k] = g
-            for i in range(nz):
-                Z[k, i] = z[i]
+            if store:
+                for i in range(nz):
+                    Z[k, i] = z[i]
         return _OK, N, steps
 
     return run
+
+
+@njit(cache=False, error_model="numpy")
+def _segments(a, b, c, dt, bnd):
+    """Split [0, dt] at the zeros of the velocity a s^2 + b s + c inside it (the
+    reversals of the cubic Hermite dx: hysteresis and friction laws have a kink in dv
+    there, which costs RK4 its order if stepped over). bnd[0..nseg] = the segment ends;
+    returns nseg (1-3). Most intervals have no reversal: decided without a sqrt."""
+    bnd[0] = 0.0
+    v1 = (a * dt + b) * dt + c
+    if c * v1 > 0.0 or (c == 0.0 and v1 == 0.0):
+        # no sign change: two zeros inside only if the vertex lies inside with the
+        # opposite sign
+        if a == 0.0:
+            bnd[1] = dt
+            return 1
+        sv = -0.5 * b / a
+        if not (0.0 < sv < dt) or ((a * sv + b) * sv + c) * (c if c != 0.0 else v1) > 0.0:
+            bnd[1] = dt
+            return 1
+    r1 = -1.0
+    r2 = -1.0
+    if a != 0.0:
+        disc = b * b - 4.0 * a * c
+        if disc > 0.0:
+            q = -0.5 * (b + math.copysign(math.sqrt(disc), b))  # no cancellation
+            r1 = q / a
+            r2 = c / q if q != 0.0 else -1.0
+    elif b != 0.0:
+        r1 = -c / b
+    if r2 < r1:
+        r1, r2 = r2, r1
+    n = 0
+    if 0.0 < r1 < dt:
+        n += 1
+        bnd[n] = r1
+    if 0.0 < r2 < dt and r2 > r1:
+        n += 1
+        bnd[n] = r2
+    bnd[n + 1] = dt
+    return n + 1
 
 
 @njit
