@@ -7,7 +7,8 @@ Eq. 7: the row of m1), so with the measured drive force f1 and acceleration a1 o
 
 and the relative motion across the isolator is dx = x1 - w(a) (w(a) = 0 on the rigid base
 of the s.d.o.f. rig; the beam deflection at the isolator for the m.d.o.f. rig). In a
-component test G and dx are measured directly.
+component test G and dx are measured directly (signs of a data set's force cell and
+base / m1 displacement sensors: :mod:`calib.discrepancy._rf_from_run`).
 
 Band (what is measurable). Displacements come from accelerations integrated in the
 *frequency domain* over the whole record: X(f) = A(f) W(f) / (i 2 pi f)^2. The DC and
@@ -68,7 +69,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from sim.errors import DatasetFormatError, ParameterError
+from sim.errors import ParameterError
+
+# the data-set side (which sensors, which signs)
+from ._rf_from_run import ComponentSignals, component_signals, restoring_force_from_run
 
 __all__ = [
     "RestoringForce",
@@ -79,6 +83,8 @@ __all__ = [
     "sdof_restoring_force",
     "mdof_restoring_force",
     "component_restoring_force",
+    "ComponentSignals",
+    "component_signals",
     "restoring_force_from_run",
 ]
 
@@ -441,10 +447,14 @@ def component_restoring_force(force, displacement, fs_hz: float, *, band_hz=None
     f = _rec("force", force)
     x = _rec("displacement", displacement, f.size)
     band = _band(fs, band_hz, f.size)
-    fr, W = band_window(f.size, fs, band)
-    X = np.fft.rfft(x) * W
-    dx = np.fft.irfft(X, f.size)
-    dv = np.fft.irfft(2j * np.pi * fr * X, f.size)
+    # the even extension, as for G (band_apply): G = k dx + c dv holds exactly for a
+    # linear law (a circular transform of dx left ~3e-4 of x_rms on non-periodic records)
+    n = f.size
+    f2, W2 = band_window(2 * n, fs, band)
+    X = np.fft.rfft(_mirror(x)) * W2
+    dx = np.fft.irfft(X, 2 * n)[:n]
+    dv = np.fft.irfft(2j * np.pi * f2 * X, 2 * n)[:n]
+    fr, W = band_window(n, fs, band)
     g0, _, _ = _noise_gains(f.size, fs, band)
     w = 2 * np.pi * fr
     mult = np.where((np.arange(fr.size) == 0) | ((f.size % 2 == 0) & (np.arange(fr.size)
@@ -473,91 +483,3 @@ def _info(info):
         if k not in allowed:
             raise ParameterError(k, "one of " + ", ".join(allowed))
     return info
-
-
-# ---------------------------------------------------------------------------------------
-def _sensor(dataset, run, quantity, at, *, required=True):
-    for s in dataset.sensors:
-        if s.quantity == quantity and s.at == at:
-            return s
-    if required:
-        raise DatasetFormatError(run.file, None, f"a sensor with quantity '{quantity}' at "
-                                 f"'{at}' for the restoring force")
-    return None
-
-
-def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="nearest",
-                             edge_s=None) -> RestoringForce:
-    """Reconstruct G, dx, dv of one run of an ``isolator-dataset/1`` data set.
-
-    Sensors used (sign-corrected to +x): sdof -- force at m1, acceleration at m1 (minus a
-    base acceleration if one is declared); mdof -- force and acceleration at m1, every beam
-    acceleration (``beam_at`` selects among them); component -- force at m1 and
-    displacement at m1 (minus a base displacement if declared). Noise r.m.s. values are
-    the sensors' ``noise_rms`` (None -> NaN uncertainty).
-
-    Args:
-        dataset: a :class:`sim.dataset.Dataset`; run: one of its runs.
-        m1: isolated mass (kg); default ``dataset.rig.m1_kg``.
-        band_hz: (f_lo, f_hi) Hz, or "auto" (default; :func:`auto_band` on m1's
-            acceleration when its ``noise_rms`` is declared, else -- or when no band
-            qualifies, a noise-dominated run -- the default band; check
-            ``RestoringForce.noise_ratio``).
-    """
-    kind = dataset.rig.kind
-    fs = run.sample_rate_hz
-    if isinstance(band_hz, str) and band_hz == "auto" and kind != "component":
-        a_sen = _sensor(dataset, run, "acceleration", "m1", required=False)
-        if a_sen is None or a_sen.noise_rms is None:
-            band_hz = None
-        else:
-            try:
-                f_probe = run.plus_x(_sensor(dataset, run, "acceleration", "m1").name)
-                scale = np.sqrt(2.0) if kind == "mdof" else 1.0
-                band_hz = auto_band(f_probe, fs, scale * a_sen.noise_rms)
-            except ParameterError:
-                band_hz = None  # noise-dominated run: default band, large noise_ratio
-    info = dict(excitation=run.excitation, frequency_hz=run.frequency_hz,
-                level_rms_n=run.level_rms_n, name=run.file)
-    fsen = _sensor(dataset, run, "force", "m1")
-    f = run.plus_x(fsen.name)
-    if kind == "component":
-        band_hz = None if isinstance(band_hz, str) else band_hz
-        xs = _sensor(dataset, run, "displacement", "m1")
-        x = run.plus_x(xs.name)
-        xb = _sensor(dataset, run, "displacement", "base", required=False)
-        if xb is not None:
-            x = x - run.plus_x(xb.name)
-        return component_restoring_force(f, x, fs, band_hz=band_hz, edge_s=edge_s,
-                                         noise_force=fsen.noise_rms,
-                                         noise_displacement=xs.noise_rms, **info)
-    mass = dataset.rig.m1_kg if m1 is None else m1
-    if mass is None:
-        raise DatasetFormatError("dataset.toml", "rig.m1_kg", "the isolated mass m1 (kg) "
-                                 "for G = f1 - m1 a1 (or pass m1=)")
-    asen = _sensor(dataset, run, "acceleration", "m1")
-    a1 = run.plus_x(asen.name)
-    if kind == "sdof":
-        base = _sensor(dataset, run, "acceleration", "base", required=False)
-        if base is not None:  # relative motion over a moving base; G still from m1's row
-            if isinstance(band_hz, str):
-                band_hz = auto_band(a1 - run.plus_x(base.name), fs,
-                                    np.sqrt(2.0) * asen.noise_rms)
-            x, v, _ = band_integrate(a1 - run.plus_x(base.name), fs, _band(fs, band_hz))
-            out = sdof_restoring_force(f, a1, fs, mass, band_hz=band_hz, edge_s=edge_s,
-                                       noise_force=fsen.noise_rms,
-                                       noise_accel=asen.noise_rms, **info)
-            return replace(out, dx=x, dv=v, sigma_dx=out.sigma_dx * np.sqrt(2),
-                           sigma_dv=out.sigma_dv * np.sqrt(2))
-        return sdof_restoring_force(f, a1, fs, mass, band_hz=band_hz, edge_s=edge_s,
-                                    noise_force=fsen.noise_rms, noise_accel=asen.noise_rms,
-                                    **info)
-    beams = [s for s in dataset.sensors if s.quantity == "acceleration" and s.at == "beam"]
-    if not beams:
-        raise DatasetFormatError(run.file, None, "at least one acceleration sensor at 'beam' "
-                                 "for the m.d.o.f. relative displacement")
-    ab = np.stack([run.plus_x(s.name) for s in beams])
-    return mdof_restoring_force(f, a1, ab, [s.location_m for s in beams],
-                                dataset.rig.isolator.location_m, fs, mass, band_hz=band_hz,
-                                beam_at=beam_at, noise_force=fsen.noise_rms,
-                                noise_accel=asen.noise_rms, edge_s=edge_s, **info)

@@ -1,0 +1,202 @@
+"""Restoring force of one run of an ``isolator-dataset/1`` data set: which sensors, which
+signs (re-exported by :mod:`calib.discrepancy.restoring_force`).
+
+Component tests (``rig.kind = "component"``: the isolator alone between a driven base and
+a force cell, displacement in, force out). G and dx are those of the rigs (§4, Eq. 7):
+dx = x_m1 - x_base is the isolator's extension and G(dx, dv, z) its tension, the force
+with which it pulls the m1 side towards the base (static.csv: positive force is tension).
+Every sensor reads in +x, the direction of a positive force on m1, i.e. from the base
+towards m1. So:
+
+* dx = x_m1 - x_base from the displacement sensors at "m1" and "base"; a side without a
+  displacement sensor is blocked (0). The usual machine (base driven, m1 side on a fixed
+  force cell) has dx = -x_base: moving the base up (+x, towards m1) compresses the
+  isolator.
+* A force cell reads the force the isolator passes to the part it is mounted on (the
+  transmitted force), in +x. The isolator pushes the m1 side in +x with -G, and pulls the
+  base side in +x with +G, so G = -f for a cell at "m1" and G = +f for a cell at "base".
+  On the usual machine a compressed isolator pushes the cell up: f and x_base are both
+  positive, f / x_base is the stiffness, as the machine shows it.
+* Fixture masses are neglected (massless interfaces; non-resonant test).
+
+The virtual rig (``sim.virtual_rig``) writes a component test as base displacement = dx
+and force cell = G(dx). With the signs above this reads back as dx' = -dx and
+G' = -G(dx), which is the simulated law exactly when G is odd (G(-d) = -G(d): springs,
+dampers, power laws x|x|^(alpha-1), friction, Maxwell, Bouc-Wen). An even part, such as
+the quadratic term of an asymmetric stiffness, would come back with its sign flipped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sim.errors import DatasetFormatError, ParameterError
+
+if TYPE_CHECKING:
+    from .restoring_force import RestoringForce
+
+__all__ = ["ComponentSignals", "component_signals", "restoring_force_from_run"]
+
+
+@dataclass(frozen=True)
+class ComponentSignals:
+    """A component test's isolator force and relative displacement, in the signs of the
+    module docstring (SI units, n samples).
+
+    Attributes:
+        G: (n,) isolator force G (N, tension positive), from the force cell.
+        dx: (n,) relative displacement x_m1 - x_base (m).
+        noise_force: the force cell's noise r.m.s. (N) or None (unknown).
+        noise_dx: noise r.m.s. of dx (m): the displacement sensors' in quadrature; None
+            if one of them is unknown.
+        force_sensor: name of the force cell used; force_sign: G = force_sign x its +x data.
+        dx_sensors: {"m1": name or None, "base": name or None}.
+    """
+
+    G: np.ndarray
+    dx: np.ndarray
+    noise_force: float | None
+    noise_dx: float | None
+    force_sensor: str
+    force_sign: float
+    dx_sensors: dict
+
+
+def _first(dataset, quantity, at):
+    return next((s for s in dataset.sensors if s.quantity == quantity and s.at == at), None)
+
+
+def _have(dataset) -> str:
+    return ", ".join(f"'{s.name}' ({s.quantity} at '{s.at}')" for s in dataset.sensors) \
+        or "no sensors"
+
+
+def component_signals(dataset, run) -> ComponentSignals:
+    """G and dx = x_m1 - x_base of one component-test run (module docstring for signs).
+
+    Uses the first displacement sensor at "m1" and the first at "base" (either may be
+    absent: that side is blocked) and the first force sensor at "m1" (G = -f) or else at
+    "base" (G = +f).
+
+    Raises:
+        DatasetFormatError: no displacement sensor at "m1" or "base", or no force sensor
+            at either (the message names the run file and lists the sensors there are).
+    """
+    xm, xb = _first(dataset, "displacement", "m1"), _first(dataset, "displacement", "base")
+    if xm is None and xb is None:
+        raise DatasetFormatError(run.file, "sensors", "a displacement sensor at 'base' (the "
+                                 "imposed motion) or at 'm1' for the component test's "
+                                 "relative displacement dx = x_m1 - x_base", _have(dataset))
+    fm, fb = _first(dataset, "force", "m1"), _first(dataset, "force", "base")
+    fsen, sign = (fm, -1.0) if fm is not None else (fb, 1.0)
+    if fsen is None:
+        raise DatasetFormatError(run.file, "sensors", "a force sensor (force cell) at 'm1' "
+                                 "or 'base' for the component test's isolator force",
+                                 _have(dataset))
+    dx = 0.0
+    noise = []
+    for s, sg in ((xm, 1.0), (xb, -1.0)):
+        if s is not None:
+            dx = dx + sg * np.asarray(run.plus_x(s.name), dtype=float)
+            noise.append(s.noise_rms)
+    noise_dx = None if any(v is None for v in noise) else float(np.hypot.reduce(noise))
+    return ComponentSignals(
+        G=sign * np.asarray(run.plus_x(fsen.name), dtype=float), dx=np.asarray(dx),
+        noise_force=fsen.noise_rms, noise_dx=noise_dx, force_sensor=fsen.name,
+        force_sign=sign, dx_sensors={"m1": xm and xm.name, "base": xb and xb.name})
+
+
+def _sensor(dataset, run, quantity, at, *, required=True):
+    s = _first(dataset, quantity, at)
+    if s is None and required:
+        raise DatasetFormatError(run.file, "sensors", f"a sensor with quantity '{quantity}' "
+                                 f"at '{at}' for the restoring force", _have(dataset))
+    return s
+
+
+def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="nearest",
+                             edge_s=None) -> RestoringForce:
+    """Reconstruct G, dx, dv of one run of an ``isolator-dataset/1`` data set.
+
+    Sensors used (sign-corrected to +x): sdof -- force at m1, acceleration at m1 (minus a
+    base acceleration if one is declared); mdof -- force and acceleration at m1, every beam
+    acceleration (``beam_at`` selects among them); component -- :func:`component_signals`
+    (dx = x_m1 - x_base, G from the force cell; module docstring). Noise r.m.s. values are
+    the sensors' ``noise_rms`` (None -> NaN uncertainty). ``meta["sensors"]`` names the
+    sensors used.
+
+    Args:
+        dataset: a :class:`sim.dataset.Dataset`; run: one of its runs.
+        m1: isolated mass (kg); default ``dataset.rig.m1_kg`` (not used by component tests).
+        band_hz: (f_lo, f_hi) Hz, or "auto" (default; :func:`auto_band` on m1's
+            acceleration when its ``noise_rms`` is declared, else -- or when no band
+            qualifies, a noise-dominated run -- the default band; check
+            ``RestoringForce.noise_ratio``). Component tests: "auto" is the default band.
+    """
+    # imported here: restoring_force re-exports this module's names (no import cycle)
+    from .restoring_force import (
+        _band,
+        auto_band,
+        band_integrate,
+        component_restoring_force,
+        mdof_restoring_force,
+        sdof_restoring_force,
+    )
+
+    kind = dataset.rig.kind
+    fs = run.sample_rate_hz
+    info = dict(excitation=run.excitation, frequency_hz=run.frequency_hz,
+                level_rms_n=run.level_rms_n, name=run.file)
+    if kind == "component":
+        cs = component_signals(dataset, run)
+        return component_restoring_force(
+            cs.G, cs.dx, fs, band_hz=None if isinstance(band_hz, str) else band_hz,
+            edge_s=edge_s, noise_force=cs.noise_force, noise_displacement=cs.noise_dx,
+            meta={"sensors": {"force": cs.force_sensor, "force_sign": cs.force_sign,
+                              "dx": cs.dx_sensors}}, **info)
+    fsen = _sensor(dataset, run, "force", "m1")
+    asen = _sensor(dataset, run, "acceleration", "m1")
+    if isinstance(band_hz, str) and band_hz == "auto":
+        if asen.noise_rms is None:
+            band_hz = None
+        else:
+            try:
+                scale = np.sqrt(2.0) if kind == "mdof" else 1.0
+                band_hz = auto_band(run.plus_x(asen.name), fs, scale * asen.noise_rms)
+            except ParameterError:
+                band_hz = None  # noise-dominated run: default band, large noise_ratio
+    mass = dataset.rig.m1_kg if m1 is None else m1
+    if mass is None:
+        raise DatasetFormatError("dataset.toml", "rig.m1_kg", "the isolated mass m1 (kg) "
+                                 "for G = f1 - m1 a1 (or pass m1=)")
+    f = run.plus_x(fsen.name)
+    a1 = run.plus_x(asen.name)
+    meta = {"sensors": {"force": fsen.name, "accel_m1": asen.name}}
+    if kind == "sdof":
+        base = _sensor(dataset, run, "acceleration", "base", required=False)
+        if base is not None:  # relative motion over a moving base; G still from m1's row
+            meta["sensors"]["accel_base"] = base.name
+            # the band ("auto" above: from m1's acceleration) is shared by G and dx
+            x, v, _ = band_integrate(a1 - run.plus_x(base.name), fs, _band(fs, band_hz))
+            out = sdof_restoring_force(f, a1, fs, mass, band_hz=band_hz, edge_s=edge_s,
+                                       noise_force=fsen.noise_rms,
+                                       noise_accel=asen.noise_rms, meta=meta, **info)
+            return replace(out, dx=x, dv=v, sigma_dx=out.sigma_dx * np.sqrt(2),
+                           sigma_dv=out.sigma_dv * np.sqrt(2))
+        return sdof_restoring_force(f, a1, fs, mass, band_hz=band_hz, edge_s=edge_s,
+                                    noise_force=fsen.noise_rms, noise_accel=asen.noise_rms,
+                                    meta=meta, **info)
+    beams = [s for s in dataset.sensors if s.quantity == "acceleration" and s.at == "beam"]
+    if not beams:
+        raise DatasetFormatError(run.file, None, "at least one acceleration sensor at 'beam' "
+                                 "for the m.d.o.f. relative displacement")
+    meta["sensors"]["accel_beam"] = [s.name for s in beams]
+    ab = np.stack([run.plus_x(s.name) for s in beams])
+    return mdof_restoring_force(f, a1, ab, [s.location_m for s in beams],
+                                dataset.rig.isolator.location_m, fs, mass, band_hz=band_hz,
+                                beam_at=beam_at, noise_force=fsen.noise_rms,
+                                noise_accel=asen.noise_rms, edge_s=edge_s, meta=meta, **info)
+
