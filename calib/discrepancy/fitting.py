@@ -94,10 +94,11 @@ def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int) -> list:
     return [th[i] for i in order]
 
 
-def _proposal(tz, zmap, H, rng, n_draws, n_max, n_min, df=5.0):
+def _proposal(tz, zmap, H, rng, n_draws, n_max, n_min, df=5.0, lp_map=None):
     """Multivariate-t (df) Laplace proposal at ``zmap`` with covariance -H^-1, PSIS
     weights; adaptive size: ``n_min`` draws first, doubled (up to ``n_max``) while the
-    Pareto k > 0.7 or the importance ESS < n_draws / 2.
+    Pareto k > 0.7 or the importance ESS < n_draws / 2; not past a batch with a draw
+    above ``lp_map`` (the log target at the "mode"): the caller restarts from that draw.
 
     Why adaptive: with k <= 0.7 the PSIS estimate has converged at these sizes (Vehtari
     et al. 2024, "Pareto smoothed importance sampling"), and an ESS of n_draws / 2 keeps
@@ -135,7 +136,10 @@ def _proposal(tz, zmap, H, rng, n_draws, n_max, n_min, df=5.0):
         p /= p.sum()
         ess = 1.0 / float(np.sum(p * p))
         n = z.shape[0]
-        if (float(khat) <= 0.7 and ess >= 0.5 * n_draws) or n >= n_max:
+        above = lp_map is not None and float(np.max(tgt)) > lp_map + 1e-6
+        if above or (float(khat) <= 0.7 and ess >= 0.5 * n_draws) or n >= n_max:
+            # above: a draw beats the "mode": the caller restarts the optimiser from it,
+            # so more draws around the wrong centre would be wasted
             return z, tgt, ll, L, lw, float(khat), p, ess
         m = min(n, n_max - n)  # double the draws
 
@@ -184,7 +188,9 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
         # point (L-BFGS-B) has none: the cross stencil at the default step
         H = best.H if best.H is not None else hessian(tz, zmap)
         z, tgt, ll_z, L, lw, khat, p, ess = _proposal(tz, zmap, H, rng, n_draws,
-                                                      n_proposal, n_proposal_min)
+                                                      n_proposal, n_proposal_min,
+                                                      lp_map=-best.f if attempt < 2
+                                                      else None)
         k = int(np.argmax(tgt))
         # guard: a proposal above the "MAP" means the optimiser stopped early; restart
         # from it (at most twice) so that the Laplace centre is the mode
