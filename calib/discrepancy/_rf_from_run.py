@@ -74,12 +74,24 @@ def _have(dataset) -> str:
         or "no sensors"
 
 
-def component_signals(dataset, run) -> ComponentSignals:
+def _noise_of(dataset, noise_rms):
+    """sensor -> noise r.m.s.: the declared ``noise_rms`` unless ``noise_rms`` (a dict
+    {sensor name: r.m.s.}) overrides it."""
+    over = dict(noise_rms or {})
+    names = {s.name for s in dataset.sensors}
+    for k in over:
+        if k not in names:
+            raise ParameterError("noise_rms", "sensor names of the data set ("
+                                 + ", ".join(sorted(names)) + ")", k)
+    return lambda s: over.get(s.name, s.noise_rms)
+
+
+def component_signals(dataset, run, *, noise_rms=None) -> ComponentSignals:
     """G and dx = x_m1 - x_base of one component-test run (module docstring for signs).
 
     Uses the first displacement sensor at "m1" and the first at "base" (either may be
     absent: that side is blocked) and the first force sensor at "m1" (G = -f) or else at
-    "base" (G = +f).
+    "base" (G = +f). ``noise_rms``: {sensor name: r.m.s.} overriding declared noise.
 
     Raises:
         DatasetFormatError: no displacement sensor at "m1" or "base", or no force sensor
@@ -90,6 +102,7 @@ def component_signals(dataset, run) -> ComponentSignals:
         raise DatasetFormatError(run.file, "sensors", "a displacement sensor at 'base' (the "
                                  "imposed motion) or at 'm1' for the component test's "
                                  "relative displacement dx = x_m1 - x_base", _have(dataset))
+    noise_of = _noise_of(dataset, noise_rms)
     fm, fb = _first(dataset, "force", "m1"), _first(dataset, "force", "base")
     fsen, sign = (fm, -1.0) if fm is not None else (fb, 1.0)
     if fsen is None:
@@ -101,11 +114,11 @@ def component_signals(dataset, run) -> ComponentSignals:
     for s, sg in ((xm, 1.0), (xb, -1.0)):
         if s is not None:
             dx = dx + sg * np.asarray(run.plus_x(s.name), dtype=float)
-            noise.append(s.noise_rms)
+            noise.append(noise_of(s))
     noise_dx = None if any(v is None for v in noise) else float(np.hypot.reduce(noise))
     return ComponentSignals(
         G=sign * np.asarray(run.plus_x(fsen.name), dtype=float), dx=np.asarray(dx),
-        noise_force=fsen.noise_rms, noise_dx=noise_dx, force_sensor=fsen.name,
+        noise_force=noise_of(fsen), noise_dx=noise_dx, force_sensor=fsen.name,
         force_sign=sign, dx_sensors={"m1": xm and xm.name, "base": xb and xb.name})
 
 
@@ -118,7 +131,7 @@ def _sensor(dataset, run, quantity, at, *, required=True):
 
 
 def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="nearest",
-                             edge_s=None) -> RestoringForce:
+                             edge_s=None, noise_rms=None) -> RestoringForce:
     """Reconstruct G, dx, dv of one run of an ``isolator-dataset/1`` data set.
 
     Sensors used (sign-corrected to +x): sdof -- force at m1, acceleration at m1 (minus a
@@ -135,6 +148,7 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
             acceleration when its ``noise_rms`` is declared, else -- or when no band
             qualifies, a noise-dominated run -- the default band; check
             ``RestoringForce.noise_ratio``). Component tests: "auto" is the default band.
+        noise_rms: {sensor name: r.m.s. (sensor unit)} overriding the declared noise.
     """
     # imported here: restoring_force re-exports this module's names (no import cycle)
     from .restoring_force import (
@@ -150,8 +164,9 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
     fs = run.sample_rate_hz
     info = dict(excitation=run.excitation, frequency_hz=run.frequency_hz,
                 level_rms_n=run.level_rms_n, name=run.file)
+    noise_of = _noise_of(dataset, noise_rms)
     if kind == "component":
-        cs = component_signals(dataset, run)
+        cs = component_signals(dataset, run, noise_rms=noise_rms)
         return component_restoring_force(
             cs.G, cs.dx, fs, band_hz=None if isinstance(band_hz, str) else band_hz,
             edge_s=edge_s, noise_force=cs.noise_force, noise_displacement=cs.noise_dx,
@@ -160,12 +175,12 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
     fsen = _sensor(dataset, run, "force", "m1")
     asen = _sensor(dataset, run, "acceleration", "m1")
     if isinstance(band_hz, str) and band_hz == "auto":
-        if asen.noise_rms is None:
+        if noise_of(asen) is None:
             band_hz = None
         else:
             try:
                 scale = np.sqrt(2.0) if kind == "mdof" else 1.0
-                band_hz = auto_band(run.plus_x(asen.name), fs, scale * asen.noise_rms)
+                band_hz = auto_band(run.plus_x(asen.name), fs, scale * noise_of(asen))
             except ParameterError:
                 band_hz = None  # noise-dominated run: default band, large noise_ratio
     mass = dataset.rig.m1_kg if m1 is None else m1
@@ -182,12 +197,12 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
             # the band ("auto" above: from m1's acceleration) is shared by G and dx
             x, v, _ = band_integrate(a1 - run.plus_x(base.name), fs, _band(fs, band_hz))
             out = sdof_restoring_force(f, a1, fs, mass, band_hz=band_hz, edge_s=edge_s,
-                                       noise_force=fsen.noise_rms,
-                                       noise_accel=asen.noise_rms, meta=meta, **info)
+                                       noise_force=noise_of(fsen),
+                                       noise_accel=noise_of(asen), meta=meta, **info)
             return replace(out, dx=x, dv=v, sigma_dx=out.sigma_dx * np.sqrt(2),
                            sigma_dv=out.sigma_dv * np.sqrt(2))
         return sdof_restoring_force(f, a1, fs, mass, band_hz=band_hz, edge_s=edge_s,
-                                    noise_force=fsen.noise_rms, noise_accel=asen.noise_rms,
+                                    noise_force=noise_of(fsen), noise_accel=noise_of(asen),
                                     meta=meta, **info)
     beams = [s for s in dataset.sensors if s.quantity == "acceleration" and s.at == "beam"]
     if not beams:
@@ -197,6 +212,6 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
     ab = np.stack([run.plus_x(s.name) for s in beams])
     return mdof_restoring_force(f, a1, ab, [s.location_m for s in beams],
                                 dataset.rig.isolator.location_m, fs, mass, band_hz=band_hz,
-                                beam_at=beam_at, noise_force=fsen.noise_rms,
-                                noise_accel=asen.noise_rms, edge_s=edge_s, meta=meta, **info)
+                                beam_at=beam_at, noise_force=noise_of(fsen),
+                                noise_accel=noise_of(asen), edge_s=edge_s, meta=meta, **info)
 

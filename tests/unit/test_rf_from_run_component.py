@@ -22,7 +22,7 @@ from calib.discrepancy.restoring_force import (
     restoring_force_from_run,
 )
 from sim.dataset import Dataset, Rig, Run, Sensor, read_dataset, write_dataset
-from sim.errors import DatasetFormatError
+from sim.errors import DatasetFormatError, ParameterError
 from sim.integrate import simulate_component
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
@@ -129,6 +129,12 @@ def test_m1_side_displacement_and_either_force_cell(tmp_path, cell_at):
     gain = np.sqrt((W[0] ** 2 + 2 * np.sum(W[1:-1] ** 2) + W[-1] ** 2) / n)
     assert r.sigma_dx == pytest.approx(5e-8 * gain, rel=1e-9)
     assert r.sigma_G == pytest.approx(1e-3 * gain, rel=1e-9)
+    # a caller's noise values override the declared ones, by sensor name
+    r2 = restoring_force_from_run(ds, ds.runs[0], noise_rms={"xb": 6e-8, "fc": 0.0})
+    assert r2.sigma_dx == pytest.approx(np.hypot(6e-8, 4e-8) * gain, rel=1e-9)
+    assert r2.sigma_G == 0.0 and np.array_equal(r2.G, r.G)
+    with pytest.raises(ParameterError, match="noise_rms.*fc, xb, xm"):
+        restoring_force_from_run(ds, ds.runs[0], noise_rms={"x_base": 1e-8})
 
 
 def test_no_usable_displacement_or_force_sensor_is_named():
