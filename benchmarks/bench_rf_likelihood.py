@@ -9,6 +9,10 @@ in the same run (the ratios, not the absolute times, are portable).
 
 Measured (2026-12-13 05:05 UTC, 2 cores shared with other jobs, load average ~4.5):
 linear 0.14 ms, cubic damping 4-9 ms, Maxwell 4.3 ms, Bouc-Wen 6.6 ms per (set x run).
+2026-12-13 07:36 UTC, after the reversal-split RK4 and the DCT-form mirror transforms,
+one pinned core (taskset, NUMBA_NUM_THREADS=1; load ~11), before / after in one process
+(32 sets, min of 4): cubic damping 5.8 / 4.4 ms, Maxwell 2.6 / 3.4 (noise: path
+unchanged), Bouc-Wen 5.2 / 5.8, Berg 38 / 37 (Berg added to this benchmark).
 """
 
 from __future__ import annotations
@@ -22,7 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from calib.likelihood.restoring_force import RestoringForceLikelihood
-from sim.effects import BoucWen, CubicDamping, LinearSpring, Maxwell, ViscousDamper
+from sim.effects import (
+    BergFriction,
+    BoucWen,
+    CubicDamping,
+    LinearSpring,
+    Maxwell,
+    ViscousDamper,
+)
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
 
@@ -41,7 +52,8 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     ref = None
     for label, iso in [("linear", base), ("cubic damping", base + CubicDamping()),
-                       ("Maxwell", base + Maxwell()), ("Bouc-Wen", base + BoucWen())]:
+                       ("Maxwell", base + Maxwell()), ("Bouc-Wen", base + BoucWen()),
+                       ("Berg", base + BergFriction())]:
         lik = RestoringForceLikelihood.from_dataset(ds, iso)
         th = iso.default_theta()
         th[:2] = (81.0e3, 20.0)

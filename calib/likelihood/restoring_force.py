@@ -24,7 +24,8 @@ the slow envelope of dx^2 modulates the stiffness, a misfit of 26 x the noise at
 hidden_polynomial_stiffness plan at its true parameters. Component test: the model is
 driven by the measured displacement itself (all of it). S.d.o.f., stateless laws: the part
 below f_lo is completed from the model's own low-frequency force balance with the measured
-force (:meth:`RestoringForceLikelihood._completed_force`, 2 iterations: misfit 1.07).
+force (:meth:`RestoringForceLikelihood._completed_force`, 2 iterations: misfit 1.07;
+not converged, see the cost paragraph).
 S.d.o.f. with states (Bouc-Wen, Berg, ...): not completed (hysteresis depends on dv, whose
 low-frequency part is small).
 
@@ -79,11 +80,18 @@ how exactly any law can reproduce the measured force at high SNR.
 Invalid sets (out of the isolator's bounds, a MULTIVALUED / DIVERGED / UNSTABLE_STEP
 state integration, non-finite values) give a row of -inf, never NaN.
 
-Cost per parameter set and 32-s, 512-Hz run (benchmarks/bench_rf_likelihood.py; 2 shared
-cores, load ~4.5): LinearSpring + ViscousDamper 0.14-0.3 ms (closed form, fused numba
-kernel); + Maxwell 3-4 ms (frequency domain); + CubicDamping 4-10 ms (compiled law, two
-completion passes: 9 FFTs of 2n points); + Bouc-Wen 3-7 ms (RK4 states, 4 substeps:
-2 substeps change the log-likelihood by ~7 at the hidden_bouc_wen truth, 8 by 0.06).
+Cost per parameter set and 32-s, 512-Hz run (benchmarks/bench_rf_likelihood.py;
+2026-12-13 07:36 UTC, one pinned core, the machine at load ~11): LinearSpring +
+ViscousDamper 0.09 ms (closed form, fused numba kernel); + Maxwell 2.5-3.4 ms (frequency
+domain); + CubicDamping 4.4 ms (compiled law, two completion passes; the mirrored-record
+transforms are n-point DCT/DSTs: 1.33x the former 2n-point FFTs); + Bouc-Wen 5.8 ms;
++ Berg 37 ms (RK4 states, 4 substeps; the kernel calls dominate). Accuracy of the states
+(steps split at velocity reversals, :mod:`sim.integrate.component`): at the
+hidden_bouc_wen truth the per-run log-likelihood at 4 substeps is within 0.003-0.10 of
+its 32-substep limit (0.02-0.38 before the split), 3 substeps within 0.11, 2 within 0.68.
+The quasi-static completion is not converged at 2 iterations for a stiffness law: at the
+hidden_polynomial_stiffness truth, 2 N run, 3 / 5 / 8 iterations raise the log-likelihood
+by 44 / 78 / 97 (hidden_cubic_damping: < 0.09).
 """
 
 from __future__ import annotations

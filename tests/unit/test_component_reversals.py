@@ -107,3 +107,18 @@ def test_mirror_transforms_equal_their_fft_definitions(m):
     ref = sfft.irfft(X, 2 * n, axis=-1)[:, :n]
     np.testing.assert_allclose(_mirror_irfft(X, n), ref, rtol=0,
                                atol=1e-12 * np.abs(ref).max())
+
+
+def test_band_window_in_dct_form_equals_the_mirrored_fft_definition():
+    """_Prepared.band (DCT form) == irfft(W rfft(mirror x))[:n] (band_apply)."""
+    import types
+
+    from calib.discrepancy.restoring_force import band_apply, band_window
+    from calib.likelihood._rf_data import _Prepared
+
+    n = 4096
+    x = np.random.default_rng(1).standard_normal((2, n))
+    _, W2n = band_window(2 * n, FS, (16.0, 200.0))
+    got = _Prepared.band(types.SimpleNamespace(n=n, W2n=W2n), x)
+    ref = band_apply(x, FS, (16.0, 200.0))
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
