@@ -286,7 +286,7 @@ def main(argv=None):
               oversample=a.oversample)
     t0 = time.time()
     new = []
-    with ex:
+    try:
         for _, row in ex.imap_unordered(job, todo):
             row["settings"] = settings
             new.append(row)
@@ -297,6 +297,15 @@ def main(argv=None):
             print(f"[{n_done + len(new):{len(str(n_total))}d}/{n_total} "
                   f"{100 * (n_done + len(new)) / n_total:3.0f}%] {summary_line(row)} "
                   f"| elapsed {_clock(elapsed)}, ETA {_clock(eta)}", flush=True)
+    except KeyboardInterrupt:
+        # stop the running cells at once (closing a pool would wait for them)
+        if isinstance(ex, PoolExecutor):
+            ex.pool.terminate()
+        print(f"interrupted: {n_done + len(new)} of {n_total} cells done"
+              + (f", saved in {path} (--resume continues)" if path else ""), flush=True)
+        raise
+    finally:
+        ex.close()
     want = set(items)
     rows = sorted((r for r in kept + new if (r["effect"], r["seed"]) in want), key=_order)
     if a.ranked:
