@@ -267,7 +267,7 @@ class NewtonResult:
     n_iter: int
 
 
-def newton(target, z0, *, h=1e-3, tol: float = 1e-4, maxiter: int = 12,
+def newton(target, z0, *, h=1e-3, tol: float = 1e-4, maxiter: int = 8,
            fallback: bool = True) -> NewtonResult:
     """Maximise ``log target`` from ``z0`` by damped Newton steps on batched FD derivatives.
 
@@ -288,7 +288,7 @@ def newton(target, z0, *, h=1e-3, tol: float = 1e-4, maxiter: int = 12,
     ``tol`` -- 1e-4: 0.01 sd -- or when a step gained less than ``tol`` in log density
     (a flat, prior-dominated direction: a new element with no effect). ``fallback``:
     when no step improves while lambda^2 is still large (a wall, a non-smooth region),
-    or after ``maxiter`` steps (12: a quadratic region is reached in < 10 from a warm
+    or after ``maxiter`` steps (8: a quadratic region is reached in <= 4 from a warm
     start; more means the Hessian does not describe the target, e.g. Bouc-Wen far from
     its mode), :func:`optimise` continues from the best point.
     """
