@@ -13,8 +13,10 @@
    in ``ModelFit.is_pareto_k``, > 0.7: unreliable) says when it does not. The MAP is
    refined by damped Newton steps on batched finite differences whose last Hessian is
    the Laplace one, and the proposal starts at 400 draws and grows (to ``n_proposal``)
-   only while k > 0.7 or the ESS is low (:mod:`calib.discrepancy.fitting`): a fit costs
-   ~1000-2000 parameter sets instead of an emcee run.
+   only while k > 0.7 or the ESS is low (:mod:`calib.discrepancy.fitting`): a candidate
+   (fit + held-out refit) costs ~900 parameter sets when its Laplace fit is good and
+   2500-6500 when it is not (Bouc-Wen, Maxwell: optimiser rescue, restarts), measured
+   by ``benchmarks/bench_loop_fit_counts.py``; an emcee run costs 10^4-10^5.
 2. **Candidates** (:mod:`calib.discrepancy.candidates`): every evaluable effect of the
    library not in the model (plus the user's and SINDy's), each added to the model and
    re-calibrated warm-started from the current MAP (new parameters from the best two of
