@@ -15,6 +15,8 @@ from collections.abc import Iterable
 import emcee
 import numpy as np
 
+from ._sampling_indep import IndependenceT
+
 __all__: list[str] = []
 
 
@@ -31,6 +33,8 @@ def _fast_moves(moves):
     else:
         ms, w = [moves], [1.0]
     for m in ms:
+        if isinstance(m, IndependenceT):  # the engine runs it with each ensemble's own q
+            continue
         if not (isinstance(m, emcee.moves.RedBlueMove)
                 and type(m).propose is emcee.moves.RedBlueMove.propose):
             return None
@@ -42,7 +46,10 @@ def _fast_moves(moves):
 
 
 class _Walkers:
-    """State of one ensemble in the lock-step engine (coords, log_prob, loglik, RNG)."""
+    """State of one ensemble in the lock-step engine (coords, log_prob, loglik, RNG, and
+    the ensemble's own :class:`IndependenceT` proposal ``indep`` when one is used)."""
+
+    indep = None
 
     def __init__(self, coords, log_prob, loglik, random_state):
         self.coords = np.array(coords, dtype=float)
@@ -104,19 +111,27 @@ def _run_block(walkers, starts, stop, evaluate, moves_cdf, store_blobs):
         for e in active:
             w = walkers[e]
             m = moves[int(cdf.searchsorted(w.rs.random_sample(), side="right"))]
+            if isinstance(m, IndependenceT):  # all walkers in one "split", own q
+                plan[e] = (w.indep, None, np.zeros(nw, dtype=bool), 1)
+                continue
             m.setup(w.coords)
             inds = arange % m.nsplits
             if m.randomize_split:
                 w.rs.shuffle(inds)
-            plan[e] = (m, inds, np.zeros(nw, dtype=bool))
-        for split in range(max(plan[e][0].nsplits for e in active)):
-            todo = [e for e in active if split < plan[e][0].nsplits]
+            plan[e] = (m, inds, np.zeros(nw, dtype=bool), m.nsplits)
+        for split in range(max(plan[e][3] for e in active)):
+            todo = [e for e in active if split < plan[e][3]]
             qs, fs, masks = [], [], []
             for e in todo:
-                w, (m, inds, _) = walkers[e], plan[e]
-                S1 = inds == split
-                sets = [w.coords[inds == j] for j in range(m.nsplits)]
-                q, f = m.get_proposal(sets[split], sets[:split] + sets[split + 1:], w.rs)
+                w, (m, inds, _, ns) = walkers[e], plan[e]
+                if inds is None:  # MHMove.propose: q, factors from the same stream
+                    S1 = np.ones(nw, dtype=bool)
+                    q, f = m.get_proposal(w.coords, w.rs)
+                else:
+                    S1 = inds == split
+                    sets = [w.coords[inds == j] for j in range(ns)]
+                    q, f = m.get_proposal(sets[split], sets[:split] + sets[split + 1:],
+                                          w.rs)
                 qs.append(q)
                 fs.append(f)
                 masks.append(S1)
@@ -127,7 +142,10 @@ def _run_block(walkers, starts, stop, evaluate, moves_cdf, store_blobs):
                 k = q.shape[0]
                 nlp = lp_all[o:o + k]
                 u = w.rs.rand(k)
-                a = f + nlp - w.log_prob[S1] > np.log(u)
+                if plan[e][1] is None:  # emcee's MHMove expression order
+                    a = np.log(u) < nlp - w.log_prob[S1] + f
+                else:
+                    a = f + nlp - w.log_prob[S1] > np.log(u)
                 acc[S1] = a
                 m1 = S1 & acc
                 w.coords[m1] = q[a]

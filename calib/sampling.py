@@ -65,6 +65,7 @@ from ._sampling_convergence import _model_chain as _model_chain
 from ._sampling_eval import _MIN_CHUNK_S as _MIN_CHUNK_S
 from ._sampling_eval import _BatchEval, _cheaper_chunking, _EmceeLogProb
 from ._sampling_eval import _EvalChunk as _EvalChunk
+from ._sampling_indep import IndependenceT, t_mixture
 from ._sampling_start import _BIG as _BIG
 from ._sampling_start import _SERIAL_MAP_S as _SERIAL_MAP_S
 from ._sampling_start import (
@@ -83,8 +84,8 @@ from .posterior import EvalCounts, LogPosterior
 from .reparam import TransformedPosterior
 from .space import ParameterSpace
 
-__all__ = ["SamplingError", "MapResult", "SamplingResult", "find_map", "initial_ball",
-           "sample"]
+__all__ = ["IndependenceT", "SamplingError", "MapResult", "SamplingResult", "find_map",
+           "initial_ball", "sample", "t_mixture"]
 
 
 # --------------------------------------------------------------------------------------
@@ -215,7 +216,13 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
             when the lock-step engine measures one in-process evaluation of a batch below
             ``_MIN_CHUNK_S`` = 10 ms: pickling and IPC would cost more than the model;
             same chains either way).
-        moves: emcee moves (default stretch move).
+        moves: emcee moves (default stretch move), or ``"t-mixture"``
+            (:func:`t_mixture`: :class:`IndependenceT` 0.8 + stretch 0.2). An
+            :class:`IndependenceT` in the list gets one proposal per ensemble, fitted to the
+            start positions and refitted at checks from the ensemble's stored chain
+            (``calib._sampling_indep``); the kept window (burn-in) starts at or after the
+            last refit, so the counted chain has a fixed kernel. The proposals are stored
+            in the HDF5 file (exact resume).
         store_blobs: store pointwise log-likelihoods as blobs (memory: n_obs per state).
         progress: print one status line per check to stderr.
         transform: sampling coordinates (e.g. :class:`calib.reparam.PowerLawPivots`,
@@ -237,8 +244,14 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         n_walkers = max(32, 4 * nd)
         n_walkers += n_walkers % 2
     n_walkers, n_ensembles = int(n_walkers), int(n_ensembles)
-    if n_walkers < 2 * nd or n_walkers % 2:
-        raise ParameterError("n_walkers", f"an even number >= 2 n_free = {2 * nd}", n_walkers)
+    # the stretch move alone needs >= n_free + 1 walkers to leave their span (2 n_free:
+    # emcee's advice); with an independence move in the mix every walker is its own
+    # irreducible chain, so walkers only buy draws per step: 4 (two per half) suffice
+    w_min = 4 if _indep_template(moves if not isinstance(moves, str) else None) is not None \
+        or moves == "t-mixture" else 2 * nd
+    if n_walkers < w_min or n_walkers % 2:
+        raise ParameterError("n_walkers", f"an even number >= {w_min}"
+                             + ("" if w_min == 4 else f" (2 n_free = {2 * nd})"), n_walkers)
     if n_ensembles < 1:
         raise ParameterError("n_ensembles", "at least 1 ensemble", n_ensembles)
     if int(check_every) < 1:
@@ -249,6 +262,13 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         raise ParameterError("pool", "either executor or pool, not both")
     ex = as_executor(executor if executor is not None else pool)
     check_every = int(check_every)
+    if isinstance(moves, str):
+        if moves != "t-mixture":
+            raise ParameterError("moves", "emcee moves or 't-mixture'", moves)
+        moves = t_mixture()
+    indep = _indep_template(moves)
+    if indep is not None:
+        indep.check_every = check_every
     target = int(n_steps) if n_steps is not None else int(max_steps)
 
     cfg = {"n_walkers": n_walkers, "n_ensembles": n_ensembles, "names": list(space.names),
@@ -256,6 +276,8 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
            "n_obs": log_post.n_obs}
     if transform is not None:
         cfg["coordinates"] = transform.describe()
+    if indep is not None:
+        cfg["proposal"] = indep.describe()
     lp_z = log_post if transform is None else TransformedPosterior(log_post, transform)
     root = _seed_root(seed)
     counts0 = EvalCounts()
@@ -268,6 +290,9 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
     n_chunks_arg = n_chunks
     n_chunks = max(1, int(n_chunks or ex.n_workers))
     fast = _fast_moves(moves)
+    if indep is not None and fast is None:
+        raise ParameterError("moves", "IndependenceT mixed with emcee red-blue moves only "
+                             "(the lock-step engine runs it)", moves)
     counts_start = EvalCounts(**vars(log_post.counts))
     backends, samplers = [], []
     for e in range(n_ensembles):
@@ -296,7 +321,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         if not np.all(np.isfinite(lp)):
             raise SamplingError(f"ensemble {e}: {np.sum(~np.isfinite(lp))} initial walkers "
                                 f"have a non-finite log posterior", partial=starts[e])
-        if not emcee.ensemble.walkers_independent(starts[e]):
+        if indep is None and not emcee.ensemble.walkers_independent(starts[e]):
             raise ValueError("Initial state has a large condition number. Make sure that "
                              "your walkers are linearly independent for the best "
                              "performance")
@@ -313,6 +338,9 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
             st = states[e] if e in states else backends[e].get_last_sample()
             ll = st.blobs["loglik"] if store_blobs else None
             walkers.append(_Walkers(st.coords, st.log_prob, ll, st.random_state))
+        if indep is not None:
+            for e, w in enumerate(walkers):
+                w.indep = _proposal_for(indep, e, path, states, starts if fresh else None)
         if n_chunks_arg is None and n_chunks > 1:
             n_chunks = _cheaper_chunking(lp_z, n_chunks, walkers)
         evaluate = _BatchEval(lp_z, ex, n_chunks)
@@ -329,6 +357,9 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         """The convergence check at ``cur`` (reads the backends only: thread-safe)."""
         hist = [h for h in hist if h[0] < cur]
         b = _window(cur, hist, burn, burn_tau)
+        # the kept window must not contain steps of an earlier proposal (fixed kernel)
+        if walkers is not None and walkers[0].indep is not None:
+            b = max([b] + [w.indep.floor(cur) for w in walkers])
         tau = np.array([_tau(be, b, transform) for be in backends])
         tmax = _nanmax(tau)
         conv = False
@@ -345,6 +376,8 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
     try:
         while True:
             iters = {int(be.iteration) for be in backends}
+            if indep is not None and len(iters) == 1 and cur > 0 and cur % check_every == 0:
+                _refit(walkers, backends, cur, path)
             if len(iters) == 1 and cur > 0 and (cur % check_every == 0 or cur == target):
                 nxt = min(target, (cur // check_every + 1) * check_every)
                 counts_chk = EvalCounts(**vars(log_post.counts))
@@ -409,6 +442,53 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         counts=counts, seed_entropy=int(root.entropy), map=map_res, backend_path=path,
         has_blobs=bool(store_blobs), transform=transform,
         rhat=last.get("rhat") if converged else None)
+
+
+def _indep_template(moves):
+    """The :class:`IndependenceT` of a moves argument (at most one), or None."""
+    if moves is None or isinstance(moves, emcee.moves.Move):
+        ms = [moves]
+    else:
+        ms = [m[0] if isinstance(m, tuple) else m for m in moves]
+    found = [m for m in ms if isinstance(m, IndependenceT)]
+    if len(found) > 1:
+        raise ParameterError("moves", "at most one IndependenceT move", len(found))
+    return found[0] if found else None
+
+
+def _proposal_attr(e: int) -> str:
+    return f"isocal_proposal_{e}"
+
+
+def _proposal_for(template, e, path, states, starts):
+    """Ensemble e's proposal: stored in the checkpoint (resume), else the template's
+    fixed one, else fitted to the start positions of all ensembles (inflated: the starts
+    are narrower than the posterior)."""
+    m = template.clone()
+    if path is not None and e not in states:
+        st = _read_attrs(path, _proposal_attr(e))[0]
+        if st is not None:
+            m.load(st)
+            return m
+    if m.mean is None:
+        if starts is None:
+            raise SamplingError(f"ensemble {e}: the checkpoint holds no proposal to resume")
+        # all ensembles' starts pooled: a few walkers cannot estimate a covariance; the
+        # start is common anyway (each ensemble's own chain refits it from then on)
+        m.fit(starts, fitted_at=0, inflate=template.init_inflate)
+    if path is not None:
+        _write_attrs(path, **{_proposal_attr(e): m.state()})
+    return m
+
+
+def _refit(walkers, backends, cur, path):
+    """Refit each ensemble's proposal on its stored chain [cur / 2, cur) (walkers'
+    coordinates) unless the checkpoint already holds the fit at ``cur``."""
+    for e, w in enumerate(walkers):
+        if w.indep.due(cur):
+            w.indep.refit(backends[e].get_chain(discard=cur // 2), cur)
+            if path is not None:  # also a "settled" decision: a resume must not redo it
+                _write_attrs(path, **{_proposal_attr(e): w.indep.state()})
 
 
 def _diff(a: EvalCounts, b: EvalCounts) -> EvalCounts:
