@@ -13,6 +13,10 @@ linear 0.14 ms, cubic damping 4-9 ms, Maxwell 4.3 ms, Bouc-Wen 6.6 ms per (set x
 one pinned core (taskset, NUMBA_NUM_THREADS=1; load ~11), before / after in one process
 (32 sets, min of 4): cubic damping 5.8 / 4.4 ms, Maxwell 2.6 / 3.4 (noise: path
 unchanged), Bouc-Wen 5.2 / 5.8, Berg 38 / 37 (Berg added to this benchmark).
+07:56 UTC, Berg by its closed-form path kernel (same pinned set-up, load ~9.5): Berg 2.0
+ms per (set x run) in the likelihood (x8 the linear closed form; the rest is the per-set
+band / DFT work), the force alone 0.155 ms per set vs 33.7 ms by RK4 (x217, min of 3,
+interleaved), max |difference| 3.6e-6 of max |G| (RK4's error at 4 substeps).
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from sim.effects import (
     Maxwell,
     ViscousDamper,
 )
+from sim.integrate.component import component_force_batch
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
 
@@ -66,6 +71,21 @@ def main(argv=None):
         ref = ms if ref is None else ref
         print(f"{label:14s} {lik.runs[0].rf.n} samples: {ms:7.3f} ms per (set x run) "
               f"(x{ms / ref:5.1f} the closed form), finite rows {np.isfinite(ll).all()}")
+    # the model-force kernel alone on the run's motion: Berg by its closed-form path
+    # kernel vs RK4 on its states (min of 3 repeats each, interleaved)
+    rf = lik.runs[0].rf
+    t_pk, G_pk = {True: np.inf, False: np.inf}, {}
+    for _ in range(3):
+        for pk in (True, False):
+            component_force_batch(iso, T[:2], rf.dx, rf.dv, rf.fs_hz, path_kernels=pk)
+            t0 = time.perf_counter()
+            G, st, _ = component_force_batch(iso, T, rf.dx, rf.dv, rf.fs_hz,
+                                             path_kernels=pk)
+            t_pk[pk] = min(t_pk[pk], (time.perf_counter() - t0) / a.sets * 1e3)
+            G_pk[pk] = G
+    print(f"Berg force alone ({rf.dx.size} samples): closed form {t_pk[True]:.3f} ms, RK4 "
+          f"{t_pk[False]:.3f} ms per set (x{t_pk[False] / t_pk[True]:.1f}); max |diff| / "
+          f"max |G| {np.max(np.abs(G_pk[False] - G_pk[True])) / np.max(np.abs(G)):.1e}")
 
 
 if __name__ == "__main__":

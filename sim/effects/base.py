@@ -33,6 +33,25 @@ Elements without events return the shared no-op ``no_events`` (always False), so
 integrator may call ``isolator.event_kernel()`` unconditionally (or skip it when
 ``isolator.has_events`` is False).
 
+Optional capability, *path kernel* (``Element.path_kernel()``, None by default): a
+rate-independent element whose states are a function of the path of dx alone (Berg
+friction) may give its force under an imposed motion in closed form, without integrating
+its states. The motion is handed over as its monotone pieces: nodes in time order (the
+samples and the velocity reversals between them, of the interpolant the integrator uses)
+at displacements ``px`` (m), ``pdir`` the sign of dv on the piece that starts at the node
+(+1, -1, 0 at rest or after the last sample), ``pk`` the sample index of a sample node
+(-1 at a reversal):
+
+    path(theta, px, pdir, pk, z, F, KT, Z, store) -> None
+
+It *adds* its force at sample k to F[k] (N) and its static tangent dG/d(dx) (frozen
+states, dv = 0, as ``tangent_kernel``) to KT[k] (N/m), starts from its states z (updated
+in place to the final ones) and, if ``store``, writes its states at sample k to Z[k, :].
+The composite calls it on the element's slices of theta, z and Z (elements of an
+Isolator act in parallel: each one's states depend only on (dx, dv) and its own states,
+see ``sim.effects.composite``), so a component-test integrator may use it for this
+element and integrate only the others (``sim.integrate.component``).
+
 The tangent is the pair of *partial* derivatives of G at frozen internal state z (the
 kernel's own arguments): e.g. a Maxwell element G = k_m (dx - q) has tangent (k_m, 0) and
 a Berg friction element, whose force is its state, has (0, 0).
@@ -337,6 +356,11 @@ class Element(Effect):
     def event_kernel(self):
         """The compiled event kernel ``ev(theta, dx, dv, z) -> bool`` (module docstring)."""
         return no_events
+
+    def path_kernel(self):
+        """The compiled closed-form force along an imposed motion (module docstring), or
+        None (the default: integrators carry the states)."""
+        return None
 
     def apply_events(self, theta, dx, dv, z):
         """numpy face of the event kernel: the updated copy of z (..., n_states)."""

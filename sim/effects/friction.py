@@ -32,6 +32,9 @@ differs from d. Integrators call it after each accepted step (a reversal is then
 to within one step). Within a step whose stages see the new direction before the event
 is applied, the rate uses F_fs = F_f (a branch starting at the current point), which is
 the correct tangent F_f_max / x_2 at a reversal.
+
+Under an imposed motion (component test, restoring-force likelihood) the state equation
+has a closed form between reversals (``path_kernel``: exact, O(1) per sample, no RK4).
 """
 
 from __future__ import annotations
@@ -146,6 +149,67 @@ def _berg_event(theta, dx, dv, z):
     return True
 
 
+@numba.njit(error_model="numpy")
+def _berg_path(theta, px, pdir, pk, z, F, KT, Z, store):
+    """Closed-form Berg force along an imposed motion (path kernel, ``sim.effects.base``).
+
+    On a piece of direction s the state equation is dF/du = F_f_max w^2 / (x_2 D^2) with
+    w = F_f_max - s F (clamped >= 0 as the kernel), D = F_f_max - s F_fs (>= 1e-12 F_f_max)
+    and u the displacement: 1/w grows linearly in s u, so from the point (x_a, F_a) where
+    the branch started, F = F_a + u F_f_max w_a^2 / (x_2 D^2 + s F_f_max w_a u),
+    u = x - x_a (s u >= 0 on the branch: the denominator stays >= x_2 D^2). For
+    F_a = F_fs this is Berg's branch (``berg_branch``). A piece whose direction differs
+    from d applies ``_berg_event`` (F_fs = F, d = s; on the virgin curve d = 0 -> s only)
+    and anchors a new branch at its start. About 10 flops per node, no state integration.
+    """
+    fm = theta[0]
+    x2 = theta[1]
+    fs = z[1]
+    d = z[2]
+    xa = px[0]
+    fa = z[0]
+    s = 0.0  # direction of the current anchored branch (0: none yet, F constant)
+    A = 0.0
+    B = 1.0
+    C = 0.0
+    for n in range(px.shape[0]):
+        if s != 0.0:
+            u = px[n] - xa
+            f = fa + u * A / (B + s * C * u)
+        else:
+            f = fa
+        k = pk[n]
+        if k >= 0:
+            F[k] += f
+            if store:
+                Z[k, 0] = f
+                Z[k, 1] = fs
+                Z[k, 2] = d
+        sn = pdir[n]
+        if sn != 0.0 and sn != s:
+            if d != sn:
+                if d != 0.0:
+                    fs = f
+                d = sn
+            s = sn
+            xa = px[n]
+            fa = f
+            den = fm - s * fs
+            if den < 1e-12 * fm:
+                den = 1e-12 * fm
+            w = fm - s * f
+            if w < 0.0:
+                w = 0.0
+            A = fm * w * w
+            B = x2 * den * den
+            C = fm * w
+    if s != 0.0:
+        u = px[px.shape[0] - 1] - xa
+        z[0] = fa + u * A / (B + s * C * u)
+    z[1] = fs
+    z[2] = d
+
+
 def berg_branch(F_f_max, x_2, F_fs, u):
     """Berg's closed-form branch (N): friction force a signed distance u (m) after a
     reversal at force F_fs (u > 0 increasing, u < 0 decreasing dx). Broadcasts."""
@@ -228,3 +292,6 @@ class BergFriction(Element):
 
     def event_kernel(self):
         return _berg_event
+
+    def path_kernel(self):
+        return _berg_path

@@ -14,7 +14,8 @@ Stateless isolators: G_k = G(dx_k, dv_k) exactly (no integration). With internal
 the state equations z' = zdot(dx(t), dv(t), z) are integrated along the interpolant:
 compiled, classical RK4 with ``substeps`` steps per sample (stable for h |dz'/dz| < 2.78;
 UNSTABLE_STEP above 2.5, checked by finite differences every 16 steps); reference,
-``solve_ivp`` (DOP853, rtol 1e-10) per sample interval. Event kernels (friction memory)
+``solve_ivp`` (DOP853, rtol 1e-10) per piece of a sample interval between velocity
+reversals (the events applied at each piece's start). Event kernels (friction memory)
 run after every step. Compiled: a sample interval containing a velocity reversal (a zero
 of the interpolant's quadratic dv, found in closed form) is split there, the substeps
 shared in proportion to the pieces (at least one each), and the event kernel also runs at
@@ -24,6 +25,16 @@ dx, 16-200 Hz at 512 Hz): Bouc-Wen max |G error| / max |G| vs the reference 5.6e
 substeps (2.8e-4 without the split); Berg friction self-convergence 2.5e-6 at 4 substeps
 (1.6e-3 without). The batch core does not store the states, and the force at a sample
 shares its kernel call with the next interval's first RK4 stage.
+Closed-form elements (compiled, ``path_kernels=True``, the default): an element of a
+standard Isolator with a *path kernel* (``sim.effects.base``; Berg friction) is evaluated
+by it along the monotone pieces of the same interpolant, split at the same reversal
+points (``_path_nodes``, once per motion), and only the other elements' states are
+integrated by RK4; the kernels' forces and static tangents are added before the status
+checks. Elements of an Isolator act in parallel (each kernel sees (dx, dv) and its own
+states only), which is what makes the split exact; any other composition integrates
+everything. Measured 2026-12-13 (32-s 512-Hz run, one pinned core): Berg force 0.155 ms
+per set vs 33.7 ms by RK4; agreement with the reference 3.4e-7 of max |F_f| (rtol 1e-10;
+5e-10 at rtol 1e-13), RK4 converging to it at 4th order.
 MULTIVALUED (static tangent dG/d(dx) < 0 at dv = 0, or |dx| > max_abs_dx) and DIVERGED
 (non-finite force or state) stop the record as in :func:`sim.integrate.simulate`.
 """
@@ -39,6 +50,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from ..errors import ParameterError
+from ._component_paths import _no_paths, _path_nodes, _segments, _Split, _split
 from .api import _force, _isolator, _positive, _thetas, _vector
 from .status import STATUS_MESSAGES, Status
 
@@ -94,7 +106,7 @@ def _stepping(iso, substeps, z0, max_abs_dx):
 
 def simulate_component(isolator, theta, dx, fs_hz, *, dv=None, substeps=None,
                        method="compiled", z0=None, max_abs_dx=None,
-                       rtol=1e-10) -> ComponentSimulation:
+                       rtol=1e-10, path_kernels=True) -> ComponentSimulation:
     """Force of ``isolator`` for the imposed relative displacement ``dx`` (component test).
 
     Args:
@@ -109,6 +121,8 @@ def simulate_component(isolator, theta, dx, fs_hz, *, dv=None, substeps=None,
         z0: (n_states,) initial states (default ``isolator.initial_state()``).
         max_abs_dx: |dx| bound (m) beyond which the record is MULTIVALUED (default none).
         rtol: reference tolerance.
+        path_kernels: compiled: elements with a closed-form path kernel (Berg friction)
+            are evaluated by it, the others integrated (False: RK4 for all).
 
     Returns:
         :class:`ComponentSimulation`.
@@ -136,10 +150,18 @@ def simulate_component(isolator, theta, dx, fs_hz, *, dv=None, substeps=None,
     G = np.zeros(N)
     Z = np.zeros((N, nz))
     if method == "compiled":
-        core = _CORES.get((kern, tan, nz, ev))
-        if core is None:
-            core = _CORES[(kern, tan, nz, ev)] = _make_core(kern, tan, nz, ev)
-        status, n_valid, steps = core(th, x, v, coef, 1.0 / fs, int(m), z0, mdx, G, Z)
+        sp = _split(iso, path_kernels)
+        core = _core_for(sp, store=True)
+        Fp, KTp = np.zeros(N), np.zeros(N)
+        if sp.paths is not None:
+            zp = z0.copy()
+            sp.paths(th, *_path_nodes(x, coef, 1.0 / fs), zp, Fp, KTp, Z, True)
+        Zr = np.zeros((N, max(sp.nz, 1)))
+        status, n_valid, steps = core(th[sp.pcols], x, v, coef, 1.0 / fs, int(m),
+                                      np.ascontiguousarray(z0[sp.zcols]), mdx, G, Zr,
+                                      Fp, KTp)
+        Z[:, sp.zcols] = Zr[:, :sp.nz]
+        Z[int(n_valid):] = 0.0
     else:
         status, n_valid, steps = _reference(kern, tan, ev, nz, th, x, v, pp, t, z0, mdx,
                                             rtol, G, Z)
@@ -154,7 +176,8 @@ def simulate_component(isolator, theta, dx, fs_hz, *, dv=None, substeps=None,
 
 
 def component_force_batch(isolator, thetas, dx, dv, fs_hz, *, substeps=None, z0=None,
-                          max_abs_dx=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                          max_abs_dx=None, path_kernels=True
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched compiled :func:`simulate_component`: many parameter sets, one motion.
 
     The same compiled per-set loop (RK4 states along the cubic Hermite interpolant of
@@ -170,7 +193,8 @@ def component_force_batch(isolator, thetas, dx, dv, fs_hz, *, substeps=None, z0=
             (e.g. the spectral derivative of a band-limited dx).
         fs_hz: sample rate (Hz); substeps: RK4 steps per sample (default 4);
         z0: (n_states,) initial states (default ``isolator.initial_state()``);
-        max_abs_dx: |dx| bound (m) beyond which a set is MULTIVALUED.
+        max_abs_dx: |dx| bound (m) beyond which a set is MULTIVALUED;
+        path_kernels: closed-form path kernels where elements have one (module doc).
 
     Returns:
         (G (n_sets, N) N, status (n_sets,) int ``Status`` codes, n_valid (n_sets,)).
@@ -186,31 +210,56 @@ def component_force_batch(isolator, thetas, dx, dv, fs_hz, *, substeps=None, z0=
     N = x.size
     t = np.arange(N) / fs
     coef = np.ascontiguousarray(CubicHermiteSpline(t, x, v).c.T)
-    kern, tan = iso.kernel(), iso.tangent_kernel()
-    ev = iso.event_kernel() if getattr(iso, "has_events", False) else None
-    key = (kern, tan, nz, ev)
+    sp = _split(iso, path_kernels)
+    key = (sp.kern, sp.tan, sp.nz, sp.ev, sp.paths, nz)
     batch = _BATCHES.get(key)
     if batch is None:
-        batch = _BATCHES[key] = _make_batch(_make_core(kern, tan, nz, ev, store=False), nz)
+        batch = _BATCHES[key] = _make_batch(_core_for(sp, store=False), sp.nz, sp.paths,
+                                            nz)
     n_sets = th.shape[0]
     G = np.zeros((n_sets, N))
     status = np.zeros(n_sets, dtype=np.int64)
     n_valid = np.zeros(n_sets, dtype=np.int64)
-    batch(th, x, v, coef, 1.0 / fs, int(m), z0, mdx, G, status, n_valid)
+    px, pdir, pk = _path_nodes(x, coef, 1.0 / fs) if sp.paths is not None else \
+        (np.zeros(1), np.zeros(1), np.zeros(1, dtype=np.int64))
+    batch(np.ascontiguousarray(th[:, sp.pcols]), th, x, v, coef, 1.0 / fs, int(m),
+          np.ascontiguousarray(z0[sp.zcols]), z0, mdx, px, pdir, pk, G, status, n_valid)
     return G, status, n_valid
 
 
-def _make_batch(core, nz):
+def _core_for(sp: _Split, store: bool):
+    key = (sp.kern, sp.tan, sp.nz, sp.ev, sp.paths is not None, store)
+    core = _CORES.get(key)
+    if core is None:
+        core = _CORES[key] = _make_core(sp.kern, sp.tan, sp.nz, sp.ev, store=store,
+                                        offsets=sp.paths is not None)
+    return core
+
+
+def _make_batch(core, nz, paths, nz_full):
     nzb = max(nz, 1)
+    nzf = max(nz_full, 1)
+    has_path = paths is not None
+    pf = paths if has_path else _no_paths
 
     @njit(cache=False, parallel=True, error_model="numpy")
-    def batch(thetas, x, v, coef, dt, m, z0, max_dx, G, status, n_valid):
+    def batch(th_rest, th_full, x, v, coef, dt, m, z0r, z0f, max_dx, px, pdir, pk, G,
+              status, n_valid):
+        N = x.shape[0]
         Z = np.zeros((1, nzb))  # unused: the core does not store the states
-        for j in prange(thetas.shape[0]):
-            s, nv, _ = core(thetas[j], x, v, coef, dt, m, z0, max_dx, G[j], Z)
+        for j in prange(th_rest.shape[0]):
+            if has_path:
+                Fp = np.zeros(N)
+                KTp = np.zeros(N)
+                pf(th_full[j], px, pdir, pk, z0f.copy(), Fp, KTp, np.zeros((1, nzf)),
+                   False)
+            else:
+                Fp = np.zeros(1)
+                KTp = np.zeros(1)
+            s, nv, _ = core(th_rest[j], x, v, coef, dt, m, z0r, max_dx, G[j], Z, Fp, KTp)
             status[j] = s
             n_valid[j] = nv
-            for k in range(nv, x.shape[0]):
+            for k in range(nv, N):
                 G[j, k] = 0.0
 
     return batch
@@ -224,17 +273,19 @@ def _force_like(name, value):
                              exc.got) from None
 
 
-def _make_core(kern, tan, nz, events, store=True):
+def _make_core(kern, tan, nz, events, store=True, offsets=False):
     """Compiled per-set loop. ``store``: keep the states in Z (the batch does not, so it
-    needs no (N, n_z) scratch per set). The 4 RK4 stages are written out (no per-stage
-    branches), and the force at a sample is evaluated together with the first RK4 stage
-    of the next interval -- the same (dx_k, dv_k, z_k), so one kernel call serves both."""
+    needs no (N, n_z) scratch per set). ``offsets``: add the path kernels' force Fp[k]
+    and static tangent KTp[k] before the status checks (otherwise Fp, KTp are unused).
+    The 4 RK4 stages are written out (no per-stage branches), and the force at a
+    sample is evaluated together with the first RK4 stage of the next interval -- the
+    same (dx_k, dv_k, z_k), so one kernel call serves both."""
     nzb = max(nz, 1)
     has_ev = events is not None
     ev = events if has_ev else _no_event
 
     @njit(cache=False, error_model="numpy")
-    def run(theta, x, v, coef, dt, m, z0, max_dx, G, Z):
+    def run(theta, x, v, coef, dt, m, z0, max_dx, G, Z, Fp, KTp):
         N = x.shape[0]
         z = np.zeros(nzb)
         zt = np.zeros(nzb)
@@ -313,6 +364,9 @@ def _make_core(kern, tan, nz, events, store=True):
             g = kern(theta, x[k], v[k], z, k1)
             have_k1 = True
             kt, ct = tan(theta, x[k], 0.0, z)
+            if offsets:
+                g += Fp[k]
+                kt += KTp[k]
             bad = not (math.isfinite(g) and math.isfinite(kt))
             for i in range(nz):
                 if not math.isfinite(z[i]):
@@ -328,47 +382,6 @@ def _make_core(kern, tan, nz, events, store=True):
         return _OK, N, steps
 
     return run
-
-
-@njit(cache=False, error_model="numpy")
-def _segments(a, b, c, dt, bnd):
-    """Split [0, dt] at the zeros of the velocity a s^2 + b s + c inside it (the
-    reversals of the cubic Hermite dx: hysteresis and friction laws have a kink in dv
-    there, which costs RK4 its order if stepped over). bnd[0..nseg] = the segment ends;
-    returns nseg (1-3). Most intervals have no reversal: decided without a sqrt."""
-    bnd[0] = 0.0
-    v1 = (a * dt + b) * dt + c
-    if c * v1 > 0.0 or (c == 0.0 and v1 == 0.0):
-        # no sign change: two zeros inside only if the vertex lies inside with the
-        # opposite sign
-        if a == 0.0:
-            bnd[1] = dt
-            return 1
-        sv = -0.5 * b / a
-        if not (0.0 < sv < dt) or ((a * sv + b) * sv + c) * (c if c != 0.0 else v1) > 0.0:
-            bnd[1] = dt
-            return 1
-    r1 = -1.0
-    r2 = -1.0
-    if a != 0.0:
-        disc = b * b - 4.0 * a * c
-        if disc > 0.0:
-            q = -0.5 * (b + math.copysign(math.sqrt(disc), b))  # no cancellation
-            r1 = q / a
-            r2 = c / q if q != 0.0 else -1.0
-    elif b != 0.0:
-        r1 = -c / b
-    if r2 < r1:
-        r1, r2 = r2, r1
-    n = 0
-    if 0.0 < r1 < dt:
-        n += 1
-        bnd[n] = r1
-    if 0.0 < r2 < dt and r2 > r1:
-        n += 1
-        bnd[n] = r2
-    bnd[n + 1] = dt
-    return n + 1
 
 
 @njit
@@ -390,14 +403,28 @@ def _reference(kern, tan, ev, nz, theta, x, v, pp, t, z0, max_dx, rtol, G, Z):
     z = z0.copy()
     steps = 0
     run_max = np.maximum(np.abs(z0), 1e-6 * max(float(np.max(np.abs(x))), 1e-300))
+    bnd = np.zeros(4)
     for k in range(N):
         if k > 0 and nz:
-            sol = solve_ivp(rhs, (t[k - 1], t[k]), z, method="DOP853", rtol=rtol,
-                            atol=1e-3 * rtol * run_max)
-            steps += len(sol.t) - 1
-            if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
-                return _DIV, k, steps
-            z = sol.y[:, -1].copy()
+            # pieces between the interpolant's velocity reversals (the kink of |dv|), the
+            # memory events applied at each piece's start with its direction
+            c3, c2, c1, c0 = pp.c[:, k - 1]
+            dt = t[k] - t[k - 1]
+            nseg = _segments(3.0 * c3, 2.0 * c2, c1, dt, bnd)
+            for g in range(nseg):
+                a, b = bnd[g], bnd[g + 1]
+                if ev is not None:
+                    sm = 0.5 * (a + b)
+                    zb[:nz] = z
+                    if ev(theta, float(((c3 * a + c2) * a + c1) * a + c0),
+                          float((3.0 * c3 * sm + 2.0 * c2) * sm + c1), zb):
+                        z = zb[:nz].copy()
+                sol = solve_ivp(rhs, (t[k - 1] + a, t[k - 1] + b), z, method="DOP853",
+                                rtol=rtol, atol=1e-3 * rtol * run_max)
+                steps += len(sol.t) - 1
+                if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+                    return _DIV, k, steps
+                z = sol.y[:, -1].copy()
             if ev is not None:
                 zb[:nz] = z
                 if ev(theta, float(x[k]), float(v[k]), zb):

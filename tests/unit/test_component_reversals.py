@@ -62,11 +62,13 @@ def test_bouc_wen_matches_the_reference_at_four_substeps():
 def test_berg_reversal_memory_converges_fast():
     """Berg friction: the reversal force is set at the exact reversal (event at the
     velocity zero), so the force converges at RK4-like rate in the substeps; with the
-    memory set at step ends only it was 1.6e-3 at 4 substeps."""
+    memory set at step ends only it was 1.6e-3 at 4 substeps. (RK4 path: by default the
+    compiled integrator uses Berg's closed-form path kernel, test_component_path.py.)"""
     dx, dv = _random_motion(1024, 3)
     iso = LinearSpring() + ViscousDamper() + BergFriction()
     th = [81e3, 20.0, 0.05, 2e-5]
-    G = {m: simulate_component(iso, th, dx, FS, dv=dv, substeps=m).G for m in (2, 4, 64)}
+    G = {m: simulate_component(iso, th, dx, FS, dv=dv, substeps=m, path_kernels=False).G
+         for m in (2, 4, 64)}
     sc = np.max(np.abs(G[64]))
     e2, e4 = (np.max(np.abs(G[m] - G[64])) / sc for m in (2, 4))
     assert e4 < 2e-5
