@@ -133,7 +133,7 @@ def _reduced_mcmc(pb, truth, n_steps=200, n_ens=4, n_walkers=32):
     return t_naive, time.perf_counter() - t0
 
 
-def _full(pb, a, reparametrise):
+def _full(pb, a, reparametrise, moves=None):
     """The timed full run: calibrate() with the benchmark's settings -> (result, wall s,
     (CPU s of this process, CPU s of finished worker processes), warnings)."""
     ex = None
@@ -150,7 +150,7 @@ def _full(pb, a, reparametrise):
             t0 = time.perf_counter()
             r = calibrate(pb, d, seed=0, report=False, executor=ex, n_starts=4,
                           n_ensembles=4, n_walkers=32, check_every=a.check_every,
-                          reparametrise=reparametrise)
+                          reparametrise=reparametrise, moves=moves)
             t_full = time.perf_counter() - t0
             cpu = time.process_time() - c0
     finally:
@@ -181,6 +181,9 @@ def main(argv=None) -> int:
     ap.add_argument("--compare-coordinates", action="store_true",
                     help="also run the full calibration sampling (k_d, c, alpha, eps_gamma) "
                          "directly (reparametrise=False) and print its tau per parameter")
+    ap.add_argument("--compare-moves", action="store_true",
+                    help="also run the full calibration with moves='t-mixture' "
+                         "(independence t 0.8 + stretch 0.2, calib._sampling_indep)")
     a = ap.parse_args(argv)
     pb, truth = problem()
     t_vec, t_loop, n = _reduced(pb, truth)
@@ -210,6 +213,18 @@ def main(argv=None) -> int:
         print(f"  same run sampling (k_d, c, alpha, eps_gamma) directly: {d0['n_steps']} "
               f"steps, tau_max {d0['tau_max']:.1f}, {t0_:.1f} s wall, CPU {cpu0[0]:.1f} s")
         _print_tau("  tau per parameter (max over ensembles), direct coordinates:", r0)
+    if a.compare_moves:
+        r1, t1_, cpu1, _ = _full(pb, a, reparametrise=True, moves="t-mixture")
+        d1 = r1.summary["diagnostics"]
+        print(f"  same run, moves='t-mixture': {d1['n_steps']} steps "
+              f"(converged={d1['converged']}), tau_max {d1['tau_max']:.1f}, N/tau "
+              f"{d1['n_over_tau']:.1f}, R-hat max {max(d1['r_hat'].values()):.4f}, burn "
+              f"{d1['burn']}, {t1_:.1f} s wall (x{t_full / t1_:.2f} vs stretch), CPU "
+              f"{cpu1[0]:.1f} s")
+        for n_ in pb.space.names:
+            p0, p1 = s["parameters"][n_], r1.summary["parameters"][n_]
+            print(f"    {n_:<10} median stretch {p0['median']:<10.5g} t-mixture "
+                  f"{p1['median']:<10.5g} sd {p0['sd']:<9.3g} {p1['sd']:<9.3g}")
     print(f"  per step (4 ensembles): {1e3 * t_full / d['n_steps']:.2f} ms; naive baseline "
           f"extrapolated to {d['n_steps']} steps: {t_naive * d['n_steps'] / 200:.1f} s "
           f"(x{t_naive * d['n_steps'] / 200 / t_full:.1f} slower than the full run)")

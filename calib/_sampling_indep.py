@@ -16,10 +16,14 @@ balance holds; no adaptive-MCMC ergodicity argument is needed). Refits happen at
 checks at 1, 2, 4, 8, ... check intervals (the window [it / 2, it) doubles, so the fit's
 noise halves each time): always at the first ``n_adapt``, then while the refit would move
 q by more than ``refit_kl`` plus the divergence expected from sampling noise alone
-(symmetrised Kullback-Leibler divergence between the old and new Gaussian fits; noise
-d (d + 3) / N_eff, N_eff = the window's states / its tau: two covariance estimates of
-N_eff independent draws differ by ~d (d + 3) / (2 N_eff) each way); the first refit that
-would not is skipped and q is fixed for good.
+(symmetrised Kullback-Leibler divergence between the old and new Gaussian fits). The
+noise is measured, not assumed: the divergence between the fits of the window's two
+halves, x 3/4 (fits of N/2 and N/2 states differ by ~4 c / N; the old fit (N/2 states,
+the previous window) and the new (N) by ~3 c / N), at least the Gaussian value
+d (d + 3) / N_eff (N_eff = states / tau). Measured because heavy tails and bounds make
+the covariance of a posterior far noisier than the Gaussian formula (the modal-table
+Eq. 8 posterior kept refitting to 1600 steps with the formula alone). The first refit
+that would not move q is skipped and q is fixed for good.
 Why refit at all: a q fitted to a still-expanding ensemble (tight start ball) is too
 narrow, and an independence sampler with a too-narrow q sticks in the tails, so q must
 follow the walkers until their spread has settled. Why stop for good: a noisy fit never
@@ -205,8 +209,8 @@ def _moments(x, inflate: float = 1.0):
 
 
 def _kl_noise(x) -> float:
-    """Symmetrised KL expected between two fits of N_eff independent draws (module doc)
-    for the chain window x (n_steps, n_walkers, d)."""
+    """Symmetrised KL between the old and the new fit expected from noise alone for the
+    chain window x (n_steps, n_walkers, d) (module doc)."""
     from ._sampling_convergence import _integrated_time
 
     x = np.asarray(x, dtype=float)
@@ -215,7 +219,16 @@ def _kl_noise(x) -> float:
         tau = np.nanmax(_integrated_time(x)) if x.shape[0] > 1 else np.nan
     tau = tau if np.isfinite(tau) and tau >= 1.0 else 1.0
     n_eff = x.shape[0] * x.shape[1] / tau
-    return d * (d + 3) / n_eff
+    h = x.shape[0] // 2
+    split = 0.0
+    if h >= 2:
+        m0, c0 = _moments(x[:h])
+        m1, c1 = _moments(x[h:])
+        try:
+            split = 0.75 * _sym_kl(m0, np.linalg.cholesky(c0), m1, c1)
+        except np.linalg.LinAlgError:
+            split = math.inf
+    return max(d * (d + 3) / n_eff, split)
 
 
 def _sym_kl(m0, L0, m1, c1) -> float:

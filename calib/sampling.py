@@ -22,8 +22,10 @@ Design (see also ``calib.diagnostics``):
   lock-step loop (:func:`_lockstep`) that replays ``RedBlueMove.propose`` with each
   ensemble's own random stream (same draws, same order: the chains equal emcee's bit for
   bit) but evaluates the proposals of ALL ensembles of a half-step in ONE vectorised
-  log-posterior call and writes the backends once per ``check_every`` block. Other moves
-  run through ``emcee.EnsembleSampler`` itself.
+  log-posterior call and writes the backends once per ``check_every`` block. It also runs
+  :class:`IndependenceT` (``moves="t-mixture"``; ``calib._sampling_indep``: independence
+  Metropolis with a t proposal fitted per ensemble, tau ~3 instead of the stretch move's
+  ~10 n_free). Other moves run through ``emcee.EnsembleSampler`` itself.
 * Checkpoints: with ``backend_path`` every block of ``check_every`` steps of every
   ensemble is written to one HDF5 file (``emcee.backends.HDFBackend``, group
   ``ensemble_<e>``), including emcee's random state (a run killed inside a block loses
