@@ -87,13 +87,16 @@ _STATELESS: dict = {}
 
 
 def _make_stateless(kern, tan):
+    """Compiled stateless force along per-set motions; ``mean_kt``: also the mean of the
+    tangent dG/d(dx) at the actual (dx, dv) into KT[j] (the quasi-static Jacobian)."""
     @numba.njit(parallel=True, error_model="numpy", cache=False)
-    def run(thetas, x, v, check, max_dx, G, ok):
+    def run(thetas, x, v, check, max_dx, G, ok, mean_kt, KT):
         for j in numba.prange(x.shape[0]):
             z = np.zeros(1)
             zd = np.zeros(1)
             th = thetas[j]
             good = True
+            acc = 0.0
             for k in range(x.shape[1]):
                 g = kern(th, x[j, k], v[j, k], z, zd)
                 G[j, k] = g
@@ -101,9 +104,19 @@ def _make_stateless(kern, tan):
                     kt, _ = tan(th, x[j, k], 0.0, z)
                     if not (kt >= 0.0 and math.isfinite(g)) or abs(x[j, k]) > max_dx:
                         good = False
+                if mean_kt:
+                    acc += tan(th, x[j, k], v[j, k], z)[0]
             ok[j] = good
+            if mean_kt:
+                KT[j] = acc / x.shape[1]
 
     return run
+
+
+def _dct(x, m):
+    """The first m DCT-II coefficients over the last axis (scipy's unnormalised form:
+    ``_mirror_rfft(x, m) = _dct(x, m) e^{i pi k / 2n}``)."""
+    return sfft.dct(np.asarray(x, dtype=float), type=2, axis=-1, workers=-1)[..., :m]
 
 
 def _mirror_rfft(x, m=None):

@@ -14,7 +14,8 @@ Model. The isolator law is evaluated along the *measured* motion: G_model = W(g(
 -- the same band window as the measured force, since a non-linear law puts power out of
 the band (DC, harmonics). States z (Maxwell, Bouc-Wen, Berg, Prony, fractional) are
 integrated along (dx, dv) from rest (:func:`sim.integrate.component.component_force_batch`,
-compiled RK4, ``substeps`` per sample); the start-up transient lies in the discarded ends.
+compiled RK4, ``substeps`` per sample; Berg friction exactly, by its closed-form path
+kernel); the start-up transient lies in the discarded ends.
 An isolator made only of LinearSpring and ViscousDamper terms is evaluated in closed form
 (G_model = k W(dx) + c W(dv), linear in theta: ~0.1 ms per set and 32-s run).
 
@@ -24,8 +25,8 @@ the slow envelope of dx^2 modulates the stiffness, a misfit of 26 x the noise at
 hidden_polynomial_stiffness plan at its true parameters. Component test: the model is
 driven by the measured displacement itself (all of it). S.d.o.f., stateless laws: the part
 below f_lo is completed from the model's own low-frequency force balance with the measured
-force (:meth:`RestoringForceLikelihood._completed_force`, 2 iterations: misfit 1.07;
-not converged, see the cost paragraph).
+force (:meth:`RestoringForceLikelihood._completed_force`: Newton steps to a tolerance in
+noise units; mean |z|^2 at that truth 1.013 over 5804 bins, sd of the mean 0.013).
 S.d.o.f. with states (Bouc-Wen, Berg, ...): not completed (hysteresis depends on dv, whose
 low-frequency part is small).
 
@@ -85,13 +86,18 @@ Cost per parameter set and 32-s, 512-Hz run (benchmarks/bench_rf_likelihood.py;
 ViscousDamper 0.09 ms (closed form, fused numba kernel); + Maxwell 2.5-3.4 ms (frequency
 domain); + CubicDamping 4.4 ms (compiled law, two completion passes; the mirrored-record
 transforms are n-point DCT/DSTs: 1.33x the former 2n-point FFTs); + Bouc-Wen 5.8 ms;
-+ Berg 37 ms (RK4 states, 4 substeps; the kernel calls dominate). Accuracy of the states
++ Berg 37 ms (RK4 states, 4 substeps; the kernel calls dominate); 07:56 UTC, Berg by its
+closed-form path kernel: 2.0 ms (the force itself 0.155 ms). Accuracy of the states
 (steps split at velocity reversals, :mod:`sim.integrate.component`): at the
 hidden_bouc_wen truth the per-run log-likelihood at 4 substeps is within 0.003-0.10 of
 its 32-substep limit (0.02-0.38 before the split), 3 substeps within 0.11, 2 within 0.68.
-The quasi-static completion is not converged at 2 iterations for a stiffness law: at the
-hidden_polynomial_stiffness truth, 2 N run, 3 / 5 / 8 iterations raise the log-likelihood
-by 44 / 78 / 97 (hidden_cubic_damping: < 0.09).
+Quasi-static completion (hidden_polynomial_stiffness truth, 2-N run, 08:05 UTC): the former
+fixed point (contraction 1 - L -> 1 at f_lo, no in-band inertia) gave -33925.4 at 2
+iterations, -33880.5 at 12 and fell again beyond (-33887.4 at 40: a wrong fixed point); the
+Newton completion reaches tol 0.1 in 4 steps (residual / noise 2e5, 3.5e3, 18, 0.17,
+3e-3: contraction ~1e-2), log-likelihood -33874.60 at every tolerance from 1 to 1e-6 (0.04
+from the 2-step value). Cost, 32 sets near truth, one pinned core: 7.7 ms per set
+(4 steps) vs 5.8 capped at 2 steps and 1.4 without completion.
 """
 
 from __future__ import annotations
@@ -111,11 +117,11 @@ from sim.integrate.component import component_force_batch
 from ._rf_data import (
     _STATELESS,
     RFRun,
+    _dct,
     _ll_blocks,
     _make_stateless,
     _mirror,
     _mirror_irfft,
-    _mirror_rfft,
     _Prepared,
     rf_runs_from_dataset,
 )
@@ -136,14 +142,17 @@ class RestoringForceLikelihood(Likelihood):
         substeps: RK4 steps per sample for state-carrying elements (default 4).
         chunk: parameter sets evaluated together (memory ~ chunk x 50 bytes x samples).
         max_abs_dx: |dx| bound (m) beyond which a set is MULTIVALUED (default none).
-        quasi_static: for stateless non-linear isolators, iterations completing the
-            motion below the band from the model's low-frequency force balance
-            (:meth:`_completed_force`; default 2, 0: off; state-carrying isolators: off).
+        quasi_static: for stateless non-linear isolators, the most Newton steps
+            completing the motion below the band from the model's low-frequency force
+            balance (:meth:`_completed_force`; default 12, 0: off; state-carrying
+            isolators: off).
+        quasi_static_tol: its stopping tolerance in noise units of the low-band force
+            balance (default 0.1).
     """
 
     def __init__(self, runs, isolator, *, block_hz: float = 1.0, taper: float = 0.1,
                  substeps: int = 4, chunk: int = 128, max_abs_dx=None,
-                 quasi_static: int = 2):
+                 quasi_static: int = 12, quasi_static_tol: float = 0.1):
         runs = list(runs)
         if not runs or not all(isinstance(r, RFRun) for r in runs):
             raise ParameterError("runs", "a non-empty sequence of RFRun", runs)
@@ -170,6 +179,11 @@ class RestoringForceLikelihood(Likelihood):
             raise ParameterError("runs", "RFRun.raw records for quasi_static > 0 (or "
                                  "quasi_static=0)")
         self._qs_iter = int(quasi_static)
+        if not (quasi_static_tol > 0 and math.isfinite(quasi_static_tol)):
+            raise ParameterError("quasi_static_tol", "a tolerance > 0 in noise units",
+                                 quasi_static_tol)
+        self.quasi_static_tol = float(quasi_static_tol)
+        self.quasi_static_iterations = 0  # Newton steps taken by the last completion
         self._prep = [_Prepared(r, self.block_hz, self.taper) for r in self.runs]
         ks, cs = isolator.linear_indices()
         self._ks, self._cs = list(ks), list(cs)
@@ -293,10 +307,11 @@ class RestoringForceLikelihood(Likelihood):
         b = (s0 * r3 - s1 * r2) / det
         return K + ar[:, None] + 1j * (ai[:, None] + om * b[:, None])
 
-    def _stateless(self, t, x, v, check=True):
+    def _stateless(self, t, x, v, check=True, mean_tangent=False):
         """Force (n, N) of a stateless isolator along per-set motions (n, N) and ok (n,):
         MULTIVALUED (static tangent < 0, or |dx| > max_abs_dx) and non-finite -> False
-        (checked when ``check``). Compiled: the isolator's own kernels, sets in parallel."""
+        (checked when ``check``); with ``mean_tangent`` also the mean dG/d(dx) (n,) along
+        the motion. Compiled: the isolator's own kernels, sets in parallel."""
         kern, tan = self.iso.kernel(), self.iso.tangent_kernel()
         fn = _STATELESS.get((kern, tan))
         if fn is None:
@@ -306,8 +321,10 @@ class RestoringForceLikelihood(Likelihood):
         G = np.empty(x.shape)
         ok = np.ones(x.shape[0], dtype=np.bool_)
         mdx = math.inf if self.max_abs_dx is None else float(self.max_abs_dx)
-        fn(np.ascontiguousarray(t, dtype=float), x, v, bool(check), mdx, G, ok)
-        return G, ok
+        KT = np.zeros(x.shape[0])
+        fn(np.ascontiguousarray(t, dtype=float), x, v, bool(check), mdx, G, ok,
+           bool(mean_tangent), KT)
+        return (G, ok, KT) if mean_tangent else (G, ok)
 
     def _completed_force(self, t, kl, cl, r: int, n_iter: int):
         """Stateless model force along the measured motion completed below the band.
@@ -315,43 +332,92 @@ class RestoringForceLikelihood(Likelihood):
         The motion below f_lo is not measurable, but a non-linear law still feels it (an
         asymmetric stiffness shifts the mean position by ~ -k2 <dx^2> / k_d and the slow
         envelope of dx^2 modulates the stiffness). S.d.o.f.: the missing part x_s (the
-        complement L = 1 - W of the band window below f_lo, DC included) follows from the
-        low-frequency force balance of the model with the measured force,
-        L[m1 a_s + g(dx + x_s, dv + v_s)] = L[f1], solved by ``quasi_static`` Newton-type
-        steps with the linear dynamic stiffness k - m1 w^2 + i w c. Component test: x_s
-        is the measured displacement itself (:meth:`_measured_completion`, for every
-        isolator, with or without states).
+        complement L = 1 - W of the band window below f_lo, DC included) solves the
+        low-frequency force balance of the model with the measured force f1,
+
+            L [f1 - m1 (a_W + a_s) - g(dx + x_s, dv + v_s)] = 0,
+
+        a_W the in-band acceleration (-w^2 dx: in the window's transition lo/2..lo both
+        the measured and the completed motion are present). Unknowns: the m real DCT-II
+        coefficients of x_s below f_lo (the mirrored record's spectrum is real up to a
+        known phase, ``_mirror_rfft``; a complex update would leave that form and drift).
+        Newton steps with the diagonal Jacobian L (k_t - m1 w^2), k_t the law's mean
+        static tangent along the measured motion (Price's theorem, as the BLA). The
+        former update divided by (k - m1 w^2) but not by L: a contraction factor 1 - L,
+        -> 1 towards f_lo, hence the slow, not-converged completion at 2 iterations (and
+        without the in-band inertia it drifted to a wrong fixed point). Now the factor is
+        the neglected coupling (tangent fluctuation, damping: ~1e-2 at the
+        hidden_polynomial_stiffness truth). A set stops when max_k |residual_k| / L_k is
+        below ``quasi_static_tol`` x the noise of that coefficient, sqrt(2n) (sigma_f^2 +
+        W^2 sigma_a^2 |m1 - k / w^2|^2)^(1/2), or after ``n_iter`` steps; a step that
+        raises a set's residual is halved (at most 4 times). Component test: x_s is the
+        measured displacement itself (:meth:`_measured_completion`).
         """
         run, p = self.runs[r], self._prep[r]
         rf = run.rf
         n = rf.n
         f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
         m = int(np.searchsorted(f2, rf.band_hz[0]))  # bins below f_lo: the only ones of x_s
-        f2 = f2[:m]
-        L = 1.0 - p.W2n[:m]
-        iw = 2j * np.pi * f2
-        if p.FL is None or p.FL.shape[0] != m:  # the measured force's part below f_lo
-            p.FL = L * _mirror_rfft(run.raw, m)
-        Fl = p.FL
+        W = p.W2n[:m]
+        L = 1.0 - W
+        w = 2.0 * np.pi * f2[:m]
+        ph = np.exp(1j * np.pi * np.arange(m) / (2 * n))  # DCT-II -> mirrored rfft
+        if p.FL is None or p.FL.shape[0] != m:
+            # constant part of the residual: L [f1 - m1 a_W] (DCT-II coefficients)
+            p.FL = L * (_dct(run.raw, m) + run.m1 * w**2 * _dct(rf.dx, m))
         x, v = rf.dx[None, :], rf.dv[None, :]
-        ks = kl
-        if np.any(kl <= 0):  # no LinearSpring: the law's mean static tangent along dx
-            with np.errstate(all="ignore"):
-                kt = self.iso.tangent(t[:, None, :], x, np.zeros_like(x))[0]
-            ks = np.where(kl > 0, kl, np.nan_to_num(np.mean(kt, axis=-1)))
-        Kd = ks[:, None] - run.m1 * (2 * np.pi * f2) ** 2 + iw * cl[:, None]
-        Kd[np.abs(Kd) == 0] = np.inf  # no static stiffness at all: no completion
-        Xs = np.zeros((t.shape[0], m), complex)
+        ns = t.shape[0]
+        g, ok, kt = self._stateless(t, np.broadcast_to(x, (ns, n)),
+                                    np.broadcast_to(v, (ns, n)), check=True,
+                                    mean_tangent=True)
+        ks = np.where(np.isfinite(kt), kt, kl)
+        Kr = ks[:, None] - run.m1 * w**2
+        Kr[np.abs(Kr) == 0] = np.inf  # no static stiffness at all: no completion
+        upd = L > 1e-12
+        Ld = np.where(upd, L, np.inf)
+        with np.errstate(all="ignore"):
+            amp = np.where(W > 0, np.abs(run.m1 - kl[:, None] / w**2), 0.0)
+        tol = self.quasi_static_tol * np.sqrt(2 * n) * np.sqrt(
+            run.sigma_f**2 + (W * run.sigma_a * amp) ** 2 + 1e-300)
+        A = np.zeros((t.shape[0], m))  # DCT-II coefficients of x_s
+        step = np.zeros_like(A)
+        err = np.full(t.shape[0], np.inf)
+        frac = np.ones(t.shape[0])
+        act = np.arange(t.shape[0])
+        self.quasi_static_iterations = 0
         for it in range(n_iter + 1):
-            # the m low bins zero-padded to the mirrored record's 2n-point spectrum
-            xs = _mirror_irfft(Xs, n) if it else 0.0
-            vs = _mirror_irfft(iw * Xs, n) if it else 0.0
-            g, ok = self._stateless(t, x + xs, v + vs, check=it == n_iter)
-            if it == n_iter:
-                return g, ok
-            Gl = L * _mirror_rfft(g, m)
+            if it:
+                X = A[act] * ph
+                ga, oka = self._stateless(t[act], x + _mirror_irfft(X, n),
+                                          v + _mirror_irfft(1j * w * X, n), check=True)
+                g[act], ok[act] = ga, oka
+            res = p.FL - L * _dct(g[act], m) + run.m1 * w**2 * L * A[act]
             with np.errstate(all="ignore"):
-                Xs = Xs + (Fl - Gl + run.m1 * (2 * np.pi * f2) ** 2 * L * Xs) / Kd
+                e = np.max(np.where(upd, np.abs(res) / (Ld * tol[act]), 0.0), axis=-1)
+            e[~ok[act] | ~np.isfinite(e)] = 0.0  # invalid (-inf anyway): stop it there
+            worse = (e > err[act]) & (frac[act] > 1 / 16)  # overshoot: halve the step
+            if np.any(worse) and it < n_iter:
+                b = act[worse]
+                frac[b] *= 0.5
+                A[b] -= 0.5 * step[b]
+                step[b] *= 0.5
+                keep = ~worse
+                act_next = np.concatenate([act[keep & (e > 1.0)], b])
+            else:
+                keep = np.ones(act.size, bool)
+                act_next = act[e > 1.0]
+            err[act[keep]] = e[keep]
+            stepping = act[keep & (e > 1.0)]
+            if it == n_iter or act_next.size == 0:
+                break
+            with np.errstate(all="ignore"):
+                d = res[keep & (e > 1.0)] / (Ld * Kr[stepping])
+            d[~np.isfinite(d)] = 0.0
+            step[stepping] = frac[stepping, None] * d
+            A[stepping] += step[stepping]
+            act = np.sort(act_next)
+            self.quasi_static_iterations = it + 1
+        self._qs_err = err
         return g, ok
 
     def _measured_completion(self, r: int):

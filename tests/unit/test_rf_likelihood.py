@@ -208,3 +208,34 @@ def test_log_posterior_of_a_model_spec_uses_the_likelihood(linear_lik):
     assert np.isfinite(val[0]) and val[0] > val[1] and val[2] == -np.inf
     assert blobs["loglik"].shape == (3, linear_lik.n_obs)
     assert np.allclose(blobs["loglik"][0].sum(), linear_lik.log_likelihood(TRUE[None])[0])
+
+
+def test_quasi_static_completion_converges_at_a_polynomial_stiffness_truth(tmp_path):
+    """hidden_polynomial_stiffness (k2 = -4e7 N/m^2), its 2-N run: the Newton completion
+    of the motion below the band reaches its tolerance in a few steps, and the run's
+    log-likelihood at truth is then that of the tightly converged completion (before:
+    +44 / +78 / +97 at 3 / 5 / 8 fixed-point iterations, not converged); the residuals
+    at truth are unit complex Gaussian, without the completion they are not."""
+    doc = tomllib.loads((PLANS / "hidden_polynomial_stiffness.toml").read_text())
+    doc["runs"][0]["levels"] = [2.0]
+    plan = Plan.from_dict(doc)
+    ds, _ = simulate_plan(plan, tmp_path / "poly")
+    th = plan.theta[None]
+    lik = RestoringForceLikelihood.from_dataset(ds, plan.isolator)
+    ll = lik.log_likelihood(th)[0]
+    assert 1 <= lik.quasi_static_iterations <= 6
+    tight = RestoringForceLikelihood.from_dataset(ds, plan.isolator, quasi_static=40,
+                                                  quasi_static_tol=1e-4)
+    ll_tight = tight.log_likelihood(th)[0]
+    assert tight.quasi_static_iterations < 40  # converged, not capped
+    assert abs(ll - ll_tight) < 0.05
+    loose = RestoringForceLikelihood.from_dataset(ds, plan.isolator, quasi_static_tol=1.0)
+    assert abs(loose.log_likelihood(th)[0] - ll_tight) < 0.5
+    (z,) = lik.residuals(th).values()
+    a = np.abs(z[0]) ** 2
+    assert abs(a.mean() - 1.0) < 3.0 / np.sqrt(a.size)
+    (z0,) = RestoringForceLikelihood.from_dataset(ds, plan.isolator, quasi_static=0) \
+        .residuals(th).values()
+    assert np.mean(np.abs(z0[0]) ** 2) > 3.0
+    with pytest.raises(ParameterError, match="quasi_static_tol"):
+        RestoringForceLikelihood.from_dataset(ds, plan.isolator, quasi_static_tol=0.0)
