@@ -5,6 +5,11 @@ calibrates every model with: it holds the data set and the likelihood kind and b
 likelihood of any :class:`calib.models.ModelSpec` on all levels or a subset (held-out
 error). :func:`as_spec` / :func:`strip_model_error` turn what a user passes as a model into
 the spec the loop fits; :func:`normalised_errors` is the loop's error measure (1: noise).
+
+``LikelihoodBuilder(..., max_duration_s=T)`` / :meth:`LikelihoodBuilder.shortened` build
+every likelihood from the random runs cut to their first T seconds (an in-memory view of
+the data set, :func:`shortened_dataset`; every level kept): the loop's screen
+(:mod:`calib.discrepancy.loop`, two-stage evaluation).
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from ..problem import CalibrationProblem, load_dataset
 from . import ranking
 
 __all__ = ["as_spec", "strip_model_error", "LikelihoodBuilder", "normalised_errors",
-           "default_likelihood", "reconstructable", "KINDS"]
+           "default_likelihood", "reconstructable", "KINDS", "shortened_dataset"]
 
 
 def as_spec(model) -> ModelSpec:
@@ -59,6 +64,33 @@ def strip_model_error(spec) -> ModelSpec:
 
 
 KINDS = ("restoring-force", "spectral", "modal-table")
+
+
+def shortened_dataset(dataset, duration_s: float):
+    """The data set with every random run cut to its first ``duration_s`` seconds (a view
+    in memory: the arrays are slices, nothing is written).
+
+    Each cut run keeps its level as declared ``level_rms_n`` (the full record's value):
+    the r.m.s. of a shorter record differs slightly, and the levels identify runs in the
+    level split and the reports. Other runs (sweeps, sines) are kept whole: the run-data
+    likelihoods use random runs only, and a cut sweep would contradict its metadata.
+    """
+    ds = load_dataset(dataset)
+    T = float(duration_s)
+    if not (math.isfinite(T) and T > 0):
+        raise ParameterError("max_duration_s", "a record length > 0 (s)", duration_s)
+    runs = []
+    for r in ds.runs:
+        n = int(round(T * r.sample_rate_hz))
+        if r.excitation != "random" or n >= r.n_samples:
+            runs.append(r)
+            continue
+        runs.append(dataclasses.replace(
+            r, data={k: v[:n] for k, v in r.data.items()},
+            extra={k: v[:n] for k, v in r.extra.items()},
+            t_column=None if r.t_column is None else r.t_column[:n],
+            level_rms_n_declared=r.level_rms_n, meta=dict(r.meta)))
+    return dataclasses.replace(ds, runs=tuple(runs), path=ds.path)
 
 
 def _sensor(ds, quantity, at):
@@ -121,10 +153,17 @@ class LikelihoodBuilder:
         options: likelihood options, passed through (restoring-force: band_hz, block_hz,
             ...; spectral: band_hz, nperseg, bin_stride, ...; modal-table: modes,
             band_hz, ...).
+        max_duration_s: cut every random run to its first ``max_duration_s`` seconds
+            before the likelihoods see it (:func:`shortened_dataset`; None: whole
+            records). Not with modal-table data (no records).
     """
 
-    def __init__(self, dataset, likelihood: str | None = None, **options):
+    def __init__(self, dataset, likelihood: str | None = None, *,
+                 max_duration_s: float | None = None, **options):
         self.dataset = load_dataset(dataset)
+        self.max_duration_s = None if max_duration_s is None else float(max_duration_s)
+        if self.max_duration_s is not None:
+            self.dataset = shortened_dataset(self.dataset, self.max_duration_s)
         has_random = any(r.excitation == "random" for r in self.dataset.runs)
         kind = likelihood or default_likelihood(self.dataset)
         if kind not in KINDS:
@@ -138,6 +177,9 @@ class LikelihoodBuilder:
                 raise ParameterError("likelihood", "a data set whose isolator force can be "
                                      f"reconstructed for restoring-force ({why}); use "
                                      "spectral", kind)
+        if kind == "modal-table" and self.max_duration_s is not None:
+            raise ParameterError("max_duration_s", "None with the modal-table likelihood "
+                                 "(a table has no records to shorten)", max_duration_s)
         self.kind = kind
         self.options = options
         self.skipped: dict = {}
@@ -165,7 +207,29 @@ class LikelihoodBuilder:
     def __setstate__(self, st):
         st = dict(st)
         st["dataset"] = load_dataset(st["dataset"])
+        if st.get("max_duration_s") is not None:  # re-cut in the worker (same view)
+            st["dataset"] = shortened_dataset(st["dataset"], st["max_duration_s"])
         self.__dict__.update(st)
+
+    def shortened(self, duration_s: float) -> LikelihoodBuilder | None:
+        """The same builder (kind, options) on the random runs cut to their first
+        ``duration_s`` seconds; None when that cuts nothing (every used record already
+        that short) or for modal-table data. The cut records' likelihoods are built as
+        the full ones (restoring-force: their own automatic band and edges)."""
+        if self.kind == "modal-table":
+            return None
+        full = self.record_seconds()
+        if not any(t > float(duration_s) * (1 + 1e-9) for t in full):
+            return None
+        if self.max_duration_s is not None:  # a cut of the cut view: the shorter one
+            duration_s = min(float(duration_s), self.max_duration_s)
+        # the in-memory data set (a view, no re-reading); pickled by path + the cut
+        return LikelihoodBuilder(self.dataset, self.kind, max_duration_s=duration_s,
+                                 **self.options)
+
+    def record_seconds(self) -> list:
+        """Record length (s) of every random run the likelihoods use."""
+        return [self.dataset.runs[i].duration_s for i in self._random_runs(None)]
 
     def level_split(self):
         """(train, test) level index sets: every other level ascending (lowest and highest

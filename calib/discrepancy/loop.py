@@ -60,6 +60,7 @@ from . import ranking
 from .builder import LikelihoodBuilder, as_spec, normalised_errors, strip_model_error
 from .candidates import Candidate, add_effect, as_candidate, library_candidates, physical_reading
 from .fitting import ModelFit, fit_model, heldout_error, level_trend
+from .screen import ScreenFit, ScreenSettings, choose, fit_screen_current
 
 __all__ = ["as_spec", "ModelFit", "CandidateResult", "Diagnosis", "LikelihoodBuilder", "fit_model",
            "evaluate_candidate", "diagnose", "strip_model_error", "heldout_error",
@@ -68,7 +69,13 @@ __all__ = ["as_spec", "ModelFit", "CandidateResult", "Diagnosis", "LikelihoodBui
 # --------------------------------------------------------------------------------------
 @dataclass
 class CandidateResult:
-    """Evidence for one candidate against the current model (JSON via ``to_dict``)."""
+    """Evidence for one candidate against the current model (JSON via ``to_dict``).
+
+    ``screened``: True when the evidence is the screen's only (cut records, no full fit:
+    ``reason`` says why; never significant, ranked after every fully fitted candidate);
+    ``screen_delta_elpd`` +- ``screen_delta_elpd_se``: the screened evidence of every
+    candidate that went through a screen (NaN otherwise).
+    """
 
     effect: str
     family: str
@@ -89,6 +96,9 @@ class CandidateResult:
     reason: str = ""
     pareto_k_bad: int = 0
     sindy_probability: float | None = None
+    screened: bool = False
+    screen_delta_elpd: float = float("nan")
+    screen_delta_elpd_se: float = float("nan")
     fit: ModelFit | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
@@ -115,22 +125,31 @@ class _EvalCandidate:
     """Picklable: evaluate one candidate against the current fit (executor-mapped)."""
 
     def __init__(self, builder, current: ModelFit, k_se, min_elpd, seed, n_draws,
-                 heldout_before, n_proposal):
+                 heldout_before, n_proposal, starts=None):
         self.builder, self.current = builder, current
         self.k_se, self.min_elpd, self.seed, self.n_draws = k_se, min_elpd, seed, n_draws
         self.heldout_before, self.n_proposal = heldout_before, n_proposal
+        self.starts = starts or {}
 
     def __call__(self, cand: Candidate) -> CandidateResult:
+        kw = {}
+        start = self.starts.get(as_candidate(cand).name)
+        if start is not None:  # only then: without a screen the call is as it was
+            kw["start"] = start
         return evaluate_candidate(self.builder, self.current, cand, k_se=self.k_se,
                                   min_elpd=self.min_elpd, seed=self.seed,
                                   n_draws=self.n_draws, heldout_before=self.heldout_before,
-                                  n_proposal=self.n_proposal)
+                                  n_proposal=self.n_proposal, **kw)
 
 
 def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
                        min_elpd=ranking.MIN_ELPD, seed=0, n_draws=400,
-                       heldout_before=None, n_proposal=2000) -> CandidateResult:
-    """Add ``cand`` to the current model, re-calibrate (warm start), rank against it."""
+                       heldout_before=None, n_proposal=2000,
+                       start: dict | None = None) -> CandidateResult:
+    """Add ``cand`` to the current model, re-calibrate (warm start), rank against it.
+
+    ``start``: the fit's warm start (default the current MAP with the new parameters
+    screened over prior draws; the two-stage loop passes the screened MAP)."""
     cand = as_candidate(cand)
     res = CandidateResult(cand.name, cand.family, cand.evaluable, reason=cand.reason,
                           error_before=current.error, errors_before=current.errors,
@@ -139,8 +158,8 @@ def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
         return res
     try:
         spec = add_effect(current.spec, cand)
-        fit = fit_model(builder, spec, start=current.theta_map, rng=seed, n_draws=n_draws,
-                        n_proposal=n_proposal)
+        fit = fit_model(builder, spec, start=current.theta_map if start is None else start,
+                        rng=seed, n_draws=n_draws, n_proposal=n_proposal)
     except Exception as e:  # noqa: BLE001 - a candidate that cannot be fitted is a finding
         res.evaluable, res.reason = False, f"{type(e).__name__}: {e}"
         return res
@@ -222,9 +241,52 @@ def sindy_probabilities(builder, fit: ModelFit) -> dict:
 
 
 def _rank(results):
-    ev = [r for r in results if r.evaluable]
+    """Fully fitted (best first), then screened-out (by screened delta), then the rest:
+    only a fully fitted candidate can rank first and be selected."""
+    ev = [r for r in results if r.evaluable and not r.screened]
     ev.sort(key=lambda r: -r.delta_elpd)
-    return ev + [r for r in results if not r.evaluable]
+    sc = [r for r in results if r.evaluable and r.screened]
+    sc.sort(key=lambda r: -r.delta_elpd)
+    return ev + sc + [r for r in results if not r.evaluable]
+
+
+def _two_stage(builder, short, current, cands, fn, ex, st, *, seed, n_proposal, k_se,
+               min_elpd, say):
+    """Screen on the cut records, full fits of the kept candidates from their screened
+    MAP (module docstring, "Two-stage evaluation"); None when the current model cannot
+    be fitted on the cut records (the caller evaluates every candidate fully)."""
+    try:
+        cur_s = fit_screen_current(short, current, seed=seed, settings=st,
+                                   n_proposal=n_proposal)
+    except Exception as e:  # noqa: BLE001 - no screen then, never a lost candidate
+        say(f"screen skipped (current model on the cut records: {type(e).__name__}: {e})")
+        return None
+    ev = [c for c in cands if c.evaluable]
+    out = list(ex.map(ScreenFit(short, cur_s, seed, st, n_proposal), ev))
+    fits = {c.name: f for c, (f, _) in zip(ev, out, strict=True) if f is not None}
+    scale = sum(builder.record_seconds()) / sum(short.record_seconds())
+    dec = choose(fits, cur_s, max(scale, 1.0), st, k_se=k_se, min_elpd=min_elpd)
+    full = [c for c in cands if not c.evaluable or c.name not in dec or dec[c.name].kept]
+    fn.starts = {n: fits[n].theta_map for n, x in dec.items() if x.kept}
+    res = list(ex.map(fn, full))
+    for r in res:
+        if r.effect in dec:
+            r.screen_delta_elpd = dec[r.effect].delta_elpd
+            r.screen_delta_elpd_se = dec[r.effect].delta_elpd_se
+    for c in ev:
+        x = dec.get(c.name)
+        if x is None or x.kept:
+            continue
+        f = fits[c.name]
+        res.append(CandidateResult(
+            c.name, c.family, True, delta_elpd=x.delta_elpd, delta_elpd_se=x.delta_elpd_se,
+            error_before=cur_s.error, error_after=f.error, errors_before=cur_s.errors,
+            errors_after=f.errors, params=dict(f.theta_map), reason=x.why, screened=True,
+            screen_delta_elpd=x.delta_elpd, screen_delta_elpd_se=x.delta_elpd_se,
+            pareto_k_bad=f.loo.n_bad_k))
+    say(f"screen ({st.duration_s:g}-s records): {len(full)} of {len(cands)} candidates "
+        "fitted on the full data")
+    return res
 
 
 def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
@@ -232,7 +294,9 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
              min_elpd: float = ranking.MIN_ELPD, max_iterations: int = 3, seed=0,
              n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6,
              model_error: bool = False, sindy: bool | None = None, executor=None,
-             progress=None, **options) -> Diagnosis:
+             progress=None, screen: bool = True, screen_duration_s: float = 8.0,
+             screen_keep: int = 3, screen_margin: float = 2.0,
+             **options) -> Diagnosis:
     """Run the discrepancy loop (module docstring) on a data set.
 
     Args:
@@ -259,6 +323,13 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
             e.g. the paper's Tables 2-3). Default False (module docstring).
         executor: maps the candidate fits (``calib.executors.as_executor``).
         progress: optional callable(str) for status lines.
+        screen: two-stage evaluation (module docstring): candidates fitted first on the
+            random runs cut to their first ``screen_duration_s`` (s), then only the top
+            ``screen_keep`` and those within ``screen_margin`` se of the best screened
+            one (and able to reach significance) on the full data. No screen (the
+            single-stage loop, exactly) when False, with modal-table data, when the
+            records are no longer than ``screen_duration_s`` or at most
+            ``screen_keep`` candidates are evaluable.
         **options: likelihood options (e.g. band_hz, bin_stride, nperseg, modes).
     """
     builder = LikelihoodBuilder(dataset, likelihood, **options)
@@ -287,6 +358,15 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         except Exception as e:  # noqa: BLE001 - the term search is advisory
             sindy_p = {"error": f"{type(e).__name__}: {e}"}
     proposed = [k for k, v in sindy_p.items() if isinstance(v, float) and v >= 0.5]
+    st = ScreenSettings(duration_s=float(screen_duration_s), keep=int(screen_keep),
+                        margin=float(screen_margin))
+    short = None
+    if screen and builder.kind != "modal-table":
+        try:
+            short = builder.shortened(st.duration_s)
+        except Exception as e:  # noqa: BLE001 - e.g. every cut run without a band
+            say(f"no screen: the {st.duration_s:g}-s records give no likelihood "
+                f"({type(e).__name__}: {e})")
     for _ in range(int(max_iterations)):
         lk = builder.kind
         if candidates is None:
@@ -304,7 +384,11 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         if not cands:
             break
         fn = _EvalCandidate(builder, current, k_se, min_elpd, seed, n_draws, ho, n_proposal)
-        res = _rank(ex.map(fn, cands))
+        res = None
+        if short is not None and sum(c.evaluable for c in cands) > st.keep:
+            res = _two_stage(builder, short, current, cands, fn, ex, st, seed=seed,
+                             n_proposal=n_proposal, k_se=k_se, min_elpd=min_elpd, say=say)
+        res = _rank(ex.map(fn, cands) if res is None else res)
         for r in res:
             p = sindy_p.get(r.effect)
             r.sindy_probability = p if isinstance(p, float) else None
@@ -332,5 +416,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                                # runs the likelihood could not use, with the reason: a
                                # user must see what was left out, never lose it silently
                                "skipped_runs": dict(getattr(builder, "skipped", {}) or {}),
-                               "sindy": sindy_p})
+                               "sindy": sindy_p,
+                               "screen": None if short is None else {
+                                   "duration_s": st.duration_s, "keep": st.keep,
+                                   "margin": st.margin, "n_draws": st.n_draws}})
 
