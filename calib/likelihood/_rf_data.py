@@ -19,6 +19,7 @@ from calib.discrepancy.restoring_force import (
     auto_band,
     band_window,
     component_restoring_force,
+    component_signals,
     restoring_force_from_run,
 )
 from sim.errors import DatasetFormatError, ParameterError
@@ -243,17 +244,23 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                                      f"'{at}' for the restoring force")
         return None, 0.0
 
-    fsen, sf = sensor("force", "m1")
     if kind == "component":
-        # restoring_force_from_run wants the displacement at m1; the virtual rig's
-        # component data carry the imposed dx on a sensor at "base" (sim.virtual_rig)
-        xsen, sx = sensor("displacement", "m1", required=False)
-        x_at_base = xsen is None
-        if x_at_base:
-            xsen, sx = sensor("displacement", "base")
+        # the force cell and dx = x_m1 - x_base per run (component_signals: the README's
+        # signs); every sensor used needs its declared (or overridden) noise
+        def declared(name):
+            s = next(s for s in dataset.sensors if s.name == name)
+            sig = over.get(name, s.noise_rms)
+            if sig is None:
+                raise DatasetFormatError(
+                    "dataset.toml", f"sensors[{name}].noise_rms", "the sensor's noise "
+                    "r.m.s. (the restoring-force likelihood's noise model needs it; or "
+                    f"pass noise_rms={{'{name}': value}})", None)
+            return float(sig)
+
         asen = bsen = None
         sa = sb = 0.0
     else:
+        fsen, sf = sensor("force", "m1")
         asen, sa = sensor("acceleration", "m1")
         bsen, sb = sensor("acceleration", "base", required=False)
         sx = 0.0
@@ -287,9 +294,13 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                     skipped[lab] = f"no automatic band: {e}"
                     continue
         try:
-            if kind == "component" and x_at_base:
+            if kind == "component":
+                cs = component_signals(dataset, r, noise_rms=over)
+                sf = declared(cs.force_sensor)
+                sx = math.hypot(*[declared(n) for n in cs.dx_sensors.values()
+                                  if n is not None])
                 rf = component_restoring_force(
-                    r.plus_x(fsen.name), r.plus_x(xsen.name), r.sample_rate_hz,
+                    cs.G, cs.dx, r.sample_rate_hz,
                     band_hz=band, noise_force=sf, noise_displacement=sx, edge_s=edge_s,
                     excitation=r.excitation, frequency_hz=r.frequency_hz,
                     level_rms_n=r.level_rms_n, name=r.file)
@@ -301,7 +312,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                 raise
             skipped[lab] = f"no reconstruction: {e}"
             continue
-        raw = r.plus_x(fsen.name) if kind != "component" else r.plus_x(xsen.name)
+        raw = r.plus_x(fsen.name) if kind != "component" else cs.dx
         out.append(RFRun(lab, rf, kind, m1=float(mass or 0.0), sigma_f=sf, sigma_a=sa,
                          sigma_b=sb, sigma_x=sx, raw=raw))
     if not out:

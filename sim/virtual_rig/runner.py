@@ -224,8 +224,10 @@ def _simulate_run(plan, run, structure, weights, modes):
                  f"at dx = {dx[bad[0]]:.6g} m (Eq. 8 beyond |gamma|_m: the force law is "
                  "no longer single-valued)")
         rec = slice(n_pre, n_pre + r * n, r)
-        sig = {"force": G[rec], ("base", 0): dx[rec], ("base", 1): dv[rec],
-               ("base", 2): wf.ddu[rec]}
+        # the README's component convention: dx = x_m1 - x_base with m1 blocked, so the
+        # driven base moves by -dx; the cell at m1 reads the force on m1 in +x, -G
+        sig = {"force": -G[rec], ("base", 0): -dx[rec], ("base", 1): -dv[rec],
+               ("base", 2): -wf.ddu[rec]}
         for s in plan.sensors:
             data[s.name] = sig["force"] if s.quantity == "force" else \
                 sig[("base", _ORDER[s.quantity])]

@@ -49,24 +49,26 @@ def test_force_is_the_force_law_at_the_imposed_motion_plus_noise(made):
     ds, truth = made
     assert read_dataset(ds.path) == ds
     for run in ds.runs:
-        x, v = run.data["x"], run.data["v"]
-        law = K * x + C * v - GAMMA * x * np.abs(x)
-        e = run.data["f"] - law
+        # README convention: the driven base reads -dx, the cell at m1 reads -G(dx, dv)
+        dx, dv = -run.data["x"], -run.data["v"]
+        law = K * dx + C * dv - GAMMA * dx * np.abs(dx)
+        e = -run.data["f"] - law
         n = e.size
         assert abs(np.mean(e)) < 4 * F_NOISE / math.sqrt(n)
         assert np.std(e) == pytest.approx(F_NOISE, abs=4 * F_NOISE / math.sqrt(2 * n))
     amp = [r.meta.get("amplitude_m") for r in ds.runs]
     assert amp[:2] == [1e-4, 5e-4]
-    assert ds.runs[0].data["x"].max() == pytest.approx(1e-4, rel=1e-3)
+    assert -ds.runs[0].data["x"].min() == pytest.approx(1e-4, rel=1e-3)
 
 
 def test_imposed_motion_is_the_planned_one(made):
     ds, truth = made
     sine, rnd = ds.runs[1], ds.runs[2]
     t = np.arange(sine.n_samples) / FS
-    np.testing.assert_allclose(sine.data["x"], 5e-4 * np.sin(2 * np.pi * 10 * t),
+    # the planned waveform is the isolator's dx; the base sensor reads x_base = -dx
+    np.testing.assert_allclose(-sine.data["x"], 5e-4 * np.sin(2 * np.pi * 10 * t),
                                atol=1e-15)
-    np.testing.assert_allclose(sine.data["v"], 5e-4 * 2 * np.pi * 10 *
+    np.testing.assert_allclose(-sine.data["v"], 5e-4 * 2 * np.pi * 10 *
                                np.cos(2 * np.pi * 10 * t), atol=1e-12)
     assert rnd.rms("x") == pytest.approx(1.5e-4, rel=1e-12)
     assert rnd.meta["level_rms_m"] == 1.5e-4
