@@ -26,7 +26,7 @@ hidden_polynomial_stiffness plan at its true parameters. Component test: the mod
 driven by the measured displacement itself (all of it). S.d.o.f., stateless laws: the part
 below f_lo is completed from the model's own low-frequency force balance with the measured
 force (:meth:`RestoringForceLikelihood._completed_force`: Newton steps to a tolerance in
-noise units; mean |z|^2 at that truth 1.013 over 5804 bins, sd of the mean 0.013).
+noise units; mean |z|^2 at that truth 1.0125 over 5804 bins, sd of the mean 0.013).
 S.d.o.f. with states (Bouc-Wen, Berg, ...): not completed (hysteresis depends on dv, whose
 low-frequency part is small).
 
@@ -95,9 +95,9 @@ Quasi-static completion (hidden_polynomial_stiffness truth, 2-N run, 08:05 UTC):
 fixed point (contraction 1 - L -> 1 at f_lo, no in-band inertia) gave -33925.4 at 2
 iterations, -33880.5 at 12 and fell again beyond (-33887.4 at 40: a wrong fixed point); the
 Newton completion reaches tol 0.1 in 4 steps (residual / noise 2e5, 3.5e3, 18, 0.17,
-3e-3: contraction ~1e-2), log-likelihood -33874.60 at every tolerance from 1 to 1e-6 (0.04
-from the 2-step value). Cost, 32 sets near truth, one pinned core: 7.7 ms per set
-(4 steps) vs 5.8 capped at 2 steps and 1.4 without completion.
+3e-3: contraction ~1e-2), log-likelihood -33872.44 at every tolerance from 1 to 1e-6 (0.04
+from the 2-step value; mean |z|^2 1.0125 over 5804 bins). Cost, 32 sets near truth, one
+pinned core: 7.7 ms per set (4 steps) vs 5.8 capped at 2 steps and 1.4 without completion.
 """
 
 from __future__ import annotations
@@ -114,14 +114,13 @@ from sim.effects.linear import LinearSpring, ViscousDamper
 from sim.errors import ParameterError
 from sim.integrate.component import component_force_batch
 
+from ._rf_completion import completed_force
 from ._rf_data import (
     _STATELESS,
     RFRun,
-    _dct,
     _ll_blocks,
     _make_stateless,
     _mirror,
-    _mirror_irfft,
     _Prepared,
     rf_runs_from_dataset,
 )
@@ -327,98 +326,9 @@ class RestoringForceLikelihood(Likelihood):
         return (G, ok, KT) if mean_tangent else (G, ok)
 
     def _completed_force(self, t, kl, cl, r: int, n_iter: int):
-        """Stateless model force along the measured motion completed below the band.
-
-        The motion below f_lo is not measurable, but a non-linear law still feels it (an
-        asymmetric stiffness shifts the mean position by ~ -k2 <dx^2> / k_d and the slow
-        envelope of dx^2 modulates the stiffness). S.d.o.f.: the missing part x_s (the
-        complement L = 1 - W of the band window below f_lo, DC included) solves the
-        low-frequency force balance of the model with the measured force f1,
-
-            L [f1 - m1 (a_W + a_s) - g(dx + x_s, dv + v_s)] = 0,
-
-        a_W the in-band acceleration (-w^2 dx: in the window's transition lo/2..lo both
-        the measured and the completed motion are present). Unknowns: the m real DCT-II
-        coefficients of x_s below f_lo (the mirrored record's spectrum is real up to a
-        known phase, ``_mirror_rfft``; a complex update would leave that form and drift).
-        Newton steps with the diagonal Jacobian L (k_t - m1 w^2), k_t the law's mean
-        static tangent along the measured motion (Price's theorem, as the BLA). The
-        former update divided by (k - m1 w^2) but not by L: a contraction factor 1 - L,
-        -> 1 towards f_lo, hence the slow, not-converged completion at 2 iterations (and
-        without the in-band inertia it drifted to a wrong fixed point). Now the factor is
-        the neglected coupling (tangent fluctuation, damping: ~1e-2 at the
-        hidden_polynomial_stiffness truth). A set stops when max_k |residual_k| / L_k is
-        below ``quasi_static_tol`` x the noise of that coefficient, sqrt(2n) (sigma_f^2 +
-        W^2 sigma_a^2 |m1 - k / w^2|^2)^(1/2), or after ``n_iter`` steps; a step that
-        raises a set's residual is halved (at most 4 times). Component test: x_s is the
-        measured displacement itself (:meth:`_measured_completion`).
-        """
-        run, p = self.runs[r], self._prep[r]
-        rf = run.rf
-        n = rf.n
-        f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
-        m = int(np.searchsorted(f2, rf.band_hz[0]))  # bins below f_lo: the only ones of x_s
-        W = p.W2n[:m]
-        L = 1.0 - W
-        w = 2.0 * np.pi * f2[:m]
-        ph = np.exp(1j * np.pi * np.arange(m) / (2 * n))  # DCT-II -> mirrored rfft
-        if p.FL is None or p.FL.shape[0] != m:
-            # constant part of the residual: L [f1 - m1 a_W] (DCT-II coefficients)
-            p.FL = L * (_dct(run.raw, m) + run.m1 * w**2 * _dct(rf.dx, m))
-        x, v = rf.dx[None, :], rf.dv[None, :]
-        ns = t.shape[0]
-        g, ok, kt = self._stateless(t, np.broadcast_to(x, (ns, n)),
-                                    np.broadcast_to(v, (ns, n)), check=True,
-                                    mean_tangent=True)
-        ks = np.where(np.isfinite(kt), kt, kl)
-        Kr = ks[:, None] - run.m1 * w**2
-        Kr[np.abs(Kr) == 0] = np.inf  # no static stiffness at all: no completion
-        upd = L > 1e-12
-        Ld = np.where(upd, L, np.inf)
-        with np.errstate(all="ignore"):
-            amp = np.where(W > 0, np.abs(run.m1 - kl[:, None] / w**2), 0.0)
-        tol = self.quasi_static_tol * np.sqrt(2 * n) * np.sqrt(
-            run.sigma_f**2 + (W * run.sigma_a * amp) ** 2 + 1e-300)
-        A = np.zeros((t.shape[0], m))  # DCT-II coefficients of x_s
-        step = np.zeros_like(A)
-        err = np.full(t.shape[0], np.inf)
-        frac = np.ones(t.shape[0])
-        act = np.arange(t.shape[0])
-        self.quasi_static_iterations = 0
-        for it in range(n_iter + 1):
-            if it:
-                X = A[act] * ph
-                ga, oka = self._stateless(t[act], x + _mirror_irfft(X, n),
-                                          v + _mirror_irfft(1j * w * X, n), check=True)
-                g[act], ok[act] = ga, oka
-            res = p.FL - L * _dct(g[act], m) + run.m1 * w**2 * L * A[act]
-            with np.errstate(all="ignore"):
-                e = np.max(np.where(upd, np.abs(res) / (Ld * tol[act]), 0.0), axis=-1)
-            e[~ok[act] | ~np.isfinite(e)] = 0.0  # invalid (-inf anyway): stop it there
-            worse = (e > err[act]) & (frac[act] > 1 / 16)  # overshoot: halve the step
-            if np.any(worse) and it < n_iter:
-                b = act[worse]
-                frac[b] *= 0.5
-                A[b] -= 0.5 * step[b]
-                step[b] *= 0.5
-                keep = ~worse
-                act_next = np.concatenate([act[keep & (e > 1.0)], b])
-            else:
-                keep = np.ones(act.size, bool)
-                act_next = act[e > 1.0]
-            err[act[keep]] = e[keep]
-            stepping = act[keep & (e > 1.0)]
-            if it == n_iter or act_next.size == 0:
-                break
-            with np.errstate(all="ignore"):
-                d = res[keep & (e > 1.0)] / (Ld * Kr[stepping])
-            d[~np.isfinite(d)] = 0.0
-            step[stepping] = frac[stepping, None] * d
-            A[stepping] += step[stepping]
-            act = np.sort(act_next)
-            self.quasi_static_iterations = it + 1
-        self._qs_err = err
-        return g, ok
+        """Stateless model force along the measured motion completed below the band
+        (:func:`calib.likelihood._rf_completion.completed_force`)."""
+        return completed_force(self, t, kl, cl, r, n_iter)
 
     def _measured_completion(self, r: int):
         """Component test: the measured displacement itself (all of it, below and above
