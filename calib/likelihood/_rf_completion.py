@@ -42,8 +42,9 @@ def completed_force(lik, t, kl, cl, r: int, n_iter: int):
     accelerometer noise of dx (it replaces the measured motion by the force-derived
     one) while the unmeasured motion L X is small, and on null data (linear truth,
     8-s runs) completing them cost 14.8 in log-likelihood at the first in-band bin
-    (1e-3: 1.6, 1e-2: 0.16; not understood in detail -- a diagonal treatment of the
-    non-diagonal damping term is a suspect). A set stops when max_k |residual_k| / L_k is
+    (1e-3: 1.6, 1e-2: 0.16; the cause is not understood: not the damping term, which
+    the DCT form does not diagonalise -- without the completed velocity the loss is the
+    same). A set stops when max_k |residual_k| / L_k is
     below ``quasi_static_tol`` x the noise of that coefficient, sqrt(2n) (sigma_f^2 +
     W^2 sigma_a^2 |m1 - k / w^2|^2)^(1/2), or after ``n_iter`` steps; a step that
     raises a set's residual is halved (at most 4 times). Component test: x_s is the
