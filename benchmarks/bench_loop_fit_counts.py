@@ -7,8 +7,16 @@ L-BFGS-B, Nelder-Mead, Hessian, importance proposal, guard restarts), and prints
 candidate table, so that two versions of the fitting code can be compared in sets (which
 do not depend on the machine's load) as well as in seconds.
 
+Two-stage loop (screen on cut records, :mod:`calib.discrepancy.screen`): the screen's
+fits are the phase ``stage1`` (their sets are on records ``screen_duration_s`` long, so
+they are also reported as full-record equivalents, sets x cut / full length).
+``--compare`` runs the loop with and without the screen in the same process on the same
+data set and prints the set and wall-time ratios (both measured in this run) and
+whether the first-ranked candidate and the selection agree.
+
     python benchmarks/bench_loop_fit_counts.py polynomial_stiffness --seed 1 [--json out.json]
         [--n-proposal 800] [--levels 0.1 0.3 0.6 1.0 2.0] [--duration 32]
+        [--no-screen | --compare] [--screen-duration 8]
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from calib import laplace as _lap  # noqa: E402
 from calib import posterior as _post  # noqa: E402
 from calib.discrepancy import fitting as _fit  # noqa: E402
 from calib.discrepancy import loop as _loop  # noqa: E402
+from calib.discrepancy import screen as _screen  # noqa: E402
 
 COUNTS: collections.Counter = collections.Counter()
 CALLS: collections.Counter = collections.Counter()
@@ -73,6 +82,7 @@ def install():
             _wrap(_fit, attr, "proposal")
     _wrap(_lap, "optimise", "lbfgs")  # the fallback inside newton
     _wrap(_loop, "fit_model", "fit")
+    _wrap(_screen, "fit_model", "stage1")  # the screen's fits (cut records)
     _wrap(_loop, "heldout_error", "heldout")
     _wrap(_loop, "sindy_probabilities", "sindy")
     mini = _lap.optimize.minimize
@@ -104,6 +114,51 @@ def install():
     _loop.evaluate_candidate = evaluate_candidate
 
 
+def _run(out, a, screen):
+    """One diagnose call; (diagnosis, seconds, counts) with the counters reset first."""
+    COUNTS.clear()
+    CALLS.clear()
+    t0 = time.perf_counter()
+    d = _loop.diagnose(out, "linear", max_iterations=a.max_iterations, seed=a.seed,
+                       candidates=a.candidates or None,
+                       likelihood="restoring-force", n_draws=a.n_draws,
+                       n_proposal=a.n_proposal, sindy=False, screen=screen,
+                       screen_duration_s=a.screen_duration,
+                       progress=lambda s: print(s, flush=True))
+    return d, time.perf_counter() - t0, collections.Counter(COUNTS), collections.Counter(CALLS)
+
+
+def _print(d, sec, counts, calls, frac):
+    tot = sum(counts.values())
+    s1 = sum(v for k, v in counts.items() if "stage1" in k.split("/"))
+    equiv = tot - s1 + s1 * frac
+    print(f"total sets {tot} in {sec:.0f} s (stage1 {s1} sets on cut records: "
+          f"{equiv:.0f} full-record equivalents)")
+    by_top = collections.Counter()
+    by_kind = collections.Counter()
+    for k, v in sorted(counts.items()):
+        parts = k.split("/")
+        by_top[parts[0] if not parts[0].startswith("cand:") else "candidates"] += v
+        by_kind["/".join(p for p in parts if not p.startswith("cand:"))] += v
+    for k, v in by_top.most_common():
+        print(f"  {k:40s} {v:8d}")
+    for k, v in by_kind.most_common():
+        print(f"    {k:60s} {v:8d}  ({calls.get(k, 0)} calls)")
+    rows = [{"effect": c.effect, "delta_elpd": c.delta_elpd, "se": c.delta_elpd_se,
+             "error_after": c.error_after, "significant": c.significant,
+             "screened": c.screened, "screen_delta_elpd": c.screen_delta_elpd,
+             "heldout_after": c.heldout_after, "pareto_k": (c.fit.is_pareto_k if c.fit else None)}
+            for c in d.candidates if c.evaluable]
+    for r in rows:
+        print(f"  {r['effect']:24s} {r['delta_elpd']:10.1f} +- {r['se']:7.1f}  err "
+              f"{r['error_after']:.3f}  heldout {r['heldout_after']}  k {r['pareto_k']}"
+              f"{'  *' if r['significant'] else ''}{'  (screened out)' if r['screened'] else ''}")
+    return {"total": tot, "stage1": s1, "full_equivalent": equiv, "seconds": sec,
+            "counts": dict(counts), "rows": rows, "baseline_elpd": d.baseline_fit.elpd,
+            "selected": list(d.selected),
+            "first": d.candidates[0].effect if d.candidates else None}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("effect")
@@ -115,6 +170,12 @@ def main(argv=None):
     ap.add_argument("--json")
     ap.add_argument("--candidates", nargs="*", help="default: the library")
     ap.add_argument("--dataset", help="reuse a simulated data set directory")
+    ap.add_argument("--max-iterations", type=int, default=1)
+    ap.add_argument("--screen-duration", type=float, default=8.0)
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--no-screen", action="store_true", help="the single-stage loop")
+    g.add_argument("--compare", action="store_true",
+                   help="screen and no screen in this run: set and time ratios")
     a = ap.parse_args(argv)
     install()
     from sim.virtual_rig import simulate_plan
@@ -131,37 +192,26 @@ def main(argv=None):
             if a.duration:
                 doc["runs"][0]["duration_s"] = a.duration
             simulate_plan(Plan.from_dict(doc), out)
-        t0 = time.perf_counter()
-        d = _loop.diagnose(out, "linear", max_iterations=1, seed=a.seed,
-                           candidates=a.candidates or None,
-                           likelihood="restoring-force", n_draws=a.n_draws,
-                           n_proposal=a.n_proposal, sindy=False,
-                           progress=lambda s: print(s, flush=True))
-        sec = time.perf_counter() - t0
-    tot = sum(COUNTS.values())
-    print(f"total sets {tot} in {sec:.0f} s")
-    by_top = collections.Counter()
-    by_kind = collections.Counter()
-    for k, v in sorted(COUNTS.items()):
-        parts = k.split("/")
-        by_top[parts[0] if not parts[0].startswith("cand:") else "candidates"] += v
-        by_kind["/".join(p for p in parts if not p.startswith("cand:"))] += v
-    for k, v in by_top.most_common():
-        print(f"  {k:40s} {v:8d}")
-    for k, v in by_kind.most_common():
-        print(f"    {k:60s} {v:8d}  ({CALLS.get(k, 0)} calls)")
-    rows = [{"effect": c.effect, "delta_elpd": c.delta_elpd, "se": c.delta_elpd_se,
-             "error_after": c.error_after, "significant": c.significant,
-             "heldout_after": c.heldout_after, "pareto_k": (c.fit.is_pareto_k if c.fit else None)}
-            for c in d.candidates if c.evaluable]
-    for r in rows:
-        print(f"  {r['effect']:24s} {r['delta_elpd']:10.1f} +- {r['se']:7.1f}  err "
-              f"{r['error_after']:.3f}  heldout {r['heldout_after']}  k {r['pareto_k']}"
-              f"{'  *' if r['significant'] else ''}")
+        from calib.discrepancy.builder import LikelihoodBuilder
+        b = LikelihoodBuilder(out, "restoring-force")
+        sh = b.shortened(a.screen_duration)
+        frac = 1.0 if sh is None else sum(sh.record_seconds()) / sum(b.record_seconds())
+        modes = [True, False] if a.compare else [not a.no_screen]
+        res = {}
+        for m in modes:
+            print(f"=== {'two-stage (screen)' if m else 'single-stage (no screen)'}",
+                  flush=True)
+            res["screen" if m else "no_screen"] = _print(*_run(out, a, m), frac)
+    if a.compare:
+        s, n = res["screen"], res["no_screen"]
+        print(f"no screen / screen: sets {n['total'] / s['total']:.2f}x, full-record "
+              f"equivalents {n['full_equivalent'] / s['full_equivalent']:.2f}x, wall time "
+              f"{n['seconds'] / s['seconds']:.2f}x (same run); first-ranked "
+              f"{s['first']} / {n['first']} ({'same' if s['first'] == n['first'] else 'DIFFER'}),"
+              f" selected {s['selected']} / {n['selected']} "
+              f"({'same' if s['selected'] == n['selected'] else 'DIFFER'})")
     if a.json:
-        Path(a.json).write_text(json.dumps({"total": tot, "seconds": sec,
-                                            "counts": dict(COUNTS), "rows": rows,
-                                            "baseline_elpd": d.baseline_fit.elpd}, indent=1))
+        Path(a.json).write_text(json.dumps(res, indent=1, default=float))
 
 
 if __name__ == "__main__":

@@ -30,6 +30,39 @@
 4. **Iterate**: the best candidate is adopted when significant (``ranking.significant``:
    delta > k se, delta > min_elpd, error falls); repeat until nothing is significant or
    ``max_iterations``.
+5. **Two-stage evaluation** (``screen=True``, default; successive halving,
+   :mod:`calib.discrepancy.screen`). Stage 1 fits the current model and every candidate
+   (MAP + Laplace + LOO, 200 draws, no held-out refit) on the random runs cut in memory
+   to their first ``screen_duration_s`` (8 s; every level kept, so amplitude trends stay
+   visible; :meth:`LikelihoodBuilder.shortened`). Stage 2 fits on the full records, from
+   the screened MAP (Newton: a few steps, no prior-draw screen), the top ``screen_keep``
+   (3) by screened delta ELPD and every other candidate within ``screen_margin`` (2)
+   paired se of the best whose optimistic projection ``r (d + margin se)`` (r = full /
+   cut length) could still pass the significance rule (``> k_se sqrt(r) se`` and
+   ``> min_elpd``). Only stage-2 candidates can rank first or be adopted; the others
+   are reported with their screened evidence (``screened``, ``reason = "screened out:
+   ..."``; ranked after every fully fitted one). A failed screen fit goes to stage 2.
+   *Why it is safe.* The pointwise terms are (nearly) independent spectral blocks whose
+   information grows with the record length T: a real effect's delta ELPD grows ~ T (its
+   misfit per second is fixed), its se ~ sqrt(T), so on the cut (fraction f = 1/r) an
+   effect with full-data z-score z_F has a screened z ~ N(sqrt(f) z_F, 1): smaller, same
+   sign, and its lead over a rival keeps its sign in expectation. The screen drops the
+   true best only when BOTH (a) ``screen_keep`` rivals score above it on the cut records
+   and (b) it trails the best by more than ``margin`` paired se, or its screened z is
+   below ``k_se sqrt(f) - margin`` (-0.5 at f = 1/4). With a non-negative expected lead,
+   (b) needs a noise excursion beyond ``margin`` sd: P <= Phi(-2) = 2.3 % at an effect
+   right at the detection edge (z_F = k_se), far less above it (z_F = 6: Phi(-3.5)),
+   and (a) must happen at the same time; the significance rule alone misses an effect
+   at its edge half the time (z_F = k_se), so the screen adds errors well below the
+   rule's own. It can fail systematically when the evidence is not spread evenly over
+   the record: effects slower than the cut (a relaxation or drift with time constants
+   beyond ~T_s / 4, whose lowest bins a short record does not resolve), non-stationary
+   ones (warming, softening that appears later in the run), or a cut so short that the
+   edges and the automatic band of the restoring-force runs change (then a run may be
+   left out of the screen). Set ``screen_duration_s`` above such time scales, or
+   ``screen=False`` (the single-stage loop, exactly). No screen either with modal-table
+   data, records no longer than the cut, or at most ``screen_keep`` evaluable
+   candidates (nothing to drop).
 
 Likelihoods (:func:`calib.discrepancy.builder.default_likelihood` picks one per data
 set): ``"restoring-force"`` (s.d.o.f./component random runs with force and motion sensors

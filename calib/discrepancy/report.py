@@ -11,6 +11,11 @@ diagnosis.json (keys guaranteed; more may be added, never renamed)::
      "rounds": [[candidate, ...], ...],     # every round's ranking
      "settings": {...}}
 
+Each candidate also carries ``"screened"``: true when its evidence comes from the
+loop's screen only (records cut to ``settings.screen.duration_s``; no full fit, never
+selected, ``reason`` = "screened out: ..."), and ``screen_delta_elpd`` +-
+``screen_delta_elpd_se``, its screened evidence (null without a screen).
+
 ``error`` is the normalised r.m.s. residual over all observables (1.0: at the noise
 level); ``delta_elpd`` +- ``delta_elpd_se`` the paired PSIS-LOO difference candidate -
 current model (:mod:`calib.discrepancy.ranking`). Non-finite numbers are written as null.
@@ -86,6 +91,17 @@ def error_history_svg(iterations, width=520, height=220) -> str:
     return "\n".join(out)
 
 
+def _screen_note(d) -> str:
+    """One paragraph on the loop's screen: record length and the screened-out count."""
+    sc = (d.get("settings") or {}).get("screen")
+    if not sc:
+        return ""
+    n_out = sum(1 for c in d["candidates"] if c.get("screened"))
+    return (f"<p>Screen: candidates first fitted on the random runs cut to "
+            f"{sc.get('duration_s'):g} s; {n_out} screened out (grey: screened evidence "
+            "only, cut records, never selected).</p>")
+
+
 def write_html(diagnosis, path) -> Path:
     """Write the self-contained HTML report; returns the path."""
     d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
@@ -97,9 +113,11 @@ def write_html(diagnosis, path) -> Path:
         params = ", ".join(f"{k} = {v:.4g}" for k, v in (c.get("params") or {}).items()
                            if v is not None)
         rows.append(
-            "<tr><td>{}</td><td><b>{}</b>{}</td><td>{} ± {}</td><td>{} → {}</td>"
+            "<tr{}><td>{}</td><td><b>{}</b>{}</td><td>{} ± {}</td><td>{} → {}</td>"
             "<td>{} → {}</td><td>{}</td><td>{}</td><td>{}</td></tr>".format(
-                i, e(c["effect"]), " ✔" if c.get("significant") else "",
+                ' style="color:#777"' if c.get("screened") else "",
+                i, e(c["effect"]), " ✔" if c.get("significant") else
+                (" (screened out)" if c.get("screened") else ""),
                 _f(c.get("delta_elpd"), "{:.1f}"), _f(c.get("delta_elpd_se"), "{:.1f}"),
                 _f(c.get("error_before")), _f(c.get("error_after")),
                 _f(c.get("heldout_before")), _f(c.get("heldout_after")),
@@ -132,6 +150,7 @@ levels {e(", ".join(f"{x * 1e3:.4g} mN" for x in s.get('levels_rms_n', [])))}.</
 {skipped}<p><b>Selected:</b> {e(sel)}.</p>
 <p>Significance: ΔELPD &gt; {s.get('k_se')} se and ΔELPD &gt; {s.get('min_elpd')} and the
 error falls. Error = normalised r.m.s. residual (1.0 = measurement noise).</p>
+{_screen_note(d)}
 <h2>Error history</h2>{error_history_svg(d['iterations'])}
 <table><tr><th>iteration</th><th>model</th><th>error</th><th>held-out error</th>
 <th>ELPD-LOO</th></tr>{its}</table>
