@@ -71,10 +71,10 @@ class Job:
     """Picklable: one (effect, seed) cell of the matrix."""
 
     def __init__(self, max_iterations=2, n_draws=300, fast=False, likelihood=None,
-                 oversample=16):
+                 oversample=16, screen=True):
         self.max_iterations, self.n_draws = max_iterations, n_draws
         self.fast, self.likelihood = bool(fast), likelihood
-        self.oversample = oversample
+        self.oversample, self.screen = oversample, bool(screen)
 
     def __call__(self, item):
         slug, seed = item
@@ -103,7 +103,8 @@ class Job:
                     opts.pop("band_hz", None)  # the FRF band of the spectral case
                 extra = {**FAST[kind], **FAST_COMMON} if self.fast else {}
                 d = diagnose(out, model, max_iterations=self.max_iterations, seed=seed,
-                             n_draws=self.n_draws, likelihood=kind, **{**opts, **extra})
+                             n_draws=self.n_draws, likelihood=kind,
+                             screen=getattr(self, "screen", True), **{**opts, **extra})
             except Exception as e:  # noqa: BLE001 - a failed cell is a result of the study
                 return {"effect": slug, "seed": seed, "likelihood": kind,
                         "failed": f"{type(e).__name__}: {e}"}
@@ -179,8 +180,11 @@ def ranked_lines(rows) -> str:
 
 def _settings(a) -> dict:
     """The options that change a cell's result (a resumed file must share them)."""
-    return {"max_iterations": a.max_iterations, "fast": bool(a.fast),
-            "likelihood": a.likelihood, "oversample": a.oversample}
+    st = {"max_iterations": a.max_iterations, "fast": bool(a.fast),
+          "likelihood": a.likelihood, "oversample": a.oversample}
+    if not a.no_screen:  # the two-stage loop; rows without the key are single-stage
+        st["screen"] = True
+    return st
 
 
 def _order(row):
@@ -258,6 +262,9 @@ def main(argv=None):
                     help="virtual-rig integration rate / sample rate (default 16: the "
                     "plans' 4 leaves a first-order-hold error that biases c by ~0.1 %%, "
                     "~9 sd of the restoring-force likelihood on 32-s records; 0: the plan's)")
+    ap.add_argument("--no-screen", action="store_true",
+                    help="single-stage loop (every candidate fitted on the full records; "
+                    "the rows of files written before the screen existed)")
     ap.add_argument("--ranked", action="store_true",
                     help="also print the ranked candidates (delta ELPD +- se) of each cell")
     a = ap.parse_args(argv)
@@ -283,7 +290,7 @@ def main(argv=None):
               flush=True)
     ex = PoolExecutor(processes=a.workers) if a.workers > 1 else SerialExecutor()
     job = Job(a.max_iterations, fast=a.fast, likelihood=a.likelihood,
-              oversample=a.oversample)
+              oversample=a.oversample, screen=not a.no_screen)
     t0 = time.time()
     new = []
     try:
