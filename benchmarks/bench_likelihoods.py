@@ -1,42 +1,58 @@
-"""Benchmark: full posteriors with the spectral and time-domain likelihoods on 32-s records.
+"""Benchmark: full posteriors with the spectral and time-domain likelihoods on 32-s records,
+run to the sampler's stopping rule.
 
 Problem: the virtual s.d.o.f. rig with the Eq. 8 isolator (k_d = 81 kN/m, c = 44.6 N s/m,
 alpha = 2, gamma = 1.2e8 N/m^2: ~3 % f_n shift at the top level), five random runs at the
 Table 2 levels, 32 s each at 256 Hz, accelerometer noise 2 mm/s^2.
 
-For each likelihood (the spectral one with both model FRFs, simulated and linearised):
-MAP + Laplace covariance (BFGS in log gamma with batched finite-difference gradients),
-then emcee (one ensemble, started in a ball of half the Laplace sd), timed end to end; the
-posterior medians and sds are printed against the truth. Target: <= 3 min each on 2 cores.
+For each likelihood (spectral linearised -- the default --, time domain at its default
+integration rate, optionally spectral simulated): MAP + Laplace covariance (BFGS in log
+gamma, batched finite differences, over the pool), then ``calib.sampling.sample`` to its
+stopping rule (>= 50 tau past a burn-in of >= 3 tau, tau stable to 5 %, R-hat < 1.01
+across 2 ensembles) in the sampling coordinates of ``calib.reparam`` (as ``calibrate``),
+walkers started from half the Laplace Gaussian. Moves (``--moves``): ``laplace-t-fixed``
+(default) = ``IndependenceT`` whose proposal is the Laplace Gaussian carried to the sampling
+coordinates (t, 5 dof, scale 1.25), fixed for the run, 0.8 + stretch 0.2; ``laplace-t``
+the same, refitted from the chain when off by more than noise; ``t-mixture`` fitted to the
+walkers. Printed: steps, burn, tau_max, N/tau, R-hat, bulk ESS, sets, wall time, and the
+serial cost of one set measured just before (wall / (sets x that) = the parallel factor;
+the portable number under load). Target: <= 3 min each on 2 cores.
 
-Baseline (same run, reduced problem: one level, 2-s record): the naive scalar
-log-probability -- one parameter set at a time, the scipy reference integrator
-(``method="reference"``) -- against the compiled batched simulation of the time-domain
-likelihood; the ratio is printed and used to extrapolate the naive cost of the full run.
+Baselines in the same run: (1) the sampler -- the linearised row again with the stretch
+move alone (2 n_free walkers), same rule; (2) the model -- the naive scalar
+log-probability (one parameter set at a time, scipy reference integrator) against the
+compiled batch on one 2-s level; the naive time-domain posterior is extrapolated as
+(time-domain sets) x (stretch / mixture sets) x (naive cost per set).
 
-Usage: python benchmarks/bench_likelihoods.py [--steps N] [--walkers W]
+Usage: python benchmarks/bench_likelihoods.py [--rows lin,td,sim] [--processes 2]
+[--walkers W] [--moves laplace-t-fixed|laplace-t|t-mixture]
 
-Measured 2026-12-13 06:46 UTC (2 cores, load ~3 from a parallel test run): spectral
-linearised 9.7 s, simulated 169 s; time domain at its default integration rate (auto:
-Richardson, r = 8 and 16) 303 s -- over the 180 s target (it was 128 s at the plain 4x,
-which is biased on converged data); naive scipy baseline 7648x slower per set. These are
-300 fixed steps x 12 walkers, not the 50-tau stopping rule.
+Measured 2026-12-13 (2 cores shared with ~5 agents' jobs, load 9-15 throughout):
+RESULTS
+
+Before (06:46 UTC, load ~3): 300 FIXED steps x 12 walkers, one ensemble, theta sampled
+directly: spectral linearised 9.7 s, simulated 169 s, time domain 303 s -- not posteriors
+by the rule (the stretch move's tau there is ~270: 07:10 UTC run of this script, 2 x 8
+walkers, 5000 steps not converged).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
 
+import emcee
 import numpy as np
 
+from calib.diagnostics import ess, rhat_ensembles
 from calib.laplace import laplace
 from calib.likelihood.spectral import SpectralLikelihood
 from calib.likelihood.timedomain import TimeDomainLikelihood
 from calib.posterior import LogPosterior
-from calib.sampling import initial_ball, sample
+from calib.sampling import IndependenceT, sample
 from calib.space import ParameterSpace
 from sim.effects import Prior, paper_model
 from sim.integrate import simulate
@@ -45,6 +61,7 @@ from sim.virtual_rig import simulate_plan
 TRUTH = {"k_d": 81e3, "c": 44.6, "alpha": 2.0, "gamma": 1.2e8}
 LEVELS = [0.0128, 0.0862, 0.1577, 0.2937, 0.8842]
 NOISE = 2e-3
+M1 = 1.33
 PRIORS = {"k_d": Prior("uniform", (5e4, 1.2e5)), "c": Prior("uniform", (10.0, 100.0)),
           "alpha": Prior("uniform", (1.5, 3.0)), "gamma": Prior("uniform", (0.0, 1e9)),
           "sigma_a1": Prior("halfnormal", (0.01,))}
@@ -52,7 +69,7 @@ PRIORS = {"k_d": Prior("uniform", (5e4, 1.2e5)), "c": Prior("uniform", (10.0, 10
 
 def _plan(duration):
     return {"format": "isocal-rig-plan/1", "name": "bench", "seed": 11,
-            "rig": {"kind": "sdof", "m1_kg": 1.33},
+            "rig": {"kind": "sdof", "m1_kg": M1},
             "isolator": {"effects": ["linear_spring", "viscous_damper",
                                      "power_law_stiffness"], "params": TRUTH},
             "sensors": [{"name": "f1", "quantity": "force", "at": "m1", "noise_rms": 0.0},
@@ -74,7 +91,60 @@ def _map(f, x0, scale):
     return r.x, r.cov, n[0]
 
 
-def _posterior(name, lik, n_walkers, n_steps, seed=0):
+def _pivots(names, x):
+    """calib.reparam's sampling coordinates (as ``calibrate`` uses them): equivalent
+    stiffnesses at the r.m.s. deflections of the linear model (the MAP's k_d, c) at the
+    lowest and highest force level (white force in the plan's band)."""
+    from calib.likelihood.modal_predict import _sdof_variance
+    from calib.reparam import PowerLawPivots
+
+    k, c = x[names.index("k_d")], x[names.index("c")]
+    lo, hi = 0.0, 100.0
+    sig = [np.sqrt(_sdof_variance(k, c, M1, F**2 / (hi - lo), 2 * np.pi * lo,
+                                  2 * np.pi * hi)) for F in (LEVELS[0], LEVELS[-1])]
+    return PowerLawPivots(names.index("k_d"), names.index("alpha"), names.index("gamma"),
+                          float(sig[0]), float(sig[1]), None)
+
+
+def _laplace_t(z, cov, lg, tr, refits):
+    """t-mixture whose independence proposal is the Laplace Gaussian at the MAP carried to
+    the sampling coordinates (cov_z = J cov J^T, J by central differences), refitted
+    from the chain only if it is off by more than sampling noise (n_adapt=0), at most
+    ``refits`` times (0: fixed for the whole run)."""
+    def to_z(u):
+        t = np.array(u, float)
+        t[..., lg] = np.exp(t[..., lg])
+        return tr.to_sampling(t)
+
+    h = 1e-4 * np.sqrt(np.diag(cov))
+    J = np.stack([(to_z(z + h[j] * np.eye(z.size)[j]) - to_z(z - h[j] * np.eye(z.size)[j]))
+                  / (2 * h[j]) for j in range(z.size)], axis=1)
+    return [(IndependenceT(to_z(z), J @ cov @ J.T, n_adapt=0, max_refits=refits), 0.8),
+            (emcee.moves.StretchMove(), 0.2)]
+
+
+def _half_laplace(z, cov, lg, n, rng, lp):
+    """n walkers from the Laplace Gaussian at half its sd, correlations included (as
+    ``calibrate`` starts from half the local Gaussian), in the MAP's coordinates (log
+    gamma), redrawn where the log posterior is not finite."""
+    L = np.linalg.cholesky(0.25 * cov)
+    out = np.empty((n, z.size))
+    todo = np.arange(n)
+    for _ in range(100):
+        t = z + rng.standard_normal((todo.size, z.size)) @ L.T
+        t[:, lg] = np.exp(t[:, lg])
+        ok = np.isfinite(lp.evaluate(t)[0])
+        out[todo[ok]] = t[ok]
+        todo = todo[~ok]
+        if todo.size == 0:
+            return out
+    raise RuntimeError("no finite start positions from the Laplace Gaussian")
+
+
+def _posterior(name, lik, a, moves="t-mixture", ex=None):
+    """MAP + Laplace, then ``calib.sampling.sample`` to its stopping rule (>= 50 tau past a
+    burn-in of >= 3 tau, tau stable, R-hat < 1.01 across ``a.ensembles`` ensembles),
+    walkers started from half the Laplace sd. Returns (wall s, sets evaluated, result)."""
     names = lik.param_names
     truth = np.array([TRUTH.get(n, NOISE / np.sqrt(2)) for n in names])
     lg = np.array([n == "gamma" for n in names])  # MAP in log gamma: straight ridge
@@ -82,7 +152,11 @@ def _posterior(name, lik, n_walkers, n_steps, seed=0):
     def f(z):
         t = np.array(z, float)
         t[:, lg] = np.exp(t[:, lg])
-        return lik.log_likelihood(t)
+        if ex is None or t.shape[0] < 2:
+            return lik.log_likelihood(t)
+        # the FD gradient / Hessian batches over the pool too (the sampler's batches do)
+        return np.concatenate(ex.map(lik.log_likelihood,
+                                     np.array_split(t, min(ex.n_workers, t.shape[0]))))
 
     z0 = np.where(lg, np.log(truth), truth * (1 + 1e-3))
     t0 = time.perf_counter()
@@ -93,22 +167,46 @@ def _posterior(name, lik, n_walkers, n_steps, seed=0):
     sd = np.sqrt(np.diag(cov)) * np.where(lg, x, 1.0)
     space = ParameterSpace([(n, PRIORS[n]) for n in names], order=names)
     lp = LogPosterior(space, lik)
-    init = initial_ball(x, 0.5 * sd, n_walkers, rng=seed, space=space, log_post=lp)[None]
+    nw = a.walkers or 2 * len(names)
+    if moves is None:  # the stretch move alone needs >= 2 n_free walkers (emcee's advice)
+        nw = max(nw, 2 * len(names))
+    init = np.stack([_half_laplace(z, cov, lg, nw, np.random.default_rng(a.seed + e), lp)
+                     for e in range(a.ensembles)])
+    tr = _pivots(names, x)
+    label = moves or "stretch"
+    if moves in ("laplace-t", "laplace-t-fixed"):
+        moves = _laplace_t(z, cov, lg, tr, refits=20 if moves == "laplace-t" else 0)
+    t_set = np.inf  # serial cost of one set at this moment's load (same-run reference)
+    for _ in range(2):
+        t1 = time.perf_counter()
+        lp.evaluate(init[0])
+        t_set = min(t_set, (time.perf_counter() - t1) / nw)
     t1 = time.perf_counter()
-    res = sample(lp, space, n_walkers=n_walkers, n_ensembles=1, n_steps=n_steps,
-                 burn=n_steps // 3, init=init, seed=seed, store_blobs=True)
+    res = sample(lp, space, n_walkers=nw, n_ensembles=a.ensembles, init=init,
+                 seed=a.seed, store_blobs=True, moves=moves, check_every=a.check_every,
+                 max_steps=a.max_steps, executor=ex, transform=tr)
     t_mc = time.perf_counter() - t1
     d = res.flat_samples()
-    print(f"\n{name}: {lik.n_obs} pointwise terms; MAP {t_map:.1f} s ({nfev} batched "
-          f"likelihood calls), "
-          f"emcee {n_walkers} walkers x {n_steps} steps {t_mc:.1f} s "
-          f"(acceptance {np.mean(res.acceptance_fraction):.2f}); total "
-          f"{t_map + t_mc:.1f} s")
+    tmax = float(np.nanmax(res.tau))
+    ch = res.get_chain()
+    rh = np.max(rhat_ensembles(ch))
+    es = np.min(ess(ch))
+    print(f"\n{name} [moves={label}]: {lik.n_obs} pointwise terms; MAP "
+          f"{t_map:.1f} s ({nfev} batched likelihood calls); emcee {a.ensembles} x {nw} "
+          f"walkers: converged={res.converged} at {res.n_steps} steps (burn {res.burn}), "
+          f"tau_max {tmax:.1f}, N/tau {(res.n_steps - res.burn) / tmax:.1f}, R-hat max "
+          f"{rh:.4f}, bulk ESS min {es:.0f}, acceptance "
+          f"{np.mean(res.acceptance_fraction):.2f}, {lp.counts.n_evals} sets, "
+          f"{t_mc:.1f} s; total {t_map + t_mc:.1f} s\n  serial cost per set now "
+          f"{t_set * 1e3:.1f} ms: sets x that = {lp.counts.n_evals * t_set:.1f} s, wall / "
+          f"that = {t_mc / (lp.counts.n_evals * t_set):.2f}; load average "
+          f"{os.getloadavg()[0]:.1f}")
     for j, n in enumerate(names):
-        med, sd = np.median(d[:, j]), np.std(d[:, j])
-        print(f"  {n:9s} truth {truth[j]:12.6g}  median {med:12.6g}  sd {sd:10.3g}  "
-              f"(median - truth)/sd {(med - truth[j]) / sd:+6.2f}")
-    return t_map + t_mc, lp.counts.n_evals
+        med, sd_ = np.median(d[:, j]), np.std(d[:, j])
+        print(f"  {n:9s} truth {truth[j]:12.6g}  median {med:12.6g}  sd {sd_:10.3g}  "
+              f"(median - truth)/sd {(med - truth[j]) / sd_:+6.2f}  Laplace sd "
+              f"{sd[j]:10.3g}")
+    return t_map + t_mc, lp.counts.n_evals, res
 
 
 def _naive_vs_compiled(ds_short):
@@ -137,37 +235,82 @@ def _naive_vs_compiled(ds_short):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--walkers", type=int, default=12)
+    ap.add_argument("--walkers", type=int, default=0, help="per ensemble (0: 2 n_free)")
+    ap.add_argument("--ensembles", type=int, default=2)
+    ap.add_argument("--check-every", type=int, default=25)
+    ap.add_argument("--max-steps", type=int, default=5000)
+    ap.add_argument("--processes", type=int, default=2,
+                    help="worker processes for the walker batches (1: serial)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--moves", default="laplace-t-fixed",
+                    choices=["laplace-t", "laplace-t-fixed", "t-mixture"],
+                    help="laplace-t(-fixed): IndependenceT from the Laplace fit (refitted "
+                         "if off / fixed) + stretch 0.2; t-mixture: fitted to the walkers")
+    ap.add_argument("--rows", default="lin,td,sim",
+                    help="comma list of lin (spectral linearised), td, sim (spectral "
+                         "simulated)")
+    ap.add_argument("--no-stretch-reference", action="store_true",
+                    help="skip the stretch-move run of the linearised row")
     a = ap.parse_args(argv)
+    rows = set(a.rows.split(","))
+    ex = None
+    if a.processes > 1:
+        from calib.executors import PoolExecutor
+        ex = PoolExecutor(processes=a.processes)
+    print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, load average "
+          f"{os.getloadavg()[0]:.1f}, {a.processes} processes")
+    out = {}
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         ds = simulate_plan(_plan(32.0), Path(tmp) / "bench32")[0]
         ds2 = simulate_plan(_plan(2.0), Path(tmp) / "bench2")[0]
         print(f"virtual rig: 5 x 32 s + 5 x 2 s records in {time.perf_counter() - t0:.1f} s")
-        spec = SpectralLikelihood.from_dataset(ds, paper_model(), frf_method="linearized")
-        t_l, _ = _posterior("spectral, frf_method='linearized' (default; Student-t)", spec,
-                            a.walkers, a.steps)
-        spec = SpectralLikelihood.from_dataset(ds, paper_model(), frf_method="simulated")
-        spec.log_likelihood(np.array([list(TRUTH.values())]))  # compile outside timing
-        t_s, _ = _posterior("spectral, frf_method='simulated' (Student-t)", spec,
-                            a.walkers, a.steps)
-        # the default integration rate ("auto": Richardson-extrapolated, converged against the
-        # noise) -- what a user gets; the plain 4x model is biased on converged data
-        td = TimeDomainLikelihood.from_dataset(ds, paper_model(), decimate=2)
-        print(f"time domain: oversample {td.sim.r} (extrapolated: {td.sim.extrapolate})")
-        td.log_likelihood(np.array([[*TRUTH.values(), NOISE]]))  # compile outside timing
-        t_t, n_t = _posterior("time domain (compiled batch simulation, 1024 Hz)", td,
-                              a.walkers, a.steps)
+        if "td" in rows:
+            # the default integration rate ("auto": Richardson-extrapolated, converged
+            # against the noise) -- what a user gets; the plain 4x is biased on such data
+            td = TimeDomainLikelihood.from_dataset(ds, paper_model(), decimate=2)
+            print(f"time domain: oversample {td.sim.r} (extrapolated: "
+                  f"{td.sim.extrapolate}; step-halving changes "
+                  f"{td.sim.oversample_check.get('changes')})")
+            td.log_likelihood(np.array([[*TRUTH.values(), NOISE]]))  # compile
+            out["td"] = _posterior("time domain (compiled batch simulation)", td, a,
+                                   moves=a.moves, ex=ex)
+        if "lin" in rows:
+            spec = SpectralLikelihood.from_dataset(ds, paper_model(),
+                                                   frf_method="linearized")
+            out["lin"] = _posterior("spectral, frf_method='linearized' (default)", spec,
+                                    a, moves=a.moves, ex=ex)
+            if not a.no_stretch_reference:
+                out["lin_stretch"] = _posterior("spectral, frf_method='linearized'", spec,
+                                                a, moves=None, ex=ex)
+        if "sim" in rows:
+            spec = SpectralLikelihood.from_dataset(ds, paper_model(),
+                                                   frf_method="simulated")
+            spec.log_likelihood(np.array([list(TRUTH.values())]))  # compile
+            out["sim"] = _posterior("spectral, frf_method='simulated'", spec, a,
+                                    moves=a.moves, ex=ex)
         t_naive, t_fast = _naive_vs_compiled(ds2)
+    if ex is not None:
+        ex.close()
     scale = 32.0 / 2.0 * 5  # 5 levels of 32 s vs one 2-s level
     print(f"\nbaseline, one 2-s level per parameter set: naive scalar scipy reference "
           f"{t_naive * 1e3:.1f} ms, compiled batch {t_fast * 1e3:.2f} ms per set: "
           f"ratio {t_naive / t_fast:.0f}x")
-    print(f"  extrapolated naive cost of the time-domain run ({n_t} sets): "
-          f"{n_t * t_naive * scale / 60:.0f} min vs {t_t / 60:.1f} min measured")
-    print(f"targets (<= 180 s): spectral {t_s:.0f} s (linearised {t_l:.0f} s), "
-          f"time domain {t_t:.0f} s")
+    if "lin" in out and "lin_stretch" in out:
+        (tm, nm, rm), (ts, ns, rs) = out["lin"], out["lin_stretch"]
+        print(f"sampler (same posterior, same rule): stretch {rs.n_steps} steps / {ns} sets"
+              f" / {ts:.1f} s vs t-mixture {rm.n_steps} steps / {nm} sets / {tm:.1f} s: "
+              f"x{ns / nm:.1f} fewer sets, x{ts / tm:.1f} wall")
+    if "td" in out:
+        t_t, n_t, _ = out["td"]
+        ratio = out["lin_stretch"][1] / out["lin"][1] if "lin_stretch" in out else 1.0
+        print(f"naive time-domain posterior (scalar scipy, stretch move; extrapolated: "
+              f"{n_t} sets x {ratio:.1f} (stretch / mixture sets, linearised row) x "
+              f"{t_naive * scale:.2f} s): {n_t * ratio * t_naive * scale / 3600:.0f} h vs "
+              f"{t_t:.0f} s measured: x{n_t * ratio * t_naive * scale / t_t:.0f}")
+    print("targets (<= 180 s, to the stopping rule): "
+          + ", ".join(f"{k} {v[0]:.0f} s (converged={v[2].converged})"
+                      for k, v in out.items()))
 
 
 if __name__ == "__main__":
