@@ -28,7 +28,23 @@ Usage: python benchmarks/bench_likelihoods.py [--rows lin,td,sim] [--processes 2
 [--walkers W] [--moves laplace-t-fixed|laplace-t|t-mixture]
 
 Measured 2026-12-13 (2 cores shared with ~5 agents' jobs, load 9-15 throughout):
-RESULTS
+08:20-08:46 UTC, ``--rows td,lin --processes 2 --walkers 4`` (default moves):
+- spectral linearised: converged at 200 steps (burn 9), tau_max 2.8, N/tau 67.5, R-hat
+  1.0045, bulk ESS >= 483, acceptance 0.58, 1600 sets, 14.5 s total (MAP 1.2 s) -- target
+  met. Stretch-move reference, same rule, 2 x 8 walkers: 3075 steps, tau_max 57.7, ESS
+  >= 801, 49200 sets, 317 s: x31 fewer sets (x19 per effective sample), x22 wall.
+- time domain (auto: r = 8 + 16, extrapolated; step-halving changes 0.77 at r = 4, 0.088
+  at r = 8 vs tol 0.1, so no lower pair passes): converged at 975 steps (burn 55), tau_max
+  18.1, N/tau 50.9, R-hat 1.0083, ESS >= 417, acceptance 0.27 (the Laplace t fits this
+  posterior worse in the sampling coordinates), 7800 sets, 1033 s + MAP 106 s = 1139 s
+  at load 11.6 with a serial cost of 279 ms per set measured in the same run (84 ms at
+  06:46, load ~3); wall / (sets x serial cost) = 0.47, i.e. the 2 processes did split
+  the batches. Scaled to the 84 ms per set: ~340 s -- the 3-min target is NOT met.
+  07:53 run, ``--moves t-mixture`` (q fitted to the walkers): 725 steps (burn 400),
+  tau_max 3.3, N/tau 98, R-hat 1.0079, acceptance 0.46, 5800 sets, 1351 s at 191 ms per
+  set (parallel factor 1.09: no gain from the pool at load 15).
+- model baseline: naive scalar scipy 2278 ms vs compiled 0.34 ms per set on one 2-s level
+  (x6674); naive time-domain posterior extrapolated ~12000 h.
 
 Before (06:46 UTC, load ~3): 300 FIXED steps x 12 walkers, one ensemble, theta sampled
 directly: spectral linearised 9.7 s, simulated 169 s, time domain 303 s -- not posteriors
