@@ -33,6 +33,16 @@ problems: vectorised 121 k sets/s vs scalar loop 13 k sets/s (x9.2); reduced MCM
 the full run; the compiled Eq. 8 path made the scalar baseline faster too). The 10 s
 target is met on this loaded machine.
 
+Re-run 2026-12-13 ~08:00 UTC, ``--processes 2 --compare-moves``, load 9.2-10.2 (the
+other helpers' jobs): the same chain (3000 steps, tau_max 48.4, R-hat 1.0017, burn 152)
+in 46.8 / 53.2 s wall (15.6 ms per step vs 2.4 at 05:33: the load, not the code; the
+reduced-problem ratios x6.0 and x11.1 held). The 10 s target could not be re-confirmed
+on this machine at that load. ``moves="t-mixture"`` in the same runs: 2100 steps,
+tau_max 3.1, N/tau 159, R-hat 1.0002, burn 1600 (the proposal kept being refitted while
+walkers from the local-Gaussian starts spread into the posterior's long k_d - eps_gamma
+tail), 23.0 / 28.2 s: x2.0 / x1.9 faster than the stretch move; medians and sds agree
+within MC error (k_d 81761 vs 81794, eps_gamma sd 0.0128 vs 0.0129).
+
 Before: 22.5 s for 5600 steps, tau_max 102 (03:32 UTC, load ~3.3); the same code at
 04:22 UTC (load rising to 3.4) took 89 s, 16 ms per step: every half-step's 64 sets went
 through the 2-process pool (pickling the posterior per task). What changed
