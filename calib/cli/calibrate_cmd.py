@@ -67,6 +67,11 @@ def register(sub) -> None:
                    help="maximum steps per walker (adaptive stop: 50 tau, R-hat < 1.01)")
     p.add_argument("--steps", type=int, default=None, metavar="N",
                    help="fixed number of steps (disables the adaptive stop)")
+    p.add_argument("--moves", choices=["stretch", "t-mixture"], default="stretch",
+                   help="MCMC moves: emcee's stretch move (default) or t-mixture (0.8 "
+                        "independence-t Metropolis with a proposal fitted to the walkers "
+                        "+ 0.2 stretch: far shorter autocorrelation on near-Gaussian "
+                        "posteriors)")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_run)
@@ -105,7 +110,8 @@ def _run(args) -> int:
         res = calibrate(pb, args.out, seed=args.seed, n_walkers=args.walkers,
                         n_ensembles=args.ensembles, max_steps=args.max_steps,
                         n_steps=args.steps, progress=not args.quiet,
-                        report=not args.no_report, n_starts=args.map_starts)
+                        report=not args.no_report, n_starts=args.map_starts,
+                        moves=None if args.moves == "stretch" else args.moves)
     for w in wl:
         print(f"warning: {w.message}", file=sys.stderr)
     print(f"{'parameter':<18}{'unit':<10}{'median':>12}{'5 %':>12}{'95 %':>12}"

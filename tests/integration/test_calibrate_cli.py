@@ -92,3 +92,26 @@ def test_report_is_self_contained(run):
 def test_unknown_model_is_an_error(tmp_path):
     assert _cli(["calibrate", "sdof-isolator-1", "--model", "nope", "--out",
                  str(tmp_path)]) == 1
+
+
+def test_t_mixture_moves_reach_the_same_posterior(run, tmp_path):
+    """``--moves t-mixture`` (independence-t + stretch), run to the adaptive stopping rule,
+    gives the stretch run's posterior of the physical parameters: medians and sds equal
+    within 4 Monte-Carlo standard errors of the two runs (from their bulk ESS; the
+    model-error scales are heavy-tailed, their sd's MC error is not Gaussian)."""
+    rc, out = run
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IsocalSamplingWarning)
+        rc2 = _cli(["calibrate", "sdof-isolator-2", "--model", "linear", "--out",
+                    str(tmp_path), "--seed", "4", "--walkers", "8", "--ensembles", "2",
+                    "--max-steps", "4000", "--moves", "t-mixture", "--quiet"])
+    assert rc == 0 and rc2 == 0
+    a = json.loads((out / "summary.json").read_text())["parameters"]
+    b = json.loads((tmp_path / "summary.json").read_text())["parameters"]
+    for name in ("k_d", "c"):
+        pa, pb = a[name], b[name]
+        mc = np.sqrt(1.0 / pa["ess_bulk"] + 1.0 / pb["ess_bulk"])
+        # MC se of a median ~ 1.25 sd / sqrt(ESS); of an sd ~ sd / sqrt(2 ESS)
+        assert abs(pb["median"] - pa["median"]) < 4 * 1.25 * pa["sd"] * mc, (name, pa, pb)
+        assert abs(pb["sd"] / pa["sd"] - 1.0) < 4 * mc / np.sqrt(2), (name, pa, pb)
+    assert all(p["r_hat"] < 1.01 for p in b.values())
