@@ -62,3 +62,19 @@ def loop_dataset(tmp, name, seed, levels=(0.1, 0.6, 2.0), duration=16.0):
     _, plan, out = simulate_hidden(tmp, name, seed=seed, levels=levels, duration=duration,
                                    oversample=16)
     return out, plan.source["isolator"]["params"]
+
+
+def random_motion(n, seed, fs=512.0, rms=2e-5):
+    """Band-limited (16-200 Hz) random dx (m) at ``fs`` and its spectral velocity (m/s):
+    many velocity reversals fall inside sample intervals, as in the restoring-force
+    likelihood's data."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    f = np.fft.rfftfreq(n, 1 / fs)
+    X = np.fft.rfft(rng.standard_normal(n))
+    X[(f < 16) | (f > 200)] = 0
+    dx = np.fft.irfft(X, n)
+    dx *= rms / dx.std()
+    dv = np.fft.irfft(2j * np.pi * f * np.fft.rfft(dx), n)
+    return dx, dv

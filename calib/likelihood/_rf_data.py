@@ -14,6 +14,7 @@ import numpy as np
 from scipy import fft as sfft
 from scipy.signal.windows import tukey
 
+from calib.discrepancy._rf_from_run import _noise_of
 from calib.discrepancy.restoring_force import (
     RestoringForce,
     auto_band,
@@ -221,17 +222,12 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                              "between beam sensors, an error this noise model does not "
                              "describe -- use the spectral likelihood "
                              "(calib.likelihood.spectral.SpectralLikelihood)", kind)
-    over = dict(noise_rms or {})
-    names = {s.name for s in dataset.sensors}
-    for k in over:
-        if k not in names:
-            raise ParameterError("noise_rms", "sensor names of the data set ("
-                                 + ", ".join(sorted(names)) + ")", k)
+    noise_of = _noise_of(dataset, noise_rms)  # checks the override's sensor names
 
     def sensor(q, at, required=True):
         for s in dataset.sensors:
             if s.quantity == q and s.at == at:
-                sig = over.get(s.name, s.noise_rms)
+                sig = noise_of(s)
                 if sig is None:
                     raise DatasetFormatError(
                         "dataset.toml", f"sensors[{s.name}].noise_rms",
@@ -249,7 +245,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
         # signs); every sensor used needs its declared (or overridden) noise
         def declared(name):
             s = next(s for s in dataset.sensors if s.name == name)
-            sig = over.get(name, s.noise_rms)
+            sig = noise_of(s)
             if sig is None:
                 raise DatasetFormatError(
                     "dataset.toml", f"sensors[{name}].noise_rms", "the sensor's noise "
@@ -295,7 +291,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                     continue
         try:
             if kind == "component":
-                cs = component_signals(dataset, r, noise_rms=over)
+                cs = component_signals(dataset, r, noise_rms=noise_rms)
                 sf = declared(cs.force_sensor)
                 sx = math.hypot(*[declared(n) for n in cs.dx_sensors.values()
                                   if n is not None])

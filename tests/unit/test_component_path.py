@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _virtual import random_motion
 
 from sim.effects import BergFriction, BoucWen, LinearSpring, ViscousDamper, berg_branch
 from sim.effects.composite import Isolator
@@ -13,20 +14,8 @@ from sim.integrate import Status, simulate_component
 from sim.integrate.component import _split, component_force_batch
 
 FS = 512.0
+_random_motion = random_motion  # 512 Hz: FS
 TH_BERG = [81e3, 20.0, 0.05, 2e-5]
-
-
-def _random_motion(n, seed, rms=2e-5):
-    """Band-limited (16-200 Hz) random dx and its spectral velocity: many velocity
-    reversals fall inside sample intervals."""
-    rng = np.random.default_rng(seed)
-    f = np.fft.rfftfreq(n, 1 / FS)
-    X = np.fft.rfft(rng.standard_normal(n))
-    X[(f < 16) | (f > 200)] = 0
-    dx = np.fft.irfft(X, n)
-    dx *= rms / dx.std()
-    dv = np.fft.irfft(2j * np.pi * f * np.fft.rfft(dx), n)
-    return dx, dv
 
 
 def _friction(sim, th):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _virtual import random_motion
 from scipy import fft as sfft
 
 from calib.likelihood._rf_data import _mirror, _mirror_irfft, _mirror_rfft
@@ -13,19 +14,7 @@ from sim.integrate import Status, simulate_component
 from sim.integrate.component import _segments, component_force_batch
 
 FS = 512.0
-
-
-def _random_motion(n, seed, rms=2e-5):
-    """Band-limited (16-200 Hz) random dx and its spectral velocity: many reversals fall
-    inside sample intervals, as in the restoring-force likelihood's data."""
-    rng = np.random.default_rng(seed)
-    f = np.fft.rfftfreq(n, 1 / FS)
-    X = np.fft.rfft(rng.standard_normal(n))
-    X[(f < 16) | (f > 200)] = 0
-    dx = np.fft.irfft(X, n)
-    dx *= rms / dx.std()
-    dv = np.fft.irfft(2j * np.pi * f * np.fft.rfft(dx), n)
-    return dx, dv
+_random_motion = random_motion  # 512 Hz: FS
 
 
 def test_segments_are_the_velocity_zeros_inside_the_interval():
