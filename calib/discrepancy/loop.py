@@ -63,6 +63,14 @@
    ``screen=False`` (the single-stage loop, exactly). No screen either with modal-table
    data, records no longer than the cut, or at most ``screen_keep`` evaluable
    candidates (nothing to drop).
+   *Measured* (``benchmarks/bench_loop_fit_counts.py --compare``, seed 1, 3 levels x
+   16-s runs, 4-s screen, 8 restoring-force candidates, one round): the same
+   first-ranked candidate and selection with and without the screen (hidden polynomial
+   stiffness: selected; no hidden effect: nothing), about as many parameter sets in all
+   (0.95-1.03x) but 1.8-1.95x fewer full-record equivalents; wall time only 1.17x on a
+   loaded machine: a cut record's set costs 1/1.5-1/5 of a full one, not 1/4, and the
+   three full fits still grow their proposals (Pareto k > 0.7) and rescue Newton
+   steps as before.
 
 Likelihoods (:func:`calib.discrepancy.builder.default_likelihood` picks one per data
 set): ``"restoring-force"`` (s.d.o.f./component random runs with force and motion sensors
