@@ -33,6 +33,11 @@ def register(sub) -> None:
                    help="significance: delta ELPD > K x se (default 3)")
     p.add_argument("--max-iterations", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-screen", action="store_true",
+                   help="fit every candidate on the full records (default: a screen on "
+                        "records cut to --screen-s, then full fits of the promising ones)")
+    p.add_argument("--screen-s", type=float, default=8.0, metavar="S",
+                   help="screen record length in s (default 8)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_run)
 
@@ -48,6 +53,7 @@ def _run(args) -> int:
                  likelihood=args.likelihood,
                  k_se=ranking.K_SE if args.k_se is None else args.k_se,
                  max_iterations=args.max_iterations, seed=args.seed,
+                 screen=not args.no_screen, screen_duration_s=args.screen_s,
                  progress=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
     js, page = write_report(d, args.out)
     print(f"selected: {', '.join(d.selected) or 'nothing significant'}")

@@ -81,11 +81,12 @@ def test_cli_writes_stable_json_and_html(tmp_path):
     diagnose_cmd.register(sub)
     out = tmp_path / "diag"
     args = p.parse_args(["diagnose", str(ds), "--model", "linear", "--out", str(out),
-                         "--candidates", "cubic_damping", "--quiet"])
+                         "--candidates", "cubic_damping", "--no-screen", "--quiet"])
     assert args.func(args) == 0
     doc = json.loads((out / "diagnosis.json").read_text())
     assert doc["baseline"] == "linear"
     assert doc["selected"] == []
+    assert doc["settings"]["screen"] is None  # --no-screen: every candidate on full records
     c = doc["candidates"][0]
     for k in ("effect", "delta_elpd", "delta_elpd_se", "error_before", "error_after",
               "params"):
