@@ -109,6 +109,22 @@ class CoulombFriction(Element):
 
 # ---------------------------------------------------------------------------------------
 @numba.njit(error_model="numpy")
+def _berg_branch_terms(fm, s, f, fs):
+    """(w, D) of a Berg branch of direction s at force f after a reversal at fs: the
+    remaining force headroom w = F_f_max - s F (>= 0: a state past F_f_max, e.g. after a
+    large RK4 step, stops the branch instead of reversing it) and D = F_f_max - s F_fs
+    (>= 1e-12 F_f_max: a reversal at the limit keeps a finite initial stiffness). Shared
+    by the ODE kernel and the path kernel, which must clamp alike to agree."""
+    den = fm - s * fs
+    if den < 1e-12 * fm:
+        den = 1e-12 * fm
+    w = fm - s * f
+    if w < 0.0:
+        w = 0.0
+    return w, den
+
+
+@numba.njit(error_model="numpy")
 def _berg_kernel(theta, dx, dv, z, zdot):
     fm = theta[0]
     x2 = theta[1]
@@ -121,12 +137,7 @@ def _berg_kernel(theta, dx, dv, z, zdot):
     s = 1.0 if dv > 0.0 else -1.0
     d = z[2]
     sref = z[1] if (d == s or d == 0.0) else f
-    den = fm - s * sref
-    if den < 1e-12 * fm:
-        den = 1e-12 * fm
-    num = fm - s * f
-    if num < 0.0:
-        num = 0.0
+    num, den = _berg_branch_terms(fm, s, f, sref)
     zdot[0] = dv * fm * num * num / (x2 * den * den)
     return f
 
@@ -194,12 +205,7 @@ def _berg_path(theta, px, pdir, pk, z, F, KT, Z, store):
             s = sn
             xa = px[n]
             fa = f
-            den = fm - s * fs
-            if den < 1e-12 * fm:
-                den = 1e-12 * fm
-            w = fm - s * f
-            if w < 0.0:
-                w = 0.0
+            w, den = _berg_branch_terms(fm, s, f, fs)
             A = fm * w * w
             B = x2 * den * den
             C = fm * w
