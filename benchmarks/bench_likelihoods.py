@@ -180,6 +180,11 @@ def _posterior(name, lik, a, moves="t-mixture", ex=None):
     t_map = time.perf_counter() - t0
     x = z.copy()
     x[lg] = np.exp(z[lg])
+    prep = lik.prepare_at(x)  # as calibrate: numerics re-checked at the MAP
+    if prep:
+        print(f"  {name}: integration rate re-checked at the MAP: "
+              f"{prep['oversample_before']} -> {prep['oversample']} ({prep['reason']}; "
+              f"step-halving changes {[[r, round(c, 3)] for r, c in prep['changes']]})")
     sd = np.sqrt(np.diag(cov)) * np.where(lg, x, 1.0)
     space = ParameterSpace([(n, PRIORS[n]) for n in names], order=names)
     lp = LogPosterior(space, lik)

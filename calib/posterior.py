@@ -142,6 +142,11 @@ class LogPosterior:
         out = np.where(np.isnan(out), -np.inf, out)
         return out, ll, c
 
+    def full_theta(self, theta) -> np.ndarray:
+        """(n, n_free) free parameters -> (n, P) rows in the likelihood's parameter order
+        (fixed values filled in)."""
+        return self.space.full_theta(np.atleast_2d(np.asarray(theta, float)))[:, self._perm]
+
     def __call__(self, theta) -> tuple[np.ndarray, np.ndarray]:
         """(n_walkers, n_free) -> (log_prob (n_walkers,), blobs (n_walkers,) of
         :attr:`blobs_dtype`); updates :attr:`counts`."""

@@ -31,6 +31,7 @@ the ``diagnostics`` block holds the sampler-level check on the full kept chain.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -335,6 +336,10 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     s_map, s_ball, s_run = (np.random.default_rng(s) for s in root.spawn(3))
     lp, space = problem.log_post, problem.space
     m = find_map(lp, space, s_map, n_starts=n_starts, executor=executor)
+    # numerics set up at reference parameters (time-domain rate) are checked at the MAP
+    prep = problem.likelihood.prepare_at(lp.full_theta(m.theta)[0])
+    if prep and prep.get("oversample") != prep.get("oversample_before"):
+        m = dataclasses.replace(m, log_prob=float(lp.evaluate(m.theta[None])[0][0]))
     ident = fisher_identifiability(problem.likelihood, space, m.theta, warn=False,
                                    names=getattr(problem, "fisher_names", None))
     if ident.warnings:

@@ -39,7 +39,7 @@ from scipy import signal
 
 from sim.errors import ParameterError
 
-__all__ = ["choose_oversample", "check_noise_sd"]
+__all__ = ["choose_oversample", "recheck_oversample", "check_noise_sd"]
 
 _LOG = logging.getLogger("calib.likelihood.timedomain")
 #: oversample used when the reference parameters never simulate (the former default)
@@ -94,8 +94,7 @@ def choose_oversample(records, measured, noise_sd, tol: float, max_r: int):
         nxt, ok2 = records(2 * r)
         if ok and ok2:
             sig = noise_sd if noise_sd is not None else _residual_sd(measured, nxt)
-            d2 = sum(np.sum((a - b) ** 2, axis=-1) for a, b in zip(prev, nxt, strict=True))
-            change = float(math.sqrt(np.sum(d2 / sig ** 2)))
+            change = _change(prev, nxt, sig)
             rep["changes"].append([r, change])
             rep["noise_sd"] = [float(s) for s in sig]
             if change < tol:
@@ -116,6 +115,53 @@ def choose_oversample(records, measured, noise_sd, tol: float, max_r: int):
            f"tol {tol:g})")
     (_LOG.info if rep["converged"] else _LOG.warning)(msg)
     return int(chosen), rep
+
+
+def recheck_oversample(records, r0: int, noise_sd, tol: float, max_r: int):
+    """The check of :func:`choose_oversample` again, at other parameters (``records`` of
+    the MAP, say), from the rate ``r0`` chosen at the reference parameters upwards.
+
+    Why: the construction can only check at reference parameters (the isolator's
+    defaults unless given), and the step-halving change grows with the stiffness of the
+    non-linear remainder and with f_n (error ~ (pi f_n / (r fs))^2): measured on the
+    32-s benchmark data set, r = 8 passed at the defaults but changed the model by 0.23
+    noise-sd norm at the true parameters (tol 0.1). Only raises the rate (the
+    construction's r stays if it passes here too).
+
+    Returns:
+        (r, report dict: oversample, changes [[r, change], ...], converged, reason).
+    """
+    r = int(r0)
+    rep = {"changes": [], "oversample_before": r}
+    prev, ok = records(r)
+    while True:
+        if 2 * r > max_r:
+            reason = f"max_oversample {max_r}: no finer rate to compare with"
+            break
+        nxt, ok2 = records(2 * r)
+        if not (ok and ok2):
+            reason = "the simulation failed at these parameters: rate kept"
+            break
+        change = _change(prev, nxt, noise_sd)
+        rep["changes"].append([r, change])
+        if change < tol:
+            reason = "converged"
+            break
+        if 2 * r >= max_r:
+            r, reason = 2 * r, f"max_oversample {max_r} reached before the check passed"
+            break
+        prev, ok, r = nxt, ok2, 2 * r
+    rep.update(oversample=r, converged=reason == "converged", reason=reason)
+    if r != r0 or not rep["converged"]:
+        (_LOG.info if rep["converged"] else _LOG.warning)(
+            f"time-domain oversample re-checked at the MAP: {r0} -> {r} ({reason})")
+    return r, rep
+
+
+def _change(prev, nxt, sig) -> float:
+    """||y_r - y_2r||_Sigma over all runs and channels (module doc)."""
+    d2 = sum(np.sum((a - b) ** 2, axis=-1) for a, b in zip(prev, nxt, strict=True))
+    return float(math.sqrt(np.sum(d2 / np.asarray(sig) ** 2)))
 
 
 def _residual_sd(measured, sim):

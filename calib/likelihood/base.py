@@ -99,6 +99,13 @@ class Likelihood(abc.ABC):
             i += k
         return out
 
+    def prepare_at(self, theta_full: np.ndarray) -> dict | None:
+        """Hook that :func:`calib.problem.calibrate` calls at the MAP (a (P,) row) before
+        sampling: a likelihood whose numerics were set up at reference parameters checks
+        them there (the time-domain integration rate). Returns a report or None; the
+        default does nothing."""
+        return None
+
     def log_likelihood(self, theta_full: np.ndarray) -> np.ndarray:
         """Total log-likelihood, (n_sets, n_params) -> (n_sets,)."""
         return np.sum(self.log_likelihood_pointwise(theta_full), axis=-1)

@@ -76,6 +76,7 @@ from ._td_oversample import (
     _upsample,
     check_noise_sd,
     choose_oversample,
+    recheck_oversample,
 )
 from .base import Likelihood
 from .spectral import (
@@ -148,6 +149,7 @@ class RigSimulator:
                                  'rate / fs)', oversample)
         self.channels, self.runs = tuple(channels), tuple(runs)
         noise_sd = check_noise_sd(noise_sd, len(self.channels))
+        self.oversample_tol, self.max_oversample = oversample_tol, max_oversample
         self.extrapolate = auto if extrapolate is None else bool(extrapolate)
         self.kw = dict(substeps=substeps, order=order, max_abs_dx=max_abs_dx,
                        max_abs_x=max_abs_x, threads=threads)
@@ -244,6 +246,48 @@ class RigSimulator:
         rates = rates[rates > 1e-9]
         t = math.log(1e6) / rates.min() if rates.size else _PREROLL_MAX_S
         return float(min(max(t, _PREROLL_MIN_S), _PREROLL_MAX_S))
+
+    def recheck_oversample(self, t):
+        """Re-run the "auto" rate check at the parameter row ``t`` (isolator, then rig
+        parameters, as :meth:`simulate_run`; e.g. the MAP) and raise the rate if it fails
+        there (:func:`calib.likelihood._td_oversample.recheck_oversample`). Returns its
+        report, also stored as ``oversample_check["recheck"]``; None when the rate was
+        given or never checked (no noise sd known)."""
+        chk = self.oversample_check
+        if chk.get("mode") != "auto" or "noise_sd" not in chk:
+            return None
+        t = np.asarray(t, float).reshape(1, -1)
+        if not bool(self.cols.valid(t)[0]):
+            return None
+        st = self.structure(t)
+        W = self._w if st is self._st else [np.asarray(ch.weights(st))
+                                            for ch in self.channels]
+        th = t[:, :self.cols.n_iso]
+        self._fines = {self.r: self._fine}
+        if self.extrapolate:
+            self._fines[2 * self.r] = self._fine2
+
+        def records(r):
+            out, ok = [], True
+            for i in range(len(self.runs)):
+                y, g = self._records(st, W, th, i, r, self._fine_for(r)[i])
+                if self.extrapolate:
+                    y2, g2 = self._records(st, W, th, i, 2 * r, self._fine_for(2 * r)[i])
+                    y, g = (4.0 * y2 - y) / 3.0, g & g2
+                out.append(y[0])
+                ok = ok and bool(g[0]) and bool(np.all(np.isfinite(y)))
+            return out, ok
+
+        r, rep = recheck_oversample(records, self.r, np.asarray(chk["noise_sd"]),
+                                    self.oversample_tol, self.max_oversample)
+        if r != self.r:
+            self.r = r
+            self._fine = self._fine_for(r)
+            self._fine2 = self._fine_for(2 * r) if self.extrapolate else None
+        self._fines = {}
+        chk["recheck"] = rep
+        chk["oversample"] = self.r
+        return rep
 
     def structure(self, t):
         return self._st if self._st is not None else self.builder(self.cols.rig_values(t))
@@ -382,6 +426,13 @@ class TimeDomainLikelihood(Likelihood):
                              f"compared rate", s / 10, (0.0, math.inf),
                              Prior("halfnormal", (s,)), (True, False)))
         return out
+
+    def prepare_at(self, theta_full):
+        """At the MAP: the "auto" integration rate re-checked there and raised if the
+        construction's (checked at the reference parameters) fails
+        (:meth:`RigSimulator.recheck_oversample`)."""
+        t = self._check_theta(np.asarray(theta_full, float).reshape(1, -1))
+        return self.sim.recheck_oversample(t[0])
 
     # model -------------------------------------------------------------------------------
     def simulate(self, theta_full):

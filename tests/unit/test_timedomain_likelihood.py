@@ -266,3 +266,34 @@ def test_validation_names_the_field():
     with pytest.raises(Exception, match="oversample"):
         TimeDomainLikelihood([_run(f, f)], ST, linear_model(), [ResponseChannel("a1")],
                              oversample=0)
+
+
+def test_auto_oversample_rechecked_at_the_map_raises_a_rate_that_fails_there():
+    # the construction checks the rate at reference parameters; a softer reference
+    # (f_n halved: first-order-hold error ~ (pi f_n / (r fs))^2, 4x smaller) passes at a
+    # lower rate than the data's own parameters need. calibrate's hook at the MAP
+    # (prepare_at) must raise it until the model is within ~tol noise sd of the exact
+    # steady state at those parameters.
+    sd = 1e-3
+    f = _force(5, duration=8.0)
+    ref = _exact(f)
+    lik = TimeDomainLikelihood([_run(f, ref)], ST, linear_model(), [ResponseChannel("a1")],
+                               noise_sd=sd, reference_theta=[KD / 4, C], extrapolate=False)
+    r0 = lik.sim.r
+    y0, _ = lik.sim.simulate_run(np.array([[KD, C]]), 0)
+    err0 = np.linalg.norm(y0[0, 0] - ref) / sd
+    assert err0 > 0.3, (r0, err0)  # the reference's rate is too coarse at [KD, C]
+    rep = lik.prepare_at(np.array([KD, C, sd]))
+    assert rep["oversample_before"] == r0 and rep["converged"]
+    assert lik.sim.r == rep["oversample"] > r0
+    assert lik.sim.oversample_check["recheck"] is rep
+    assert lik.constant_data()["oversample"] == lik.sim.r
+    y1, ok = lik.sim.simulate_run(np.array([[KD, C]]), 0)
+    assert ok.all() and np.linalg.norm(y1[0, 0] - ref) / sd < 0.15
+    # at parameters where the rate passes, it stays
+    again = lik.prepare_at(np.array([KD, C, sd]))
+    assert again["oversample"] == again["oversample_before"] == lik.sim.r
+    # a given rate is the user's: not re-checked
+    given = TimeDomainLikelihood([_run(f, ref)], ST, linear_model(), [ResponseChannel("a1")],
+                                 oversample=4)
+    assert given.prepare_at(np.array([KD, C, sd])) is None and given.sim.r == 4
