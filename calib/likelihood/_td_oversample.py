@@ -15,7 +15,10 @@ Rule (:func:`choose_oversample`): at the reference parameters (the isolator's de
 ``reference_theta`` and the nominal rig) simulate every run at r = 1, 2, 4, ... and stop at
 the smallest r whose step-halving change ||y_r - y_2r||_Sigma (all runs and channels, at
 fs, the whole records) is below ``tol`` (default 0.1); y_r - y_2r ~ (3/4) delta_r for a
-second-order error, so the bias bound is ~0.13 sd. The norm is the same after decimation
+second-order error, so the bias bound is ~0.13 sd. The reference parameters can be far
+from the data's, so :func:`calib.problem.calibrate` re-runs the check at the MAP
+(:func:`recheck_oversample`, through ``Likelihood.prepare_at``) and raises r if it fails
+there. The norm is the same after decimation
 by q (noise variance and in-band error energy both scale by 1 / q), so it is computed at fs.
 With ``extrapolate`` the records compared are the Richardson ones, E(r) = (4 y_2r - y_r) / 3
 against E(2r) (error O(h^3) -- the non-linear remainder's AM3 rule -- or O(h^4) for linear
