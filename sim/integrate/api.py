@@ -296,9 +296,11 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
     fs = _positive("fs_hz", fs_hz, "Hz")
     if method not in ("compiled", "reference"):
         raise ParameterError("method", "'compiled' or 'reference'", method)
-    if order not in (2, 3) or isinstance(order, bool):
-        raise ParameterError("order", "2 (exponential trapezoid) or 3 (exponential "
-                             "Adams-Moulton 3)", order)
+    if order not in (2, 3, 4) or isinstance(order, bool):
+        raise ParameterError("order", "2 (exponential trapezoid), 3 (exponential "
+                             "Adams-Moulton 3) or 4 (cubic force input, exponential "
+                             "Adams-Moulton 4)", order)
+    order = int(order)
     m = 1 if substeps is None else substeps
     if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
         raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
@@ -328,7 +330,7 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
     kl, cl, lin = linear_parts(iso, parts, T)
     nzl = parts.lin_state_idx.size
     h = 1.0 / (fs * m)
-    mats = discretise_sets(M, C, K, avec, st.drive, kl, cl, lin, h, st.batch_shape)
+    mats = discretise_sets(M, C, K, avec, st.drive, kl, cl, lin, h, st.batch_shape, order)
     core = get_core(parts.kern, parts.tan, parts.n_states, n, parts.events, nzl)
     Tr = np.ascontiguousarray(T[:, parts.rest_param_idx])
     nr = N

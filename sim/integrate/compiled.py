@@ -40,7 +40,8 @@ from numba import njit
 
 from .status import Status
 
-__all__ = ["get_core", "Z_STIFFNESS_LIMIT", "Z_CHECK_EVERY", "NEWTON_MIN_DENOMINATOR"]
+__all__ = ["get_core", "Z_STIFFNESS_LIMIT", "Z_CHECK_EVERY", "NEWTON_MIN_DENOMINATOR",
+           "AM3_STEP_LIMIT", "AM4_STEP_LIMIT"]
 
 #: h |dz'/dz| above this flags UNSTABLE_STEP (PECE AB3/AM3 real stability limit is 1.728).
 Z_STIFFNESS_LIMIT = 1.5
@@ -53,6 +54,17 @@ _OK = int(Status.OK)
 _DIV = int(Status.DIVERGED)
 _MV = int(Status.MULTIVALUED)
 _UNST = int(Status.UNSTABLE_STEP)
+
+#: step test of the remainder's interpolation rule: UNSTABLE_STEP when
+#: h^2 |dG_r/d(dx)| a.M^-1.a exceeds this (AM3, order 3; AM4, order 4: module doc).
+AM3_STEP_LIMIT = 1.0
+AM4_STEP_LIMIT = 1.0
+
+#: (3, 4, 4) monomial coefficients (rows 1, sigma, sigma^2, sigma^3) of the cubic through
+#: 4 force samples (columns) at sigma = -c, 1 - c, 2 - c, 3 - c for c = 0, 1, 2 (c: the
+#: interval's position in its stencil; 1 = centred, 0 = first interval, 2 = last one)
+_FCUB = np.ascontiguousarray(np.stack([
+    np.linalg.inv(np.vander(np.arange(4.0) - c, 4, increasing=True)) for c in range(3)]))
 
 _CORES: dict = {}
 
@@ -99,10 +111,12 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
     zlim = Z_STIFFNESS_LIMIT
     zevery = Z_CHECK_EVERY
     dmin = NEWTON_MIN_DENOMINATOR
+    lim3 = AM3_STEP_LIMIT
+    lim4 = AM4_STEP_LIMIT
 
     @njit(cache=False, fastmath=_FASTMATH, error_model="numpy")
-    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Ds, gs, bf, br,
-                avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
+    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, g4n, g4c, g4p,
+                g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
                 rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL):
         N = force.shape[0]
         S = s0.shape[0] if has_lin else S_const
@@ -126,11 +140,15 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         gvq = 0.0
         gxl = 0.0
         gvl = 0.0
+        gx4 = 0.0
+        gv4 = 0.0
         for i in range(n):
             gxq += avec[i] * grn[i]
             gvq += avec[i] * grn[n + i]
             gxl += avec[i] * grn1[i]
             gvl += avec[i] * grn1[n + i]
+            gx4 += avec[i] * g4n[i]
+            gv4 += avec[i] * g4n[n + i]
         dx = 0.0
         dv = 0.0
         for i in range(n):
@@ -139,6 +157,7 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         r0 = kern(theta, dx, dv, z, zd0)
         r1 = 0.0
         r2 = 0.0
+        r3 = 0.0
         status = _OK
         kr, cr = tan(theta, dx, 0.0, z)
         kt = kl + kr
@@ -154,7 +173,19 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
             if not math.isfinite(theta[i]):
                 return _DIV, 0, 0
         nhist = 1
-        quad = order == 3
+        quad = order >= 3
+        quart = order == 4
+        nmax = 4 if quart else 3
+        ulim = lim4 if quart else lim3
+        cub = quart and N >= 4  # cubic force input (else first-order hold)
+        d0 = 0.0
+        d1 = 0.0
+        d2 = 0.0
+        d3 = 0.0
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
         wr2 = 0.0  # a . M^-1 . a (1/kg): w_r^2 = |dG_r/d(dx)| wr2
         for i in range(n):
             wr2 -= avec[i] * br[i]
@@ -164,13 +195,77 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
             if k > 0:
                 fa0 = force[k - 1]
                 dfk = force[k] - fa0
+                if cub:
+                    # cubic through 4 force samples around the interval [t_{k-1}, t_k]:
+                    # monomial coefficients in sigma = (t - t_{k-1}) fs
+                    i0 = min(max(k - 2, 0), N - 4)
+                    ci = k - 1 - i0
+                    c0 = 0.0
+                    c1 = 0.0
+                    c2 = 0.0
+                    c3 = 0.0
+                    for q in range(4):
+                        fq = force[i0 + q]
+                        c0 += _FCUB[ci, 0, q] * fq
+                        c1 += _FCUB[ci, 1, q] * fq
+                        c2 += _FCUB[ci, 2, q] * fq
+                        c3 += _FCUB[ci, 3, q] * fq
                 for j in range(m):
                     fa = fa0 + dfk * (j / m)
                     fb = fa0 + dfk * ((j + 1) / m)
                     df = fb - fa
+                    if quart:
+                        if cub:
+                            # the cubic over substep j in s = sigma m - j (0 <= s <= 1)
+                            ta = j / m
+                            tb = 1.0 / m
+                            d0 = c0 + ta * (c1 + ta * (c2 + ta * c3))
+                            d1 = tb * (c1 + ta * (2.0 * c2 + 3.0 * ta * c3))
+                            d2 = tb * tb * (c2 + 3.0 * ta * c3)
+                            d3 = tb * tb * tb * c3
+                        else:
+                            d0 = fa
+                            d1 = df
+                            d2 = 0.0
+                            d3 = 0.0
                     # exact linear part + known inputs
                     use_q = quad and nhist >= 2
-                    if use_q:
+                    use4 = quart and nhist >= 3
+                    if use4:
+                        # exponential AM4: cubic through r_{k-2}, r_{k-1}, r_k, r_{k+1}
+                        for i in range(S):
+                            acc = (gf0[i] * d0 + gf1[i] * d1 + gf2[i] * d2 + gf3[i] * d3
+                                   + g4c[i] * r0 + g4p[i] * r1 + g4pp[i] * r2)
+                            for q in range(S):
+                                acc += Phi[i, q] * s[q]
+                            sn[i] = acc
+                        gx = gx4
+                        gv = gv4
+                        if nhist >= 4:
+                            rp = 4.0 * r0 - 6.0 * r1 + 4.0 * r2 - r3
+                        else:
+                            rp = 3.0 * r0 - 3.0 * r1 + r2
+                    elif use_q and quart:
+                        for i in range(S):
+                            acc = (gf0[i] * d0 + gf1[i] * d1 + gf2[i] * d2 + gf3[i] * d3
+                                   + grc[i] * r0 + grp[i] * r1)
+                            for q in range(S):
+                                acc += Phi[i, q] * s[q]
+                            sn[i] = acc
+                        gx = gxq
+                        gv = gvq
+                        rp = 2.0 * r0 - r1
+                    elif quart:
+                        for i in range(S):
+                            acc = (gf0[i] * d0 + gf1[i] * d1 + gf2[i] * d2 + gf3[i] * d3
+                                   + grc1[i] * r0)
+                            for q in range(S):
+                                acc += Phi[i, q] * s[q]
+                            sn[i] = acc
+                        gx = gxl
+                        gv = gvl
+                        rp = r0
+                    elif use_q:
                         for i in range(S):
                             acc = gf0[i] * fa + gf1[i] * df + grc[i] * r0 + grp[i] * r1
                             for q in range(S):
@@ -224,7 +319,7 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                     if kt < 0.0 or abs(dxp) > max_dx:
                         status = _MV
                         break
-                    if den < dmin or (quad and h * h * abs(kr) * wr2 > 1.0):
+                    if den < dmin or (quad and h * h * abs(kr) * wr2 > ulim):
                         status = _UNST
                         break
                     rn = rp + (Rp - rp) / den
@@ -259,12 +354,17 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                             zd2[i] = zd1[i]
                             zd1[i] = zd0[i]
                             zd0[i] = zdn[i]
-                    for i in range(S):
-                        s[i] = sn[i] + grn[i] * rn if use_q else sn[i] + grn1[i] * rn
+                    if use4:
+                        for i in range(S):
+                            s[i] = sn[i] + g4n[i] * rn
+                    else:
+                        for i in range(S):
+                            s[i] = sn[i] + grn[i] * rn if use_q else sn[i] + grn1[i] * rn
+                    r3 = r2
                     r2 = r1
                     r1 = r0
                     r0 = rn
-                    if nhist < 3:
+                    if nhist < nmax:
                         nhist += 1
                     if has_ev:
                         # discrete events (e.g. friction reversal memory) update z at the
@@ -326,14 +426,16 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         return status, n_valid, steps
 
     @njit(nogil=True, cache=False, fastmath=_FASTMATH, error_model="numpy")
-    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Ds, gs, bf, br,
-                  avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
+    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, g4n, g4c,
+                  g4p, g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x, max_dx,
+                  order,
                   rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL, status, n_valid, steps):
         n_sets = thetas.shape[0]
         for b in range(n_sets):
             st, nv, ns = run_one(
                 thetas[b], Phi[b], gf0[b], gf1[b], grn[b], grc[b], grp[b], grn1[b],
-                grc1[b], Ds[b], gs[b], bf[b], br[b], avec, kl[b], force, m, h,
+                grc1[b], gf2[b], gf3[b], g4n[b], g4c[b], g4p[b], g4pp[b], Ds[b], gs[b],
+                bf[b], br[b], avec, kl[b], force, m, h,
                 s0[b], z0[b], max_x, max_dx, order, rec_x, rec_v, rec_a,
                 X[b], V[b], Acc[b], DX[b], GG[b], Z[b], ZL[b])
             status[b] = st

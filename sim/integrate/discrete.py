@@ -21,6 +21,15 @@ Gamma1, Gamma2/2), computed in the balanced co-ordinates (x, h v). The external 
 is piecewise linear (u2 = 0): exact. The remainder is interpolated by the quadratic
 through r_{k-1}, r_k, r_{k+1} (exponential Adams-Moulton 3) or the line through r_k,
 r_{k+1} (exponential trapezoid); see :mod:`sim.integrate.compiled`.
+
+``order=4`` adds one more block, [[A h, B h, 0, 0, 0], [0, 0, I, 0, 0], [0, 0, 0, I, 0],
+[0, 0, 0, 0, I], [0, 0, 0, 0, 0]] (blocks Phi, Gamma0, Gamma1, Gamma2/2, Gamma3/6): cubic
+inputs u0 + u1 s + u2 s^2 + u3 s^3 are integrated exactly. The force gets Gamma0..Gamma3
+in this monomial basis (``g_f0 .. g_f3``; the compiled core forms the cubic's coefficients
+per step); the remainder the exponential Adams-Moulton 4 weights (``g4_rn .. g4_rpp``) of
+the cubic through r_{k-2}, r_{k-1}, r_k, r_{k+1} (nodes s = -2, -1, 0, 1). For order 2 / 3
+the matrices come from the 3-block exponential exactly as before (bit-identical);
+``g_f2, g_f3, g4_*`` are then zeros.
 """
 
 from __future__ import annotations
@@ -30,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-__all__ = ["Discretisation", "discretise"]
+__all__ = ["Discretisation", "discretise", "AM4_CUBIC"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +51,9 @@ class Discretisation:
         g_f0, g_f1: (S,) response to the force's value / increment over the step.
         g_rn, g_rc, g_rp: (S,) response to r_{k+1}, r_k, r_{k-1} (quadratic rule).
         g_rn1, g_rc1: (S,) response to r_{k+1}, r_k (linear rule, first step).
+        g_f2, g_f3: (S,) response to the force's s^2, s^3 coefficients (order 4; else 0).
+        g4_rn, g4_rc, g4_rp, g4_rpp: (S,) response to r_{k+1}, r_k, r_{k-1}, r_{k-2}
+            (exponential AM4 rule, order 4; else 0).
         Ds: (n, S) accelerations per unit state: a = Ds s + b_f f + b_r r.
         gs: (S,) linear isolator force per unit state: G = gs . s + r.
         b_f, b_r: (n,).
@@ -58,6 +70,12 @@ class Discretisation:
     g_rp: np.ndarray
     g_rn1: np.ndarray
     g_rc1: np.ndarray
+    g_f2: np.ndarray
+    g_f3: np.ndarray
+    g4_rn: np.ndarray
+    g4_rc: np.ndarray
+    g4_rp: np.ndarray
+    g4_rpp: np.ndarray
     Ds: np.ndarray
     gs: np.ndarray
     b_f: np.ndarray
@@ -65,8 +83,13 @@ class Discretisation:
     h: float
 
 
+#: monomial coefficients (rows: 1, s, s^2, s^3) of the cubic through r at s = -2, -1, 0, 1
+#: per node value (columns r_{k-2}, r_{k-1}, r_k, r_{k+1}): the AM4 interpolant
+AM4_CUBIC = np.linalg.inv(np.vander(np.array([-2.0, -1.0, 0.0, 1.0]), 4, increasing=True))
+
+
 def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float,
-               lin_states=None):
+               lin_states=None, order: int = 3):
     """Build the :class:`Discretisation` of one unbatched structure.
 
     Args:
@@ -81,6 +104,7 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float,
             the exact part: (g_z (n_zl,), A_x (n_zl,), A_v (n_zl,), A_z (n_zl, n_zl)) with
             G_lin += g_z . z, z' = A_x dx + A_v dv + A_z z (their dx, dv terms belong in
             k_lin, c_lin).
+        order: 4 adds the cubic-input matrices (module doc); 2 or 3: as before.
     """
     M = np.asarray(M, float)
     n = M.shape[0]
@@ -117,22 +141,31 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float,
     # balanced form: with v~ = h v the blocks of A h are O(1) (I, -M^-1 K' h^2, -M^-1 C' h)
     # instead of spanning h ... (w h)^2 / h, so expm needs few squarings and stays accurate
     D = np.concatenate([np.ones(n), np.full(n, h), np.ones(nzl)])
-    Z = np.zeros((S + 3 * m, S + 3 * m))
+    nb = 4 if order == 4 else 3  # input blocks: Gamma0 .. Gamma_{nb-1}
+    Z = np.zeros((S + nb * m, S + nb * m))
     Z[:S, :S] = (D[:, None] * A / D[None, :]) * h
     Z[:S, S:S + m] = D[:, None] * B * h
-    Z[S:S + m, S + m:S + 2 * m] = np.eye(m)
-    Z[S + m:S + 2 * m, S + 2 * m:] = np.eye(m)
+    for j in range(nb - 1):
+        Z[S + j * m:S + (j + 1) * m, S + (j + 1) * m:S + (j + 2) * m] = np.eye(m)
     E = scipy.linalg.expm(Z)
     Phi = E[:S, :S] * D[None, :] / D[:, None]
     G0 = E[:S, S:S + m] / D[:, None]
     G1 = E[:S, S + m:S + 2 * m] / D[:, None]
-    G2 = 2.0 * E[:S, S + 2 * m:] / D[:, None]
+    G2 = 2.0 * E[:S, S + 2 * m:S + 3 * m] / D[:, None]
     # remainder r(s) = r_k + s (r_{k+1} - r_{k-1})/2 + s^2 (r_{k+1} - 2 r_k + r_{k-1})/2
     r0, r1, r2 = G0[:, 1], G1[:, 1], G2[:, 1]
     c = np.ascontiguousarray
+    zero = np.zeros(S)
+    if nb == 4:
+        G3 = 6.0 * E[:S, S + 3 * m:] / D[:, None]
+        Gr = np.stack([r0, r1, r2, G3[:, 1]], axis=1) @ AM4_CUBIC  # (S, 4): r_{k-2}..r_{k+1}
+        ext = dict(g_f2=c(G2[:, 0]), g_f3=c(G3[:, 0]), g4_rn=c(Gr[:, 3]), g4_rc=c(Gr[:, 2]),
+                   g4_rp=c(Gr[:, 1]), g4_rpp=c(Gr[:, 0]))
+    else:
+        ext = dict(g_f2=zero, g_f3=zero, g4_rn=zero, g4_rc=zero, g4_rp=zero, g4_rpp=zero)
     return Discretisation(
         Phi=c(Phi), g_f0=c(G0[:, 0]), g_f1=c(G1[:, 0]),
         g_rn=c(0.5 * (r1 + r2)), g_rc=c(r0 - r2), g_rp=c(0.5 * (r2 - r1)),
-        g_rn1=c(r1), g_rc1=c(r0 - r1),
+        g_rn1=c(r1), g_rc1=c(r0 - r1), **ext,
         Ds=c(A[n:2 * n, :]), gs=c(gs), b_f=c(b_f), b_r=c(b_r), h=float(h),
     )
