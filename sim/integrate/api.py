@@ -9,8 +9,10 @@ with M, C, K, a and the drive DOF from a :class:`sim.structure.LinearStructure` 
 *without* the isolator) and G the isolator's total force (``sim.effects.Isolator``).
 
 Input model (both integrators). The force f1 is given at the samples t_k = k / fs_hz and
-is *piecewise linear* between them (first-order hold). Outputs are at the same samples;
-x(0) = x0, v(0) = v0 (default rest), z(0) = z0 (default ``isolator.initial_state()``).
+is *piecewise linear* between them (first-order hold; compiled ``order=4``: the cubic
+through the 4 samples around each interval, see :mod:`sim.integrate.compiled`). Outputs
+are at the same samples; x(0) = x0, v(0) = v0 (default rest), z(0) = z0 (default
+``isolator.initial_state()``).
 
 Methods. ``"compiled"`` (default): exact exponential integration of the linear part --
 the structure plus the isolator's linear elements: LinearSpring k_d, ViscousDamper c and
@@ -233,7 +235,8 @@ def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method=
         structure: :class:`sim.structure.LinearStructure`, unbatched, n DOFs.
         isolator: ``sim.effects`` Element or Isolator (e.g. ``paper_model()``).
         theta: (n_params,) in the order of ``isolator.param_names`` (SI).
-        force: (N,) f1 (N) on the drive DOF at the samples, piecewise linear between them.
+        force: (N,) f1 (N) on the drive DOF at the samples, piecewise linear between them
+            (cubic for ``order=4``).
         fs_hz: sample rate (Hz) of force and outputs.
         substeps: integration steps per sample (compiled; default 1: the step is 1/fs_hz).
         method: "compiled" (numba, fast) or "reference" (scipy solve_ivp).
@@ -249,7 +252,12 @@ def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method=
             for hardening remainders (amplitude growth ~0.013 (w_r h)^4 per step, w_r^2 =
             dG_r/d(dx) a.M^-1.a; harmless with physical damping). 2: linear
             interpolation (exponential trapezoid), O(h^2), A-stable and energy-neutral --
-            for long, lightly damped records with strongly hardening isolators.
+            for long, lightly damped records with strongly hardening isolators. 4: the
+            force held as the cubic through the 4 samples around each interval (instead
+            of piecewise linear) and the remainder by exponential Adams-Moulton 4 (states
+            z still AB3/AM3), O(h^4) for smooth remainders (Eq. 8 with alpha = 2: an
+            extra small O(h^3) term from the kink at dx = 0); see
+            :mod:`sim.integrate.compiled`.
         rtol: relative tolerance of the reference method.
 
     Returns:

@@ -16,6 +16,34 @@ Scheme (per step h = 1 / (fs_hz * substeps)):
   For ``order=3`` the step is UNSTABLE_STEP when h^2 |dG_r/d(dx)| a.M^-1.a > 1 (the
   AM3 rule's growth for stiff hardening remainders, ~0.013 (w_r h)^4 per step, is no
   longer negligible there);
+* ``order=4``: the force is the cubic through the four samples u_{i-1} .. u_{i+2} around
+  each sample interval [t_i, t_{i+1}] (one-sided at the ends: u_0 .. u_3 on the first
+  interval, u_{N-4} .. u_{N-1} on the last; interpolation error O(h^4) on every interval,
+  the one-sided ones only with a larger constant, so the global order stays 4; records of
+  N < 4 samples fall back to the first-order hold), integrated exactly through the
+  4-block exponential of :mod:`sim.integrate.discrete` (with substeps the same cubic is
+  re-expanded on every substep). The remainder is interpolated by the cubic through
+  r_{k-2}, r_{k-1}, r_k, r_{k+1} (exponential Adams-Moulton 4, O(h^4)); r_{k+1} by one
+  Newton step from the cubic extrapolation 4 r_k - 6 r_{k-1} + 4 r_{k-2} - r_{k-3}
+  (quadratic while only 3 values exist). Start-up (and after an event): trapezoid on
+  the 1st step, AM3 on the 2nd, AM4 from the 3rd (their local errors are a one-off
+  O(h^3) term, negligible from rest, where r and its first derivatives vanish). States
+  z stay at AB3/AM3 PECE (order 3; the target of order 4 is stateless Eq. 8). Measured:
+  linear s.d.o.f. under a sum of sines, error / 14-16 per step halving (order 3: / 4,
+  its first-order-hold input). A remainder that is only C^1 in time -- Eq. 8's
+  -gamma dx |dx| (alpha = 2) has a jump of d^2 r/dt^2 at every zero crossing of dx --
+  adds an O(h^3) term per crossing (the interpolant straddles the kink) with a small
+  constant: measured ratios 12-13 at coarse steps falling towards 8 at fine ones
+  (alpha = 3: 14-16). UNSTABLE_STEP when h^2 |dG_r/d(dx)| a.M^-1.a > 0.5
+  (``AM4_STEP_LIMIT``). Derivation (as for AM3): linear
+  test problem, one DOF, the linear part k_lin = m w0^2 exact and the remainder a
+  hardening spring m w_r^2 through the rule; the spectral radius rho of the step's
+  companion matrix gives the spurious growth rho - 1 per step. Pure remainder (w0 = 0):
+  AM3 ~0.020 (w_r h)^4, AM4 ~0.011 (w_r h)^6 -- AM4 grows less than AM3 for every
+  w_r h <= 1 while w0 h <= 1. For w0 h in (1, 20] (a stiff linear part near the step's
+  Nyquist rate) AM4 grows more: the worst growth over w0 h at the AM3 limit w_r h = 1 is
+  0.111 per step for AM3 but 0.169 for AM4 (undamped; 0.050 / 0.108 at 2 % damping), and
+  at (w_r h)^2 = 0.5 it is 0.088 (0.027) -- below AM3's budget, hence 0.5 (w_r h <= 0.71);
 * internal states z (hysteresis, relaxation) are integrated alongside by the AB3/AM3
   predictor-corrector in PECE mode (order 3; stable for h |dz'/dz| < 1.73);
 * elements with discrete events (``event_kernel``) update z after every step; when one
@@ -58,7 +86,7 @@ _UNST = int(Status.UNSTABLE_STEP)
 #: step test of the remainder's interpolation rule: UNSTABLE_STEP when
 #: h^2 |dG_r/d(dx)| a.M^-1.a exceeds this (AM3, order 3; AM4, order 4: module doc).
 AM3_STEP_LIMIT = 1.0
-AM4_STEP_LIMIT = 1.0
+AM4_STEP_LIMIT = 0.5
 
 #: (3, 4, 4) monomial coefficients (rows 1, sigma, sigma^2, sigma^3) of the cubic through
 #: 4 force samples (columns) at sigma = -c, 1 - c, 2 - c, 3 - c for c = 0, 1, 2 (c: the
