@@ -34,8 +34,8 @@ Scheme (per step h = 1 / (fs_hz * substeps)):
   -gamma dx |dx| (alpha = 2) has a jump of d^2 r/dt^2 at every zero crossing of dx --
   adds an O(h^3) term per crossing (the interpolant straddles the kink) with a small
   constant: measured ratios 12-13 at coarse steps falling towards 8 at fine ones
-  (alpha = 3: 14-16). UNSTABLE_STEP when h^2 |dG_r/d(dx)| a.M^-1.a > 0.5
-  (``AM4_STEP_LIMIT``). Derivation (as for AM3): linear
+  (alpha = 3: 14-16). UNSTABLE_STEP when h^2 dG_r/d(dx) a.M^-1.a > 0.5 for hardening
+  (``AM4_STEP_LIMIT``) or < -1 for softening remainders (as AM3). Derivation (as for AM3): linear
   test problem, one DOF, the linear part k_lin = m w0^2 exact and the remainder a
   hardening spring m w_r^2 through the rule; the spectral radius rho of the step's
   companion matrix gives the spurious growth rho - 1 per step. Pure remainder (w0 = 0):
@@ -43,7 +43,10 @@ Scheme (per step h = 1 / (fs_hz * substeps)):
   w_r h <= 1 while w0 h <= 1. For w0 h in (1, 20] (a stiff linear part near the step's
   Nyquist rate) AM4 grows more: the worst growth over w0 h at the AM3 limit w_r h = 1 is
   0.111 per step for AM3 but 0.169 for AM4 (undamped; 0.050 / 0.108 at 2 % damping), and
-  at (w_r h)^2 = 0.5 it is 0.088 (0.027) -- below AM3's budget, hence 0.5 (w_r h <= 0.71);
+  at (w_r h)^2 = 0.5 it is 0.088 (0.027) -- below AM3's budget, hence 0.5 (w_r h <= 0.71).
+  Softening remainders (w_r^2 < 0, w_r < w0: else MULTIVALUED) damp instead: the worst
+  growth over w0 h in (0, 20], |w_r h| <= 1 is 0.019 per step for AM4, 0.036 for AM3,
+  so AM4 keeps AM3's limit 1 there (Eq. 8 with gamma > 0 at fs = 256 Hz reaches 0.55);
 * internal states z (hysteresis, relaxation) are integrated alongside by the AB3/AM3
   predictor-corrector in PECE mode (order 3; stable for h |dz'/dz| < 1.73);
 * elements with discrete events (``event_kernel``) update z after every step; when one
@@ -84,7 +87,8 @@ _MV = int(Status.MULTIVALUED)
 _UNST = int(Status.UNSTABLE_STEP)
 
 #: step test of the remainder's interpolation rule: UNSTABLE_STEP when
-#: h^2 |dG_r/d(dx)| a.M^-1.a exceeds this (AM3, order 3; AM4, order 4: module doc).
+#: h^2 |dG_r/d(dx)| a.M^-1.a exceeds this (AM3, order 3, and AM4 for softening remainders;
+#: AM4, order 4, for hardening ones, dG_r/d(dx) > 0: module doc).
 AM3_STEP_LIMIT = 1.0
 AM4_STEP_LIMIT = 0.5
 
@@ -204,7 +208,6 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         quad = order >= 3
         quart = order == 4
         nmax = 4 if quart else 3
-        ulim = lim4 if quart else lim3
         cub = quart and N >= 4  # cubic force input (else first-order hold)
         d0 = 0.0
         d1 = 0.0
@@ -347,6 +350,8 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                     if kt < 0.0 or abs(dxp) > max_dx:
                         status = _MV
                         break
+                    # AM4: the tighter limit for hardening remainders only (module doc)
+                    ulim = lim4 if (quart and kr > 0.0) else lim3
                     if den < dmin or (quad and h * h * abs(kr) * wr2 > ulim):
                         status = _UNST
                         break

@@ -99,7 +99,7 @@ def test_record_subset_returns_none_for_unrecorded():
     ({"substeps": 0}, "substeps"),
     ({"record": ("x", "jerk")}, "record"),
     ({"x0": [1.0, 2.0]}, "x0"),
-    ({"order": 4}, "order"),
+    ({"order": 5}, "order"),
     ({"max_abs_dx": -1.0}, "max_abs_dx"),
     ({"structure": "sdof"}, "structure"),
     ({"isolator": object()}, "isolator"),
