@@ -108,7 +108,9 @@ class RigSimulator:
             module doc): the chosen r is ``self.r``, the check ``self.oversample_check``.
         extrapolate: Richardson model (4 y_2r - y_r) / 3 (two integrations, at r and 2 r);
             default: True for "auto", False for an integer ``oversample``.
-        substeps, order, max_abs_dx, max_abs_x: passed to ``simulate_batch``.
+        substeps, order, force_degree, max_abs_dx, max_abs_x: passed to
+            ``simulate_batch`` (``order=4``: one integration of order 4, module doc of
+            :mod:`sim.integrate.compiled`; use it with ``extrapolate=False``).
         preroll_s: pre-roll of periodic records (s); default from ``reference_theta``.
         reference_theta: isolator parameters for the default pre-roll and the "auto"
             check (default ``isolator.default_theta()``; the rig at its nominal values).
@@ -127,7 +129,8 @@ class RigSimulator:
                  oversample: int | str = "auto", substeps=None, order: int = 3,
                  max_abs_dx=None, max_abs_x: float = 1.0, preroll_s=None,
                  reference_theta=None, threads=None, noise_sd=None,
-                 oversample_tol: float = 0.1, max_oversample: int = 512, extrapolate=None):
+                 oversample_tol: float = 0.1, max_oversample: int = 512, extrapolate=None,
+                 force_degree=None):
         self.iso = _as_iso(isolator)
         self.cols = _Columns(self.iso, rig_params)
         if isinstance(structure, LinearStructure):
@@ -150,7 +153,7 @@ class RigSimulator:
         noise_sd = check_noise_sd(noise_sd, len(self.channels))
         self.extrapolate = auto if extrapolate is None else bool(extrapolate)
         self.kw = dict(substeps=substeps, order=order, max_abs_dx=max_abs_dx,
-                       max_abs_x=max_abs_x, threads=threads)
+                       max_abs_x=max_abs_x, threads=threads, force_degree=force_degree)
         orders = {ch.order for ch in self.channels}
         self.record = tuple(k for k, o in (("x", 0), ("v", 1), ("a", 2)) if o in orders)
         self.preroll_s = self._default_preroll(reference_theta) if preroll_s is None \

@@ -228,7 +228,8 @@ def _record(record) -> tuple[bool, bool, bool]:
 
 def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method="compiled",
              x0=None, v0=None, z0=None, record=("x", "v", "a"), max_abs_dx=None,
-             max_abs_x=DEFAULT_MAX_ABS_X, order=3, rtol=1e-10) -> Simulation:
+             max_abs_x=DEFAULT_MAX_ABS_X, order=3, rtol=1e-10,
+             force_degree=None) -> Simulation:
     """Simulate one parameter set of an isolator in a rig (Eq. 7).
 
     Args:
@@ -259,6 +260,10 @@ def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method=
             extra small O(h^3) term from the kink at dx = 0); see
             :mod:`sim.integrate.compiled`.
         rtol: relative tolerance of the reference method.
+        force_degree: ``order=4`` only: the force polynomial between samples, 3 (default:
+            the cubic through 4 samples) or 5 (the quintic through the 6 samples
+            u_{i-2} .. u_{i+3} around each interval, one-sided at the ends: its
+            interpolation error is O(h^6), so the AM4 remainder alone sets the order).
 
     Returns:
         :class:`Simulation`.
@@ -270,7 +275,7 @@ def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method=
     batch = simulate_batch(structure, isolator, theta, force, fs_hz, substeps=substeps,
                            method=method, x0=x0, v0=v0, z0=z0, record=record,
                            max_abs_dx=max_abs_dx, max_abs_x=max_abs_x, order=order,
-                           rtol=rtol, _single=True)
+                           rtol=rtol, force_degree=force_degree, _single=True)
     return batch[0]
 
 
@@ -278,7 +283,8 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
                    method="compiled", x0=None, v0=None, z0=None, record=("x", "v", "a"),
                    max_abs_dx=None, max_abs_x=DEFAULT_MAX_ABS_X, order=3, rtol=1e-10,
                    progress: bool | Callable[[int, int], None] = False,
-                   threads: int | None = None, _single=False) -> SimulationBatch:
+                   threads: int | None = None, force_degree=None,
+                   _single=False) -> SimulationBatch:
     """Simulate many parameter sets (e.g. all walkers of an ensemble) at once.
 
     Args:
@@ -309,6 +315,13 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
                              "Adams-Moulton 3) or 4 (cubic force input, exponential "
                              "Adams-Moulton 4)", order)
     order = int(order)
+    if force_degree is None:
+        fdeg = 3
+    elif order == 4 and not isinstance(force_degree, bool) and force_degree in (3, 5):
+        fdeg = int(force_degree)
+    else:
+        raise ParameterError("force_degree", "None, or 3 or 5 with order=4 (degree of the "
+                             "force polynomial between samples)", force_degree)
     m = 1 if substeps is None else substeps
     if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
         raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
@@ -338,7 +351,8 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
     kl, cl, lin = linear_parts(iso, parts, T)
     nzl = parts.lin_state_idx.size
     h = 1.0 / (fs * m)
-    mats = discretise_sets(M, C, K, avec, st.drive, kl, cl, lin, h, st.batch_shape, order)
+    mats = discretise_sets(M, C, K, avec, st.drive, kl, cl, lin, h, st.batch_shape, order,
+                           fdeg)
     core = get_core(parts.kern, parts.tan, parts.n_states, n, parts.events, nzl)
     Tr = np.ascontiguousarray(T[:, parts.rest_param_idx])
     nr = N
@@ -368,7 +382,7 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
 
     def run(sl):
         core(Tr[sl], *(mm[sl] for mm in mats), avec, kl[sl], f, m, h, S0[sl], Z0[sl], mx,
-             mdx, order, rec[0], rec[1], rec[2], X[sl], V[sl], A[sl], DX[sl], GG[sl],
+             mdx, order, fdeg, rec[0], rec[1], rec[2], X[sl], V[sl], A[sl], DX[sl], GG[sl],
              Zr[sl], ZL[sl], status[sl], n_valid[sl], steps[sl])
         return sl.stop - sl.start
 

@@ -22,10 +22,14 @@ Scheme (per step h = 1 / (fs_hz * substeps)):
   the one-sided ones only with a larger constant, so the global order stays 4; records of
   N < 4 samples fall back to the first-order hold), integrated exactly through the
   4-block exponential of :mod:`sim.integrate.discrete` (with substeps the same cubic is
-  re-expanded on every substep). The remainder is interpolated by the cubic through
-  r_{k-2}, r_{k-1}, r_k, r_{k+1} (exponential Adams-Moulton 4, O(h^4)); r_{k+1} by one
-  Newton step from the cubic extrapolation 4 r_k - 6 r_{k-1} + 4 r_{k-2} - r_{k-3}
-  (quadratic while only 3 values exist). Start-up (and after an event): trapezoid on
+  re-expanded on every substep). ``force_degree=5``: the quintic through the 6 samples
+  u_{i-2} .. u_{i+3} instead (one-sided at the ends; N < 6 -> first-order hold), input
+  error O(h^6) -- the cubic's error constant (its step integral is off by
+  11/720 h^5 u'''') is ~20x that of the Richardson-extrapolated first-order hold, so with
+  the cubic the input, not the remainder, can dominate. The remainder is interpolated by
+  the cubic through r_{k-2}, r_{k-1}, r_k, r_{k+1} (exponential Adams-Moulton 4, O(h^4));
+  r_{k+1} by one Newton step from the cubic extrapolation 4 r_k - 6 r_{k-1} + 4 r_{k-2}
+  - r_{k-3} (quadratic while only 3 values exist). Start-up (and after an event): trapezoid on
   the 1st step, AM3 on the 2nd, AM4 from the 3rd (their local errors are a one-off
   O(h^3) term, negligible from rest, where r and its first derivatives vanish). States
   z stay at AB3/AM3 PECE (order 3; the target of order 4 is stateless Eq. 8). Measured:
@@ -97,6 +101,11 @@ AM4_STEP_LIMIT = 0.5
 #: interval's position in its stencil; 1 = centred, 0 = first interval, 2 = last one)
 _FCUB = np.ascontiguousarray(np.stack([
     np.linalg.inv(np.vander(np.arange(4.0) - c, 4, increasing=True)) for c in range(3)]))
+#: (5, 6, 6) the same for the quintic through 6 samples (``force_degree=5``; c = 2 centred)
+_FQUI = np.ascontiguousarray(np.stack([
+    np.linalg.inv(np.vander(np.arange(6.0) - c, 6, increasing=True)) for c in range(5)]))
+#: binomial coefficients C(q, p) (re-expanding the force polynomial on a substep)
+_BINOM = np.array([[math.comb(q, p) for p in range(6)] for q in range(6)], dtype=float)
 
 _CORES: dict = {}
 
@@ -147,14 +156,16 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
     lim4 = AM4_STEP_LIMIT
 
     @njit(cache=False, fastmath=_FASTMATH, error_model="numpy")
-    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, g4n, g4c, g4p,
-                g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
+    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, gf4, gf5, g4n,
+                g4c, g4p, g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x, max_dx,
+                order, fdeg,
                 rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL):
         N = force.shape[0]
         S = s0.shape[0] if has_lin else S_const
         nzl = S - 2 * n
         s = s0.copy()
         sn = np.empty(S)
+        fv = np.zeros(S)
         z = np.zeros(nzb)
         zp = np.zeros(nzb)
         zd0 = np.zeros(nzb)
@@ -208,15 +219,10 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         quad = order >= 3
         quart = order == 4
         nmax = 4 if quart else 3
-        cub = quart and N >= 4  # cubic force input (else first-order hold)
-        d0 = 0.0
-        d1 = 0.0
-        d2 = 0.0
-        d3 = 0.0
-        c0 = 0.0
-        c1 = 0.0
-        c2 = 0.0
-        c3 = 0.0
+        nf = fdeg + 1  # force stencil: 4 (cubic) or 6 (quintic) samples
+        cub = quart and N >= nf  # polynomial force input (else first-order hold)
+        cc = np.zeros(6)
+        dd = np.zeros(6)
         wr2 = 0.0  # a . M^-1 . a (1/kg): w_r^2 = |dG_r/d(dx)| wr2
         for i in range(n):
             wr2 -= avec[i] * br[i]
@@ -227,46 +233,59 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                 fa0 = force[k - 1]
                 dfk = force[k] - fa0
                 if cub:
-                    # cubic through 4 force samples around the interval [t_{k-1}, t_k]:
-                    # monomial coefficients in sigma = (t - t_{k-1}) fs
-                    i0 = min(max(k - 2, 0), N - 4)
+                    # cubic (quintic) through 4 (6) force samples around the interval
+                    # [t_{k-1}, t_k]: monomial coefficients in sigma = (t - t_{k-1}) fs
+                    i0 = min(max(k - nf // 2, 0), N - nf)
                     ci = k - 1 - i0
-                    c0 = 0.0
-                    c1 = 0.0
-                    c2 = 0.0
-                    c3 = 0.0
-                    for q in range(4):
-                        fq = force[i0 + q]
-                        c0 += _FCUB[ci, 0, q] * fq
-                        c1 += _FCUB[ci, 1, q] * fq
-                        c2 += _FCUB[ci, 2, q] * fq
-                        c3 += _FCUB[ci, 3, q] * fq
+                    for p in range(6):
+                        cc[p] = 0.0
+                    if nf == 4:
+                        for q in range(4):
+                            fq = force[i0 + q]
+                            for p in range(4):
+                                cc[p] += _FCUB[ci, p, q] * fq
+                    else:
+                        for q in range(6):
+                            fq = force[i0 + q]
+                            for p in range(6):
+                                cc[p] += _FQUI[ci, p, q] * fq
                 for j in range(m):
                     fa = fa0 + dfk * (j / m)
                     fb = fa0 + dfk * ((j + 1) / m)
                     df = fb - fa
                     if quart:
-                        if cub:
-                            # the cubic over substep j in s = sigma m - j (0 <= s <= 1)
+                        if cub and m == 1:
+                            for p in range(6):
+                                dd[p] = cc[p]
+                        elif cub:
+                            # the polynomial over substep j in s = sigma m - j (0 <= s <= 1):
+                            # d_p = m^-p sum_q C(q, p) (j / m)^(q - p) c_q
                             ta = j / m
                             tb = 1.0 / m
-                            d0 = c0 + ta * (c1 + ta * (c2 + ta * c3))
-                            d1 = tb * (c1 + ta * (2.0 * c2 + 3.0 * ta * c3))
-                            d2 = tb * tb * (c2 + 3.0 * ta * c3)
-                            d3 = tb * tb * tb * c3
+                            tp = 1.0
+                            for p in range(6):
+                                acc = 0.0
+                                w = 1.0
+                                for q in range(p, 6):
+                                    acc += _BINOM[q, p] * w * cc[q]
+                                    w *= ta
+                                dd[p] = tp * acc
+                                tp *= tb
                         else:
-                            d0 = fa
-                            d1 = df
-                            d2 = 0.0
-                            d3 = 0.0
+                            for p in range(6):
+                                dd[p] = 0.0
+                            dd[0] = fa
+                            dd[1] = df
+                        for i in range(S):
+                            fv[i] = (gf0[i] * dd[0] + gf1[i] * dd[1] + gf2[i] * dd[2]
+                                     + gf3[i] * dd[3] + gf4[i] * dd[4] + gf5[i] * dd[5])
                     # exact linear part + known inputs
                     use_q = quad and nhist >= 2
                     use4 = quart and nhist >= 3
                     if use4:
                         # exponential AM4: cubic through r_{k-2}, r_{k-1}, r_k, r_{k+1}
                         for i in range(S):
-                            acc = (gf0[i] * d0 + gf1[i] * d1 + gf2[i] * d2 + gf3[i] * d3
-                                   + g4c[i] * r0 + g4p[i] * r1 + g4pp[i] * r2)
+                            acc = fv[i] + g4c[i] * r0 + g4p[i] * r1 + g4pp[i] * r2
                             for q in range(S):
                                 acc += Phi[i, q] * s[q]
                             sn[i] = acc
@@ -278,8 +297,7 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                             rp = 3.0 * r0 - 3.0 * r1 + r2
                     elif use_q and quart:
                         for i in range(S):
-                            acc = (gf0[i] * d0 + gf1[i] * d1 + gf2[i] * d2 + gf3[i] * d3
-                                   + grc[i] * r0 + grp[i] * r1)
+                            acc = fv[i] + grc[i] * r0 + grp[i] * r1
                             for q in range(S):
                                 acc += Phi[i, q] * s[q]
                             sn[i] = acc
@@ -288,8 +306,7 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                         rp = 2.0 * r0 - r1
                     elif quart:
                         for i in range(S):
-                            acc = (gf0[i] * d0 + gf1[i] * d1 + gf2[i] * d2 + gf3[i] * d3
-                                   + grc1[i] * r0)
+                            acc = fv[i] + grc1[i] * r0
                             for q in range(S):
                                 acc += Phi[i, q] * s[q]
                             sn[i] = acc
@@ -459,17 +476,17 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         return status, n_valid, steps
 
     @njit(nogil=True, cache=False, fastmath=_FASTMATH, error_model="numpy")
-    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, g4n, g4c,
-                  g4p, g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x, max_dx,
-                  order,
+    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, gf4, gf5,
+                  g4n, g4c, g4p, g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x,
+                  max_dx, order, fdeg,
                   rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL, status, n_valid, steps):
         n_sets = thetas.shape[0]
         for b in range(n_sets):
             st, nv, ns = run_one(
                 thetas[b], Phi[b], gf0[b], gf1[b], grn[b], grc[b], grp[b], grn1[b],
-                grc1[b], gf2[b], gf3[b], g4n[b], g4c[b], g4p[b], g4pp[b], Ds[b], gs[b],
-                bf[b], br[b], avec, kl[b], force, m, h,
-                s0[b], z0[b], max_x, max_dx, order, rec_x, rec_v, rec_a,
+                grc1[b], gf2[b], gf3[b], gf4[b], gf5[b], g4n[b], g4c[b], g4p[b], g4pp[b],
+                Ds[b], gs[b], bf[b], br[b], avec, kl[b], force, m, h,
+                s0[b], z0[b], max_x, max_dx, order, fdeg, rec_x, rec_v, rec_a,
                 X[b], V[b], Acc[b], DX[b], GG[b], Z[b], ZL[b])
             status[b] = st
             n_valid[b] = nv

@@ -29,7 +29,8 @@ in this monomial basis (``g_f0 .. g_f3``; the compiled core forms the cubic's co
 per step); the remainder the exponential Adams-Moulton 4 weights (``g4_rn .. g4_rpp``) of
 the cubic through r_{k-2}, r_{k-1}, r_k, r_{k+1} (nodes s = -2, -1, 0, 1). For order 2 / 3
 the matrices come from the 3-block exponential exactly as before (bit-identical);
-``g_f2, g_f3, g4_*`` are then zeros.
+``g_f2 .. g_f5, g4_*`` are then zeros. ``force_degree=5`` (order 4) extends the chain to 6
+blocks for Gamma4 = 24 E_4, Gamma5 = 120 E_5 (``g_f4, g_f5``: a quintic force).
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ class Discretisation:
         g_f0, g_f1: (S,) response to the force's value / increment over the step.
         g_rn, g_rc, g_rp: (S,) response to r_{k+1}, r_k, r_{k-1} (quadratic rule).
         g_rn1, g_rc1: (S,) response to r_{k+1}, r_k (linear rule, first step).
-        g_f2, g_f3: (S,) response to the force's s^2, s^3 coefficients (order 4; else 0).
+        g_f2 .. g_f5: (S,) response to the force's s^2 .. s^5 coefficients (order 4; g_f4,
+            g_f5 only with ``force_degree=5``; else 0).
         g4_rn, g4_rc, g4_rp, g4_rpp: (S,) response to r_{k+1}, r_k, r_{k-1}, r_{k-2}
             (exponential AM4 rule, order 4; else 0).
         Ds: (n, S) accelerations per unit state: a = Ds s + b_f f + b_r r.
@@ -72,6 +74,8 @@ class Discretisation:
     g_rc1: np.ndarray
     g_f2: np.ndarray
     g_f3: np.ndarray
+    g_f4: np.ndarray
+    g_f5: np.ndarray
     g4_rn: np.ndarray
     g4_rc: np.ndarray
     g4_rp: np.ndarray
@@ -89,7 +93,7 @@ AM4_CUBIC = np.linalg.inv(np.vander(np.array([-2.0, -1.0, 0.0, 1.0]), 4, increas
 
 
 def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float,
-               lin_states=None, order: int = 3):
+               lin_states=None, order: int = 3, force_degree: int = 3):
     """Build the :class:`Discretisation` of one unbatched structure.
 
     Args:
@@ -105,6 +109,7 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float,
             G_lin += g_z . z, z' = A_x dx + A_v dv + A_z z (their dx, dv terms belong in
             k_lin, c_lin).
         order: 4 adds the cubic-input matrices (module doc); 2 or 3: as before.
+        force_degree: with order 4, 5 adds Gamma4, Gamma5 (a quintic force input).
     """
     M = np.asarray(M, float)
     n = M.shape[0]
@@ -141,7 +146,8 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float,
     # balanced form: with v~ = h v the blocks of A h are O(1) (I, -M^-1 K' h^2, -M^-1 C' h)
     # instead of spanning h ... (w h)^2 / h, so expm needs few squarings and stays accurate
     D = np.concatenate([np.ones(n), np.full(n, h), np.ones(nzl)])
-    nb = 4 if order == 4 else 3  # input blocks: Gamma0 .. Gamma_{nb-1}
+    # input blocks: Gamma0 .. Gamma_{nb-1}
+    nb = (6 if force_degree == 5 else 4) if order == 4 else 3
     Z = np.zeros((S + nb * m, S + nb * m))
     Z[:S, :S] = (D[:, None] * A / D[None, :]) * h
     Z[:S, S:S + m] = D[:, None] * B * h
@@ -156,13 +162,17 @@ def discretise(M, C, K, a_vec, drive: int, k_lin: float, c_lin: float, h: float,
     r0, r1, r2 = G0[:, 1], G1[:, 1], G2[:, 1]
     c = np.ascontiguousarray
     zero = np.zeros(S)
-    if nb == 4:
-        G3 = 6.0 * E[:S, S + 3 * m:] / D[:, None]
+    if nb >= 4:
+        G3 = 6.0 * E[:S, S + 3 * m:S + 4 * m] / D[:, None]
         Gr = np.stack([r0, r1, r2, G3[:, 1]], axis=1) @ AM4_CUBIC  # (S, 4): r_{k-2}..r_{k+1}
         ext = dict(g_f2=c(G2[:, 0]), g_f3=c(G3[:, 0]), g4_rn=c(Gr[:, 3]), g4_rc=c(Gr[:, 2]),
-                   g4_rp=c(Gr[:, 1]), g4_rpp=c(Gr[:, 0]))
+                   g4_rp=c(Gr[:, 1]), g4_rpp=c(Gr[:, 0]), g_f4=zero, g_f5=zero)
+        if nb == 6:
+            ext["g_f4"] = c(24.0 * E[:S, S + 4 * m] / D)
+            ext["g_f5"] = c(120.0 * E[:S, S + 5 * m] / D)
     else:
-        ext = dict(g_f2=zero, g_f3=zero, g4_rn=zero, g4_rc=zero, g4_rp=zero, g4_rpp=zero)
+        ext = dict(g_f2=zero, g_f3=zero, g4_rn=zero, g4_rc=zero, g4_rp=zero, g4_rpp=zero,
+                   g_f4=zero, g_f5=zero)
     return Discretisation(
         Phi=c(Phi), g_f0=c(G0[:, 0]), g_f1=c(G1[:, 0]),
         g_rn=c(0.5 * (r1 + r2)), g_rc=c(r0 - r2), g_rp=c(0.5 * (r2 - r1)),

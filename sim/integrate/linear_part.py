@@ -151,12 +151,14 @@ def _blas_single_thread():
 _TPC = None
 
 
-def discretise_sets(M, C, K, avec, drive, kl, cl, lin, h, B, order=3):
+def discretise_sets(M, C, K, avec, drive, kl, cl, lin, h, B, order=3, force_degree=3):
     with _blas_single_thread():
-        return _discretise_sets_inner(M, C, K, avec, drive, kl, cl, lin, h, B, order)
+        return _discretise_sets_inner(M, C, K, avec, drive, kl, cl, lin, h, B, order,
+                                      force_degree)
 
 
-def _discretise_sets_inner(M, C, K, avec, drive, kl, cl, lin, h, B, order=3):
+def _discretise_sets_inner(M, C, K, avec, drive, kl, cl, lin, h, B, order=3,
+                           force_degree=3):
     n_sets = kl.shape[0]
     cache = {}
     out = []
@@ -168,16 +170,17 @@ def _discretise_sets_inner(M, C, K, avec, drive, kl, cl, lin, h, B, order=3):
                 (float(kl[b]), float(cl[b])) + tuple(v.tobytes() for v in lb)
         d = cache.get(key) if key is not None else None
         if d is None:
-            d = _discretise_safe(M[b], C[b], K[b], avec, drive, kl[b], cl[b], h, lb, order)
+            d = _discretise_safe(M[b], C[b], K[b], avec, drive, kl[b], cl[b], h, lb, order,
+                                 force_degree)
             if key is not None:
                 cache[key] = d
         out.append(d)
     names = ("Phi", "g_f0", "g_f1", "g_rn", "g_rc", "g_rp", "g_rn1", "g_rc1", "g_f2", "g_f3",
-             "g4_rn", "g4_rc", "g4_rp", "g4_rpp", "Ds", "gs", "b_f", "b_r")
+             "g_f4", "g_f5", "g4_rn", "g4_rc", "g4_rp", "g4_rpp", "Ds", "gs", "b_f", "b_r")
     return [np.ascontiguousarray(np.stack([getattr(d, nm) for d in out])) for nm in names]
 
 
-def _discretise_safe(M, C, K, avec, drive, kl, cl, h, lin=None, order=3):
+def _discretise_safe(M, C, K, avec, drive, kl, cl, h, lin=None, order=3, force_degree=3):
     """discretise(), or NaN matrices (-> DIVERGED at the first step, no exception, no
     warning) for non-finite isolator coefficients or an overflowing exponential."""
     try:
@@ -191,12 +194,12 @@ def _discretise_safe(M, C, K, avec, drive, kl, cl, h, lin=None, order=3):
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
-                d = discretise(M, C, K, avec, drive, kl, cl, h, lin, order)
+                d = discretise(M, C, K, avec, drive, kl, cl, h, lin, order, force_degree)
                 if np.all(np.isfinite(d.Phi)):
                     return d
             except (ValueError, np.linalg.LinAlgError, OverflowError):
                 pass
     if lin is not None:
         lin = tuple(np.zeros_like(v) for v in lin)
-    d = discretise(M, C, K, avec, drive, 0.0, 0.0, h, lin, order)
+    d = discretise(M, C, K, avec, drive, 0.0, 0.0, h, lin, order, force_degree)
     return dataclasses.replace(d, Phi=np.full_like(d.Phi, np.nan))

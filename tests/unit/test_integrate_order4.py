@@ -148,3 +148,34 @@ def test_short_records_and_substeps(n):
     assert a.ok and b.ok
     if n >= 4:
         np.testing.assert_allclose(a.x, b.x, rtol=1e-9, atol=1e-12 * np.abs(a.x).max())
+
+
+def test_quintic_force_input_is_sixth_order_for_a_linear_isolator():
+    """``force_degree=5`` (the quintic through 6 samples): the input error is O(h^6);
+    with a linear isolator there is no remainder, so the error falls ~64x per halving
+    (measured 54.6, 60.0, 63.0; cubic 14.1, 15.6, 15.9), the same with substeps."""
+    lin = Isolator(LinearSpring(), ViscousDamper())
+    st = sdof_structure(SdofRig(m1=M1, k_d=KD))
+    xe = _exact_x(np.arange(int(T_S * 256) + 1) / 256.0)
+    err = []
+    for j in range(4):
+        fs = 256.0 * 2 ** j
+        t = np.arange(int(T_S * fs) + 1) / fs
+        s = simulate(st, lin, np.array([KD, C]), _force(t), fs, order=4, force_degree=5,
+                     record=("x",), substeps=1 + j % 2)
+        assert s.ok
+        err.append(_rms(s.x[:: 2 ** j, 0] - xe))
+    err = np.array(err)
+    assert np.all(err[:-1] / err[1:] >= 40.0), err[:-1] / err[1:]
+
+
+@pytest.mark.parametrize("kw", [{"order": 3, "force_degree": 5}, {"order": 4,
+                                                                   "force_degree": 4}])
+def test_force_degree_needs_order_4(kw):
+    from sim.errors import ParameterError
+
+    lin = Isolator(LinearSpring(), ViscousDamper())
+    st = sdof_structure(SdofRig(m1=M1, k_d=KD))
+    with pytest.raises(ParameterError) as exc:
+        simulate(st, lin, np.array([KD, C]), np.ones(16), 256.0, **kw)
+    assert "force_degree" in str(exc.value)
