@@ -11,17 +11,24 @@ r = 64 (tol 1e-9, so the check never stops early); the per-set cost of
 
 Usage: python benchmarks/bench_td_order4.py [--repeats 5] [--no-sequence]
 
-Measured 2026-12-13 10:48 UTC (2 cores, load ~5 from another study):
+Measured 2026-12-13 10:55 UTC (2 cores, load ~5 from another study):
 - order 3 extrapolated: changes r = 1..32: 157, 14.5, 1.76, 0.226, 0.0276, 0.00328
   (ratios 10.8, 8.3, 7.8, 8.2, 8.4) -> auto r = 16 (integrations at 16 and 32);
 - order 4 plain (cubic force input): 1290, 102, 7.09, 0.506, 0.0426, 0.00497 (ratios
-  12.7, 14.3, 14.0, 11.9, 8.6) -> auto r = 16 (one integration). r = 8 does NOT pass:
-  with gamma = 0 the order-4 changes are 6.87 (r = 4), 0.437 (r = 8) against 0.396,
-  0.0246 for order 3 extrapolated -- the cubic's interpolation error (its integral over
-  a step: 11/720 h^5 f'''') is ~20x the Richardson-extrapolated first-order hold's, so
-  the force input, not the AM4 remainder, sets the constant;
-- log_likelihood of 16 sets: 3533 ms (order 3 extrapolated) vs 956 ms (order 4): x3.7
-  (x3.0 in a second run); log L at the reference differs by 0.02.
+  12.7, 14.3, 14.0, 11.9, 8.6) -> auto r = 16 (one integration). r = 8 does NOT pass.
+  With gamma = 0 the changes are 1240, 102, 6.87, 0.437, 0.0275 against 122, 6.53, 0.396,
+  0.0246, 0.00154 for order 3 extrapolated: the cubic's interpolation error (its step
+  integral is off by 11/720 h^5 f'''') is ~20x the Richardson-extrapolated first-order
+  hold's, so the force input, not the AM4 remainder, sets the constant;
+- order 4 plain, ``force_degree=5`` (quintic force input): 754, 36.1, 2.92, 0.288, 0.0341,
+  0.00474 (ratios 20.9, 12.4, 10.1, 8.4, 7.2) -> auto r = 16. With gamma = 0: 614, 18.8,
+  0.346, 0.00564, 9e-5 (r = 8 passes; ratio ~60). With gamma the remainder is the limit
+  and converges at ~8 per halving at fine steps: Eq. 8's -gamma dx |dx| is only C^1 in
+  time (d^2 r/dt^2 jumps at every zero crossing of dx), an O(h^3) term AM4 cannot remove;
+- log_likelihood of 16 sets: order 3 extrapolated 3638 ms (227 ms per set), order 4 1221
+  ms (76 ms), order 4 quintic 1059 ms (66 ms): x3.0 and x3.4 cheaper (10:48 run: x3.7);
+  log L at the reference differs by 0.02 (the 16 sets, 1 % perturbations, lie 5e4-5e7
+  below it; differences there up to 48, i.e. < 1e-5 relative).
 """
 
 from __future__ import annotations
@@ -45,7 +52,9 @@ from sim.virtual_rig import simulate_plan  # noqa: E402
 
 REF = np.array([81e3, 44.6, 2.0, 1.2e8])
 SETTINGS = {"order 3, extrapolated": dict(order=3, extrapolate=True),
-            "order 4, plain": dict(order=4, extrapolate=False)}
+            "order 4, plain": dict(order=4, extrapolate=False),
+            "order 4, plain, quintic force": dict(order=4, extrapolate=False,
+                                                  force_degree=5)}
 
 
 def main(argv=None):
@@ -94,7 +103,7 @@ def main(argv=None):
             print(f"{name}: r = {td.sim.r} ({steps} fine steps per sample in all), "
                   f"log_likelihood of 16 sets {best[name] * 1e3:.0f} ms = "
                   f"{best[name] / 16 * 1e3:.1f} ms per set")
-        n3, n4 = SETTINGS
+        n3, n4, n5 = SETTINGS
         l0 = {k: float(td.log_likelihood(np.array([[*REF, bl.NOISE]]))[0])
               for k, td in tds.items()}
         print(f"log L at the reference: {l0[n3]:.2f} (order 3 extrapolated), "
@@ -102,8 +111,16 @@ def main(argv=None):
               f"{np.round(l0[n3] - ll[n3], 0).tolist()} below the reference, difference "
               f"order 3 - order 4 {np.round(ll[n3] - ll[n4], 2).tolist()}")
         print(f"cost ratio (order 3 extrapolated / order 4 plain): "
-              f"{best[n3] / best[n4]:.2f}; max |log L difference| over the 16 sets "
+              f"{best[n3] / best[n4]:.2f}, (/ order 4 quintic) {best[n3] / best[n5]:.2f}; "
+              f"max |log L difference| over the 16 sets "
               f"{np.max(np.abs(ll[n3] - ll[n4])):.3g}")
+        for name, kw in SETTINGS.items():
+            td = TimeDomainLikelihood.from_dataset(
+                ds, paper_model(), decimate=2, reference_theta=np.array([*REF[:3], 0.0]),
+                oversample_tol=1e-9, max_oversample=32, **kw)
+            ch = td.sim.oversample_check["changes"]
+            print(f"gamma = 0 at the reference, {name}: changes to r = 32 "
+                  f"{[[r, float(f'{c:.3g}')] for r, c in ch]}")
         print(f"load average {os.getloadavg()[0]:.1f}")
 
 
