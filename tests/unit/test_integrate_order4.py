@@ -179,3 +179,35 @@ def test_force_degree_needs_order_4(kw):
     with pytest.raises(ParameterError) as exc:
         simulate(st, lin, np.array([KD, C]), np.ones(16), 256.0, **kw)
     assert "force_degree" in str(exc.value)
+
+
+def test_order_4_on_the_fe_rig_and_with_states_and_events():
+    """m.d.o.f. (4-element FE beam, Eq. 8): the first step-halving ratio from 1024 Hz
+    (measured 13.2; order 3: 4.1). With internal states and events (Maxwell, Berg
+    friction, Bouc-Wen: z by AB3/AM3, non-smooth in dv) order 4 runs and stays within
+    the order-3 record's own step-halving change of it (measured 0.79 of it; both
+    converge at ~4 there)."""
+    from sim.beam.fe import mdof_structure
+    from sim.effects import BergFriction, BoucWen, Maxwell
+    from sim.rigs import MdofRig
+
+    rig = MdofRig(L=0.67, width=0.1, thickness=0.00956, E=70e9, rho=2700.0, m1=1.3,
+                  k_d=8.1e4, m2=0.5, c=40.0)
+    st = mdof_structure(rig, 4)
+    iso = paper_model()
+    th = iso.default_theta()
+
+    def run(structure, isolator, theta, fs, order):
+        t = np.arange(int(1.0 * fs) + 1) / fs
+        s = simulate(structure, isolator, theta, _force(t), fs, order=order, record=("x",))
+        assert s.ok, s.message
+        return s.x[:: int(fs / 1024), 0]
+
+    x = [run(st, iso, th, 1024.0 * 2 ** j, 4) for j in range(3)]
+    assert _rms(x[0] - x[1]) / _rms(x[1] - x[2]) >= 12.0
+    comp = paper_model() + Maxwell() + BergFriction() + BoucWen()
+    st1 = sdof_structure(SdofRig(m1=M1, k_d=KD))
+    thc = comp.default_theta()
+    x3, x3f = run(st1, comp, thc, 1024.0, 3), run(st1, comp, thc, 2048.0, 3)
+    x4 = run(st1, comp, thc, 1024.0, 4)
+    assert _rms(x4 - x3f) < 2.0 * _rms(x3 - x3f)
