@@ -29,6 +29,20 @@ Measured 2026-12-13 10:55 UTC (2 cores, load ~5 from another study):
   ms (76 ms), order 4 quintic 1059 ms (66 ms): x3.0 and x3.4 cheaper (10:48 run: x3.7);
   log L at the reference differs by 0.02 (the 16 sets, 1 % perturbations, lie 5e4-5e7
   below it; differences there up to 48, i.e. < 1e-5 relative).
+
+Diagnosis of the remaining O(h^3) (11:08 UTC, an experiment NOT committed: every order-4
+step redone as a one-step scheme -- r(s) along the cubic Hermite path of dx, projected
+onto cubics by its moments, Gauss-Legendre split at the root of dx, fixed-point iterated;
+~3x the cost per step). Top-level run (run 4), quintic force, r = 4, 8, 16: the r.m.s.
+step-halving change of the *pointwise* fine acceleration at the sample times fell to
+7.6e-6, 2.5e-7, 1.4e-8 m/s^2 (ratios 30, 18; the committed AM4: 6.0e-5, 5.8e-6, 6.8e-7,
+ratios 10, 8.5), but after the DFT brick-wall decimation of the likelihood it stays at
+2.8e-5, 3.1e-6, 3.8e-7 (ratios 8.8, 8.2): the fine acceleration contains
+r(t) = -gamma dx |dx| (only C^1 in time), so *sampling* it at r fs aliases an O(h^3)
+tail into the band, whatever the integrator. The likelihood's check for this problem is
+therefore floored at ratio ~8 by its decimation of the acceleration channel, not only by
+the integrator's remainder rule. (Doing the moment step only on the 3 steps around each
+zero crossing of dx instead gave larger errors than plain AM4 at r <= 8.)
 """
 
 from __future__ import annotations
