@@ -9,8 +9,10 @@ with M, C, K, a and the drive DOF from a :class:`sim.structure.LinearStructure` 
 *without* the isolator) and G the isolator's total force (``sim.effects.Isolator``).
 
 Input model (both integrators). The force f1 is given at the samples t_k = k / fs_hz and
-is *piecewise linear* between them (first-order hold). Outputs are at the same samples;
-x(0) = x0, v(0) = v0 (default rest), z(0) = z0 (default ``isolator.initial_state()``).
+is *piecewise linear* between them (first-order hold; compiled ``order=4``: the cubic
+through the 4 samples around each interval, see :mod:`sim.integrate.compiled`). Outputs
+are at the same samples; x(0) = x0, v(0) = v0 (default rest), z(0) = z0 (default
+``isolator.initial_state()``).
 
 Methods. ``"compiled"`` (default): exact exponential integration of the linear part --
 the structure plus the isolator's linear elements: LinearSpring k_d, ViscousDamper c and
@@ -226,14 +228,16 @@ def _record(record) -> tuple[bool, bool, bool]:
 
 def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method="compiled",
              x0=None, v0=None, z0=None, record=("x", "v", "a"), max_abs_dx=None,
-             max_abs_x=DEFAULT_MAX_ABS_X, order=3, rtol=1e-10) -> Simulation:
+             max_abs_x=DEFAULT_MAX_ABS_X, order=3, rtol=1e-10,
+             force_degree=None) -> Simulation:
     """Simulate one parameter set of an isolator in a rig (Eq. 7).
 
     Args:
         structure: :class:`sim.structure.LinearStructure`, unbatched, n DOFs.
         isolator: ``sim.effects`` Element or Isolator (e.g. ``paper_model()``).
         theta: (n_params,) in the order of ``isolator.param_names`` (SI).
-        force: (N,) f1 (N) on the drive DOF at the samples, piecewise linear between them.
+        force: (N,) f1 (N) on the drive DOF at the samples, piecewise linear between them
+            (cubic for ``order=4``).
         fs_hz: sample rate (Hz) of force and outputs.
         substeps: integration steps per sample (compiled; default 1: the step is 1/fs_hz).
         method: "compiled" (numba, fast) or "reference" (scipy solve_ivp).
@@ -249,8 +253,17 @@ def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method=
             for hardening remainders (amplitude growth ~0.013 (w_r h)^4 per step, w_r^2 =
             dG_r/d(dx) a.M^-1.a; harmless with physical damping). 2: linear
             interpolation (exponential trapezoid), O(h^2), A-stable and energy-neutral --
-            for long, lightly damped records with strongly hardening isolators.
+            for long, lightly damped records with strongly hardening isolators. 4: the
+            force held as the cubic through the 4 samples around each interval (instead
+            of piecewise linear) and the remainder by exponential Adams-Moulton 4 (states
+            z still AB3/AM3), O(h^4) for smooth remainders (Eq. 8 with alpha = 2: an
+            extra small O(h^3) term from the kink at dx = 0); see
+            :mod:`sim.integrate.compiled`.
         rtol: relative tolerance of the reference method.
+        force_degree: ``order=4`` only: the force polynomial between samples, 3 (default:
+            the cubic through 4 samples) or 5 (the quintic through the 6 samples
+            u_{i-2} .. u_{i+3} around each interval, one-sided at the ends: its
+            interpolation error is O(h^6), so the AM4 remainder alone sets the order).
 
     Returns:
         :class:`Simulation`.
@@ -262,7 +275,7 @@ def simulate(structure, isolator, theta, force, fs_hz, *, substeps=None, method=
     batch = simulate_batch(structure, isolator, theta, force, fs_hz, substeps=substeps,
                            method=method, x0=x0, v0=v0, z0=z0, record=record,
                            max_abs_dx=max_abs_dx, max_abs_x=max_abs_x, order=order,
-                           rtol=rtol, _single=True)
+                           rtol=rtol, force_degree=force_degree, _single=True)
     return batch[0]
 
 
@@ -270,7 +283,8 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
                    method="compiled", x0=None, v0=None, z0=None, record=("x", "v", "a"),
                    max_abs_dx=None, max_abs_x=DEFAULT_MAX_ABS_X, order=3, rtol=1e-10,
                    progress: bool | Callable[[int, int], None] = False,
-                   threads: int | None = None, _single=False) -> SimulationBatch:
+                   threads: int | None = None, force_degree=None,
+                   _single=False) -> SimulationBatch:
     """Simulate many parameter sets (e.g. all walkers of an ensemble) at once.
 
     Args:
@@ -296,9 +310,18 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
     fs = _positive("fs_hz", fs_hz, "Hz")
     if method not in ("compiled", "reference"):
         raise ParameterError("method", "'compiled' or 'reference'", method)
-    if order not in (2, 3) or isinstance(order, bool):
-        raise ParameterError("order", "2 (exponential trapezoid) or 3 (exponential "
-                             "Adams-Moulton 3)", order)
+    if order not in (2, 3, 4) or isinstance(order, bool):
+        raise ParameterError("order", "2 (exponential trapezoid), 3 (exponential "
+                             "Adams-Moulton 3) or 4 (cubic force input, exponential "
+                             "Adams-Moulton 4)", order)
+    order = int(order)
+    if force_degree is None:
+        fdeg = 3
+    elif order == 4 and not isinstance(force_degree, bool) and force_degree in (3, 5):
+        fdeg = int(force_degree)
+    else:
+        raise ParameterError("force_degree", "None, or 3 or 5 with order=4 (degree of the "
+                             "force polynomial between samples)", force_degree)
     m = 1 if substeps is None else substeps
     if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
         raise ParameterError("substeps", "an integer >= 1 (steps per sample)", substeps)
@@ -328,7 +351,8 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
     kl, cl, lin = linear_parts(iso, parts, T)
     nzl = parts.lin_state_idx.size
     h = 1.0 / (fs * m)
-    mats = discretise_sets(M, C, K, avec, st.drive, kl, cl, lin, h, st.batch_shape)
+    mats = discretise_sets(M, C, K, avec, st.drive, kl, cl, lin, h, st.batch_shape, order,
+                           fdeg)
     core = get_core(parts.kern, parts.tan, parts.n_states, n, parts.events, nzl)
     Tr = np.ascontiguousarray(T[:, parts.rest_param_idx])
     nr = N
@@ -358,7 +382,7 @@ def simulate_batch(structure, isolator, thetas, force, fs_hz, *, substeps=None,
 
     def run(sl):
         core(Tr[sl], *(mm[sl] for mm in mats), avec, kl[sl], f, m, h, S0[sl], Z0[sl], mx,
-             mdx, order, rec[0], rec[1], rec[2], X[sl], V[sl], A[sl], DX[sl], GG[sl],
+             mdx, order, fdeg, rec[0], rec[1], rec[2], X[sl], V[sl], A[sl], DX[sl], GG[sl],
              Zr[sl], ZL[sl], status[sl], n_valid[sl], steps[sl])
         return sl.stop - sl.start
 

@@ -16,6 +16,41 @@ Scheme (per step h = 1 / (fs_hz * substeps)):
   For ``order=3`` the step is UNSTABLE_STEP when h^2 |dG_r/d(dx)| a.M^-1.a > 1 (the
   AM3 rule's growth for stiff hardening remainders, ~0.013 (w_r h)^4 per step, is no
   longer negligible there);
+* ``order=4``: the force is the cubic through the four samples u_{i-1} .. u_{i+2} around
+  each sample interval [t_i, t_{i+1}] (one-sided at the ends: u_0 .. u_3 on the first
+  interval, u_{N-4} .. u_{N-1} on the last; interpolation error O(h^4) on every interval,
+  the one-sided ones only with a larger constant, so the global order stays 4; records of
+  N < 4 samples fall back to the first-order hold), integrated exactly through the
+  4-block exponential of :mod:`sim.integrate.discrete` (with substeps the same cubic is
+  re-expanded on every substep). ``force_degree=5``: the quintic through the 6 samples
+  u_{i-2} .. u_{i+3} instead (one-sided at the ends; N < 6 -> first-order hold), input
+  error O(h^6) -- the cubic's error constant (its step integral is off by
+  11/720 h^5 u'''') is ~20x that of the Richardson-extrapolated first-order hold, so with
+  the cubic the input, not the remainder, can dominate. The remainder is interpolated by
+  the cubic through r_{k-2}, r_{k-1}, r_k, r_{k+1} (exponential Adams-Moulton 4, O(h^4));
+  r_{k+1} by one Newton step from the cubic extrapolation 4 r_k - 6 r_{k-1} + 4 r_{k-2}
+  - r_{k-3} (quadratic while only 3 values exist). Start-up (and after an event): trapezoid on
+  the 1st step, AM3 on the 2nd, AM4 from the 3rd (their local errors are a one-off
+  O(h^3) term, negligible from rest, where r and its first derivatives vanish). States
+  z stay at AB3/AM3 PECE (order 3; the target of order 4 is stateless Eq. 8). Measured:
+  linear s.d.o.f. under a sum of sines, error / 14-16 per step halving (order 3: / 4,
+  its first-order-hold input). A remainder that is only C^1 in time -- Eq. 8's
+  -gamma dx |dx| (alpha = 2) has a jump of d^2 r/dt^2 at every zero crossing of dx --
+  adds an O(h^3) term per crossing (the interpolant straddles the kink) with a small
+  constant: measured ratios 12-13 at coarse steps falling towards 8 at fine ones
+  (alpha = 3: 14-16). UNSTABLE_STEP when h^2 dG_r/d(dx) a.M^-1.a > 0.5 for hardening
+  (``AM4_STEP_LIMIT``) or < -1 for softening remainders (as AM3). Derivation (as for AM3): linear
+  test problem, one DOF, the linear part k_lin = m w0^2 exact and the remainder a
+  hardening spring m w_r^2 through the rule; the spectral radius rho of the step's
+  companion matrix gives the spurious growth rho - 1 per step. Pure remainder (w0 = 0):
+  AM3 ~0.020 (w_r h)^4, AM4 ~0.011 (w_r h)^6 -- AM4 grows less than AM3 for every
+  w_r h <= 1 while w0 h <= 1. For w0 h in (1, 20] (a stiff linear part near the step's
+  Nyquist rate) AM4 grows more: the worst growth over w0 h at the AM3 limit w_r h = 1 is
+  0.111 per step for AM3 but 0.169 for AM4 (undamped; 0.050 / 0.108 at 2 % damping), and
+  at (w_r h)^2 = 0.5 it is 0.088 (0.027) -- below AM3's budget, hence 0.5 (w_r h <= 0.71).
+  Softening remainders (w_r^2 < 0, w_r < w0: else MULTIVALUED) damp instead: the worst
+  growth over w0 h in (0, 20], |w_r h| <= 1 is 0.019 per step for AM4, 0.036 for AM3,
+  so AM4 keeps AM3's limit 1 there (Eq. 8 with gamma > 0 at fs = 256 Hz reaches 0.55);
 * internal states z (hysteresis, relaxation) are integrated alongside by the AB3/AM3
   predictor-corrector in PECE mode (order 3; stable for h |dz'/dz| < 1.73);
 * elements with discrete events (``event_kernel``) update z after every step; when one
@@ -40,7 +75,8 @@ from numba import njit
 
 from .status import Status
 
-__all__ = ["get_core", "Z_STIFFNESS_LIMIT", "Z_CHECK_EVERY", "NEWTON_MIN_DENOMINATOR"]
+__all__ = ["get_core", "Z_STIFFNESS_LIMIT", "Z_CHECK_EVERY", "NEWTON_MIN_DENOMINATOR",
+           "AM3_STEP_LIMIT", "AM4_STEP_LIMIT"]
 
 #: h |dz'/dz| above this flags UNSTABLE_STEP (PECE AB3/AM3 real stability limit is 1.728).
 Z_STIFFNESS_LIMIT = 1.5
@@ -53,6 +89,23 @@ _OK = int(Status.OK)
 _DIV = int(Status.DIVERGED)
 _MV = int(Status.MULTIVALUED)
 _UNST = int(Status.UNSTABLE_STEP)
+
+#: step test of the remainder's interpolation rule: UNSTABLE_STEP when
+#: h^2 |dG_r/d(dx)| a.M^-1.a exceeds this (AM3, order 3, and AM4 for softening remainders;
+#: AM4, order 4, for hardening ones, dG_r/d(dx) > 0: module doc).
+AM3_STEP_LIMIT = 1.0
+AM4_STEP_LIMIT = 0.5
+
+#: (3, 4, 4) monomial coefficients (rows 1, sigma, sigma^2, sigma^3) of the cubic through
+#: 4 force samples (columns) at sigma = -c, 1 - c, 2 - c, 3 - c for c = 0, 1, 2 (c: the
+#: interval's position in its stencil; 1 = centred, 0 = first interval, 2 = last one)
+_FCUB = np.ascontiguousarray(np.stack([
+    np.linalg.inv(np.vander(np.arange(4.0) - c, 4, increasing=True)) for c in range(3)]))
+#: (5, 6, 6) the same for the quintic through 6 samples (``force_degree=5``; c = 2 centred)
+_FQUI = np.ascontiguousarray(np.stack([
+    np.linalg.inv(np.vander(np.arange(6.0) - c, 6, increasing=True)) for c in range(5)]))
+#: binomial coefficients C(q, p) (re-expanding the force polynomial on a substep)
+_BINOM = np.array([[math.comb(q, p) for p in range(6)] for q in range(6)], dtype=float)
 
 _CORES: dict = {}
 
@@ -99,16 +152,20 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
     zlim = Z_STIFFNESS_LIMIT
     zevery = Z_CHECK_EVERY
     dmin = NEWTON_MIN_DENOMINATOR
+    lim3 = AM3_STEP_LIMIT
+    lim4 = AM4_STEP_LIMIT
 
     @njit(cache=False, fastmath=_FASTMATH, error_model="numpy")
-    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Ds, gs, bf, br,
-                avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
+    def run_one(theta, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, gf4, gf5, g4n,
+                g4c, g4p, g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x, max_dx,
+                order, fdeg,
                 rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL):
         N = force.shape[0]
         S = s0.shape[0] if has_lin else S_const
         nzl = S - 2 * n
         s = s0.copy()
         sn = np.empty(S)
+        fv = np.zeros(S)
         z = np.zeros(nzb)
         zp = np.zeros(nzb)
         zd0 = np.zeros(nzb)
@@ -126,11 +183,15 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         gvq = 0.0
         gxl = 0.0
         gvl = 0.0
+        gx4 = 0.0
+        gv4 = 0.0
         for i in range(n):
             gxq += avec[i] * grn[i]
             gvq += avec[i] * grn[n + i]
             gxl += avec[i] * grn1[i]
             gvl += avec[i] * grn1[n + i]
+            gx4 += avec[i] * g4n[i]
+            gv4 += avec[i] * g4n[n + i]
         dx = 0.0
         dv = 0.0
         for i in range(n):
@@ -139,6 +200,7 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         r0 = kern(theta, dx, dv, z, zd0)
         r1 = 0.0
         r2 = 0.0
+        r3 = 0.0
         status = _OK
         kr, cr = tan(theta, dx, 0.0, z)
         kt = kl + kr
@@ -154,7 +216,13 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
             if not math.isfinite(theta[i]):
                 return _DIV, 0, 0
         nhist = 1
-        quad = order == 3
+        quad = order >= 3
+        quart = order == 4
+        nmax = 4 if quart else 3
+        nf = fdeg + 1  # force stencil: 4 (cubic) or 6 (quintic) samples
+        cub = quart and N >= nf  # polynomial force input (else first-order hold)
+        cc = np.zeros(6)
+        dd = np.zeros(6)
         wr2 = 0.0  # a . M^-1 . a (1/kg): w_r^2 = |dG_r/d(dx)| wr2
         for i in range(n):
             wr2 -= avec[i] * br[i]
@@ -164,13 +232,88 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
             if k > 0:
                 fa0 = force[k - 1]
                 dfk = force[k] - fa0
+                if cub:
+                    # cubic (quintic) through 4 (6) force samples around the interval
+                    # [t_{k-1}, t_k]: monomial coefficients in sigma = (t - t_{k-1}) fs
+                    i0 = min(max(k - nf // 2, 0), N - nf)
+                    ci = k - 1 - i0
+                    for p in range(6):
+                        cc[p] = 0.0
+                    if nf == 4:
+                        for q in range(4):
+                            fq = force[i0 + q]
+                            for p in range(4):
+                                cc[p] += _FCUB[ci, p, q] * fq
+                    else:
+                        for q in range(6):
+                            fq = force[i0 + q]
+                            for p in range(6):
+                                cc[p] += _FQUI[ci, p, q] * fq
                 for j in range(m):
                     fa = fa0 + dfk * (j / m)
                     fb = fa0 + dfk * ((j + 1) / m)
                     df = fb - fa
+                    if quart:
+                        if cub and m == 1:
+                            for p in range(6):
+                                dd[p] = cc[p]
+                        elif cub:
+                            # the polynomial over substep j in s = sigma m - j (0 <= s <= 1):
+                            # d_p = m^-p sum_q C(q, p) (j / m)^(q - p) c_q
+                            ta = j / m
+                            tb = 1.0 / m
+                            tp = 1.0
+                            for p in range(6):
+                                acc = 0.0
+                                w = 1.0
+                                for q in range(p, 6):
+                                    acc += _BINOM[q, p] * w * cc[q]
+                                    w *= ta
+                                dd[p] = tp * acc
+                                tp *= tb
+                        else:
+                            for p in range(6):
+                                dd[p] = 0.0
+                            dd[0] = fa
+                            dd[1] = df
+                        for i in range(S):
+                            fv[i] = (gf0[i] * dd[0] + gf1[i] * dd[1] + gf2[i] * dd[2]
+                                     + gf3[i] * dd[3] + gf4[i] * dd[4] + gf5[i] * dd[5])
                     # exact linear part + known inputs
                     use_q = quad and nhist >= 2
-                    if use_q:
+                    use4 = quart and nhist >= 3
+                    if use4:
+                        # exponential AM4: cubic through r_{k-2}, r_{k-1}, r_k, r_{k+1}
+                        for i in range(S):
+                            acc = fv[i] + g4c[i] * r0 + g4p[i] * r1 + g4pp[i] * r2
+                            for q in range(S):
+                                acc += Phi[i, q] * s[q]
+                            sn[i] = acc
+                        gx = gx4
+                        gv = gv4
+                        if nhist >= 4:
+                            rp = 4.0 * r0 - 6.0 * r1 + 4.0 * r2 - r3
+                        else:
+                            rp = 3.0 * r0 - 3.0 * r1 + r2
+                    elif use_q and quart:
+                        for i in range(S):
+                            acc = fv[i] + grc[i] * r0 + grp[i] * r1
+                            for q in range(S):
+                                acc += Phi[i, q] * s[q]
+                            sn[i] = acc
+                        gx = gxq
+                        gv = gvq
+                        rp = 2.0 * r0 - r1
+                    elif quart:
+                        for i in range(S):
+                            acc = fv[i] + grc1[i] * r0
+                            for q in range(S):
+                                acc += Phi[i, q] * s[q]
+                            sn[i] = acc
+                        gx = gxl
+                        gv = gvl
+                        rp = r0
+                    elif use_q:
                         for i in range(S):
                             acc = gf0[i] * fa + gf1[i] * df + grc[i] * r0 + grp[i] * r1
                             for q in range(S):
@@ -224,7 +367,9 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                     if kt < 0.0 or abs(dxp) > max_dx:
                         status = _MV
                         break
-                    if den < dmin or (quad and h * h * abs(kr) * wr2 > 1.0):
+                    # AM4: the tighter limit for hardening remainders only (module doc)
+                    ulim = lim4 if (quart and kr > 0.0) else lim3
+                    if den < dmin or (quad and h * h * abs(kr) * wr2 > ulim):
                         status = _UNST
                         break
                     rn = rp + (Rp - rp) / den
@@ -259,12 +404,17 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
                             zd2[i] = zd1[i]
                             zd1[i] = zd0[i]
                             zd0[i] = zdn[i]
-                    for i in range(S):
-                        s[i] = sn[i] + grn[i] * rn if use_q else sn[i] + grn1[i] * rn
+                    if use4:
+                        for i in range(S):
+                            s[i] = sn[i] + g4n[i] * rn
+                    else:
+                        for i in range(S):
+                            s[i] = sn[i] + grn[i] * rn if use_q else sn[i] + grn1[i] * rn
+                    r3 = r2
                     r2 = r1
                     r1 = r0
                     r0 = rn
-                    if nhist < 3:
+                    if nhist < nmax:
                         nhist += 1
                     if has_ev:
                         # discrete events (e.g. friction reversal memory) update z at the
@@ -326,15 +476,17 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
         return status, n_valid, steps
 
     @njit(nogil=True, cache=False, fastmath=_FASTMATH, error_model="numpy")
-    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, Ds, gs, bf, br,
-                  avec, kl, force, m, h, s0, z0, max_x, max_dx, order,
+    def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, gf4, gf5,
+                  g4n, g4c, g4p, g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x,
+                  max_dx, order, fdeg,
                   rec_x, rec_v, rec_a, X, V, Acc, DX, GG, Z, ZL, status, n_valid, steps):
         n_sets = thetas.shape[0]
         for b in range(n_sets):
             st, nv, ns = run_one(
                 thetas[b], Phi[b], gf0[b], gf1[b], grn[b], grc[b], grp[b], grn1[b],
-                grc1[b], Ds[b], gs[b], bf[b], br[b], avec, kl[b], force, m, h,
-                s0[b], z0[b], max_x, max_dx, order, rec_x, rec_v, rec_a,
+                grc1[b], gf2[b], gf3[b], gf4[b], gf5[b], g4n[b], g4c[b], g4p[b], g4pp[b],
+                Ds[b], gs[b], bf[b], br[b], avec, kl[b], force, m, h,
+                s0[b], z0[b], max_x, max_dx, order, fdeg, rec_x, rec_v, rec_a,
                 X[b], V[b], Acc[b], DX[b], GG[b], Z[b], ZL[b])
             status[b] = st
             n_valid[b] = nv
