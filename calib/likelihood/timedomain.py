@@ -18,13 +18,19 @@ records (exact band-limited interpolation of one period of a periodic excitation
 ``sim.excitation.random_force``), otherwise by a polyphase FIR
 (``scipy.signal.resample_poly``). The integrator treats the input as piecewise linear
 between fine samples (relative FRF error ~ (pi f / (r fs))^2 / 3 at worst, 0.5 % at 50 Hz
-for r fs = 1024 Hz). Default ``oversample="auto"``: the model is Richardson-extrapolated,
-yhat = (4 y_2r - y_r) / 3 (``extrapolate``; the h^2 term cancels), and r is the smallest
+for r fs = 1024 Hz). Default ``oversample="auto"``: for a stateless isolator one order-4
+integration (``order=4``, quintic force input, exponential AM4 remainder); with internal
+states (whose integration stays at order 3) the order-3 model Richardson-extrapolated,
+yhat = (4 y_2r - y_r) / 3 (``extrapolate``; the h^2 term cancels). r is the smallest
 power of two whose step-halving change of the model records at the reference parameters
 is below ``oversample_tol`` (0.1) in the noise-sd norm of the *whole* data (a bound on the
-bias of every parameter in posterior sd), chosen once at construction and reported in
+bias of every parameter in posterior sd), chosen at construction, re-checked at the MAP
+by ``calibrate`` (:meth:`TimeDomainLikelihood.prepare_at`) and reported in
 ``RigSimulator.oversample_check`` (+ a log line, + ``constant_data()["oversample"]``); see
-:mod:`calib.likelihood._td_oversample`. An integer ``oversample`` is the plain
+:mod:`calib.likelihood._td_oversample`. On the 5 x 32-s benchmark set both schemes need
+r = 16 at the true parameters, the order-4 one at ~1/3 of the cost per set
+(``benchmarks/bench_td_order4.py``; Eq. 8's dx |dx| is only C^1 in time, which floors the
+convergence at ~8 per halving whatever the scheme). An integer ``oversample`` is the plain
 first-order-hold model at r (``extrapolate=True`` to extrapolate it). Long, high-SNR records
 need it: 5 x 16 s at 256 Hz, 2 mm/s^2 noise -- plain r = 4 biases c by 160 sd, plain
 "auto" needs r = 256, the extrapolated model r = 8 (+ 16): 10x fewer steps. Periodic records
@@ -108,10 +114,12 @@ class RigSimulator:
         oversample: integration rate / sample rate r (integer >= 1) or "auto" (default;
             module doc): the chosen r is ``self.r``, the check ``self.oversample_check``.
         extrapolate: Richardson model (4 y_2r - y_r) / 3 (two integrations, at r and 2 r);
-            default: True for "auto", False for an integer ``oversample``.
-        substeps, order, force_degree, max_abs_dx, max_abs_x: passed to
-            ``simulate_batch`` (``order=4``: one integration of order 4, module doc of
-            :mod:`sim.integrate.compiled`; use it with ``extrapolate=False``).
+            default: True for "auto" at order 3, False otherwise (an error with order 4).
+        order: integration scheme (``simulate_batch``); default None: 4 (one integration,
+            quintic force input, ``force_degree`` 5 unless given) for "auto" with a
+            stateless isolator, else 3 (Richardson-extrapolated under "auto").
+        substeps, force_degree, max_abs_dx, max_abs_x: passed to ``simulate_batch``
+            (module doc of :mod:`sim.integrate.compiled`).
         preroll_s: pre-roll of periodic records (s); default from ``reference_theta``.
         reference_theta: isolator parameters for the default pre-roll and the "auto"
             check (default ``isolator.default_theta()``; the rig at its nominal values).
@@ -127,7 +135,7 @@ class RigSimulator:
     """
 
     def __init__(self, structure, isolator, channels, runs, *, rig_params=(),
-                 oversample: int | str = "auto", substeps=None, order: int = 3,
+                 oversample: int | str = "auto", substeps=None, order=None,
                  max_abs_dx=None, max_abs_x: float = 1.0, preroll_s=None,
                  reference_theta=None, threads=None, noise_sd=None,
                  oversample_tol: float = 0.1, max_oversample: int = 512, extrapolate=None,
@@ -153,7 +161,21 @@ class RigSimulator:
         self.channels, self.runs = tuple(channels), tuple(runs)
         noise_sd = check_noise_sd(noise_sd, len(self.channels))
         self.oversample_tol, self.max_oversample = oversample_tol, max_oversample
-        self.extrapolate = auto if extrapolate is None else bool(extrapolate)
+        if order is None:
+            # "auto" + stateless isolator: one order-4 integration (quintic force input)
+            # passes the same check at the same r as the order-3 Richardson pair at ~1/3
+            # of the cost (benchmarks/bench_td_order4.py); the order-4 scheme keeps its
+            # internal states at order 3, so isolators with states keep Richardson
+            order = 4 if auto and self.iso.n_states == 0 else 3
+            if order == 4 and force_degree is None:
+                force_degree = 5
+        if extrapolate is None:
+            extrapolate = auto and order != 4
+        if extrapolate and order == 4:
+            raise ParameterError("extrapolate", "False with order=4 (the Richardson model "
+                                 "(4 y_2r - y_r) / 3 cancels an h^2 term; order 4 has none)",
+                                 extrapolate)
+        self.extrapolate, self.order = bool(extrapolate), order
         self.kw = dict(substeps=substeps, order=order, max_abs_dx=max_abs_dx,
                        max_abs_x=max_abs_x, threads=threads, force_degree=force_degree)
         orders = {ch.order for ch in self.channels}
@@ -172,6 +194,7 @@ class RigSimulator:
             self.r = int(oversample)
             self.oversample_check = {"mode": "given", "oversample": self.r}
         self.oversample_check["extrapolate"] = self.extrapolate
+        self.oversample_check["order"] = self.order
         self._fine = self._fine_for(self.r)
         self._fine2 = self._fine_for(2 * self.r) if self.extrapolate else None
         self._fines, self._refs = {}, {}  # the check's other rates are not needed any more

@@ -11,7 +11,7 @@ import pytest
 
 from calib.likelihood.spectral import ResponseChannel, RunData
 from calib.likelihood.timedomain import RigSimulator, TimeDomainLikelihood, _brickwall
-from sim.effects import linear_model, paper_model
+from sim.effects import Maxwell, linear_model, paper_model
 from sim.excitation import random_force
 from sim.rigs import SdofRig
 from sim.structure import sdof_structure
@@ -197,32 +197,41 @@ def test_non_periodic_record_starts_at_rest_and_skips_the_transient():
     np.testing.assert_allclose(r.std(axis=-1) / s0, 1.0, atol=0.2)
 
 
-@pytest.mark.parametrize("extrapolate", [False, True], ids=["plain", "richardson"])
-def test_auto_oversample_is_within_tol_noise_sd_of_the_exact_steady_state(extrapolate):
+@pytest.mark.parametrize("scheme", [{"extrapolate": False, "order": 3},
+                                    {"extrapolate": True, "order": 3}, {}],
+                         ids=["plain", "richardson", "default-order4"])
+def test_auto_oversample_is_within_tol_noise_sd_of_the_exact_steady_state(scheme):
     # "auto" promises a model whose discretisation error over the whole record is about
     # tol = 0.1 noise sd (norm of all samples) at the reference parameters: checked against
     # the frequency-domain steady state, for two noise levels. Plain first-order hold:
     # the step-halving changes fall by 4 per doubling (second order) and 10x less noise
-    # needs >= 2x the rate; Richardson: by >= 8 per doubling (the h^2 term is gone).
+    # needs >= 2x the rate; Richardson: by >= 8 per doubling (the h^2 term is gone); the
+    # default for a stateless isolator (one order-4 integration, quintic force input):
+    # by >= 12 per doubling.
+    extrapolate = scheme.get("extrapolate", False)
     f = _force(5, duration=8.0)
     ref = _exact(f)
     rs = []
     for sd in (1e-2, 1e-3):
         sim = RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, ref)],
-                           noise_sd=sd, reference_theta=[KD, C], extrapolate=extrapolate)
+                           noise_sd=sd, reference_theta=[KD, C], **scheme)
         chk = sim.oversample_check
+        assert chk["order"] == scheme.get("order", 4) and sim.extrapolate == extrapolate
         assert chk["converged"] and chk["oversample"] == sim.r and sim.r >= 2
         y, ok = sim.simulate_run(np.array([[KD, C]]), 0)
         assert ok.all()
         assert np.linalg.norm(y[0, 0] - ref) / sd < 0.15, (sd, sim.r)
         ch = np.array([c[1] for c in chk["changes"]])
         ratio = (ch[:-1] / ch[1:])[-2:]  # the last two doublings (asymptotic range)
-        if extrapolate:
+        if not scheme:
+            assert np.all(ratio > 12.0), ratio
+        elif extrapolate:
             assert np.all(ratio > 8.0), ratio
         else:
             assert np.all((ratio > 3.0) & (ratio < 5.0)), ratio
         rs.append(sim.r)
-    assert rs[1] >= 2 * rs[0] if not extrapolate else rs[1] >= rs[0]
+    assert rs[1] >= 2 * rs[0] if scheme.get("order") == 3 and not extrapolate \
+        else rs[1] >= rs[0]
 
 
 def test_auto_oversample_noise_estimate_reporting_and_validation():
@@ -236,8 +245,17 @@ def test_auto_oversample_noise_estimate_reporting_and_validation():
     chk = lik.sim.oversample_check
     assert chk["noise_sd_source"].startswith("residual")
     assert abs(chk["noise_sd"][0] / s0 - 1.0) < 0.05
-    assert lik.constant_data()["oversample"] == lik.sim.r and lik.sim.extrapolate
+    assert lik.constant_data()["oversample"] == lik.sim.r
+    # stateless isolator: one order-4 integration, not the Richardson pair
+    assert lik.sim.order == 4 and not lik.sim.extrapolate
     assert lik.constant_dims()["oversample"] == []
+    # with internal states (integrated at order 3 by either scheme): the Richardson pair
+    states = RigSimulator(ST, linear_model() + Maxwell(), [ResponseChannel("a1")],
+                          [_run(f, a)], noise_sd=s0)
+    assert states.order == 3 and states.extrapolate
+    with pytest.raises(Exception, match="extrapolate"):
+        RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, a)],
+                     order=4, extrapolate=True)
     given = RigSimulator(ST, linear_model(), [ResponseChannel("a1")], [_run(f, a)],
                          oversample=8)
     assert given.r == 8 and not given.extrapolate
@@ -278,7 +296,8 @@ def test_auto_oversample_rechecked_at_the_map_raises_a_rate_that_fails_there():
     f = _force(5, duration=8.0)
     ref = _exact(f)
     lik = TimeDomainLikelihood([_run(f, ref)], ST, linear_model(), [ResponseChannel("a1")],
-                               noise_sd=sd, reference_theta=[KD / 4, C], extrapolate=False)
+                               noise_sd=sd, reference_theta=[KD / 4, C], extrapolate=False,
+                               order=3)
     r0 = lik.sim.r
     y0, _ = lik.sim.simulate_run(np.array([[KD, C]]), 0)
     err0 = np.linalg.norm(y0[0, 0] - ref) / sd
