@@ -27,7 +27,23 @@ compiled batch on one 2-s level; the naive time-domain posterior is extrapolated
 Usage: python benchmarks/bench_likelihoods.py [--rows lin,td,sim] [--processes 2]
 [--walkers W] [--moves laplace-t-fixed|laplace-t|t-mixture]
 
-Measured 2026-12-13 (2 cores shared with ~5 agents' jobs, load 9-15 throughout):
+Measured 2026-12-13 11:21-11:35 UTC, the other study paused (load 3-4 decaying),
+``--rows td,lin --processes 2 --walkers 4 --no-stretch-reference`` (default moves), after
+the time-domain default became one order-4 integration (stateless isolators) and the rate
+is re-checked at the MAP:
+- time domain: "auto" r = 16 at the defaults (changes r = 1..16: 647, 23.9, 1.27, 0.122,
+  0.015), MAP check 16 -> 16 (0.034); MAP 17.8 s; converged at 975 steps (burn 55),
+  tau_max 17.7, N/tau 52.1, R-hat 1.0057, ESS >= 423, acceptance 0.27, 7800 sets, 312 s;
+  total 330 s at 59.5 ms per set serial (parallel factor 0.67) -- target NOT met. The
+  order-3 Richardson pair would have needed r = 16 (+32) here too (0.23 at r = 8 at the
+  truth), ~3x the cost per set. ``--no-reparam`` (theta sampled directly): 1375 steps,
+  tau 25.7, acceptance 0.26, 514 s -- the pivot coordinates are not what limits the
+  Laplace proposal. Its marginal sds match the posterior's to 2-7 %, but alpha and gamma
+  are correlated to ~1 - 1e-4 (curvatures along the axes 1e4 x the marginal precision):
+  the proposal's thin direction is what the acceptance is sensitive to.
+- spectral linearised: 200 steps, tau_max 2.8, acceptance 0.58, 1600 sets, 7.2 s total.
+
+Earlier (2 cores shared with ~5 agents' jobs, load 9-15 throughout):
 08:20-08:46 UTC, ``--rows td,lin --processes 2 --walkers 4`` (default moves):
 - spectral linearised: converged at 200 steps (burn 9), tau_max 2.8, N/tau 67.5, R-hat
   1.0045, bulk ESS >= 483, acceptance 0.58, 1600 sets, 14.5 s total (MAP 1.2 s) -- target
@@ -130,7 +146,7 @@ def _laplace_t(z, cov, lg, tr, refits):
     def to_z(u):
         t = np.array(u, float)
         t[..., lg] = np.exp(t[..., lg])
-        return tr.to_sampling(t)
+        return t if tr is None else tr.to_sampling(t)
 
     h = 1e-4 * np.sqrt(np.diag(cov))
     J = np.stack([(to_z(z + h[j] * np.eye(z.size)[j]) - to_z(z - h[j] * np.eye(z.size)[j]))
@@ -193,7 +209,7 @@ def _posterior(name, lik, a, moves="t-mixture", ex=None):
         nw = max(nw, 2 * len(names))
     init = np.stack([_half_laplace(z, cov, lg, nw, np.random.default_rng(a.seed + e), lp)
                      for e in range(a.ensembles)])
-    tr = _pivots(names, x)
+    tr = None if a.no_reparam else _pivots(names, x)
     label = moves or "stretch"
     if moves in ("laplace-t", "laplace-t-fixed"):
         moves = _laplace_t(z, cov, lg, tr, refits=20 if moves == "laplace-t" else 0)
@@ -270,6 +286,8 @@ def main(argv=None):
     ap.add_argument("--rows", default="lin,td,sim",
                     help="comma list of lin (spectral linearised), td, sim (spectral "
                          "simulated)")
+    ap.add_argument("--no-reparam", action="store_true",
+                    help="sample theta itself, not calib.reparam's pivot coordinates")
     ap.add_argument("--no-stretch-reference", action="store_true",
                     help="skip the stretch-move run of the linearised row")
     a = ap.parse_args(argv)
