@@ -75,6 +75,7 @@ from sim.errors import ParameterError
 from ._rf_from_run import ComponentSignals, component_signals, restoring_force_from_run
 
 __all__ = [
+    "as_runs",
     "RestoringForce",
     "band_window",
     "band_apply",
@@ -168,6 +169,17 @@ class RestoringForce:
 
 
 # ---------------------------------------------------------------------------------------
+def as_runs(samples) -> list[RestoringForce]:
+    """A RestoringForce or a sequence of them as a non-empty list (else a ParameterError
+    naming ``samples``): the input check of the term search and the signatures."""
+    if isinstance(samples, RestoringForce):
+        samples = [samples]
+    out = list(samples)
+    if not out or not all(isinstance(s, RestoringForce) for s in out):
+        raise ParameterError("samples", "a RestoringForce or a non-empty sequence of them")
+    return out
+
+
 def _band(fs: float, band_hz, n: int | None = None) -> tuple[float, float]:
     if band_hz is None:
         return 2.0, 0.8 * fs / 2.0

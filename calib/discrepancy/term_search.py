@@ -73,6 +73,7 @@ import numpy as np
 from sim.errors import ParameterError
 
 from .restoring_force import RestoringForce
+from .restoring_force import as_runs as _runs
 
 __all__ = [
     "FAMILY_EFFECTS",
@@ -230,13 +231,6 @@ class TermSearch:
 
 
 # ---------------------------------------------------------------------------------------
-def _runs(samples) -> list[RestoringForce]:
-    if isinstance(samples, RestoringForce):
-        samples = [samples]
-    out = list(samples)
-    if not out or not all(isinstance(s, RestoringForce) for s in out):
-        raise ParameterError("samples", "a RestoringForce or a non-empty sequence of them")
-    return out
 
 
 def _pooled(runs):

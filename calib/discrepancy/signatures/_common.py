@@ -8,19 +8,10 @@ import numpy as np
 
 from sim.errors import ParameterError
 
-from ..restoring_force import RestoringForce
+from ..restoring_force import as_runs as _runs  # noqa: F401 (the signatures import it)
 
 #: default significance threshold (|z|).
 Z_CRIT = 3.0
-
-
-def _runs(samples) -> list[RestoringForce]:
-    if isinstance(samples, RestoringForce):
-        samples = [samples]
-    out = list(samples)
-    if not out or not all(isinstance(s, RestoringForce) for s in out):
-        raise ParameterError("samples", "a RestoringForce or a non-empty sequence of them")
-    return out
 
 
 def _models(runs, G_model):

@@ -11,7 +11,8 @@ import numpy as np
 
 from sim.errors import ParameterError
 
-from ._common import Z_CRIT, RestoringForce, _blocks, _kc, _models, _runs, _Sig, _usable, _wls_slope
+from ..restoring_force import RestoringForce
+from ._common import Z_CRIT, _blocks, _kc, _models, _runs, _Sig, _usable, _wls_slope
 
 
 @dataclass(frozen=True)
