@@ -360,12 +360,20 @@ class LaplaceResult:
 
 
 def laplace(f, x0, scale, *, refine: int = 3, h0: float = 1e-3,
-            grad_step: float = 1e-4) -> LaplaceResult:
+            grad_step: float = 1e-4, polish: bool = True) -> LaplaceResult:
     """MAP and Laplace covariance of a batched log density in physical coordinates.
 
     The search runs in ``z`` with ``x = x0 + scale * z`` (``scale`` ~ the expected
     posterior sd or a fraction of each value, so that z is O(1)); the Hessian step starts
     at ``h0 * scale`` and is refined ``refine`` times to 0.2 posterior sd per axis.
+
+    ``polish``: the L-BFGS-B optimum is refined by :func:`newton` (stopping on the Newton
+    decrement, 0.01 sd from the mode of the local quadratic). Why: L-BFGS-B stops when an
+    iteration reduces ``-log f`` by less than ~2e-9 of its value; a long record's log
+    likelihood is ~1e5, so on a thin ridge (alpha-gamma correlated to 1 - 1e-4 in the
+    32-s time-domain benchmark) it stopped 1.6 posterior sd (whitened) from the mode.
+    A proposal centred there accepted 0.27 of the draws instead of ~0.6 (Newton moved
+    it back in 2 steps, +1.4 in log density; benchmarks/bench_likelihoods.py).
 
     Args:
         f: batched log density, (M, P) -> (M,).
@@ -377,6 +385,10 @@ def laplace(f, x0, scale, *, refine: int = 3, h0: float = 1e-3,
     tgt = BatchTarget(lambda z: f(x0 + s * np.atleast_2d(z)))
     z, fz = optimise(tgt, np.zeros(x0.size), h=grad_step)
     h = np.full(x0.size, float(h0))
+    if polish and fz < BIG:
+        nr = newton(tgt, z, h=h, fallback=False)
+        if nr.f <= fz:
+            z, fz, h = nr.z, nr.f, nr.h
     cov_z = np.diag(np.ones(x0.size))
     Hz = -np.eye(x0.size)
     pos_def = False

@@ -75,3 +75,25 @@ def test_optimise_treats_the_outside_of_the_support_as_a_wall():
     z, fz = optimise(t, np.array([4.0]))
     assert z[0] == pytest.approx(1.5, abs=1e-4)
     assert fz == pytest.approx(0.0, abs=1e-7)
+
+
+@pytest.mark.parametrize("polish", [True, False])
+def test_laplace_reaches_the_mode_of_a_thin_ridge_with_a_large_log_density(polish):
+    # a time-domain posterior's shape: a pair correlated to 1 - 1e-4 (alpha, gamma) and a
+    # log density of ~ -1e5 (long records); L-BFGS-B's relative stopping test leaves it
+    # short of the mode along the ridge, the Newton polish must reach it (0.05 sd)
+    sd = np.array([1.7, 1e-3, 5e-4, 5.7e5, 7e-6])
+    mean = np.array([81e3, 44.6, 2.0, 1.2e8, 1.4e-3])
+    C = np.eye(5)
+    C[2, 3] = C[3, 2] = 1 - 1e-4
+    cov = C * np.outer(sd, sd)
+    g = _gaussian(mean, cov)
+    r = laplace(lambda x: g(x) - 1e5, mean * (1 + 1e-3), mean * 1e-2, refine=2,
+                polish=polish)
+    off = np.linalg.norm(np.linalg.solve(np.linalg.cholesky(cov), r.x - mean))
+    if polish:
+        assert off < 0.05
+        np.testing.assert_allclose(r.sd, sd, rtol=1e-3)
+    else:  # the failure the polish exists for (if L-BFGS-B ever gets this right, the
+        # polish is no longer needed and this documents it)
+        assert off > 0.1
