@@ -6,17 +6,20 @@ alpha = 2, gamma = 1.2e8 N/m^2: ~3 % f_n shift at the top level), five random ru
 Table 2 levels, 32 s each at 256 Hz, accelerometer noise 2 mm/s^2.
 
 For each likelihood (spectral linearised -- the default --, time domain at its default
-integration rate, optionally spectral simulated): MAP + Laplace covariance (BFGS in log
-gamma, batched finite differences, over the pool), then ``calib.sampling.sample`` to its
-stopping rule (>= 50 tau past a burn-in of >= 3 tau, tau stable to 5 %, R-hat < 1.01
-across 2 ensembles) in the sampling coordinates of ``calib.reparam`` (as ``calibrate``),
-walkers started from half the Laplace Gaussian. Moves (``--moves``): ``laplace-t-fixed``
-(default) = ``IndependenceT`` whose proposal is the Laplace Gaussian carried to the sampling
-coordinates (t, 5 dof, scale 1.25), fixed for the run, 0.8 + stretch 0.2; ``laplace-t``
-the same, refitted from the chain when off by more than noise; ``t-mixture`` fitted to the
-walkers. Printed: steps, burn, tau_max, N/tau, R-hat, bulk ESS, sets, wall time, and the
-serial cost of one set measured just before (wall / (sets x that) = the parallel factor;
-the portable number under load). Target: <= 3 min each on 2 cores.
+integration rate, optionally spectral simulated): MAP + Laplace covariance
+(``calib.laplace.laplace``: L-BFGS-B in log gamma + Newton polish, batched finite
+differences over the pool, started at the truth x (1 + 1e-3): one start, not calibrate's
+multi-start search), then ``calib.sampling.sample`` to its stopping rule (>= 50 tau past
+a burn-in of >= 3 tau, tau stable to 5 %, R-hat < 1.01 across 2 ensembles) in the
+sampling coordinates of ``calib.reparam`` (as ``calibrate``). Moves (``--moves``):
+``laplace-t`` (default; as ``calibrate(moves="laplace-t")``) = ``calib.sampling.laplace_t``:
+the Laplace fit of the density the walkers sample (sampling coordinates, Jacobian
+included), ``IndependenceT`` at it (t, 5 dof, scale 1.25) fixed for the run, 0.8 +
+stretch 0.2, walkers started from half its sd; ``t-mixture``: the proposal fitted to the
+walkers (started from half the first Laplace Gaussian). Printed: steps, burn, tau_max,
+N/tau, R-hat, bulk ESS, sets, wall time, and the serial cost of one set measured just
+before (wall / (sets x that) = the parallel factor; the portable number under load).
+Target: <= 3 min each on 2 cores.
 
 Baselines in the same run: (1) the sampler -- the linearised row again with the stretch
 move alone (2 n_free walkers), same rule; (2) the model -- the naive scalar
@@ -25,7 +28,7 @@ compiled batch on one 2-s level; the naive time-domain posterior is extrapolated
 (time-domain sets) x (stretch / mixture sets) x (naive cost per set).
 
 Usage: python benchmarks/bench_likelihoods.py [--rows lin,td,sim] [--processes 2]
-[--walkers W] [--moves laplace-t-fixed|laplace-t|t-mixture]
+[--walkers W] [--moves laplace-t|t-mixture]
 
 Measured 2026-12-13 11:21-11:35 UTC, the other study paused (load 3-4 decaying),
 ``--rows td,lin --processes 2 --walkers 4 --no-stretch-reference`` (default moves), after
@@ -76,7 +79,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import emcee
 import numpy as np
 
 from calib.diagnostics import ess, rhat_ensembles
@@ -84,7 +86,8 @@ from calib.laplace import laplace
 from calib.likelihood.spectral import SpectralLikelihood
 from calib.likelihood.timedomain import TimeDomainLikelihood
 from calib.posterior import LogPosterior
-from calib.sampling import IndependenceT, sample
+from calib.reparam import TransformedPosterior
+from calib.sampling import laplace_t, sample
 from calib.space import ParameterSpace
 from sim.effects import Prior, paper_model
 from sim.integrate import simulate
@@ -136,23 +139,6 @@ def _pivots(names, x):
                                   2 * np.pi * hi)) for F in (LEVELS[0], LEVELS[-1])]
     return PowerLawPivots(names.index("k_d"), names.index("alpha"), names.index("gamma"),
                           float(sig[0]), float(sig[1]), None)
-
-
-def _laplace_t(z, cov, lg, tr, refits):
-    """t-mixture whose independence proposal is the Laplace Gaussian at the MAP carried to
-    the sampling coordinates (cov_z = J cov J^T, J by central differences), refitted
-    from the chain only if it is off by more than sampling noise (n_adapt=0), at most
-    ``refits`` times (0: fixed for the whole run)."""
-    def to_z(u):
-        t = np.array(u, float)
-        t[..., lg] = np.exp(t[..., lg])
-        return t if tr is None else tr.to_sampling(t)
-
-    h = 1e-4 * np.sqrt(np.diag(cov))
-    J = np.stack([(to_z(z + h[j] * np.eye(z.size)[j]) - to_z(z - h[j] * np.eye(z.size)[j]))
-                  / (2 * h[j]) for j in range(z.size)], axis=1)
-    return [(IndependenceT(to_z(z), J @ cov @ J.T, n_adapt=0, max_refits=refits), 0.8),
-            (emcee.moves.StretchMove(), 0.2)]
 
 
 def _half_laplace(z, cov, lg, n, rng, lp):
@@ -211,8 +197,18 @@ def _posterior(name, lik, a, moves="t-mixture", ex=None):
                      for e in range(a.ensembles)])
     tr = None if a.no_reparam else _pivots(names, x)
     label = moves or "stretch"
-    if moves in ("laplace-t", "laplace-t-fixed"):
-        moves = _laplace_t(z, cov, lg, tr, refits=20 if moves == "laplace-t" else 0)
+    t_lap = 0.0
+    if moves == "laplace-t":  # as calibrate(moves="laplace-t"): the package's function
+        t2 = time.perf_counter()
+        lp_z = lp if tr is None else TransformedPosterior(lp, tr)
+        zi = init if tr is None else tr.to_sampling(init)
+        out = laplace_t(lp_z, x if tr is None else
+                        tr.to_sampling(x), 2.0 * np.std(zi.reshape(-1, x.size), axis=0),
+                        n_ensembles=a.ensembles, n_walkers=nw, rng=a.seed, executor=ex)
+        moves, zs, _ = out
+        init = zs if tr is None else tr.to_model(zs)[0]
+        t_lap = time.perf_counter() - t2
+        t_map += t_lap
     t_set = np.inf  # serial cost of one set at this moment's load (same-run reference)
     for _ in range(2):
         t1 = time.perf_counter()
@@ -229,7 +225,8 @@ def _posterior(name, lik, a, moves="t-mixture", ex=None):
     rh = np.max(rhat_ensembles(ch))
     es = np.min(ess(ch))
     print(f"\n{name} [moves={label}]: {lik.n_obs} pointwise terms; MAP "
-          f"{t_map:.1f} s ({nfev} batched likelihood calls); emcee {a.ensembles} x {nw} "
+          f"{t_map:.1f} s ({nfev} batched likelihood calls; Laplace-t fit in the sampling "
+          f"coordinates {t_lap:.1f} s); emcee {a.ensembles} x {nw} "
           f"walkers: converged={res.converged} at {res.n_steps} steps (burn {res.burn}), "
           f"tau_max {tmax:.1f}, N/tau {(res.n_steps - res.burn) / tmax:.1f}, R-hat max "
           f"{rh:.4f}, bulk ESS min {es:.0f}, acceptance "
@@ -279,10 +276,10 @@ def main(argv=None):
     ap.add_argument("--processes", type=int, default=2,
                     help="worker processes for the walker batches (1: serial)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--moves", default="laplace-t-fixed",
-                    choices=["laplace-t", "laplace-t-fixed", "t-mixture"],
-                    help="laplace-t(-fixed): IndependenceT from the Laplace fit (refitted "
-                         "if off / fixed) + stretch 0.2; t-mixture: fitted to the walkers")
+    ap.add_argument("--moves", default="laplace-t", choices=["laplace-t", "t-mixture"],
+                    help="laplace-t: calib.sampling.laplace_t (IndependenceT fixed at the "
+                         "Laplace fit in the sampling coordinates) + stretch 0.2; "
+                         "t-mixture: fitted to the walkers")
     ap.add_argument("--rows", default="lin,td,sim",
                     help="comma list of lin (spectral linearised), td, sim (spectral "
                          "simulated)")

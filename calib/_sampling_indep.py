@@ -44,7 +44,7 @@ import numpy as np
 
 from sim.errors import ParameterError
 
-__all__ = ["IndependenceT"]
+__all__ = ["IndependenceT", "laplace_t", "t_mixture"]
 
 
 class IndependenceT(emcee.moves.MHMove):
@@ -249,3 +249,79 @@ def t_mixture(weight: float = 0.8, **kw):
     if not (isinstance(weight, int | float) and 0 < weight < 1):
         raise ParameterError("weight", "a weight in (0, 1)", weight)
     return [(IndependenceT(**kw), float(weight)), (emcee.moves.StretchMove(), 1 - weight)]
+
+
+def laplace_t(log_post, z0, scale, *, n_ensembles: int, n_walkers: int, rng,
+              weight: float = 0.8, df: float = 5.0, proposal_scale: float = 1.25,
+              shrink: float = 0.5, executor=None):
+    """A fixed Laplace-t mixture and start positions for it, in the walkers' coordinates.
+
+    The mode and covariance of the log density of ``log_post`` (its ``evaluate(z)[0]``,
+    batched, -inf outside the support: a :class:`calib.posterior.LogPosterior`, or a
+    :class:`calib.reparam.TransformedPosterior` -- the density the walkers sample,
+    transform Jacobian included; picklable for process executors) come from
+    :func:`calib.laplace.laplace` started at ``z0`` with coordinate scales ``scale`` (~
+    the posterior sd; Newton-polished mode, Hessian at 0.2 sd). The proposal is the t
+    (``df``, ``proposal_scale``) at that Gaussian, fixed for the whole run (no refits:
+    the kept window needs no refit floor and the burn-in is a few steps), mixed with the
+    stretch move (``1 - weight``) for irreducibility where the Gaussian is poor. Starts:
+    draws of the Gaussian with ``shrink`` x its sd (near stationarity), redrawn where
+    the density is not finite.
+
+    Why: on near-Gaussian posteriors with strongly correlated axes (the 32-s time-domain
+    benchmark: alpha-gamma correlated to 1 - 1e-4) the walker-fitted proposal
+    (:func:`t_mixture`) needs hundreds of steps of walkers before its fit is good; the
+    Laplace fit is as good from the start once its mode is right (benchmark: acceptance
+    0.57, tau 5, 275 steps in all).
+
+    Returns:
+        (moves, starts (n_ensembles, n_walkers, d), LaplaceResult), or None when the
+        Hessian at the mode is not negative definite (no Gaussian to propose from).
+    """
+    from .executors import as_executor
+    from .laplace import laplace
+
+    ex = as_executor(executor)
+    log_density = _Density(log_post)
+
+    def f(z):
+        z = np.atleast_2d(z)
+        if ex.n_workers < 2 or z.shape[0] < 2:
+            return np.asarray(log_density(z), float)
+        # the finite-difference stencils batch over the executor too (as the sampler's)
+        return np.concatenate(ex.map(log_density,
+                                     np.array_split(z, min(ex.n_workers, z.shape[0]))))
+
+    z0 = np.asarray(z0, float)
+    scale = np.asarray(scale, float)
+    # refine=1: the polish's last Newton step already set the Hessian step to 0.2 sd
+    r = laplace(f, z0, scale, refine=1)
+    if not r.converged:
+        return None
+    move = IndependenceT(r.x, r.cov, df=df, scale=proposal_scale, n_adapt=0, max_refits=0)
+    L = move.chol * (float(shrink) / move.scale)  # chol = proposal_scale x chol(cov)
+    rng = np.random.default_rng(rng)
+    starts = np.empty((int(n_ensembles), int(n_walkers), z0.size))
+    for e in range(int(n_ensembles)):
+        todo = np.arange(int(n_walkers))
+        for _ in range(100):
+            z = r.x + rng.standard_normal((todo.size, z0.size)) @ L.T
+            ok = np.isfinite(f(z))
+            starts[e, todo[ok]] = z[ok]
+            todo = todo[~ok]
+            if todo.size == 0:
+                break
+        else:
+            return None
+    return [(move, float(weight)), (emcee.moves.StretchMove(), 1.0 - float(weight))], \
+        starts, r
+
+
+class _Density:
+    """``log_post.evaluate(z)[0]`` as a picklable function (mapped over executors)."""
+
+    def __init__(self, log_post):
+        self.log_post = log_post
+
+    def __call__(self, z):
+        return self.log_post.evaluate(z)[0]

@@ -325,7 +325,10 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         n_starts: MAP starts; executor: ``calib.executors`` executor for walker batches.
         progress: one status line per check on stderr.
         report: write report.html; checkpoint: HDF5 chain file ``chain.h5`` (resumable).
-        moves: emcee moves (default: the stretch move).
+        moves: emcee moves (default: the stretch move), ``"t-mixture"`` (independence-t
+            fitted to the walkers + stretch) or ``"laplace-t"`` (independence-t at the
+            Laplace fit of the posterior in the sampling coordinates, fixed, + stretch:
+            :func:`calib.sampling.laplace_t`; the fastest on near-Gaussian posteriors).
         reparametrise: sample in the problem's ``sampling_transform`` coordinates when it
             has one (:mod:`calib.reparam`: same posterior, shorter autocorrelation).
     """
@@ -361,6 +364,10 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     if init is None:  # elsewhere (or no usable local covariance): the tight ball
         init = np.stack([initial_ball(m.theta, scale, nw, s_ball, space, lp)
                          for _ in range(int(n_ensembles))])
+    label = "stretch" if moves is None else moves if isinstance(moves, str) else "custom"
+    if moves == "laplace-t":
+        moves, init, label = _laplace_t_moves(lp, transform, m.theta, init, nw,
+                                              int(n_ensembles), s_ball, executor)
     res = sample(lp, space, n_walkers=nw, n_ensembles=n_ensembles, n_steps=n_steps,
                  max_steps=max_steps, min_tau_multiple=min_tau_multiple,
                  check_every=check_every, init=init, seed=s_run, executor=executor,
@@ -387,7 +394,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         "map_log_posterior": float(m.log_prob),
         "fixed": dict(space.fixed),
         "identifiability": ident.to_dict(),
-        "diagnostics": _diag_dict(diag, res),
+        "diagnostics": {**_diag_dict(diag, res), "moves": label},
         "seed": None if seed is None else int(seed),
         "wall_time_s": time.perf_counter() - t0,
         "files": {"posterior": "posterior.nc", "summary": "summary.json"},
@@ -400,6 +407,37 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
     return CalibrationResult(idata=idata, summary=summary, paths=paths, sampling=res,
                              diagnostics=diag, identifiability=ident)
+
+
+def _laplace_t_moves(lp, transform, theta_map, init, n_walkers, n_ensembles, rng,
+                     executor):
+    """``moves="laplace-t"``: the fixed Laplace-t mixture of
+    :func:`calib.sampling.laplace_t` in the walkers' coordinates (the sampling transform's
+    when there is one) and its start positions (theta), started at the MAP with the
+    spread of the usual starts as coordinate scales. Falls back to ``"t-mixture"``
+    (walker-fitted proposal, the usual starts) with a warning when the Hessian at the mode
+    is not negative definite. Returns (moves, init, label)."""
+    from .reparam import TransformedPosterior
+    from .sampling import laplace_t
+
+    lp_z = lp if transform is None else TransformedPosterior(lp, transform)
+    z_init = init if transform is None else transform.to_sampling(init)
+    z0 = theta_map if transform is None else transform.to_sampling(theta_map)
+    # the usual starts' spread as coordinate scales (~ the posterior sd: the local
+    # Gaussian starts are 0.5 sd, the tight ball <= 0.1 sd); laplace refines its steps
+    scale = np.std(z_init.reshape(-1, z0.size), axis=0) * (2.0 if transform else 10.0)
+    scale = np.where(scale > 0, scale, 1e-6 * np.maximum(np.abs(z0), 1.0))
+    out = laplace_t(lp_z, z0, scale, n_ensembles=n_ensembles,
+                    n_walkers=n_walkers, rng=rng, executor=executor)
+    if out is None:
+        warnings.warn("moves='laplace-t': the log posterior's Hessian at the mode is not "
+                      "negative definite (no Laplace Gaussian); sampling with 't-mixture' "
+                      "(proposal fitted to the walkers) instead", stacklevel=3)
+        return "t-mixture", init, "t-mixture (laplace-t fallback)"
+    moves, starts, _ = out
+    if transform is not None:
+        starts = transform.to_model(starts)[0]
+    return moves, starts, "laplace-t"
 
 
 def _local_gaussian_init(center, ident, psd, scale, n_walkers, n_ensembles, rng, space,

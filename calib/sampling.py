@@ -67,7 +67,7 @@ from ._sampling_convergence import _model_chain as _model_chain
 from ._sampling_eval import _MIN_CHUNK_S as _MIN_CHUNK_S
 from ._sampling_eval import _BatchEval, _cheaper_chunking, _EmceeLogProb
 from ._sampling_eval import _EvalChunk as _EvalChunk
-from ._sampling_indep import IndependenceT, t_mixture
+from ._sampling_indep import IndependenceT, laplace_t, t_mixture
 from ._sampling_start import _BIG as _BIG
 from ._sampling_start import _SERIAL_MAP_S as _SERIAL_MAP_S
 from ._sampling_start import (
@@ -87,7 +87,7 @@ from .reparam import TransformedPosterior
 from .space import ParameterSpace
 
 __all__ = ["IndependenceT", "SamplingError", "MapResult", "SamplingResult", "find_map",
-           "initial_ball", "sample", "t_mixture"]
+           "initial_ball", "laplace_t", "sample", "t_mixture"]
 
 
 # --------------------------------------------------------------------------------------

@@ -67,11 +67,13 @@ def register(sub) -> None:
                    help="maximum steps per walker (adaptive stop: 50 tau, R-hat < 1.01)")
     p.add_argument("--steps", type=int, default=None, metavar="N",
                    help="fixed number of steps (disables the adaptive stop)")
-    p.add_argument("--moves", choices=["stretch", "t-mixture"], default="stretch",
-                   help="MCMC moves: emcee's stretch move (default) or t-mixture (0.8 "
+    p.add_argument("--moves", choices=["stretch", "t-mixture", "laplace-t"],
+                   default="stretch",
+                   help="MCMC moves: emcee's stretch move (default), t-mixture (0.8 "
                         "independence-t Metropolis with a proposal fitted to the walkers "
-                        "+ 0.2 stretch: far shorter autocorrelation on near-Gaussian "
-                        "posteriors)")
+                        "+ 0.2 stretch) or laplace-t (the same with the proposal fixed at "
+                        "the Laplace fit at the MAP: the shortest runs on near-Gaussian "
+                        "posteriors, e.g. time-domain)")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_run)

@@ -94,18 +94,22 @@ def test_unknown_model_is_an_error(tmp_path):
                  str(tmp_path)]) == 1
 
 
-def test_t_mixture_moves_reach_the_same_posterior(run, tmp_path):
-    """``--moves t-mixture`` (independence-t + stretch), run to the adaptive stopping rule,
-    gives the stretch run's posterior of the physical parameters: medians and sds equal
-    within 4 Monte-Carlo standard errors of the two runs (from their bulk ESS; the
-    model-error scales are heavy-tailed, their sd's MC error is not Gaussian)."""
+@pytest.mark.parametrize("moves", ["t-mixture", "laplace-t"])
+def test_independence_moves_reach_the_same_posterior(run, tmp_path, moves):
+    """``--moves t-mixture`` / ``laplace-t`` (independence-t fitted to the walkers / fixed
+    at the Laplace fit, + stretch), run to the adaptive stopping rule, give the stretch
+    run's posterior of the physical parameters: medians and sds equal within 4
+    Monte-Carlo standard errors of the two runs (from their bulk ESS; the model-error
+    scales are heavy-tailed, their sd's MC error is not Gaussian)."""
     rc, out = run
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IsocalSamplingWarning)
         rc2 = _cli(["calibrate", "sdof-isolator-2", "--model", "linear", "--out",
                     str(tmp_path), "--seed", "4", "--walkers", "8", "--ensembles", "2",
-                    "--max-steps", "4000", "--moves", "t-mixture", "--quiet"])
+                    "--max-steps", "4000", "--moves", moves, "--quiet"])
     assert rc == 0 and rc2 == 0
+    summ = json.loads((tmp_path / "summary.json").read_text())
+    assert summ["diagnostics"]["moves"] == moves
     a = json.loads((out / "summary.json").read_text())["parameters"]
     b = json.loads((tmp_path / "summary.json").read_text())["parameters"]
     for name in ("k_d", "c"):

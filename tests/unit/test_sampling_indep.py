@@ -205,3 +205,51 @@ def test_bad_settings_are_rejected_by_name():
         sample(lp, n_steps=10, moves="t-mix")
     with pytest.raises(ParameterError, match="n_walkers"):
         sample(lp, n_steps=10, n_walkers=2, moves="t-mixture")
+
+
+def test_laplace_t_on_a_thin_ridge_samples_the_moments_with_a_short_tau():
+    # the time-domain posterior's shape: a pair correlated to 1 - 1e-4 and a log density
+    # of ~ -1e5; the fixed Laplace-t proposal must sit on the mode (Newton-polished) and
+    # give the closed-form moments with tau of a few steps (the walker-fitted one needs
+    # hundreds of steps of history to fit such a ridge)
+    from calib.sampling import laplace_t
+
+    d = 4
+    sd = np.array([2.0, 0.5, 1.0, 3.0])
+    C = np.eye(d)
+    C[1, 2] = C[2, 1] = 1 - 1e-4
+    S = C * np.outer(sd, sd)
+    m = np.array([1.0, -2.0, 0.5, 3.0])
+    P = np.linalg.inv(S)
+
+    def logpdf(x):
+        r = x - m
+        return -1e5 - 0.5 * np.einsum("ni,ij,nj->n", r, P, r)
+    lp = LogPosterior(_space(d), _Density([f"x{i}" for i in range(d)], logpdf))
+    out = laplace_t(lp, m + 0.3 * sd, sd, n_ensembles=2, n_walkers=4, rng=3)
+    assert out is not None
+    moves, starts, lap = out
+    L = np.linalg.cholesky(S)
+    assert np.linalg.norm(np.linalg.solve(L, lap.x - m)) < 0.05
+    assert starts.shape == (2, 4, d)
+    res = sample(lp, n_walkers=4, n_ensembles=2, init=starts, seed=4, moves=moves,
+                 check_every=25, max_steps=3000)
+    assert res.converged and np.nanmax(res.tau) < 8
+    x = res.flat_samples()
+    n_eff = x.shape[0] / np.nanmax(res.tau)
+    se = sd / np.sqrt(n_eff)
+    assert np.all(np.abs(x.mean(0) - m) < 4 * se)
+    assert np.all(np.abs(x.std(0) / sd - 1) < 4 / np.sqrt(2 * n_eff))
+    # the thin direction's width (the conditional sd, 1.4e-2 of the marginal one)
+    r = x[:, 1] / sd[1] - x[:, 2] / sd[2]
+    assert abs(np.std(r) / np.sqrt(2e-4) - 1) < 4 / np.sqrt(2 * n_eff)
+
+
+def test_laplace_t_is_none_without_a_local_maximum():
+    from calib.sampling import laplace_t
+
+    # log density increasing along x1 up to the prior bound: the Hessian is not negative
+    # definite (flat direction), so there is no Laplace Gaussian to propose from
+    lp = LogPosterior(_space(2), _Density(["x0", "x1"],
+                                          lambda x: -0.5 * x[:, 0] ** 2 + 0.0 * x[:, 1]))
+    assert laplace_t(lp, np.zeros(2), np.ones(2), n_ensembles=2, n_walkers=4, rng=0) is None
