@@ -313,7 +313,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
               min_tau_multiple: float = 50.0, check_every: int = 100, n_starts: int = 8,
               executor=None, progress: bool = False, report: bool = True,
               checkpoint: bool = False, max_predictive: int = 400,
-              moves=None, reparametrise: bool = True) -> CalibrationResult:
+              moves="auto", reparametrise: bool = True) -> CalibrationResult:
     """Calibrate: MAP, identifiability, MCMC, diagnostics, posterior.nc + summary.json +
     report.html in ``out_dir`` (module docstring).
 
@@ -321,11 +321,18 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         problem: the :class:`CalibrationProblem`; out_dir: output directory (created).
         seed: seed of everything random (same seed, same files).
         n_walkers, n_ensembles, max_steps, n_steps, min_tau_multiple, check_every:
-            sampler settings (``calib.sampling.sample``).
+            sampler settings (``calib.sampling.sample``); ``n_walkers`` defaults to
+            max(32, 4 n_free) for the stretch move and max(8, 2 n_free) with an
+            independence move (every walker is its own chain there: walkers only buy
+            draws per step, while the stopping rule counts steps).
         n_starts: MAP starts; executor: ``calib.executors`` executor for walker batches.
         progress: one status line per check on stderr.
         report: write report.html; checkpoint: HDF5 chain file ``chain.h5`` (resumable).
-        moves: emcee moves (default: the stretch move), ``"t-mixture"`` (independence-t
+        moves: ``"auto"`` (default): ``"laplace-t"`` with the time-domain likelihood
+            (its posteriors are near-Gaussian -- thousands of samples per parameter --,
+            and a stretch-move run would cost hours: tau ~50 steps x 128 walkers of a
+            simulation each), the stretch move otherwise; None or ``"stretch"``: emcee's
+            stretch move; emcee moves; ``"t-mixture"`` (independence-t
             fitted to the walkers + stretch) or ``"laplace-t"`` (independence-t at the
             Laplace fit of the posterior in the sampling coordinates, fixed, + stretch:
             :func:`calib.sampling.laplace_t`; the fastest on near-Gaussian posteriors).
@@ -354,7 +361,12 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         j = space.index(n)
         scale[j] = min(scale[j], 0.1 * r * psd[j])
     scale = np.where(scale > 0, scale, 1e-6 * np.maximum(np.abs(m.theta), 1.0))
-    nw = n_walkers or max(32, 4 * space.n_free)
+    if moves == "auto":
+        moves = "laplace-t" if problem.likelihood_name == "time-domain" else None
+    if moves == "stretch":
+        moves = None
+    indep = moves in ("laplace-t", "t-mixture") or _has_indep(moves)
+    nw = n_walkers or (max(8, 2 * space.n_free) if indep else max(32, 4 * space.n_free))
     nw += nw % 2
     transform = getattr(problem, "sampling_transform", None) if reparametrise else None
     init = None
@@ -407,6 +419,14 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
     return CalibrationResult(idata=idata, summary=summary, paths=paths, sampling=res,
                              diagnostics=diag, identifiability=ident)
+
+
+def _has_indep(moves) -> bool:
+    from .sampling import IndependenceT
+    if moves is None or isinstance(moves, str):
+        return False
+    ms = [moves] if not isinstance(moves, list | tuple) else moves
+    return any(isinstance(m[0] if isinstance(m, tuple) else m, IndependenceT) for m in ms)
 
 
 def _laplace_t_moves(lp, transform, theta_map, init, n_walkers, n_ensembles, rng,

@@ -60,16 +60,18 @@ def register(sub) -> None:
                    help="MAP optimiser starts (default 8)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--walkers", type=int, default=None, metavar="N",
-                   help="walkers per ensemble (default max(32, 4 n_free))")
+                   help="walkers per ensemble (default max(32, 4 n_free); with t-mixture "
+                        "or laplace-t max(8, 2 n_free))")
     p.add_argument("--ensembles", type=int, default=4, metavar="N",
                    help="independent ensembles (default 4; R-hat is across them)")
     p.add_argument("--max-steps", type=int, default=20000, metavar="N",
                    help="maximum steps per walker (adaptive stop: 50 tau, R-hat < 1.01)")
     p.add_argument("--steps", type=int, default=None, metavar="N",
                    help="fixed number of steps (disables the adaptive stop)")
-    p.add_argument("--moves", choices=["stretch", "t-mixture", "laplace-t"],
-                   default="stretch",
-                   help="MCMC moves: emcee's stretch move (default), t-mixture (0.8 "
+    p.add_argument("--moves", choices=["auto", "stretch", "t-mixture", "laplace-t"],
+                   default="auto",
+                   help="MCMC moves: auto (default: laplace-t with the time-domain "
+                        "likelihood, stretch otherwise), emcee's stretch move, t-mixture (0.8 "
                         "independence-t Metropolis with a proposal fitted to the walkers "
                         "+ 0.2 stretch) or laplace-t (the same with the proposal fixed at "
                         "the Laplace fit at the MAP: the shortest runs on near-Gaussian "
@@ -113,7 +115,7 @@ def _run(args) -> int:
                         n_ensembles=args.ensembles, max_steps=args.max_steps,
                         n_steps=args.steps, progress=not args.quiet,
                         report=not args.no_report, n_starts=args.map_starts,
-                        moves=None if args.moves == "stretch" else args.moves)
+                        moves=args.moves)
     for w in wl:
         print(f"warning: {w.message}", file=sys.stderr)
     print(f"{'parameter':<18}{'unit':<10}{'median':>12}{'5 %':>12}{'95 %':>12}"

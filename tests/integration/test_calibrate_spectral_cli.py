@@ -17,6 +17,7 @@ import pytest
 from calib.cli import main
 from calib.diagnostics import IsocalSamplingWarning, import_arviz
 from calib.identifiability import IsocalIdentifiabilityWarning
+from calib.laplace import laplace as calib_laplace
 from calib.problem import CalibrationProblem, default_likelihood
 from calib.results import load
 from sim.errors import ParameterError
@@ -176,6 +177,7 @@ def test_time_domain_noise_prior_and_map(dataset, tmp_path):
     assert rc == 0
     s = json.loads((out / "summary.json").read_text())
     assert set(s["parameters"]) == {"k_d", "c", "sigma_a1"}
+    assert s["diagnostics"]["moves"] == "laplace-t"  # "auto" with the time domain
     assert s["map"]["k_d"] == pytest.approx(truth["k_d"], rel=0.02)
     assert s["map"]["c"] == pytest.approx(truth["c"], rel=0.02)
     assert s["map"]["sigma_a1"] == pytest.approx(2e-3 / np.sqrt(2), rel=0.10)
@@ -196,3 +198,39 @@ def test_eps_gamma_columns_reach_the_likelihood_as_gamma():
     b = pb.inner.log_likelihood(phys)
     assert np.all(np.isfinite(a))
     np.testing.assert_allclose(a, b, rtol=1e-12)
+
+
+def test_time_domain_default_run_converges_and_covers_the_truth(tmp_path):
+    """The time-domain likelihood with the sampler's defaults ("auto": the Laplace-t
+    mixture, max(8, 2 n_free) walkers) run to the adaptive stopping rule (50 tau, R-hat
+    < 1.01): converged in a few hundred steps, with the posterior of the Laplace fit of
+    the same likelihood (medians within 0.2 sd of its mode, sds within 10 %: the posterior
+    is near-Gaussian; the MC error at ESS ~ 1000 is ~0.04 sd) and the truth within 3
+    posterior sd (this seed's data put c 2.3 sd from it, k_d 1.6). The data come from the
+    virtual rig's converged ("auto") integration: the module's r = 16 records carry a
+    discretisation error far above the noise (sim/virtual_rig/_motion.py), which this
+    high-SNR posterior would see as a bias."""
+    plan = {k: v for k, v in PLAN.items() if k != "simulation"}
+    ds = tmp_path / "td-auto-data"
+    simulate_plan(plan, ds)
+    truth = json.loads(ds.with_name(ds.name + ".truth.json").read_text())
+    truth = truth["isolator"]["params"]
+    out = tmp_path / "td-auto"
+    rc = _main(["calibrate", str(ds), "--model", "linear", "--out", str(out),
+                "--likelihood", "time-domain", "--decimate", "2",
+                "--seed", "3", "--ensembles", "2", "--map-starts", "2", "--no-report",
+                "--quiet"])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    d = s["diagnostics"]
+    assert d["moves"] == "laplace-t" and d["converged"] and d["n_walkers"] == 8
+    assert d["n_steps"] <= 1000 and d["acceptance_mean"] > 0.4
+    pb = CalibrationProblem(ds, "linear", likelihood="time-domain", decimate=2)
+    t = np.array([truth["k_d"], truth["c"], 2e-3 / np.sqrt(2)])
+    lap = calib_laplace(pb.likelihood.log_likelihood, t * [1.0002, 1.002, 1.05],
+                        t * [1e-4, 1e-3, 1e-2])
+    for j, n in enumerate(("k_d", "c")):
+        p = s["parameters"][n]
+        assert abs(p["median"] - lap.x[j]) < 0.2 * lap.sd[j], (n, p, lap.x[j], lap.sd[j])
+        assert abs(p["sd"] / lap.sd[j] - 1) < 0.1, (n, p, lap.sd[j])
+        assert abs(p["median"] - truth[n]) < 3 * p["sd"], (n, p, truth[n])
