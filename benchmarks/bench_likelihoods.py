@@ -30,6 +30,26 @@ compiled batch on one 2-s level; the naive time-domain posterior is extrapolated
 Usage: python benchmarks/bench_likelihoods.py [--rows lin,td,sim] [--processes 2]
 [--walkers W] [--moves laplace-t|t-mixture]
 
+Measured 2026-12-13 13:23-13:31 UTC, the other study paused, ``--rows td,lin --processes 2
+--walkers 4 --no-stretch-reference`` (default moves: ``laplace-t``):
+- time domain: r = 16 (MAP check 16 -> 16, 0.034); MAP 32.3 s (the L-BFGS-B + Newton
+  polish + Hessian in log gamma 24.1 s, the Laplace-t fit in the sampling coordinates
+  8.2 s); converged at 300 steps (burn 16), tau_max 5.1, N/tau 55.7, R-hat 1.0057, ESS
+  >= 659, acceptance 0.57, 2400 sets, 120.4 s; **total 152.7 s: target (<= 180 s) met**.
+  Medians within 1.2 posterior sd of the truth. The same with ``--processes 1``: 155.8 s
+  (the compiled batch already runs its sets on both cores in threads, so a 2-process pool
+  buys nothing here: wall / (sets x in-process cost) = 1.08 with the pool).
+  What changed (from 330 s / 7800 sets): the Laplace mode. L-BFGS-B stops on a relative
+  reduction of -log f (~2e-9 of ~1e5 here) and left the mode 1.64 posterior sd (whitened)
+  short along the alpha-gamma ridge; the proposal centred there accepted 0.27. Newton
+  steps (``calib.laplace.laplace(polish=True)``) moved it back (+1.4 in log density);
+  the covariance was already right (a quadratic fit of log p to 240 proposal draws gave
+  precision eigenvalues 0.97-1.02 in the old Laplace's whitened coordinates).
+- spectral linearised: 300 steps, tau_max 2.6, acceptance 0.61, 2400 sets, 11.8 s total.
+- bench_calibrate.py --processes 2 (modal table), same session: 6.3 s (<= 10 s met).
+
+Earlier (session 4, before the polish; default moves then: the Laplace Gaussian carried to
+the sampling coordinates by the Jacobian, fixed):
 Measured 2026-12-13 11:21-11:35 UTC, the other study paused (load 3-4 decaying),
 ``--rows td,lin --processes 2 --walkers 4 --no-stretch-reference`` (default moves), after
 the time-domain default became one order-4 integration (stateless isolators) and the rate
