@@ -7,7 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 
 from sim.errors import IsocalError, ParameterError
 
@@ -75,23 +74,44 @@ class _NegLogPostZ:
         return float(-lp) if np.isfinite(lp) else _BIG
 
 
-class _Optimise:
+class _MapTarget:
+    """log p(theta(u) | y) (no Jacobian: the MAP of theta) at u = z / scale, z the
+    unconstrained coordinates and scale :class:`calib.laplace.TargetZ`'s (1 on log/logit
+    axes, the prior's spread on unbounded ones): a batched target of
+    :mod:`calib.laplace` (picklable)."""
+
     def __init__(self, log_post: LogPosterior):
-        self.f = _NegLogPostZ(log_post)
+        from .laplace import TargetZ
+        self.log_post = log_post
+        self.scale = TargetZ(log_post).scale
+
+    def __call__(self, u):
+        theta = self.log_post.space.from_unconstrained(np.atleast_2d(u) * self.scale)
+        return self.log_post.evaluate(theta)[0]
+
+
+class _Optimise:
+    """One start of :func:`find_map`: :func:`calib.laplace.optimise` (L-BFGS-B on
+    batched central-difference gradients -- one vectorised call of 2n + 1 sets per
+    gradient, so a simulator's batch runs its sets in parallel --, Nelder-Mead rescue),
+    then Newton steps to the mode (:func:`calib.laplace.newton`; L-BFGS-B's relative
+    stopping test leaves a long record's mode ~1 sd short on a thin ridge). Returns
+    (z, -log p) in the unconstrained coordinates."""
+
+    def __init__(self, log_post: LogPosterior):
+        from .laplace import BatchTarget
+        self.m = _MapTarget(log_post)
+        self.t = BatchTarget(self.m)
 
     def __call__(self, z0):
-        best = (np.asarray(z0, float), self.f(z0))
-        for method in ("L-BFGS-B", "Nelder-Mead"):
-            try:
-                r = optimize.minimize(self.f, best[0], method=method,
-                                      options={"maxiter": 2000})
-            except (ValueError, FloatingPointError):
-                continue
-            if np.isfinite(r.fun) and r.fun <= best[1]:
-                best = (np.asarray(r.x, float), float(r.fun))
-            if r.success and best[1] < _BIG:
-                break  # Nelder-Mead only rescues failed / wall-bound gradient runs
-        return best
+        from .laplace import newton, optimise
+        sc = self.m.scale
+        u, f = optimise(self.t, np.asarray(z0, float) / sc)
+        if f < _BIG:
+            r = newton(self.t, u, fallback=False)
+            if r.f < f:
+                u, f = r.z, r.f
+        return u * sc, (float(f) if f < _BIG else _BIG)
 
 
 def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=None,
@@ -99,8 +119,9 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
     """Maximum a posteriori point by multi-start optimisation from prior draws.
 
     Starts are the first ``n_starts`` of ``20 n_starts`` prior draws with a finite log
-    posterior (invalid-region draws only fill up). Each start runs L-BFGS-B, and a
-    Nelder-Mead rescue when L-BFGS-B fails, on z = to_unconstrained(theta), so bounds are
+    posterior (invalid-region draws only fill up). Each start runs L-BFGS-B on batched
+    gradients, a Nelder-Mead rescue when L-BFGS-B fails, and Newton steps to the mode
+    (:class:`_Optimise`), on z = to_unconstrained(theta) (scaled per axis), so bounds are
     respected and -inf regions are walls (+1e300). Starts are mapped over ``executor``
     (serial by default); with a parallel executor the first start runs in-process and
     the others are mapped only when they would take more than ``_SERIAL_MAP_S`` = 2 s
