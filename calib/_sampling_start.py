@@ -115,7 +115,7 @@ class _Optimise:
 
 
 def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=None,
-             n_starts: int = 8, executor=None) -> MapResult:
+             n_starts: int = 8, executor=None, starts=None) -> MapResult:
     """Maximum a posteriori point by multi-start optimisation from prior draws.
 
     Starts are the first ``n_starts`` of ``20 n_starts`` prior draws with a finite log
@@ -133,6 +133,8 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
         rng: seed / Generator for the prior draws.
         n_starts: number of starts (>= 1).
         executor: anything :func:`calib.executors.as_executor` accepts.
+        starts: (k, n_free) start points (theta, inside the support) used instead of the
+            prior draws (e.g. a cheaper likelihood's MAP); ``n_starts`` is then ignored.
 
     Raises:
         SamplingError: no start reached a finite log posterior.
@@ -141,11 +143,19 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
     if int(n_starts) < 1:
         raise ParameterError("n_starts", "at least 1 start", n_starts)
     rng = np.random.default_rng(rng)
-    n_starts = int(n_starts)
-    cand = space.sample_prior(20 * n_starts, rng)
-    finite = np.isfinite(log_post.evaluate(cand)[0])
-    pick = np.concatenate([np.flatnonzero(finite), np.flatnonzero(~finite)])[:n_starts]
-    starts = space.to_unconstrained(cand[pick])
+    if starts is not None:
+        cand = np.atleast_2d(np.asarray(starts, float))
+        if cand.shape[1] != space.n_free or not np.all(np.isfinite(space.log_prior(cand))):
+            raise ParameterError("starts", f"(k, {space.n_free}) points inside the prior "
+                                 "support", cand.shape)
+        n_starts = cand.shape[0]
+        starts = space.to_unconstrained(cand)
+    else:
+        n_starts = int(n_starts)
+        cand = space.sample_prior(20 * n_starts, rng)
+        finite = np.isfinite(log_post.evaluate(cand)[0])
+        pick = np.concatenate([np.flatnonzero(finite), np.flatnonzero(~finite)])[:n_starts]
+        starts = space.to_unconstrained(cand[pick])
     ex = as_executor(executor)
     opt = _Optimise(log_post)
     if ex.n_workers > 1 and n_starts > 1:

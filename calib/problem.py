@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.dataset import Dataset, read_dataset, rig_from_dataset
-from sim.errors import ParameterError
+from sim.errors import IsocalError, ParameterError
 from sim.rigs import MdofRig
 
 from .diagnostics import check, import_arviz
@@ -345,7 +345,9 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     root = np.random.SeedSequence(int(seed) if seed is not None else None)
     s_map, s_ball, s_run = (np.random.default_rng(s) for s in root.spawn(3))
     lp, space = problem.log_post, problem.space
-    m = find_map(lp, space, s_map, n_starts=n_starts, executor=executor)
+    warm = _spectral_warm_start(problem, s_map, executor) \
+        if problem.likelihood_name == "time-domain" else None
+    m = find_map(lp, space, s_map, n_starts=n_starts, executor=executor, starts=warm)
     # numerics set up at reference parameters (time-domain rate) are checked at the MAP
     prep = problem.likelihood.prepare_at(lp.full_theta(m.theta)[0])
     if prep and prep.get("oversample") != prep.get("oversample_before"):
@@ -404,6 +406,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         "parameters": parameter_summary(idata),
         "map": {n: float(v) for n, v in zip(space.names, m.theta, strict=True)},
         "map_log_posterior": float(m.log_prob),
+        "map_start": "spectral MAP" if warm is not None else f"{len(m.starts)} prior draws",
         "fixed": dict(space.fixed),
         "identifiability": ident.to_dict(),
         "diagnostics": {**_diag_dict(diag, res), "moves": label},
@@ -419,6 +422,36 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
     return CalibrationResult(idata=idata, summary=summary, paths=paths, sampling=res,
                              diagnostics=diag, identifiability=ident)
+
+
+def _spectral_warm_start(problem, rng, executor):
+    """The time-domain MAP's start: the spectral likelihood's MAP on the same data and
+    model (multi-start from prior draws, at ~1/20 of the cost per set), the noise sds at
+    their priors' medians; None (prior-draw starts) when the spectral problem cannot be
+    built or its MAP is not a valid time-domain point (a warning says so).
+
+    Why: an output-error likelihood started from prior draws has to match the phase of
+    every resonance across the whole record; on the 32-s benchmark data set two L-BFGS-B
+    starts from prior draws ran > 5 min (8 would take > 20), while the spectral posterior
+    is fitted in about a second and lies within a few of its sd of the time-domain mode.
+    A frequency-domain estimate as the start of a time-domain fit is the usual practice
+    of output-error identification."""
+    try:
+        sp = CalibrationProblem(problem.dataset, problem.spec, likelihood="spectral")
+        ms = find_map(sp.log_post, sp.space, rng, executor=executor)
+    except (IsocalError, ValueError, np.linalg.LinAlgError) as e:
+        warnings.warn(f"time-domain MAP: no spectral warm start ({e}); starting from "
+                      "prior draws (slow for long records)", stacklevel=3)
+        return None
+    space = problem.space
+    x = np.array([ms.theta[sp.space.index(n)] if n in sp.space.names
+                  else float(space.priors[j].ppf(np.array([0.5]))[0])
+                  for j, n in enumerate(space.names)])
+    if not np.isfinite(problem.log_post.evaluate(x[None])[0][0]):
+        warnings.warn("time-domain MAP: the spectral MAP is not a valid time-domain point; "
+                      "starting from prior draws (slow for long records)", stacklevel=3)
+        return None
+    return x[None]
 
 
 def _has_indep(moves) -> bool:

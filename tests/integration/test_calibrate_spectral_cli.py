@@ -224,6 +224,7 @@ def test_time_domain_default_run_converges_and_covers_the_truth(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     d = s["diagnostics"]
     assert d["moves"] == "laplace-t" and d["converged"] and d["n_walkers"] == 8
+    assert s["map_start"] == "spectral MAP"  # the time-domain MAP's warm start
     assert d["n_steps"] <= 1000 and d["acceptance_mean"] > 0.4
     pb = CalibrationProblem(ds, "linear", likelihood="time-domain", decimate=2)
     t = np.array([truth["k_d"], truth["c"], 2e-3 / np.sqrt(2)])

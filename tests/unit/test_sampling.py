@@ -105,6 +105,19 @@ def test_find_map_equals_closed_form_mode():
     assert m.log_prob == pytest.approx(lp.evaluate(mean[None])[0][0], abs=1e-6)
 
 
+def test_find_map_from_given_starts_reaches_the_mode_and_checks_them():
+    # one explicit start (a cheaper likelihood's MAP in calibrate's time-domain path)
+    # replaces the prior draws; a start outside the prior support is an error naming it
+    X, y = _line()
+    lp = LogPosterior(_space(), GaussianLinearLikelihood(X, y, SIG))
+    mean, _ = _closed_form(X, y, SIG, PRIOR_SD)
+    m = find_map(lp, starts=(mean + 0.5)[None])
+    assert m.starts.shape == (1, mean.size)
+    assert np.allclose(m.theta, mean, rtol=1e-4, atol=1e-5)
+    with pytest.raises(ParameterError, match="starts"):
+        find_map(lp, starts=np.zeros((1, mean.size + 1)))
+
+
 def test_find_map_respects_bounds():
     """A noise scale whose likelihood would prefer sigma -> 0 is held inside (0, inf)."""
     X, y = _line()
