@@ -35,6 +35,7 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import time
 import warnings
 from dataclasses import dataclass
@@ -345,9 +346,18 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     root = np.random.SeedSequence(int(seed) if seed is not None else None)
     s_map, s_ball, s_run = (np.random.default_rng(s) for s in root.spawn(3))
     lp, space = problem.log_post, problem.space
-    warm = _spectral_warm_start(problem, s_map, executor) \
-        if problem.likelihood_name == "time-domain" else None
+    def say(msg):  # the MAP of a long time-domain record takes minutes: show progress
+        if progress:
+            print(f"[isocal] {msg} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+
+    warm = None
+    if problem.likelihood_name == "time-domain":
+        say("MAP: warm start from the spectral likelihood's MAP on the same data")
+        warm = _spectral_warm_start(problem, s_map, executor)
+    src = "the warm start" if warm is not None else f"{n_starts} prior draws"
+    say(f"MAP: optimising from {src}")
     m = find_map(lp, space, s_map, n_starts=n_starts, executor=executor, starts=warm)
+    say(f"MAP found: log posterior {m.log_prob:.6g}")
     # numerics set up at reference parameters (time-domain rate) are checked at the MAP
     prep = problem.likelihood.prepare_at(lp.full_theta(m.theta)[0])
     if prep and prep.get("oversample") != prep.get("oversample_before"):
@@ -380,8 +390,10 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
                          for _ in range(int(n_ensembles))])
     label = "stretch" if moves is None else moves if isinstance(moves, str) else "custom"
     if moves == "laplace-t":
+        say("Laplace-t proposal: fitting the posterior's Gaussian at the mode")
         moves, init, label = _laplace_t_moves(lp, transform, m.theta, init, nw,
                                               int(n_ensembles), s_ball, executor)
+        say(f"proposal ready ({label}); sampling")
     res = sample(lp, space, n_walkers=nw, n_ensembles=n_ensembles, n_steps=n_steps,
                  max_steps=max_steps, min_tau_multiple=min_tau_multiple,
                  check_every=check_every, init=init, seed=s_run, executor=executor,

@@ -200,7 +200,7 @@ def test_eps_gamma_columns_reach_the_likelihood_as_gamma():
     np.testing.assert_allclose(a, b, rtol=1e-12)
 
 
-def test_time_domain_default_run_converges_and_covers_the_truth(tmp_path):
+def test_time_domain_default_run_converges_and_covers_the_truth(tmp_path, capfd):
     """The time-domain likelihood with the sampler's defaults ("auto": the Laplace-t
     mixture, max(8, 2 n_free) walkers) run to the adaptive stopping rule (50 tau, R-hat
     < 1.01): converged in a few hundred steps, with the posterior of the Laplace fit of
@@ -218,9 +218,11 @@ def test_time_domain_default_run_converges_and_covers_the_truth(tmp_path):
     out = tmp_path / "td-auto"
     rc = _main(["calibrate", str(ds), "--model", "linear", "--out", str(out),
                 "--likelihood", "time-domain", "--decimate", "2",
-                "--seed", "3", "--ensembles", "2", "--map-starts", "2", "--no-report",
-                "--quiet"])
+                "--seed", "3", "--ensembles", "2", "--map-starts", "2", "--no-report"])
     assert rc == 0
+    err = capfd.readouterr().err  # progress: the MAP stages, then the sampler's checks
+    assert "MAP: warm start" in err and "MAP found" in err and "proposal ready" in err
+    assert err.index("MAP found") < err.index("] step ")
     s = json.loads((out / "summary.json").read_text())
     d = s["diagnostics"]
     assert d["moves"] == "laplace-t" and d["converged"] and d["n_walkers"] == 8
