@@ -69,14 +69,18 @@ class ModelFit:
 
 
 
-def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int) -> list:
+def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int,
+                 n_profile: int = 16) -> list:
     """Starts of a warm-started fit: the parameters in ``start`` at their values, the new
     ones at their prior's 0.05 and 0.5 quantiles and at ``n_screen`` prior draws; the
     ``n_keep`` points of highest log posterior (one batched evaluation) are kept.
 
     Why a screen: a new element's parameters can enter the data only jointly (Bouc-Wen:
     k_bw with the yield displacement ~ (beta + gamma_bw)^(-1/n)); fixed quantiles may sit
-    on a plateau where the effect is off and the optimiser stays there.
+    on a plateau where the effect is off and the optimiser stays there. The first
+    ``n_profile`` screened points also enter with the known parameters re-fitted to them
+    (:func:`_profiled`): held at the current MAP, which absorbed the effect's linear part,
+    the known parameters make every element of the right size look worse than none.
     """
     space = lp.space
     q = np.array([np.full(space.n_free, 0.05), np.full(space.n_free, 0.5)])
@@ -88,10 +92,69 @@ def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int) -> list:
         th[:, j] = start[space.names[j]]
     if len(known) == space.n_free:
         return [th[0]]
+    if n_profile > 0:
+        # the same draws with the known parameters re-fitted (module doc of _profiled)
+        th = np.vstack([th, _profiled(lp, th[:int(n_profile)], known)])
     v = lp.evaluate(th)[0]
     v = np.where(np.isfinite(v), v, -np.inf)
     order = np.argsort(-v, kind="stable")[:max(1, int(n_keep))]
     return [th[i] for i in order]
+
+
+def _profiled(lp, th, known, steps: int = 2, h: float = 1e-3):
+    """``th`` (R, n) with the ``known`` columns moved by up to ``steps`` Newton steps on
+    the log posterior over those columns only (the new element's columns held), in
+    TargetZ's coordinates; a row keeps its values where a step does not go uphill.
+
+    Why: the current model's MAP has absorbed the linear part of a missing effect (the
+    Maxwell matrix cell: k_d 82.8 kN/m and c 25.9 N s/m against the true 81 and 20 with
+    k_m = 3 kN/m, c_m = 15 N s/m hidden). With k_d and c held there, an element of the
+    true size fits worse than a null one, so every screened start lies on the plateau
+    where the element is off, and the optimiser stays there (seeds 9 and 10: error 1.10
+    after the fit, +4000 ELPD when started from the truth). Re-fitting the known
+    parameters per draw lets the screen see the element's own basin. The restoring
+    force is linear in stiffness and damping, so one or two Newton steps reach the
+    conditional mode."""
+    from ..laplace import grad_hess
+
+    if not len(known):
+        return th
+    tz = TargetZ(lp)
+    out = np.array(th, float)
+    k = np.asarray(known, int)
+    for r in range(out.shape[0]):
+        u = tz.to_u(out[r])[0]
+        if not np.all(np.isfinite(u)):
+            continue
+        sub = _SubTarget(tz, u, k)
+        v = u[k].copy()
+        for _ in range(int(steps)):
+            f0, g, H, ok = grad_hess(sub, v, h)
+            if not (ok and np.isfinite(f0)):
+                break
+            w, V = np.linalg.eigh(-0.5 * (H + H.T))
+            if not np.all(w > 0):
+                break
+            v1 = v + V @ ((V.T @ g) / w)
+            f1 = sub.batch(v1[None])[0]
+            if not (np.isfinite(f1) and f1 > f0):
+                break
+            v = v1
+        u[k] = v
+        out[r] = tz.to_theta(u[None])[0]
+    return out
+
+
+class _SubTarget:
+    """``tz`` over the columns ``k`` of ``u`` (the others held): a batched target."""
+
+    def __init__(self, tz, u, k):
+        self.tz, self.u, self.k = tz, np.asarray(u, float), k
+
+    def batch(self, v):
+        x = np.repeat(self.u[None], np.shape(v)[0], axis=0)
+        x[:, self.k] = v
+        return self.tz.batch(x)
 
 
 def _proposal(tz, zmap, H, rng, n_draws, n_max, n_min, df=5.0, lp_map=None):

@@ -1,0 +1,69 @@
+"""calib.discrepancy.fitting's warm-start screen re-fits the current model's parameters
+per screened draw of the new element's (``_profiled``): on a Gaussian posterior the known
+columns reach their conditional mode given the held new ones, and the screen keeps such
+a profiled draw over the unprofiled plateau."""
+
+import numpy as np
+
+from calib.discrepancy.fitting import _profiled, _warm_starts
+from calib.likelihood import Likelihood
+from calib.posterior import LogPosterior
+from calib.space import ParameterSpace
+from sim.effects.base import Prior
+
+PRIOR_SD = 100.0
+
+
+class _Gauss(Likelihood):
+    param_names = ("a", "b", "e")
+
+    def __init__(self, m, A):
+        self.m, self.A = m, A
+
+    def log_likelihood_pointwise(self, theta_full):
+        r = np.asarray(theta_full) - self.m
+        return (-0.5 * np.einsum("ni,ij,nj->n", r, self.A, r))[:, None]
+
+    def predict(self, theta_full, rng=None):
+        return {"y": np.asarray(theta_full)[:, :1]}
+
+    def observed(self):
+        return {"y": np.zeros(1)}
+
+    def obs_shapes(self):
+        return {"y": (1,)}
+
+
+def _problem():
+    # a, b (the current model's stiffness and damping) strongly coupled to e (the new
+    # element), as a missing effect's linear part is absorbed by k_d and c
+    m = np.array([1.0, -2.0, 3.0])
+    sd = np.array([0.01, 0.02, 0.05])
+    C = np.array([[1.0, -0.7, 0.9], [-0.7, 1.0, -0.8], [0.9, -0.8, 1.0]])  # eig >= 0.08
+    A = np.linalg.inv(C * np.outer(sd, sd))
+    space = ParameterSpace([(n, Prior("normal", (0.0, PRIOR_SD))) for n in "abe"])
+    return m, A, LogPosterior(space, _Gauss(m, A))
+
+
+def test_profiled_known_columns_reach_their_conditional_mode():
+    m, A, lp = _problem()
+    D = np.eye(2) / PRIOR_SD**2
+    th = np.array([[0.9, -1.9, e] for e in (2.9, 3.0, 3.2)])
+    out = _profiled(lp, th, [0, 1])
+    for row, e in zip(out, th[:, 2], strict=True):
+        want = np.linalg.solve(A[:2, :2] + D, A[:2, :2] @ m[:2] - A[:2, 2] * (e - m[2]))
+        np.testing.assert_allclose(row[:2], want, rtol=0, atol=1e-6)
+        assert row[2] == e  # the new element's column is held
+
+
+def test_screen_keeps_a_profiled_draw_over_the_unprofiled_ones():
+    # with a, b held at values that absorbed e (the current MAP), the best screened draw
+    # is worse than the same draws after re-fitting a, b: the kept start is a profiled one
+    m, A, lp = _problem()
+    start = {"a": 0.95, "b": -1.9}
+    kw = dict(n_screen=32, n_keep=1)
+    kept = _warm_starts(lp, start, np.random.default_rng(0), **kw)[0]
+    plain = _warm_starts(lp, start, np.random.default_rng(0), n_profile=0, **kw)[0]
+    assert lp.evaluate(kept[None])[0][0] > lp.evaluate(plain[None])[0][0] + 10.0
+    assert (kept[0], kept[1]) != (start["a"], start["b"])
+    assert (plain[0], plain[1]) == (start["a"], start["b"])
