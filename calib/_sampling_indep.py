@@ -272,7 +272,7 @@ def laplace_t(log_post, z0, scale, *, n_ensembles: int, n_walkers: int, rng,
     benchmark: alpha-gamma correlated to 1 - 1e-4) the walker-fitted proposal
     (:func:`t_mixture`) needs hundreds of steps of walkers before its fit is good; the
     Laplace fit is as good from the start once its mode is right (benchmark: acceptance
-    0.57, tau 5, 275 steps in all).
+    0.57, tau 5, 300 steps in all).
 
     Returns:
         (moves, starts (n_ensembles, n_walkers, d), LaplaceResult), or None when the

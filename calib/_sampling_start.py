@@ -62,18 +62,6 @@ class MapResult:
     values: np.ndarray
 
 
-class _NegLogPostZ:
-    """-log p(theta(z) | y) in the unconstrained space (picklable; +BIG where -inf)."""
-
-    def __init__(self, log_post: LogPosterior):
-        self.log_post = log_post
-
-    def __call__(self, z):
-        theta = self.log_post.space.from_unconstrained(np.atleast_2d(z))
-        lp = self.log_post.evaluate(theta)[0][0]
-        return float(-lp) if np.isfinite(lp) else _BIG
-
-
 class _MapTarget:
     """log p(theta(u) | y) (no Jacobian: the MAP of theta) at u = z / scale, z the
     unconstrained coordinates and scale :class:`calib.laplace.TargetZ`'s (1 on log/logit

@@ -59,7 +59,7 @@ from .likelihood.modal_table import (
 from .models import ModelSpec, resolve_model
 from .posterior import LogPosterior
 from .results import save, to_inference_data
-from .sampling import find_map, initial_ball, sample
+from .sampling import _indep_template, find_map, initial_ball, sample
 
 __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS",
            "load_dataset", "parameter_summary", "add_derived", "default_likelihood",
@@ -377,7 +377,8 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         moves = "laplace-t" if problem.likelihood_name == "time-domain" else None
     if moves == "stretch":
         moves = None
-    indep = moves in ("laplace-t", "t-mixture") or _has_indep(moves)
+    indep = moves in ("laplace-t", "t-mixture") or (
+        not isinstance(moves, str) and _indep_template(moves) is not None)
     nw = n_walkers or (max(8, 2 * space.n_free) if indep else max(32, 4 * space.n_free))
     nw += nw % 2
     transform = getattr(problem, "sampling_transform", None) if reparametrise else None
@@ -464,14 +465,6 @@ def _spectral_warm_start(problem, rng, executor):
                       "starting from prior draws (slow for long records)", stacklevel=3)
         return None
     return x[None]
-
-
-def _has_indep(moves) -> bool:
-    from .sampling import IndependenceT
-    if moves is None or isinstance(moves, str):
-        return False
-    ms = [moves] if not isinstance(moves, list | tuple) else moves
-    return any(isinstance(m[0] if isinstance(m, tuple) else m, IndependenceT) for m in ms)
 
 
 def _laplace_t_moves(lp, transform, theta_map, init, n_walkers, n_ensembles, rng,

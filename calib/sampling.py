@@ -79,7 +79,6 @@ from ._sampling_start import (
     find_map,
     initial_ball,
 )
-from ._sampling_start import _NegLogPostZ as _NegLogPostZ
 from ._sampling_start import _Optimise as _Optimise
 from .executors import as_executor
 from .posterior import EvalCounts, LogPosterior
