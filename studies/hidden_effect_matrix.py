@@ -272,8 +272,10 @@ def main(argv=None):
         ap.error("--resume needs --json FILE (the rows of the earlier run)")
     settings = _settings(a)
     path = Path(a.json) if a.json else None
-    items = [(e, s) for e in a.effects
-             for s in range(a.first_seed, a.first_seed + a.seeds)]
+    # seed-major: a run stopped part-way has early seeds of every effect, not all seeds
+    # of the first few (a failing effect shows up in the first pass, not hours later)
+    items = [(e, s) for s in range(a.first_seed, a.first_seed + a.seeds)
+             for e in a.effects]
     kept = []
     if a.resume and path.exists():
         kept = load_rows(path, settings)
