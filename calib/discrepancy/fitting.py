@@ -70,35 +70,65 @@ class ModelFit:
 
 
 def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int,
-                 n_profile: int = 16) -> list:
+                 n_profile: int = 16, max_rounds: int = 16) -> list:
     """Starts of a warm-started fit: the parameters in ``start`` at their values, the new
     ones at their prior's 0.05 and 0.5 quantiles and at ``n_screen`` prior draws; the
-    ``n_keep`` points of highest log posterior (one batched evaluation) are kept.
+    ``n_keep`` points of highest log posterior (batched evaluations) are kept.
 
     Why a screen: a new element's parameters can enter the data only jointly (Bouc-Wen:
     k_bw with the yield displacement ~ (beta + gamma_bw)^(-1/n)); fixed quantiles may sit
-    on a plateau where the effect is off and the optimiser stays there. The first
-    ``n_profile`` screened points also enter with the known parameters re-fitted to them
-    (:func:`_profiled`): held at the current MAP, which absorbed the effect's linear part,
-    the known parameters make every element of the right size look worse than none.
+    on a plateau where the effect is off and the optimiser stays there. Points with a
+    non-finite log posterior (outside a joint constraint of the element, an unstable
+    set) are replaced by admissible prior draws (rounds of draws sized by the admissible
+    fraction seen so far, at most ``max_rounds``), so the screen has its
+    ``n_screen`` admissible points: Bouc-Wen's independent priors on beta and gamma_bw
+    satisfy -beta < gamma_bw <= beta in ~11 % of the draws only, and those lean to large
+    beta (yield displacements of a few um), so the hidden_bouc_wen seed-3 cell screened
+    ~28 points, none near the truth's basin, and its fit stayed with the element off
+    (error 4.27 on the 8-s screen records; from admissible-only draws 1.01, +78,000
+    ELPD). The first ``n_profile`` admissible points also enter with the known
+    parameters re-fitted to them (:func:`_profiled`): held at the current MAP, which
+    absorbed the effect's linear part, the known parameters make every element of the
+    right size look worse than none.
     """
     space = lp.space
     q = np.array([np.full(space.n_free, 0.05), np.full(space.n_free, 0.5)])
     th = space.ppf(q)
     known = [j for j, n in enumerate(space.names) if n in start and np.isfinite(start[n])]
-    if len(known) < space.n_free and n_screen > 0:
+    screen = len(known) < space.n_free and n_screen > 0
+    if screen:
         th = np.vstack([th, space.sample_prior(int(n_screen), rng)])
     for j in known:
         th[:, j] = start[space.names[j]]
     if len(known) == space.n_free:
         return [th[0]]
+    v = _finite(lp.evaluate(th)[0])
+    n_drawn, n_ok = v.size, int(np.sum(np.isfinite(v)))
+    for _ in range(int(max_rounds) if screen else 0):
+        bad = np.flatnonzero(~np.isfinite(v))
+        if not bad.size:
+            break
+        # enough draws for the missing points at the admissible fraction seen so far
+        frac = max(n_ok / n_drawn, 1.0 / 64)
+        new = space.sample_prior(int(np.ceil(bad.size / frac)), rng)
+        for j in known:
+            new[:, j] = start[space.names[j]]
+        vn = _finite(lp.evaluate(new)[0])
+        good = np.flatnonzero(np.isfinite(vn))[:bad.size]
+        n_drawn, n_ok = n_drawn + vn.size, n_ok + int(np.sum(np.isfinite(vn)))
+        th[bad[:good.size]], v[bad[:good.size]] = new[good], vn[good]
     if n_profile > 0:
-        # the same draws with the known parameters re-fitted (module doc of _profiled)
-        th = np.vstack([th, _profiled(lp, th[:int(n_profile)], known)])
-    v = lp.evaluate(th)[0]
-    v = np.where(np.isfinite(v), v, -np.inf)
+        # admissible draws with the known parameters re-fitted (module doc of _profiled)
+        ok = np.flatnonzero(np.isfinite(v))[:int(n_profile)]
+        pr = _profiled(lp, th[ok], known)
+        th, v = np.vstack([th, pr]), np.concatenate([v, _finite(lp.evaluate(pr)[0])])
     order = np.argsort(-v, kind="stable")[:max(1, int(n_keep))]
     return [th[i] for i in order]
+
+
+def _finite(v):
+    v = np.asarray(v, float)
+    return np.where(np.isfinite(v), v, -np.inf)
 
 
 def _profiled(lp, th, known, steps: int = 2, h: float = 1e-3):

@@ -67,3 +67,44 @@ def test_screen_keeps_a_profiled_draw_over_the_unprofiled_ones():
     assert lp.evaluate(kept[None])[0][0] > lp.evaluate(plain[None])[0][0] + 10.0
     assert (kept[0], kept[1]) != (start["a"], start["b"])
     assert (plain[0], plain[1]) == (start["a"], start["b"])
+
+
+class _Constrained(_Gauss):
+    """A Gaussian over (a, e) that is -inf outside e > E_MIN: a joint constraint that
+    ~10 % of the prior draws of e (standard normal) satisfy, as Bouc-Wen's
+    -beta < gamma_bw <= beta does of its independent priors."""
+
+    param_names = ("a", "e")
+    E_MIN = 1.2816  # the standard normal's 0.9 quantile
+
+    def log_likelihood_pointwise(self, theta_full):
+        t = np.asarray(theta_full)
+        out = super().log_likelihood_pointwise(t)
+        out[t[:, 1] <= self.E_MIN] = -np.inf
+        return out
+
+
+def test_screen_redraws_inadmissible_points_until_it_has_its_draws():
+    m, A = np.array([1.0, 1.5]), np.diag([1e4, 1e2])
+    space = ParameterSpace([("a", Prior("normal", (0.0, 10.0))),
+                            ("e", Prior("normal", (0.0, 1.0)))])
+    lp = LogPosterior(space, _Constrained(m, A))
+    n = 24
+    # every kept point (n_keep = all of them) is admissible: the screen had n + 2
+    # finite points; without the redraw ~90 % of them are -inf
+    kept = _warm_starts(lp, {"a": 1.0}, np.random.default_rng(1), n_screen=n,
+                        n_keep=n + 2, n_profile=0)
+    assert len(kept) == n + 2
+    assert all(k[1] > _Constrained.E_MIN and k[0] == 1.0 for k in kept)
+    plain = _warm_starts(lp, {"a": 1.0}, np.random.default_rng(1), n_screen=n,
+                         n_keep=n + 2, n_profile=0, max_rounds=0)
+    n_plain = sum(np.isfinite(lp.evaluate(k[None])[0][0]) for k in plain)
+    assert n_plain < n / 2
+    # the screened points of e follow the prior restricted to the admissible region:
+    # their mean is the truncated normal's, E[e | e > 1.2816] = phi(1.2816) / 0.1 = 1.755
+    e = np.array([k[1] for k in _warm_starts(lp, {"a": 1.0}, np.random.default_rng(2),
+                                             n_screen=2000, n_keep=2002, n_profile=0)])
+    from scipy import stats
+    want = stats.norm.pdf(_Constrained.E_MIN) / stats.norm.sf(_Constrained.E_MIN)
+    # the two quantile rows (0.05, 0.5) are redrawn as well; se of the mean ~0.4/sqrt(2000)
+    assert abs(e.mean() - want) < 4 * e.std() / np.sqrt(e.size)
