@@ -80,12 +80,13 @@ def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int,
     on a plateau where the effect is off and the optimiser stays there. Points with a
     non-finite log posterior (outside a joint constraint of the element, an unstable
     set) are replaced by admissible prior draws (rounds of draws sized by the admissible
-    fraction seen so far, at most ``max_rounds``), so the screen has its
-    ``n_screen`` admissible points: Bouc-Wen's independent priors on beta and gamma_bw
-    satisfy -beta < gamma_bw <= beta in ~11 % of the draws only, and those lean to large
-    beta (yield displacements of a few um), so the hidden_bouc_wen seed-3 cell screened
-    ~28 points, none near the truth's basin, and its fit stayed with the element off
-    (error 4.27 on the 8-s screen records; from admissible-only draws 1.01, +78,000
+    fraction seen so far, at most ``max_rounds`` and 16 x the screen's size in all), so
+    the screen has its ``n_screen`` admissible points: Bouc-Wen's independent priors on
+    beta and gamma_bw satisfy -beta < gamma_bw <= beta in ~11 % of the draws only
+    (E[beta] / 1e6), and those lean to large beta (yield displacements of a few um), so
+    the hidden_bouc_wen seed-3 cell screened an expected 28 admissible points of 258,
+    none near the truth's basin, and its fit stayed with the element off (error 4.27 on
+    the 8-s screen records; with admissible draws only 1.012, +78,041
     ELPD). The first ``n_profile`` admissible points also enter with the known
     parameters re-fitted to them (:func:`_profiled`): held at the current MAP, which
     absorbed the effect's linear part, the known parameters make every element of the
@@ -104,13 +105,19 @@ def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int,
         return [th[0]]
     v = _finite(lp.evaluate(th)[0])
     n_drawn, n_ok = v.size, int(np.sum(np.isfinite(v)))
+    max_draws = 16 * v.size
     for _ in range(int(max_rounds) if screen else 0):
         bad = np.flatnonzero(~np.isfinite(v))
         if not bad.size:
             break
         # enough draws for the missing points at the admissible fraction seen so far
         frac = max(n_ok / n_drawn, 1.0 / 64)
-        new = space.sample_prior(int(np.ceil(bad.size / frac)), rng)
+        # bounded: a region that is mostly -inf because it is unstable (not merely
+        # outside a cheap constraint check) costs a full evaluation per draw
+        n_new = min(int(np.ceil(bad.size / frac)), max_draws - n_drawn)
+        if n_new <= 0:
+            break
+        new = space.sample_prior(n_new, rng)
         for j in known:
             new[:, j] = start[space.names[j]]
         vn = _finite(lp.evaluate(new)[0])

@@ -108,3 +108,27 @@ def test_screen_redraws_inadmissible_points_until_it_has_its_draws():
     want = stats.norm.pdf(_Constrained.E_MIN) / stats.norm.sf(_Constrained.E_MIN)
     # the two quantile rows (0.05, 0.5) are redrawn as well; se of the mean ~0.4/sqrt(2000)
     assert abs(e.mean() - want) < 4 * e.std() / np.sqrt(e.size)
+
+
+class _Counting(_Constrained):
+    E_MIN = 4.5  # P(e > 4.5) = 3e-6: no admissible draw in any feasible budget
+
+    def __init__(self, m, A):
+        super().__init__(m, A)
+        self.n_sets = 0
+
+    def log_likelihood_pointwise(self, theta_full):
+        self.n_sets += np.shape(theta_full)[0]
+        return super().log_likelihood_pointwise(theta_full)
+
+
+def test_screen_redraw_is_bounded_where_nothing_is_admissible():
+    lik = _Counting(np.array([1.0, 5.0]), np.diag([1e4, 1e2]))
+    space = ParameterSpace([("a", Prior("normal", (0.0, 10.0))),
+                            ("e", Prior("normal", (0.0, 1.0)))])
+    lp = LogPosterior(space, lik)
+    n = 30
+    kept = _warm_starts(lp, {"a": 1.0}, np.random.default_rng(0), n_screen=n, n_keep=1,
+                        n_profile=0)
+    assert len(kept) == 1 and kept[0][0] == 1.0
+    assert 2 * (n + 2) <= lik.n_sets <= 16 * (n + 2)  # it tried, within its budget
