@@ -60,14 +60,15 @@ def test_killed_run_keeps_its_cells_and_resume_runs_only_the_rest(study, tmp_pat
     with pytest.raises(KeyboardInterrupt):
         mod.main(ARGS + ["--json", str(out)])
     first = json.loads(out.read_text())
+    # cells run seed-major (every effect's seed 1 first); the file is sorted by effect
     assert [(r["effect"], r["seed"]) for r in first] == [("maxwell", 1), ("maxwell", 2),
-                                                         ("maxwell", 3)]
+                                                         ("none", 1)]
     printed = capsys.readouterr().out
     assert "[1/8" in printed and "[3/8" in printed and "ETA" in printed
     calls.clear()
     job.stop_after = None
     rows = mod.main(ARGS + ["--json", str(out), "--resume"])
-    assert calls == [("maxwell", 4)] + [("none", s) for s in range(1, 5)]
+    assert calls == [("none", 2), ("maxwell", 3), ("none", 3), ("maxwell", 4), ("none", 4)]
     assert len(rows) == 8 and len(json.loads(out.read_text())) == 8
     printed = capsys.readouterr().out
     assert "3 of 8 cells already" in printed and "[8/8" in printed
