@@ -24,9 +24,10 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--likelihood", choices=("restoring-force", "spectral", "modal-table"),
                    default=None,
-                   help="default: restoring-force for s.d.o.f./component random runs with "
-                   "force and motion sensors of declared noise, spectral for other random "
-                   "runs (m.d.o.f.), modal-table for table-only data")
+                   help="default: restoring-force for s.d.o.f./component random runs (a "
+                   "component test without any: its sine and sweep runs) with force and "
+                   "motion sensors of declared noise, spectral for other random runs "
+                   "(m.d.o.f.), modal-table for data with a modal table only")
     p.add_argument("--candidates", nargs="+", default=None, metavar="EFFECT",
                    help="effect names to try (default: the library)")
     p.add_argument("--k-se", type=float, default=None,

@@ -38,7 +38,8 @@ from sim.errors import DatasetFormatError, ParameterError
 if TYPE_CHECKING:
     from .restoring_force import RestoringForce
 
-__all__ = ["ComponentSignals", "component_signals", "restoring_force_from_run"]
+__all__ = ["ComponentSignals", "component_signals", "component_edge_s", "lowest_drive_hz",
+           "restoring_force_from_run"]
 
 
 @dataclass(frozen=True)
@@ -130,6 +131,32 @@ def _sensor(dataset, run, quantity, at, *, required=True):
     return s
 
 
+#: lowest drive frequency (Hz) assumed when a run declares none (a random run without a
+#: band, or with band_hz = [0, ...]): the s.d.o.f. default f_lo, so that the default
+#: component edge, 2 / 2 Hz = 1 s, stays within the old 4 / f_lo = 2 s
+_F_DRIVE_UNKNOWN_HZ = 2.0
+
+
+def lowest_drive_hz(run) -> float:
+    """The slowest frequency a run's excitation declares (Hz): a sine's ``frequency_hz``,
+    a sweep's lower end, a random run's lower band edge; when none is declared (or it is
+    0), :data:`_F_DRIVE_UNKNOWN_HZ`."""
+    band = getattr(run, "band_hz", None)
+    cands = [getattr(run, k, None) for k in ("frequency_hz", "start_hz", "stop_hz")]
+    cands.append(None if band is None else band[0])
+    cands = [float(c) for c in cands if c is not None and float(c) > 0]
+    return min(cands) if cands else _F_DRIVE_UNKNOWN_HZ
+
+
+def component_edge_s(run, band) -> float:
+    """Default discarded ends (s) of a component-test run: two periods of its slowest
+    drive (:func:`lowest_drive_hz`) -- a model's states (Maxwell, Bouc-Wen, friction) are
+    integrated from rest at the record's start and settle onto the steady response within
+    a cycle or two -- or the band window's own edge transient if longer."""
+    from .restoring_force import edge_transient_s
+    return max(2.0 / lowest_drive_hz(run), edge_transient_s(run.sample_rate_hz, band))
+
+
 def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="nearest",
                              edge_s=None, noise_rms=None) -> RestoringForce:
     """Reconstruct G, dx, dv of one run of an ``isolator-dataset/1`` data set.
@@ -147,7 +174,11 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
         band_hz: (f_lo, f_hi) Hz, or "auto" (default; :func:`auto_band` on m1's
             acceleration when its ``noise_rms`` is declared, else -- or when no band
             qualifies, a noise-dominated run -- the default band; check
-            ``RestoringForce.noise_ratio``). Component tests: "auto" is the default band.
+            ``RestoringForce.noise_ratio``). Component tests: "auto" is
+            :func:`component_restoring_force`'s default band (0, 0.8 f_s / 2): the mean
+            removed only.
+        edge_s: discarded ends (s); default 4 / f_lo, component tests
+            :func:`component_edge_s`.
         noise_rms: {sensor name: r.m.s. (sensor unit)} overriding the declared noise.
     """
     # imported here: restoring_force re-exports this module's names (no import cycle)
@@ -167,9 +198,12 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
     noise_of = _noise_of(dataset, noise_rms)
     if kind == "component":
         cs = component_signals(dataset, run, noise_rms=noise_rms)
+        band = _band(fs, (0.0, 0.8 * fs / 2.0) if isinstance(band_hz, str) else band_hz,
+                     dc=True)
         return component_restoring_force(
-            cs.G, cs.dx, fs, band_hz=None if isinstance(band_hz, str) else band_hz,
-            edge_s=edge_s, noise_force=cs.noise_force, noise_displacement=cs.noise_dx,
+            cs.G, cs.dx, fs, band_hz=band,
+            edge_s=component_edge_s(run, band) if edge_s is None else edge_s,
+            noise_force=cs.noise_force, noise_displacement=cs.noise_dx,
             meta={"sensors": {"force": cs.force_sensor, "force_sign": cs.force_sign,
                               "dx": cs.dx_sensors}}, **info)
     fsen = _sensor(dataset, run, "force", "m1")

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from sim.errors import ParameterError
+from sim.errors import DatasetFormatError, ParameterError
 
 from ..likelihood.modal_table import RIG_ALIASES
 from ..models import ModelSpec, resolve_model
@@ -27,7 +27,7 @@ from ..problem import CalibrationProblem, load_dataset
 from . import ranking
 
 __all__ = ["as_spec", "strip_model_error", "LikelihoodBuilder", "normalised_errors",
-           "default_likelihood", "reconstructable", "KINDS", "shortened_dataset"]
+           "default_likelihood", "reconstructable", "rf_runs", "KINDS", "shortened_dataset"]
 
 
 def as_spec(model) -> ModelSpec:
@@ -97,8 +97,21 @@ def _sensor(ds, quantity, at):
     return next((x for x in ds.sensors if x.quantity == quantity and x.at == at), None)
 
 
+def rf_runs(dataset) -> list:
+    """The runs the restoring-force likelihood is built on: the random runs (broadband:
+    every bin of the pass band carries the law), or, in a component test without any,
+    all its runs -- a machine test is often fixed-sine or swept only, and with the
+    displacement measured (not integrated) the equation error of the force holds under
+    any excitation. An s.d.o.f. sine run is not used: its displacement is integrated from
+    the acceleration over an automatic band (:func:`~calib.discrepancy.restoring_force.
+    auto_band`) chosen for broadband motion, which a sine's few bins do not give."""
+    ds = load_dataset(dataset)
+    rnd = [r for r in ds.runs if r.excitation == "random"]
+    return rnd if rnd or ds.rig.kind != "component" else list(ds.runs)
+
+
 def reconstructable(dataset) -> tuple[bool, str]:
-    """(True, "") when the isolator force of the data set's random runs can be
+    """(True, "") when the isolator force of the data set's runs (:func:`rf_runs`) can be
     reconstructed for the restoring-force likelihood, else (False, why).
 
     s.d.o.f.: force and acceleration at m1, both with a declared ``noise_rms`` (the
@@ -109,8 +122,12 @@ def reconstructable(dataset) -> tuple[bool, str]:
     """
     ds = load_dataset(dataset)
     kind = ds.rig.kind
-    if not any(r.excitation == "random" for r in ds.runs):
-        return False, "no random runs"
+    if not ds.runs:
+        return False, "no runs (table-only data)"
+    if not rf_runs(ds):
+        return False, ("no random runs (an s.d.o.f. or m.d.o.f. reconstruction needs "
+                       "broadband motion; sine and sweep runs are used by component tests "
+                       "only)")
     if kind == "mdof":
         return False, ("m.d.o.f. rig: the beam's boundary and modes are seen by the "
                        "spectral likelihood")
@@ -129,18 +146,31 @@ def reconstructable(dataset) -> tuple[bool, str]:
 def default_likelihood(dataset) -> str:
     """The likelihood kind the loop uses on a data set when none is given.
 
-    * ``"restoring-force"``: s.d.o.f./component data whose random runs allow the force
+    * ``"restoring-force"``: s.d.o.f./component data whose runs (:func:`rf_runs`: the
+      random ones, or every run of a component test without any) allow the force
       reconstruction (:func:`reconstructable`): an equation error on the isolator force
       sees even (x^2) and hysteretic terms that H1 FRFs barely see (a quadratic stiffness
       enters H1 at O(k2^2)), and integrates state elements along the measured motion;
     * ``"spectral"``: other data with random runs (m.d.o.f.: boundary effects such as
       clamp compliance change the beam modes, not the isolator force);
-    * ``"modal-table"``: table-only data (``modal.csv``).
+    * ``"modal-table"``: data with a modal table (``modal.csv``) and neither of the above.
+
+    Anything else (e.g. an s.d.o.f. data set of sine runs only, no table) is a
+    :class:`~sim.errors.DatasetFormatError` saying what each likelihood needs.
     """
     ds = load_dataset(dataset)
-    if not any(r.excitation == "random" for r in ds.runs):
+    ok, why = reconstructable(ds)
+    if ok:
+        return "restoring-force"
+    if any(r.excitation == "random" for r in ds.runs):
+        return "spectral"
+    if ds.modal is not None:
         return "modal-table"
-    return "restoring-force" if reconstructable(ds)[0] else "spectral"
+    raise DatasetFormatError(
+        str(getattr(ds, "path", None) or ds.name), "runs / modal.csv",
+        "data one of the loop's likelihoods can use: runs whose isolator force can be "
+        f"reconstructed (restoring-force; here: {why}), random runs (spectral) or a modal "
+        "table (modal-table)")
 
 
 class LikelihoodBuilder:
@@ -168,9 +198,12 @@ class LikelihoodBuilder:
         kind = likelihood or default_likelihood(self.dataset)
         if kind not in KINDS:
             raise ParameterError("likelihood", " or ".join(f'"{k}"' for k in KINDS), kind)
-        if kind in ("spectral", "restoring-force") and not has_random:
-            raise ParameterError("likelihood", f"a data set with random runs for the {kind} "
+        if kind == "spectral" and not has_random:
+            raise ParameterError("likelihood", "a data set with random runs for the spectral "
                                  "likelihood (use modal-table for table data)", kind)
+        if kind == "modal-table" and self.dataset.modal is None:
+            raise ParameterError("likelihood", "a data set with a modal table (modal.csv) "
+                                 "for the modal-table likelihood", kind)
         if kind == "restoring-force":
             ok, why = reconstructable(self.dataset)
             if not ok:
@@ -184,9 +217,10 @@ class LikelihoodBuilder:
         self.options = options
         self.skipped: dict = {}
         if kind != "modal-table":
-            use = [r for r in self.dataset.runs if r.excitation == "random"]
             if kind == "restoring-force":
-                use = self._rf_usable(use)
+                use = self._rf_usable(rf_runs(self.dataset))
+            else:
+                use = [r for r in self.dataset.runs if r.excitation == "random"]
             lv = [r.level_rms_n for r in use]
             self.levels = np.array(sorted(set(float(v) for v in lv)))
         else:
@@ -280,7 +314,7 @@ class LikelihoodBuilder:
         return prob.likelihood, prob.space
 
     def _rf_usable(self, runs):
-        """The random runs the restoring-force likelihood keeps: it leaves out runs
+        """The runs (:func:`rf_runs`) the restoring-force likelihood keeps: it leaves out runs
         without a usable band (noise-dominated motion: ``skipped``, with the reason)
         when it picks runs itself; probed once with the linear model."""
         from sim.effects import linear_model
@@ -288,23 +322,30 @@ class LikelihoodBuilder:
         from ..likelihood.restoring_force import RestoringForceLikelihood
         probe = RestoringForceLikelihood.from_dataset(self.dataset, linear_model(),
                                                       runs=None, **self.options)
-        self.skipped = dict(probe.skipped)
-        self._rf_files = {rr.rf.name for rr in probe.runs}
-        keep = [r for r in runs if r.file in self._rf_files]
+        from ..likelihood._rf_data import _label
+        ids = {id(r) for r in runs}
+        mine = {_label(r, i) for i, r in enumerate(self.dataset.runs) if id(r) in ids}
+        self.skipped = {k: v for k, v in probe.skipped.items() if k in mine}
+        usable = {rr.rf.name for rr in probe.runs}
+        keep = [r for r in runs if r.file in usable]
+        self._rf_files = {r.file for r in keep}
         if not keep:
-            raise ParameterError("likelihood", "random runs the restoring-force likelihood "
+            raise ParameterError("likelihood", "runs the restoring-force likelihood "
                                  f"can use (skipped: {self.skipped}); use spectral",
                                  "restoring-force")
         return keep
 
     def _random_runs(self, levels):
-        """Indices of the random runs on the level indices given (None: every level);
-        restoring-force: only the runs it can use (:meth:`_rf_usable`)."""
+        """Indices of the runs the likelihood uses on the level indices given (None: every
+        level): spectral, the random runs; restoring-force, the runs it can use
+        (:meth:`_rf_usable`: random runs, or every run of a data set without any)."""
         keep = set(self.levels.tolist() if levels is None
                    else self.levels[np.asarray(levels)].tolist())
+        if self.kind == "restoring-force":
+            return [i for i, r in enumerate(self.dataset.runs) if r.file in self._rf_files
+                    and float(r.level_rms_n) in keep]
         return [i for i, r in enumerate(self.dataset.runs) if r.excitation == "random"
-                and float(r.level_rms_n) in keep and (self.kind != "restoring-force"
-                                                       or r.file in self._rf_files)]
+                and float(r.level_rms_n) in keep]
 
     def _restoring_force(self, spec, levels):
         from ..likelihood.restoring_force import RestoringForceLikelihood

@@ -73,8 +73,9 @@
    steps as before.
 
 Likelihoods (:func:`calib.discrepancy.builder.default_likelihood` picks one per data
-set): ``"restoring-force"`` (s.d.o.f./component random runs with force and motion sensors
-of declared noise: the equation error of the reconstructed isolator force,
+set): ``"restoring-force"`` (s.d.o.f./component random runs -- a component test without
+any: its sine and sweep runs -- with force and motion sensors of declared noise: the
+equation error of the reconstructed isolator force,
 :class:`calib.likelihood.restoring_force.RestoringForceLikelihood`, which sees even and
 hysteretic terms that H1 FRFs barely see), ``"spectral"`` (other random runs, e.g. the
 m.d.o.f. rig whose boundary effects change the beam modes: H1 FRFs per run,
@@ -98,7 +99,7 @@ import numpy as np
 
 from ..executors import as_executor
 from . import ranking
-from .builder import LikelihoodBuilder, as_spec, normalised_errors, strip_model_error
+from .builder import LikelihoodBuilder, as_spec, normalised_errors, rf_runs, strip_model_error
 from .candidates import Candidate, add_effect, as_candidate, library_candidates, physical_reading
 from .fitting import ModelFit, fit_model, heldout_error, level_trend
 from .screen import ScreenFit, ScreenSettings, choose, fit_screen_current
@@ -263,13 +264,14 @@ class Diagnosis:
 def sindy_probabilities(builder, fit: ModelFit) -> dict:
     """Inclusion probability per registry effect from the SINDy term search
     (:func:`calib.discrepancy.term_search.term_search`) on the restoring forces of the
-    random runs, with the calibrated model ``fit`` as baseline: ``{effect: P}``.
+    random runs (or of every run when there are none: :func:`.builder.rf_runs`), with the
+    calibrated model ``fit`` as baseline: ``{effect: P}``.
     Requires run data and a model without free rig parameters."""
     from .restoring_force import restoring_force_from_run
     from .term_search import term_search
 
     ds = builder.dataset
-    rf = [restoring_force_from_run(ds, r) for r in ds.runs if r.excitation == "random"]
+    rf = [restoring_force_from_run(ds, r) for r in rf_runs(ds)]
     spec = fit.spec
     vals = {**dict(spec.fixed_isolator), **fit.theta_map}
     theta = np.array([vals[n] for n in spec.isolator.param_names])

@@ -84,6 +84,7 @@ __all__ = [
     "sdof_restoring_force",
     "mdof_restoring_force",
     "component_restoring_force",
+    "edge_transient_s",
     "ComponentSignals",
     "component_signals",
     "restoring_force_from_run",
@@ -180,15 +181,21 @@ def as_runs(samples) -> list[RestoringForce]:
     return out
 
 
-def _band(fs: float, band_hz, n: int | None = None) -> tuple[float, float]:
+def _band(fs: float, band_hz, n: int | None = None, *,
+          dc: bool = False) -> tuple[float, float]:
+    """Checked (f_lo, f_hi); ``dc``: f_lo = 0 (mean removal only) is allowed -- only where
+    the displacement is measured, not integrated (component tests)."""
     if band_hz is None:
         return 2.0, 0.8 * fs / 2.0
     try:
         lo, hi = (float(b) for b in band_hz)
     except (TypeError, ValueError):
         raise ParameterError("band_hz", "a pair (f_lo, f_hi) in Hz", band_hz) from None
+    if dc and lo == 0.0 and 0.0 < hi <= fs / 2.0:
+        return lo, hi
     if not (0.0 < lo < hi <= fs / 2.0):
-        raise ParameterError("band_hz", f"0 < f_lo < f_hi <= f_s/2 = {fs / 2} Hz", band_hz)
+        what = "0 <= f_lo" if dc else "0 < f_lo"
+        raise ParameterError("band_hz", f"{what} < f_hi <= f_s/2 = {fs / 2} Hz", band_hz)
     if n is not None and lo / 2.0 < fs / n:
         raise ParameterError("band_hz", f"f_lo >= 2 f_s / n = {2 * fs / n:.4g} Hz (the record "
                              "must resolve the window's lower ramp)", band_hz)
@@ -252,10 +259,10 @@ def band_window(n: int, fs_hz: float, band_hz=None) -> tuple[np.ndarray, np.ndar
     Returns:
         (f_hz, W), each of shape (n // 2 + 1,).
     """
-    lo, hi = _band(fs_hz, band_hz)
+    lo, hi = _band(fs_hz, band_hz, dc=True)
     f = np.fft.rfftfreq(n, 1.0 / fs_hz)
     W = np.zeros_like(f)
-    W[(f >= lo) & (f <= hi)] = 1.0
+    W[(f >= lo) & (f <= hi) & (f > 0)] = 1.0  # f_lo = 0: the mean removed, no lower ramp
     r = (f >= lo / 2.0) & (f < lo)
     W[r] = 0.5 - 0.5 * np.cos(np.pi * (f[r] - lo / 2.0) / (lo / 2.0))
     top = min(1.25 * hi, fs_hz / 2.0)
@@ -290,6 +297,7 @@ def band_integrate(a, fs_hz: float, band_hz=None) -> tuple[np.ndarray, np.ndarra
     """
     a = np.asarray(a, dtype=float)
     n = a.shape[-1]
+    _band(fs_hz, band_hz)  # f_lo > 0: 1 / w^2 amplifies the lowest bins without bound
     f, W = band_window(2 * n, fs_hz, band_hz)
     A = np.fft.rfft(_mirror(a), axis=-1) * W
     iw = 2j * np.pi * f
@@ -333,15 +341,26 @@ def _rec(name, x, n=None):
     return x
 
 
+def edge_transient_s(fs_hz: float, band) -> float:
+    """The default discarded end (s) of a band-windowed record: 4 / f_lo (the lower ramp's
+    transient below 0.1 %, module docstring); with f_lo = 0 (no lower ramp), 4 / the upper
+    ramp's width (0 without one)."""
+    lo, hi = band
+    if lo > 0:
+        return 4.0 / lo
+    top = min(1.25 * hi, fs_hz / 2.0)
+    return 4.0 / (top - hi) if top > hi else 0.0
+
+
 def _valid(n, fs, band, edge_s):
-    lo, _ = band
-    e = 4.0 / lo if edge_s is None else float(edge_s)
+    e = edge_transient_s(fs, band) if edge_s is None else float(edge_s)
     if e < 0:
         raise ParameterError("edge_s", "a non-negative time (s)", edge_s)
     k = int(np.ceil(e * fs))
     if 2 * k >= n - 8:
         raise ParameterError("edge_s", f"edges leaving samples in a record of {n / fs:.3g} s "
-                             f"(2 x {e:.3g} s requested; raise f_lo or lengthen the record)", e)
+                             f"(2 x {e:.3g} s requested; lengthen the record, raise f_lo or pass a "
+                             "shorter edge_s)", e)
     m = np.zeros(n, dtype=bool)
     m[k:n - k] = True
     return m
@@ -450,15 +469,24 @@ def component_restoring_force(force, displacement, fs_hz: float, *, band_hz=None
                               **info) -> RestoringForce:
     """Component (non-resonant) test: G and dx measured directly; dv = i w W X (spectral).
 
+    The displacement is measured, not integrated, so nothing below the drive needs
+    cutting: the default band is (0, 0.8 f_s / 2), f_lo = 0 meaning only the mean is
+    removed (a sensor's zero and the static preload), and the default ``edge_s`` is then
+    the upper ramp's transient only (:func:`edge_transient_s`, a few ms). A likelihood that
+    integrates states from rest along the record needs more: ``edge_s`` of a few periods
+    of the slowest drive (:func:`calib.discrepancy._rf_from_run.component_edge_s`, what
+    :func:`restoring_force_from_run` and the restoring-force likelihood pass).
+
     Args:
         force: (n,) transmitted force G (N). displacement: (n,) relative displacement (m).
         noise_force (N), noise_displacement (m): white-noise r.m.s. or None.
+        band_hz: (f_lo, f_hi) Hz with 0 <= f_lo; default (0, 0.8 f_s / 2).
         Other arguments: as :func:`sdof_restoring_force`.
     """
     fs = _pos("fs_hz", fs_hz)
     f = _rec("force", force)
     x = _rec("displacement", displacement, f.size)
-    band = _band(fs, band_hz, f.size)
+    band = _band(fs, (0.0, 0.8 * fs / 2.0) if band_hz is None else band_hz, f.size, dc=True)
     # the even extension, as for G (band_apply): G = k dx + c dv holds exactly for a
     # linear law (a circular transform of dx left ~3e-4 of x_rms on non-periodic records)
     n = f.size

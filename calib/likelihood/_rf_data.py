@@ -14,9 +14,10 @@ import numpy as np
 from scipy import fft as sfft
 from scipy.signal.windows import tukey
 
-from calib.discrepancy._rf_from_run import _noise_of
+from calib.discrepancy._rf_from_run import _noise_of, component_edge_s
 from calib.discrepancy.restoring_force import (
     RestoringForce,
+    _band,
     auto_band,
     band_window,
     component_restoring_force,
@@ -295,9 +296,12 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                 sf = declared(cs.force_sensor)
                 sx = math.hypot(*[declared(n) for n in cs.dx_sensors.values()
                                   if n is not None])
+                cband = _band(r.sample_rate_hz, (0.0, 0.8 * r.sample_rate_hz / 2.0)
+                              if band is None else band, dc=True)
                 rf = component_restoring_force(
-                    cs.G, cs.dx, r.sample_rate_hz,
-                    band_hz=band, noise_force=sf, noise_displacement=sx, edge_s=edge_s,
+                    cs.G, cs.dx, r.sample_rate_hz, band_hz=cband, noise_force=sf,
+                    noise_displacement=sx,
+                    edge_s=component_edge_s(r, cband) if edge_s is None else edge_s,
                     excitation=r.excitation, frequency_hz=r.frequency_hz,
                     level_rms_n=r.level_rms_n, name=r.file)
             else:

@@ -5,8 +5,10 @@ reconstructed from the measurements (:func:`calib.discrepancy.restoring_force.
 restoring_force_from_run`; Masri & Caughey's restoring-force surface): s.d.o.f. rig
 G = W(f1 - m1 a1), dx = W A1 / (i w)^2, dv = W A1 / (i w) (band window W over
 ``band_hz``); component test G = W(f), dx = W(x), dv = i w dx (the displacement sensor at
-"m1", or, the virtual rig's convention, the imposed dx on a sensor at "base"). M.d.o.f.
-data are refused
+"m1", or, the virtual rig's convention, the imposed dx on a sensor at "base"), W by default
+only the mean removal (band (0, 0.8 f_s / 2): the displacement is measured, so nothing below
+the drive needs cutting) and the ends two periods of the slowest declared drive (so a
+2-s, 10-Hz sine record keeps 1.6 s). M.d.o.f. data are refused
 (the beam motion at the isolator is interpolated between sensors, an error the noise
 model below does not describe): use the spectral likelihood there.
 
@@ -203,7 +205,8 @@ class RestoringForceLikelihood(Likelihood):
                 reconstructed and, with ``band_hz="auto"``, has a usable band).
             band_hz: (f_lo, f_hi) Hz for every run, or "auto" (module doc).
             auto_snr: PSD ratio of the automatic band (s.d.o.f.; default 30).
-            edge_s: discarded ends (s), default 4 / f_lo.
+            edge_s: discarded ends (s), default 4 / f_lo; component tests two periods of
+                the slowest declared drive (``_rf_from_run.component_edge_s``).
             m1: isolated mass (kg), default the data set's ``rig.m1_kg``.
             noise_rms: ``{sensor name: r.m.s.}`` supplying / overriding declared noise.
             **options: :class:`RestoringForceLikelihood` options (block_hz, taper, ...).
@@ -265,7 +268,7 @@ class RestoringForceLikelihood(Likelihood):
             Gm[j] = np.where(good[:, None], Gj, 0.0)
             ok[j[~good]] = False
         D = Gm - Glin
-        return kl, cl, D, self._bla(t, D, p), ok
+        return kl, cl, D, self._bla(t, D, r), ok
 
     def _linear_force(self, t, r: int):
         """Linear isolator with states (Maxwell, Prony, fractional): the steady-state
@@ -283,29 +286,56 @@ class RestoringForceLikelihood(Likelihood):
         good = np.all(np.isfinite(G), axis=1)
         return np.where(good[:, None], G, 0.0), good
 
-    def _bla(self, t, D, p):
+    def _bla(self, t, D, r: int):
         """Linear(ised) stiffness (N, nb) of the non-closed-form part D of the model force
         (module doc): other linear elements exactly (their complex stiffness), the rest by
-        the least-squares fit D ~ (a' + i a'' + i w b) X over the band (a', a'', b real per
-        set) -- the mean tangent for a stateless law, robust where X has no signal."""
+        the least-squares fit D ~ (a' + i a'') X + b V over the band (a', a'', b real per
+        set) -- the mean tangent for a stateless law, robust where X has no signal.
+
+        Both sides of the fit are the tapered DFTs of time signals: the exact linear
+        elements are subtracted as their steady-state force in the time domain (as
+        :meth:`_linear_force`), and b multiplies the velocity's own DFT V, not i w X. The
+        products K X and i w X differ from those DFTs by the taper's leakage (~1e-3 of the
+        force in a drive's main lobe), and under a sine drive, whose few lobe bins carry
+        all the weight of the fit and confound a'' with b (one frequency), that leakage
+        set b: at a Maxwell component's truth b = -17 N s/m, and the high-frequency noise
+        variance 2x too low."""
+        p, rf = self._prep[r], self.runs[r].rf
         K = np.zeros(D.shape, complex)
-        for e, ps in zip(self.iso.elements, self.iso.param_slices, strict=True):
-            if e.linear and type(e) not in (LinearSpring, ViscousDamper):
+        lin = [(e, ps) for e, ps in zip(self.iso.elements, self.iso.param_slices, strict=True)
+               if e.linear and type(e) not in (LinearSpring, ViscousDamper)]
+        Dn = D
+        if lin:
+            n = rf.n
+            if p.DX2 is None:
+                p.DX2 = sfft.rfft(_mirror(rf.dx))
+            f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
+            K2 = np.zeros((t.shape[0], f2.size), complex)
+            for e, ps in lin:
                 kw = {"exact": False} if getattr(e, "_has_exact_option", False) else {}
                 with np.errstate(all="ignore"):
                     K += e.complex_stiffness(t[:, ps], p.f, **kw)
-        Dn = D - K * p.XW
-        X, om = p.XW, p.om
-        x2 = np.abs(X) ** 2
-        s0, s1, s2 = np.sum(x2), np.sum(om * x2), np.sum(om**2 * x2)
-        c = Dn * np.conj(X)
-        ar = np.sum(c.real, axis=1) / s0
-        r2, r3 = np.sum(c.imag, axis=1), np.sum(om * c.imag, axis=1)
-        det = s0 * s2 - s1**2 + 1e-12 * s0 * s2  # ridge: a narrow band confounds a'', b
-        ai = (s2 * r2 - s1 * r3) / det
-        b = (s0 * r3 - s1 * r2) / det
-        return K + ar[:, None] + 1j * (ai[:, None] + om * b[:, None])
-
+                    K2 += e.complex_stiffness(t[:, ps], f2, **kw)
+            # outside the window (DC: 0 * inf for k_m = 0, tau = c_m / k_m infinite) the
+            # product is 0 whatever K is
+            K2 = np.where(p.W2n > 0, K2, 0.0)
+            with np.errstate(all="ignore"):
+                Dn = D - p.dft(sfft.irfft(K2 * (p.W2n * p.DX2), 2 * n, axis=-1)[:, :n])
+        X, V = p.XW, p.VW
+        # normal equations of min sum_k |Dn - (a' + i a'') X - b V|^2 (real a', a'', b)
+        xx = np.sum(np.abs(X) ** 2)
+        vv = np.sum(np.abs(V) ** 2)
+        xv = np.sum(np.conj(X) * V)  # complex
+        A = np.array([[xx, 0.0, xv.real], [0.0, xx, xv.imag],
+                      [xv.real, xv.imag, vv]])
+        A += 1e-12 * np.diag(np.diag(A))  # ridge: a narrow band confounds a'', b
+        rhs = np.stack([np.sum((Dn * np.conj(X)).real, axis=1),
+                        np.sum((Dn * np.conj(X)).imag, axis=1),
+                        np.sum((Dn * np.conj(V)).real, axis=1)])
+        with np.errstate(all="ignore"):
+            ar, ai, b = np.linalg.solve(A, rhs)
+        # the noise transfer: a noise n_X in dx enters dv as i w n_X
+        return K + ar[:, None] + 1j * (ai[:, None] + p.om * b[:, None])
     def _stateless(self, t, x, v, check=True, mean_tangent=False):
         """Force (n, N) of a stateless isolator along per-set motions (n, N) and ok (n,):
         MULTIVALUED (static tangent < 0, or |dx| > max_abs_dx) and non-finite -> False

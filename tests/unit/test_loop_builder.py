@@ -8,10 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.discrepancy.builder import LikelihoodBuilder, default_likelihood, reconstructable
+from calib.discrepancy.builder import (
+    LikelihoodBuilder,
+    as_spec,
+    default_likelihood,
+    reconstructable,
+)
 from calib.discrepancy.candidates import add_effect
 from calib.discrepancy.loop import strip_model_error
-from sim.errors import ParameterError
+from sim.errors import DatasetFormatError, ParameterError
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
 
@@ -84,3 +89,58 @@ def test_spectral_builder_keeps_every_random_run(sdof):
     np.testing.assert_allclose(b.levels, [0.02, 0.6, 2.0])
     lik, _ = b(strip_model_error("linear"), levels=[0, 2])
     assert len(lik.obs_names) == 2
+
+
+def _component_sine_only(tmp_path):
+    """studies/plans/component-isolator-1.toml with only its three 2-s, 10-Hz sine runs
+    (the machine test of a component rig: no random run)."""
+    doc = tomllib.loads((PLANS / "component-isolator-1.toml").read_text())
+    doc["runs"] = [r for r in doc["runs"] if r["type"] == "sine"]
+    ds, _ = simulate_plan(Plan.from_dict(doc), tmp_path)
+    return ds
+
+
+def test_sine_only_component_test_uses_its_sine_runs(tmp_path):
+    ds = _component_sine_only(tmp_path / "comp")
+    assert {r.excitation for r in ds.runs} == {"sine"}
+    assert reconstructable(ds) == (True, "")
+    assert default_likelihood(ds) == "restoring-force"
+    b = LikelihoodBuilder(tmp_path / "comp")
+    # every sine run is kept (the 2-s records lose two drive periods at each end)
+    assert b.kind == "restoring-force" and b.skipped == {}
+    assert b.levels.size == len(ds.runs)
+    lik, _ = b(add_effect(as_spec("paper"), "maxwell"))
+    assert len(lik.runs) == len(ds.runs)
+    tr, te = b.level_split()
+    lik_tr, _ = b(as_spec("paper"), tr)
+    assert len(lik_tr.runs) == tr.size
+
+
+def test_data_no_likelihood_can_use_is_an_error_naming_what_each_needs(tmp_path):
+    # the force cell's noise undeclared: no restoring force; no random runs, no table
+    ds = _component_sine_only(tmp_path / "comp")
+    ds = dataclasses.replace(ds, sensors=tuple(
+        dataclasses.replace(x, noise_rms=None) if x.name == "f_cell" else x
+        for x in ds.sensors))
+    ok, why = reconstructable(ds)
+    assert not ok and "f_cell" in why
+    with pytest.raises(DatasetFormatError, match=r"restoring-force.*f_cell.*random runs "
+                       r"\(spectral\).*modal table"):
+        default_likelihood(ds)
+    with pytest.raises(ParameterError, match="modal table"):
+        LikelihoodBuilder(ds, "modal-table")
+    with pytest.raises(ParameterError, match="random runs for the spectral"):
+        LikelihoodBuilder(ds, "spectral")
+
+
+def test_sdof_sine_only_data_without_a_table_is_refused_with_the_reason(tmp_path):
+    doc = _plan("cubic_damping", levels=(1.0,), duration=2.0)
+    doc["runs"] = [{"type": "sine", "level": 1.0, "frequency_hz": 39.0, "duration_s": 2.0,
+                    "sample_rate_hz": 512.0}]
+    ds, _ = simulate_plan(Plan.from_dict(doc), tmp_path / "sdof")
+    ok, why = reconstructable(ds)
+    assert not ok and "no random runs" in why and "component" in why
+    with pytest.raises(DatasetFormatError, match="no random runs.*modal table"):
+        default_likelihood(ds)
+    with pytest.raises(ParameterError, match="restoring-force"):
+        LikelihoodBuilder(ds, "restoring-force")

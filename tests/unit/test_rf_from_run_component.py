@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from calib.discrepancy._rf_from_run import component_edge_s, lowest_drive_hz
 from calib.discrepancy.restoring_force import (
     band_apply,
     band_window,
@@ -149,3 +150,45 @@ def test_no_usable_displacement_or_force_sensor_is_named():
     with pytest.raises(DatasetFormatError, match=r"run7\.npz.*force sensor.*'m1' or "
                        r"'base'.*'xb' \(displacement at 'base'\)"):
         component_signals(ds, run)
+
+
+def test_short_sine_records_keep_all_but_two_drive_periods_at_each_end(component):
+    """The displacement of a component test is measured, not integrated: the default band
+    removes only the mean, so a 2-s, 10-Hz record (20 periods) is usable; its ends, two
+    periods each, hold the start-up of the states integrated from rest."""
+    ds, plan = component
+    sines = [r for r in ds.runs if r.excitation == "sine"]
+    assert sines
+    for run in sines:
+        fs, f0 = run.sample_rate_hz, run.frequency_hz
+        r = restoring_force_from_run(ds, run)
+        assert r.band_hz[0] == 0.0 and r.band_hz[1] > 5 * f0  # odd harmonics inside
+        k = np.flatnonzero(r.valid)
+        assert abs(k[0] / fs - 2.0 / f0) <= 1.0 / fs
+        assert abs((r.n - 1 - k[-1]) / fs - 2.0 / f0) <= 1.0 / fs
+        dx, dv = -run.plus_x("x_base"), -run.plus_x("v_base")
+        m = r.valid
+        # mean removal only: dx is the measured motion less its mean, up to the sensor
+        # noise above the band (0.1 um r.m.s. white: ~0.05 um of it above 0.8 f_s / 2)
+        assert np.max(np.abs(r.dx - (dx - dx.mean()))[m]) < 5e-7
+        G = band_apply(_law(plan, dx, dv, fs), fs, r.band_hz)
+        rms = np.sqrt(np.mean(G[m] ** 2))
+        assert np.sqrt(np.mean((r.G - G)[m] ** 2)) < 0.003 * rms + 0.03, run.file
+
+
+def test_lowest_drive_frequency_sets_the_component_edges():
+    def run(**kw):
+        base = dict(frequency_hz=None, start_hz=None, stop_hz=None, band_hz=None,
+                    sample_rate_hz=1024.0)
+        return types.SimpleNamespace(**{**base, **kw})
+
+    band = (0.0, 0.8 * 512.0)
+    assert lowest_drive_hz(run(frequency_hz=25.0)) == 25.0
+    assert lowest_drive_hz(run(start_hz=105.0, stop_hz=5.0)) == 5.0
+    assert lowest_drive_hz(run(band_hz=(1.0, 100.0))) == 1.0
+    # undeclared (or a band from 0 Hz): the s.d.o.f. default f_lo, 2 Hz
+    assert lowest_drive_hz(run(band_hz=(0.0, 100.0))) == 2.0 == lowest_drive_hz(run())
+    assert component_edge_s(run(frequency_hz=25.0), band) == pytest.approx(2.0 / 25.0)
+    # a fast drive: the band window's own upper-ramp transient, 4 / (f_s/2 - f_hi)
+    fast = component_edge_s(run(frequency_hz=400.0), band)
+    assert fast == pytest.approx(4.0 / (512.0 - 0.8 * 512.0)) and fast > 2.0 / 400.0

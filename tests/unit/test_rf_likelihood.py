@@ -158,19 +158,26 @@ def test_bad_input_errors_name_what_is_wrong(linear_data):
 def test_component_test_noise_calibration_with_measured_low_band(tmp_path):
     """Component plan (Eq. 8 + Maxwell, displacement imposed at the base sensor)."""
     doc = tomllib.loads((PLANS / "component-isolator-1.toml").read_text())
-    doc["runs"][0]["levels"] = [3e-4]  # one 2-s sine run: too short for the edges
+    doc["runs"][0]["levels"] = [3e-4]  # one 2-s, 10-Hz sine run
     doc["runs"][1]["duration_s"] = 6.0
     plan = Plan.from_dict(doc)
     ds, _ = simulate_plan(plan, tmp_path / "comp")
     lik = RestoringForceLikelihood.from_dataset(ds, plan.isolator)
-    # the 2-s sine record is shorter than the window's two 2-s edges: left out
-    assert len(lik.runs) == 1 and all("edge_s" in v for v in lik.skipped.values())
-    assert len(lik.skipped) == 1
-    (z,) = lik.residuals(plan.theta[None]).values()
-    a = np.abs(z[0]) ** 2
+    # default band: the mean removed only, ends of two drive periods -- the short sine
+    # record is kept, and at the truth both runs' residuals are at the noise level
+    assert len(lik.runs) == 2 and lik.skipped == {}
+    for z in lik.residuals(plan.theta[None]).values():
+        a = np.abs(z[0]) ** 2
+        assert abs(a.mean() - 1.0) < 4.0 / np.sqrt(a.size)
+    # a band from 2 Hz (random run): the law still feels the motion below it -- evaluated
+    # along the whole measured displacement it fits; along the band-limited one it misfits
+    band = (2.0, 0.8 * ds.runs[1].sample_rate_hz / 2.0)
+    lik1 = RestoringForceLikelihood.from_dataset(ds, plan.isolator, runs=[1], band_hz=band)
+    (z1,) = lik1.residuals(plan.theta[None]).values()
+    a = np.abs(z1[0]) ** 2
     assert abs(a.mean() - 1.0) < 4.0 / np.sqrt(a.size)
-    # without the measured motion below the band the power-law stiffness misfits
-    lik0 = RestoringForceLikelihood.from_dataset(ds, plan.isolator, quasi_static=0)
+    lik0 = RestoringForceLikelihood.from_dataset(ds, plan.isolator, runs=[1], band_hz=band,
+                                                 quasi_static=0)
     (z0,) = lik0.residuals(plan.theta[None]).values()
     assert np.mean(np.abs(z0[0]) ** 2) > 3.0
 
