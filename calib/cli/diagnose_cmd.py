@@ -48,7 +48,7 @@ def _run(args) -> int:
 
     from calib.discrepancy import ranking
     from calib.discrepancy.loop import diagnose
-    from calib.discrepancy.report import write_report
+    from calib.discrepancy.report import verdict, write_report
 
     d = diagnose(args.dataset, args.model, candidates=args.candidates,
                  likelihood=args.likelihood,
@@ -57,6 +57,6 @@ def _run(args) -> int:
                  screen=not args.no_screen, screen_duration_s=args.screen_s,
                  progress=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
     js, page = write_report(d, args.out)
-    print(f"selected: {', '.join(d.selected) or 'nothing significant'}")
+    print(f"selected: {verdict(d)}")
     print(f"wrote {js} and {page}")
     return 0

@@ -39,12 +39,16 @@ from sim.errors import ParameterError
 
 from ..diagnostics import import_arviz
 
-__all__ = ["K_SE", "MIN_ELPD", "LooResult", "loo", "delta_elpd", "compare_models",
-           "normalised_error", "confounding_shifts", "significant", "inference_data"]
+__all__ = ["K_SE", "MIN_ELPD", "NOISE_LEVEL_ERROR", "LooResult", "loo", "delta_elpd",
+           "compare_models", "normalised_error", "confounding_shifts", "significant",
+           "inference_data"]
 
 #: default significance: delta ELPD > K_SE se and > MIN_ELPD
 K_SE = 3.0
 MIN_ELPD = 4.0
+#: normalised error at the noise level (1.0 = the declared measurement noise); the
+#: issue's acceptance of an added effect, and the report's reading of a final model
+NOISE_LEVEL_ERROR = 1.2
 
 
 class LooResult:

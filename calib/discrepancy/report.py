@@ -31,7 +31,9 @@ import json
 import math
 from pathlib import Path
 
-__all__ = ["write_json", "write_html", "write_report", "error_history_svg"]
+from .ranking import NOISE_LEVEL_ERROR
+
+__all__ = ["write_json", "write_html", "write_report", "error_history_svg", "verdict"]
 
 
 def write_json(diagnosis, path) -> Path:
@@ -102,6 +104,26 @@ def _screen_note(d) -> str:
             "only, cut records, never selected).</p>")
 
 
+def verdict(diagnosis) -> str:
+    """One line on the outcome: the effects selected, or why nothing was -- the final
+    model at the noise level (error <= ranking.NOISE_LEVEL_ERROR), or a misfit that no
+    candidate explains (an effect outside the library, or a candidate fit that stayed out
+    of its basin: its fitted parameters show which)."""
+    d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
+    its = d.get("iterations") or []
+    err = its[-1].get("error") if its else None
+    if d.get("selected"):
+        tail = "" if err is None else f" (error {err:.3g})"
+        return ", ".join(d["selected"]) + tail
+    if err is not None and err > NOISE_LEVEL_ERROR:
+        return (f"nothing significant, but the error {err:.3g} is above the noise level "
+                f"({NOISE_LEVEL_ERROR:g}): a misfit no candidate explains -- an effect "
+                "outside the library, or a candidate fit that did not reach its basin "
+                "(see the candidates' fitted parameters)")
+    tail = "" if err is None else f" (error {err:.3g}, at the noise level)"
+    return "nothing significant: the baseline explains the data" + tail
+
+
 def write_html(diagnosis, path) -> Path:
     """Write the self-contained HTML report; returns the path."""
     d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
@@ -135,7 +157,7 @@ def write_html(diagnosis, path) -> Path:
                   f"</td><td>{_f(it.get('heldout_error'))}</td><td>"
                   f"{_f(it['elpd'], '{:.1f}')}</td></tr>"
                   for i, it in enumerate(d["iterations"]))
-    sel = ", ".join(d["selected"]) or "nothing significant: the baseline explains the data"
+    sel = verdict(d)
     s = d.get("settings", {})
     skipped = "".join(f"<p>Run <b>{e(str(k))}</b> left out: {e(str(v))}.</p>"
                       for k, v in (s.get("skipped_runs") or {}).items())
