@@ -186,6 +186,7 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
         _band,
         auto_band,
         band_integrate,
+        component_band,
         component_restoring_force,
         mdof_restoring_force,
         sdof_restoring_force,
@@ -198,8 +199,7 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
     noise_of = _noise_of(dataset, noise_rms)
     if kind == "component":
         cs = component_signals(dataset, run, noise_rms=noise_rms)
-        band = _band(fs, (0.0, 0.8 * fs / 2.0) if isinstance(band_hz, str) else band_hz,
-                     dc=True)
+        band = component_band(fs, None if isinstance(band_hz, str) else band_hz)
         return component_restoring_force(
             cs.G, cs.dx, fs, band_hz=band,
             edge_s=component_edge_s(run, band) if edge_s is None else edge_s,

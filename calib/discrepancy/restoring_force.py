@@ -84,6 +84,7 @@ __all__ = [
     "sdof_restoring_force",
     "mdof_restoring_force",
     "component_restoring_force",
+    "component_band",
     "edge_transient_s",
     "ComponentSignals",
     "component_signals",
@@ -200,6 +201,12 @@ def _band(fs: float, band_hz, n: int | None = None, *,
         raise ParameterError("band_hz", f"f_lo >= 2 f_s / n = {2 * fs / n:.4g} Hz (the record "
                              "must resolve the window's lower ramp)", band_hz)
     return lo, hi
+
+
+def component_band(fs_hz: float, band_hz=None, n: int | None = None) -> tuple[float, float]:
+    """A component test's checked band: default (0, 0.8 f_s / 2), the mean removed only
+    (the displacement is measured, not integrated); f_lo = 0 allowed."""
+    return _band(fs_hz, (0.0, 0.8 * fs_hz / 2.0) if band_hz is None else band_hz, n, dc=True)
 
 
 def auto_band(a_rel, fs_hz: float, noise_accel: float, *, snr: float = 1000.0,
@@ -486,7 +493,7 @@ def component_restoring_force(force, displacement, fs_hz: float, *, band_hz=None
     fs = _pos("fs_hz", fs_hz)
     f = _rec("force", force)
     x = _rec("displacement", displacement, f.size)
-    band = _band(fs, (0.0, 0.8 * fs / 2.0) if band_hz is None else band_hz, f.size, dc=True)
+    band = component_band(fs, band_hz, f.size)
     # the even extension, as for G (band_apply): G = k dx + c dv holds exactly for a
     # linear law (a circular transform of dx left ~3e-4 of x_rms on non-periodic records)
     n = f.size

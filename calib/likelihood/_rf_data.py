@@ -17,9 +17,9 @@ from scipy.signal.windows import tukey
 from calib.discrepancy._rf_from_run import _noise_of, component_edge_s
 from calib.discrepancy.restoring_force import (
     RestoringForce,
-    _band,
     auto_band,
     band_window,
+    component_band,
     component_restoring_force,
     component_signals,
     restoring_force_from_run,
@@ -296,8 +296,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                 sf = declared(cs.force_sensor)
                 sx = math.hypot(*[declared(n) for n in cs.dx_sensors.values()
                                   if n is not None])
-                cband = _band(r.sample_rate_hz, (0.0, 0.8 * r.sample_rate_hz / 2.0)
-                              if band is None else band, dc=True)
+                cband = component_band(r.sample_rate_hz, band)
                 rf = component_restoring_force(
                     cs.G, cs.dx, r.sample_rate_hz, band_hz=cband, noise_force=sf,
                     noise_displacement=sx,
