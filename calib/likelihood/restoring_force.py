@@ -274,17 +274,25 @@ class RestoringForceLikelihood(Likelihood):
         """Linear isolator with states (Maxwell, Prony, fractional): the steady-state
         model force of the (mirror-extended) record in the frequency domain, exactly
         W K(w) DX, as its time-domain model (fractional: the Prony approximation)."""
+        with np.errstate(all="ignore"):
+            G = self._steady_state_dft(self.iso.complex_stiffness(t, self._f2(r),
+                                                                  exact=False), r)
+        good = np.all(np.isfinite(G), axis=1)
+        return np.where(good[:, None], G, 0.0), good
+
+    def _f2(self, r: int):
+        """rfft frequencies (Hz) of run r's mirror-extended (2n-sample) record."""
+        rf = self.runs[r].rf
+        return np.fft.rfftfreq(2 * rf.n, 1.0 / rf.fs_hz)
+
+    def _steady_state_dft(self, K2, r: int):
+        """Tapered DFT at the band bins of the steady-state force W K(w) DX of complex
+        stiffness K2 (N, n + 1) at :meth:`_f2` along run r's mirror-extended dx."""
         p, rf = self._prep[r], self.runs[r].rf
         n = rf.n
         if p.DX2 is None:
             p.DX2 = sfft.rfft(_mirror(rf.dx))
-        f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
-        with np.errstate(all="ignore"):
-            K2 = self.iso.complex_stiffness(t, f2, exact=False)
-            g = sfft.irfft(K2 * (p.W2n * p.DX2), 2 * n, axis=-1)[:, :n]
-            G = p.dft(g)
-        good = np.all(np.isfinite(G), axis=1)
-        return np.where(good[:, None], G, 0.0), good
+        return p.dft(sfft.irfft(K2 * (p.W2n * p.DX2), 2 * n, axis=-1)[:, :n])
 
     def _bla(self, t, D, r: int):
         """Linear(ised) stiffness (N, nb) of the non-closed-form part D of the model force
@@ -300,16 +308,13 @@ class RestoringForceLikelihood(Likelihood):
         all the weight of the fit and confound a'' with b (one frequency), that leakage
         set b: at a Maxwell component's truth b = -17 N s/m, and the high-frequency noise
         variance 2x too low."""
-        p, rf = self._prep[r], self.runs[r].rf
+        p = self._prep[r]
         K = np.zeros(D.shape, complex)
         lin = [(e, ps) for e, ps in zip(self.iso.elements, self.iso.param_slices, strict=True)
                if e.linear and type(e) not in (LinearSpring, ViscousDamper)]
         Dn = D
         if lin:
-            n = rf.n
-            if p.DX2 is None:
-                p.DX2 = sfft.rfft(_mirror(rf.dx))
-            f2 = np.fft.rfftfreq(2 * n, 1.0 / rf.fs_hz)
+            f2 = self._f2(r)
             K2 = np.zeros((t.shape[0], f2.size), complex)
             for e, ps in lin:
                 kw = {"exact": False} if getattr(e, "_has_exact_option", False) else {}
@@ -320,7 +325,7 @@ class RestoringForceLikelihood(Likelihood):
             # product is 0 whatever K is
             K2 = np.where(p.W2n > 0, K2, 0.0)
             with np.errstate(all="ignore"):
-                Dn = D - p.dft(sfft.irfft(K2 * (p.W2n * p.DX2), 2 * n, axis=-1)[:, :n])
+                Dn = D - self._steady_state_dft(K2, r)
         X, V = p.XW, p.VW
         # normal equations of min sum_k |Dn - (a' + i a'') X - b V|^2 (real a', a'', b)
         xx = np.sum(np.abs(X) ** 2)
@@ -329,13 +334,13 @@ class RestoringForceLikelihood(Likelihood):
         A = np.array([[xx, 0.0, xv.real], [0.0, xx, xv.imag],
                       [xv.real, xv.imag, vv]])
         A += 1e-12 * np.diag(np.diag(A))  # ridge: a narrow band confounds a'', b
-        rhs = np.stack([np.sum((Dn * np.conj(X)).real, axis=1),
-                        np.sum((Dn * np.conj(X)).imag, axis=1),
-                        np.sum((Dn * np.conj(V)).real, axis=1)])
+        dx = np.sum(Dn * np.conj(X), axis=1)
+        rhs = np.stack([dx.real, dx.imag, np.sum((Dn * np.conj(V)).real, axis=1)])
         with np.errstate(all="ignore"):
             ar, ai, b = np.linalg.solve(A, rhs)
         # the noise transfer: a noise n_X in dx enters dv as i w n_X
         return K + ar[:, None] + 1j * (ai[:, None] + p.om * b[:, None])
+
     def _stateless(self, t, x, v, check=True, mean_tangent=False):
         """Force (n, N) of a stateless isolator along per-set motions (n, N) and ok (n,):
         MULTIVALUED (static tangent < 0, or |dx| > max_abs_dx) and non-finite -> False
