@@ -329,12 +329,105 @@ def newton(target, z0, *, h=1e-3, tol: float = 1e-4, maxiter: int = 8,
             break
     w = np.linalg.eigvalsh(-0.5 * (H + H.T))
     conv = bool(np.all(w > 0) and lam2 < 100 * tol)
+    it += 1
+    if not conv and np.isfinite(f0):
+        # the per-axis stencil failed (module doc of _whitened_newton): the same steps
+        # with the stencil along the principal axes of the last Hessian
+        z, f0, H, lam2, ok, k = _whitened_newton(target, z, f0, H, tol=tol,
+                                                 maxiter=maxiter)
+        it += k
+        conv = bool(ok and lam2 < 100 * tol)
+        if k:
+            hv = _axis_steps(H)
     if conv or not fallback:
-        return NewtonResult(z, -f0 if np.isfinite(f0) else BIG, H, hv, conv, it + 1)
+        return NewtonResult(z, -f0 if np.isfinite(f0) else BIG, H, hv, conv, it)
     zz, ff = optimise(target, z)
-    if ff <= -f0:
-        return NewtonResult(zz, ff, None, hv, False, it + 1)
-    return NewtonResult(z, -f0, H, hv, False, it + 1)
+    if not ff <= -f0:
+        return NewtonResult(z, -f0, H, hv, False, it)
+    # polish the rescue's point: L-BFGS-B stops on its relative reduction of -log f, far
+    # (in sd) from the mode on a thin ridge (a component test at 1 mN noise: 2.3e3 short)
+    f1, _, H1, _ = grad_hess(target, zz, hv)
+    if not np.isfinite(f1):
+        return NewtonResult(zz, ff, None, hv, False, it)
+    z1, f1, H1, lam2, ok, k = _whitened_newton(target, zz, f1, H1, tol=tol,
+                                               maxiter=maxiter)
+    if not f1 >= -ff:
+        return NewtonResult(zz, ff, None, hv, False, it)
+    return NewtonResult(z1, -f1, H1, _axis_steps(H1), bool(ok and lam2 < 100 * tol),
+                        it + k)
+
+
+def _axis_steps(H):
+    """0.2 marginal sd per axis of the Gaussian with precision -H (|eigenvalues| floored
+    at 1e-8 of the largest), within [1e-7, 0.1]: the per-axis stencil steps."""
+    w, V = np.linalg.eigh(-0.5 * (H + H.T))
+    wa = np.maximum(np.abs(w), 1e-8 * max(1e-300, float(np.max(np.abs(w)))))
+    return np.clip(0.2 * np.sqrt(np.einsum("ij,j,ij->i", V, 1.0 / wa, V)), 1e-7, 0.1)
+
+
+def _whitened_newton(target, z, f0, H, *, tol: float, maxiter: int):
+    """Newton steps in whitened coordinates y: z = z_k + M y, M = V |w|^(-1/2) from the
+    eigen-decomposition of the current Hessian -H = V w V' (|w| floored at 1e-8 of the
+    largest), re-whitened at every step; the stencil is 0.2 in y, i.e. 0.2 sd along each
+    principal axis of the local posterior, and the Hessian returned is the z one,
+    H_z = M^-T H_y M^-1.
+
+    Why: :func:`newton`'s stencil steps along the coordinate axes, 0.2 *marginal* sd per
+    axis (floored at 1e-7). On a thin ridge at high signal-to-noise the conditional sd
+    across the ridge is orders of magnitude below the marginal ones, and below the floor:
+    a component test with 1 mN force noise (Eq. 8 alpha-gamma ridge, curvatures from 7e8
+    to 1.2e15 in TargetZ units) left the axis steps 2e3 short in log posterior after
+    their 8 iterations (Newton decrement 1.7e3, an indefinite Hessian), a misfit of
+    200 x the noise at the drive frequency that the loop read as a missing effect;
+    whitened, the same point converges in 2 steps.
+
+    Returns:
+        (z, f0, H, lam2, ok, steps): the point, its log target, the Hessian there (z
+        coordinates), the last Newton decrement, whether -H is positive definite, and
+        the number of steps taken (0: the first stencil already failed).
+    """
+    alphas = np.array([1.0, 0.25, 1.0 / 16, 1.0 / 64])
+    n = z.size
+    lam2, ok = np.inf, False
+    for k in range(int(maxiter)):
+        w, V = np.linalg.eigh(-0.5 * (H + H.T))
+        wa = np.maximum(np.abs(w), 1e-8 * max(1e-300, float(np.max(np.abs(w)))))
+        M = V / np.sqrt(wa)
+        aff = _Affine(target, z, M)
+        fy, g, Hy, _ = grad_hess(aff, np.zeros(n), 0.2)
+        if not np.isfinite(fy):
+            return z, f0, H, lam2, ok, k
+        Sq = V * np.sqrt(wa)                  # M^-T = V |w|^(1/2)
+        H = Sq @ Hy @ Sq.T
+        wy, Vy = np.linalg.eigh(-0.5 * (Hy + Hy.T))
+        ok = bool(np.all(wy > 0))
+        wya = np.maximum(np.abs(wy), 1e-8 * max(1e-300, float(np.max(np.abs(wy)))))
+        p = Vy @ ((Vy.T @ g) / wya)
+        lam2 = float(g @ p)
+        if lam2 < tol and ok:
+            return z, fy, H, lam2, ok, k + 1
+        trial = alphas[:, None] * p
+        vt = aff.batch(trial)
+        j = int(np.argmax(np.where(np.isfinite(vt), vt, -np.inf)))
+        if not (np.isfinite(vt[j]) and vt[j] > fy):
+            return z, fy, H, lam2, ok, k + 1
+        z, f0 = z + M @ trial[j], float(vt[j])
+        if f0 - fy < tol:
+            # as newton: a step that gains < tol is at the mode in log-density terms
+            return z, f0, H, min(lam2, f0 - fy), ok, k + 1
+    # maxiter steps: the last step's point with the Hessian of its start (close at
+    # convergence; the caller's Laplace proposal and importance weights correct it)
+    return z, f0, H, lam2, ok, int(maxiter)
+
+
+class _Affine:
+    """``target`` in coordinates y with z = z0 + M y (a batched target)."""
+
+    def __init__(self, target, z0, M):
+        self.target, self.z0, self.M = target, np.asarray(z0, float), M
+
+    def batch(self, y):
+        return self.target.batch(self.z0 + np.atleast_2d(np.asarray(y, float)) @ self.M.T)
 
 
 @dataclass

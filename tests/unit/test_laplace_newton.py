@@ -131,3 +131,44 @@ def test_proposal_grows_when_the_laplace_covariance_is_too_narrow():
 def test_batch_target_is_still_a_wall_outside():
     t = BatchTarget(lambda u: np.where(u[:, 0] > 0, -u[:, 0], np.nan))
     assert t(np.array([-1.0])) == BIG
+
+
+def _power_law_ridge(sigma):
+    """High-SNR least squares of y = a x^b (Eq. 8's gamma |x|^alpha over a component
+    test's amplitudes) in O(1) coordinates u = (log10 a - 7.7, b - 2): a thin curved
+    ridge (correlation 0.9997) whose across-ridge sd (~1e-8 at sigma = 1e-7) lies below
+    the per-axis stencil's floor of 1e-7. Mode and covariance from scipy's
+    least_squares with the exact Jacobian (independent of calib.laplace)."""
+    from scipy.optimize import least_squares
+
+    x = np.linspace(1e-4, 6e-4, 200)
+    y = 5e7 * x**2 + sigma * np.random.default_rng(1).standard_normal(x.size)
+
+    def model(u):
+        u = np.atleast_2d(u)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return 10.0 ** (7.7 + u[:, :1]) * x[None] ** (2.0 + u[:, 1:2])
+
+    def f(u):
+        v = -0.5 * np.sum((y - model(u)) ** 2, axis=1) / sigma**2
+        return np.where(np.isfinite(v), v, -np.inf)
+
+    def jac(u):
+        m = model(u)[0]
+        return -np.stack([np.log(10.0) * m, m * np.log(x)], axis=1) / sigma
+
+    r = least_squares(lambda u: (y - model(u)[0]) / sigma, [0.0, 0.0], jac=jac,
+                      xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    return f, r.x, np.linalg.inv(r.jac.T @ r.jac)
+
+
+@pytest.mark.parametrize("start", [[0.3, -0.5], [-0.5, 0.5], [1.0, -1.0]])
+def test_newton_converges_on_a_thin_high_snr_ridge(start):
+    # the per-axis stencil alone stopped ~125 sd from this mode after its 8 steps
+    # (7.7e3 short in log density); whitened steps along the ridge reach it
+    f, mode, C = _power_law_ridge(1e-7)
+    r = newton(_Counted(f), np.array(start))
+    assert r.converged and r.H is not None
+    d = np.linalg.solve(np.linalg.cholesky(C), r.z - mode)   # whitened distance (sd)
+    assert np.linalg.norm(d) < 0.01
+    np.testing.assert_allclose(-np.linalg.inv(r.H), C, rtol=0.02)
