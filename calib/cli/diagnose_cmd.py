@@ -58,5 +58,7 @@ def _run(args) -> int:
                  progress=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
     js, page = write_report(d, args.out)
     print(f"selected: {verdict(d)}")
+    for n in d.notes:
+        print(f"note: {n}")
     print(f"wrote {js} and {page}")
     return 0

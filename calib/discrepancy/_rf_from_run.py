@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from .restoring_force import RestoringForce
 
 __all__ = ["ComponentSignals", "component_signals", "component_edge_s", "lowest_drive_hz",
-           "restoring_force_from_run"]
+           "drive_range_hz", "restoring_force_from_run"]
 
 
 @dataclass(frozen=True)
@@ -137,15 +137,29 @@ def _sensor(dataset, run, quantity, at, *, required=True):
 _F_DRIVE_UNKNOWN_HZ = 2.0
 
 
+def _tones_hz(run) -> list:
+    """A sine's ``frequency_hz`` and a sweep's ``start_hz`` and ``stop_hz`` (Hz)."""
+    vals = [getattr(run, k, None) for k in ("frequency_hz", "start_hz", "stop_hz")]
+    return [float(c) for c in vals if c is not None]
+
+
 def lowest_drive_hz(run) -> float:
     """The slowest frequency a run's excitation declares (Hz): a sine's ``frequency_hz``,
     a sweep's lower end, a random run's lower band edge; when none is declared (or it is
     0), :data:`_F_DRIVE_UNKNOWN_HZ`."""
     band = getattr(run, "band_hz", None)
-    cands = [getattr(run, k, None) for k in ("frequency_hz", "start_hz", "stop_hz")]
-    cands.append(None if band is None else band[0])
-    cands = [float(c) for c in cands if c is not None and float(c) > 0]
+    cands = _tones_hz(run) + ([] if band is None else [float(band[0])])
+    cands = [c for c in cands if c > 0]
     return min(cands) if cands else _F_DRIVE_UNKNOWN_HZ
+
+
+def drive_range_hz(run):
+    """(lowest, highest) frequency (Hz) a run's excitation declares -- a sine's
+    ``frequency_hz`` (both ends), a sweep's limits, a random run's ``band_hz`` -- or None
+    when it declares none."""
+    band = getattr(run, "band_hz", None)
+    vals = _tones_hz(run) + ([] if band is None else [float(b) for b in band])
+    return (min(vals), max(vals)) if vals else None
 
 
 def component_edge_s(run, band) -> float:

@@ -347,6 +347,18 @@ class LikelihoodBuilder:
         return [i for i, r in enumerate(self.dataset.runs) if r.excitation == "random"
                 and float(r.level_rms_n) in keep]
 
+    def drive_range_hz(self):
+        """(lowest, highest) drive frequency (Hz) declared by the runs the likelihood uses
+        (:func:`._rf_from_run.drive_range_hz`); None for table data or when one of them
+        declares none."""
+        if self.kind == "modal-table":
+            return None
+        from ._rf_from_run import drive_range_hz
+        spans = [drive_range_hz(self.dataset.runs[i]) for i in self._random_runs(None)]
+        if not spans or any(s is None for s in spans):
+            return None
+        return (min(s[0] for s in spans), max(s[1] for s in spans))
+
     def _restoring_force(self, spec, levels):
         from ..likelihood.restoring_force import RestoringForceLikelihood
         if spec.rig_free:

@@ -232,7 +232,8 @@ class Diagnosis:
             unevaluable last); candidates: ``rounds[0]``.
         selected: adopted effect names, in order; iterations: ``[{"model", "error",
             "elpd", "heldout_error"}]`` from the baseline on; final_fit: the last model.
-        settings: k_se, min_elpd, likelihood kind, levels, seed.
+        settings: k_se, min_elpd, likelihood kind, levels, seed, drive_range_hz.
+        notes: what the data cannot tell apart (:func:`coverage_notes`).
     """
 
     baseline: str
@@ -242,6 +243,7 @@ class Diagnosis:
     iterations: list
     final_fit: ModelFit
     settings: dict
+    notes: list = field(default_factory=list)
 
     @property
     def candidates(self) -> list:
@@ -258,7 +260,36 @@ class Diagnosis:
             "baseline_params": self.baseline_fit.theta_map,
             "final_params": self.final_fit.theta_map,
             "settings": self.settings,
+            "notes": list(self.notes),
         })
+
+
+def coverage_notes(spec, span, candidates) -> list:
+    """What the data cannot tell apart, from what they cover: ``span`` (lowest, highest)
+    declared drive frequency (Hz) of the runs used, or None.
+
+    At one drive frequency a linear element beyond the spring and dashpot (Maxwell,
+    Prony series, fractional Kelvin-Voigt: complex stiffness K(w)) acts as the stiffness
+    Re K(w) and the damping Im K(w) / w only, which a free k_d and c absorb exactly; such
+    data can neither show nor rule out a frequency dependence, and the loop's finding
+    "nothing significant" is then no evidence against one."""
+    from sim.effects.linear import LinearSpring, ViscousDamper
+
+    if span is None or span[0] != span[1]:
+        return []
+    iso = spec.isolator
+    ks, cs = iso.linear_indices()
+    names, free = iso.param_names, set(spec.free_names)
+    if not (any(names[i] in free for i in ks) and any(names[i] in free for i in cs)):
+        return []
+    rate = [c.name for c in candidates if getattr(c.effect, "linear", False)
+            and type(c.effect) not in (LinearSpring, ViscousDamper)]
+    if not rate:
+        return []
+    return [f"every run drives at {span[0]:g} Hz: there a linear rate-dependent element "
+            f"({', '.join(rate)}) is a stiffness and a damping only, which k_d and c "
+            "absorb, so these data can neither show nor rule out a frequency dependence "
+            "of the isolator (test at several frequencies)"]
 
 
 def sindy_probabilities(builder, fit: ModelFit) -> dict:
@@ -390,6 +421,10 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                    "heldout_error": ho}]
     rounds, selected = [], []
     kind = builder.dataset.rig.kind
+    span = builder.drive_range_hz()
+    notes = coverage_notes(spec, span, library_candidates(spec, kind, likelihood=builder.kind))
+    for n in notes:
+        say(f"note: {n}")
     sindy_p: dict = {}
     if sindy is None:
         sindy = builder.kind in ("spectral", "restoring-force") and not spec.rig_free
@@ -452,7 +487,9 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         say(f"selected {best.effect}: {best.reading}")
     return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rounds,
                      selected=selected, iterations=iterations, final_fit=current,
-                     settings={"k_se": k_se, "min_elpd": min_elpd,
+                     notes=notes,
+                     settings={"drive_range_hz": None if span is None else list(span),
+"k_se": k_se, "min_elpd": min_elpd,
                                "likelihood": builder.kind,
                                "levels_rms_n": builder.levels.tolist(), "seed": seed,
                                "n_draws": n_draws, "dataset": builder.dataset.name,

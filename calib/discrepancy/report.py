@@ -9,12 +9,17 @@ diagnosis.json (keys guaranteed; more may be added, never renamed)::
      "selected": [NAME, ...],               # adopted effects ([] when none significant)
      "iterations": [{"model": SPEC, "error": x, "elpd": x, "heldout_error": x}, ...],
      "rounds": [[candidate, ...], ...],     # every round's ranking
-     "settings": {...}}
+     "settings": {...},
+     "notes": [TEXT, ...]}                  # what the data cannot tell apart
 
 Each candidate also carries ``"screened"``: true when its evidence comes from the
 loop's screen only (records cut to ``settings.screen.duration_s``; no full fit, never
 selected, ``reason`` = "screened out: ..."), and ``screen_delta_elpd`` +-
 ``screen_delta_elpd_se``, its screened evidence (null without a screen).
+
+``notes`` (:func:`calib.discrepancy.loop.coverage_notes`): e.g. every run at one drive
+frequency, where a Maxwell branch is indistinguishable from k_d and c; ``settings``
+then carries ``drive_range_hz``, the declared drive frequencies' (lowest, highest).
 
 ``error`` is the normalised r.m.s. residual over all observables (1.0: at the noise
 level); ``delta_elpd`` +- ``delta_elpd_se`` the paired PSIS-LOO difference candidate -
@@ -161,6 +166,7 @@ def write_html(diagnosis, path) -> Path:
     s = d.get("settings", {})
     skipped = "".join(f"<p>Run <b>{e(str(k))}</b> left out: {e(str(v))}.</p>"
                       for k, v in (s.get("skipped_runs") or {}).items())
+    skipped += "".join(f"<p><b>Note:</b> {e(str(n))}.</p>" for n in d.get("notes") or [])
     doc = f"""<!DOCTYPE html><html><head><meta charset="utf-8">
 <title>isocal diagnose: {e(str(s.get('dataset', '')))}</title>
 <style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}
