@@ -172,3 +172,20 @@ def test_newton_converges_on_a_thin_high_snr_ridge(start):
     d = np.linalg.solve(np.linalg.cholesky(C), r.z - mode)   # whitened distance (sd)
     assert np.linalg.norm(d) < 0.01
     np.testing.assert_allclose(-np.linalg.inv(r.H), C, rtol=0.02)
+
+
+@pytest.mark.parametrize("start", [[-1.2, 1.0], [2.0, -1.0]])
+def test_newton_on_the_rosenbrock_valley_returns_the_mode_and_its_hessian(start):
+    # log f = -s (100 (u1 - u0^2)^2 + (1 - u0)^2): mode (1, 1), Hessian there
+    # -s [[802, -400], [-400, 200]] (analytic). From (-1.2, 1) the steps leave for the
+    # L-BFGS-B rescue; its point is polished by Newton, so the answer carries the Hessian
+    # (the Laplace one) instead of none
+    s = 1e4
+    t = _Counted(lambda u: -s * (100 * (u[:, 1] - u[:, 0] ** 2) ** 2 + (1 - u[:, 0]) ** 2))
+    r = newton(t, np.array(start))
+    H = -s * np.array([[802.0, -400.0], [-400.0, 200.0]])
+    C = np.linalg.inv(-H)
+    d = np.linalg.solve(np.linalg.cholesky(C), r.z - 1.0)
+    assert r.converged and r.H is not None
+    assert np.linalg.norm(d) < 0.01
+    np.testing.assert_allclose(r.H, H, rtol=0.01)
