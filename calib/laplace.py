@@ -304,11 +304,10 @@ def newton(target, z0, *, h=1e-3, tol: float = 1e-4, maxiter: int = 8,
         return NewtonResult(zz, ff, None, hv, False, 0)
     it, lam2 = -1, np.inf
     for it in range(int(maxiter)):
-        w, V = np.linalg.eigh(-0.5 * (H + H.T))
-        wa = np.maximum(np.abs(w), 1e-8 * max(1e-300, float(np.max(np.abs(w)))))
+        w, V, wa = _abs_eigh(H)
         p = V @ ((V.T @ g) / wa)
         lam2 = float(g @ p)
-        hv_new = np.clip(0.2 * np.sqrt(np.einsum("ij,j,ij->i", V, 1.0 / wa, V)), 1e-7, 0.1)
+        hv_new = _axis_steps(V, wa)
         if lam2 < tol and np.all(w > 0):
             return NewtonResult(z, -f0, H, hv, True, it)
         trial = z + alphas[:, None] * p
@@ -338,7 +337,7 @@ def newton(target, z0, *, h=1e-3, tol: float = 1e-4, maxiter: int = 8,
         it += k
         conv = bool(ok and lam2 < 100 * tol)
         if k:
-            hv = _axis_steps(H)
+            hv = _axis_steps(*_abs_eigh(H)[1:])
     if conv or not fallback:
         return NewtonResult(z, -f0 if np.isfinite(f0) else BIG, H, hv, conv, it)
     zz, ff = optimise(target, z)
@@ -353,15 +352,20 @@ def newton(target, z0, *, h=1e-3, tol: float = 1e-4, maxiter: int = 8,
                                                maxiter=maxiter)
     if not f1 >= -ff:
         return NewtonResult(zz, ff, None, hv, False, it)
-    return NewtonResult(z1, -f1, H1, _axis_steps(H1), bool(ok and lam2 < 100 * tol),
-                        it + k)
+    return NewtonResult(z1, -f1, H1, _axis_steps(*_abs_eigh(H1)[1:]),
+                        bool(ok and lam2 < 100 * tol), it + k)
 
 
-def _axis_steps(H):
-    """0.2 marginal sd per axis of the Gaussian with precision -H (|eigenvalues| floored
-    at 1e-8 of the largest), within [1e-7, 0.1]: the per-axis stencil steps."""
+def _abs_eigh(H):
+    """(w, V, |w| floored at 1e-8 of the largest) of -H = V diag(w) V' (symmetrised):
+    the curvatures Newton steps use, so a saddle's steps still go uphill."""
     w, V = np.linalg.eigh(-0.5 * (H + H.T))
-    wa = np.maximum(np.abs(w), 1e-8 * max(1e-300, float(np.max(np.abs(w)))))
+    return w, V, np.maximum(np.abs(w), 1e-8 * max(1e-300, float(np.max(np.abs(w)))))
+
+
+def _axis_steps(V, wa):
+    """0.2 marginal sd per axis of the Gaussian with precision V diag(wa) V', within
+    [1e-7, 0.1]: the per-axis stencil steps."""
     return np.clip(0.2 * np.sqrt(np.einsum("ij,j,ij->i", V, 1.0 / wa, V)), 1e-7, 0.1)
 
 
@@ -390,8 +394,7 @@ def _whitened_newton(target, z, f0, H, *, tol: float, maxiter: int):
     n = z.size
     lam2, ok = np.inf, False
     for k in range(int(maxiter)):
-        w, V = np.linalg.eigh(-0.5 * (H + H.T))
-        wa = np.maximum(np.abs(w), 1e-8 * max(1e-300, float(np.max(np.abs(w)))))
+        _, V, wa = _abs_eigh(H)
         M = V / np.sqrt(wa)
         aff = _Affine(target, z, M)
         fy, g, Hy, _ = grad_hess(aff, np.zeros(n), 0.2)
@@ -399,9 +402,8 @@ def _whitened_newton(target, z, f0, H, *, tol: float, maxiter: int):
             return z, f0, H, lam2, ok, k
         Sq = V * np.sqrt(wa)                  # M^-T = V |w|^(1/2)
         H = Sq @ Hy @ Sq.T
-        wy, Vy = np.linalg.eigh(-0.5 * (Hy + Hy.T))
+        wy, Vy, wya = _abs_eigh(Hy)
         ok = bool(np.all(wy > 0))
-        wya = np.maximum(np.abs(wy), 1e-8 * max(1e-300, float(np.max(np.abs(wy)))))
         p = Vy @ ((Vy.T @ g) / wya)
         lam2 = float(g @ p)
         if lam2 < tol and ok:

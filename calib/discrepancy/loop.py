@@ -488,8 +488,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rounds,
                      selected=selected, iterations=iterations, final_fit=current,
                      notes=notes,
-                     settings={"drive_range_hz": None if span is None else list(span),
-"k_se": k_se, "min_elpd": min_elpd,
+                     settings={"k_se": k_se, "min_elpd": min_elpd,
                                "likelihood": builder.kind,
                                "levels_rms_n": builder.levels.tolist(), "seed": seed,
                                "n_draws": n_draws, "dataset": builder.dataset.name,
@@ -497,6 +496,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                                # user must see what was left out, never lose it silently
                                "skipped_runs": dict(getattr(builder, "skipped", {}) or {}),
                                "sindy": sindy_p,
+                               "drive_range_hz": None if span is None else list(span),
                                "screen": None if short is None else {
                                    "duration_s": st.duration_s, "keep": st.keep,
                                    "margin": st.margin, "n_draws": st.n_draws}})
