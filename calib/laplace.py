@@ -380,10 +380,11 @@ def _whitened_newton(target, z, f0, H, *, tol: float, maxiter: int):
     axis (floored at 1e-7). On a thin ridge at high signal-to-noise the conditional sd
     across the ridge is orders of magnitude below the marginal ones, and below the floor:
     a component test with 1 mN force noise (Eq. 8 alpha-gamma ridge, curvatures from 7e8
-    to 1.2e15 in TargetZ units) left the axis steps 2e3 short in log posterior after
-    their 8 iterations (Newton decrement 1.7e3, an indefinite Hessian), a misfit of
-    200 x the noise at the drive frequency that the loop read as a missing effect;
-    whitened, the same point converges in 2 steps.
+    to 1.2e15 in TargetZ units) left the axis steps 860 short in log posterior after
+    their 8 iterations (Newton decrement 1.7e3, an indefinite Hessian); whitened, the
+    same point converges in 2 steps. In the loop that baseline had ended 3.0e3 short,
+    a misfit of 200 x the noise at the drive frequency (error 1.15 against 0.99 at the
+    truth) that the loop read as a missing effect.
 
     Returns:
         (z, f0, H, lam2, ok, steps): the point, its log target, the Hessian there (z
