@@ -26,6 +26,8 @@ from calib.discrepancy.restoring_force import (
 )
 from sim.errors import DatasetFormatError, ParameterError
 
+from ._rf_motion import denoise, motion_gain, passed_noise_fraction
+
 __all__ = ["RFRun", "rf_runs_from_dataset"]
 
 
@@ -45,6 +47,11 @@ class RFRun:
         sigma_f: force noise r.m.s. (N); sigma_a: accelerometer noise at m1 (m/s^2,
             s.d.o.f.); sigma_b: base accelerometer (m/s^2, 0 if none); sigma_x:
             displacement noise (m, component).
+        raw: the record the law is driven by below and above the band (component: the
+            displacement's motion estimate, s.d.o.f.: the force f1).
+        x_gain: component tests: the Wiener gain (n // 2 + 1,) of the displacement's
+            motion estimate (:func:`calib.likelihood._rf_motion.motion_gain`; None:
+            the measured displacement drives the law).
     """
 
     label: str
@@ -56,13 +63,15 @@ class RFRun:
     sigma_b: float = 0.0
     sigma_x: float = 0.0
     raw: np.ndarray | None = None
+    x_gain: np.ndarray | None = None
 
 
 @numba.njit(parallel=True, error_model="numpy", cache=False)
 def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2, component,
-               block_of, out):
+               gx, block_of, out):
     """Fused block log-likelihood: per set and bin R = G - (k XW + c VW + Gx),
-    K = k + i w c + Kx, S (module doc), out[set, block] += -log(pi S) - |R|^2 / S."""
+    K = k + i w c + Kx, S (module doc; component: sx2 gx[i] the displacement noise
+    left in the motion estimate), out[set, block] += -log(pi S) - |R|^2 / S."""
     N, nb = out.shape[0], G.shape[0]
     lpi = math.log(math.pi)
     for j in numba.prange(N):
@@ -76,7 +85,7 @@ def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2
                 kk += Kx[j, i]
             r = G[i] - gm
             if component:
-                v = sf2 + sx2 * (kk.real**2 + kk.imag**2)
+                v = sf2 + sx2 * gx[i] * (kk.real**2 + kk.imag**2)
             else:
                 w2 = om[i] * om[i]
                 d = m1 - kk / w2
@@ -192,6 +201,12 @@ class _Prepared:
         self.G = self.dft(rf.G)
         self.XW = self.dft(self.band(rf.dx))
         self.VW = self.dft(self.band(rf.dv))
+        # fraction of the displacement noise power left at each bin (component tests
+        # driven by the motion estimate; else all of it)
+        self.gx = np.ones(self.f.size)
+        if run.x_gain is not None:
+            self.gx = passed_noise_fraction(run.x_gain, rf.n, self.i0, self.i1, self.w,
+                                            self.bins)
         self.DX2 = None  # rfft of the mirrored dx, on demand (linear state elements)
         self.FL = None  # measured force below f_lo, on demand (quasi-static completion)
 
@@ -214,7 +229,8 @@ class _Prepared:
 
 
 def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, edge_s=None,
-                         m1=None, noise_rms=None) -> tuple[list[RFRun], dict[str, str]]:
+                         m1=None, noise_rms=None, denoise_displacement=True
+                         ) -> tuple[list[RFRun], dict[str, str]]:
     """(runs, skipped) of a data set: see ``RestoringForceLikelihood.from_dataset``."""
     kind = dataset.rig.kind
     if kind == "mdof":
@@ -297,8 +313,12 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                 sx = math.hypot(*[declared(n) for n in cs.dx_sensors.values()
                                   if n is not None])
                 cband = component_band(r.sample_rate_hz, band)
+                dx, gain = cs.dx, None
+                if denoise_displacement and sx > 0.0:
+                    gain = motion_gain(cs.dx, r.sample_rate_hz, sx)
+                    dx = denoise(cs.dx, gain)
                 rf = component_restoring_force(
-                    cs.G, cs.dx, r.sample_rate_hz, band_hz=cband, noise_force=sf,
+                    cs.G, dx, r.sample_rate_hz, band_hz=cband, noise_force=sf,
                     noise_displacement=sx,
                     edge_s=component_edge_s(r, cband) if edge_s is None else edge_s,
                     excitation=r.excitation, frequency_hz=r.frequency_hz,
@@ -311,9 +331,9 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                 raise
             skipped[lab] = f"no reconstruction: {e}"
             continue
-        raw = r.plus_x(fsen.name) if kind != "component" else cs.dx
+        raw, xg = (r.plus_x(fsen.name), None) if kind != "component" else (dx, gain)
         out.append(RFRun(lab, rf, kind, m1=float(mass or 0.0), sigma_f=sf, sigma_a=sa,
-                         sigma_b=sb, sigma_x=sx, raw=raw))
+                         sigma_b=sb, sigma_x=sx, raw=raw, x_gain=xg))
     if not out:
         raise DatasetFormatError("dataset.toml", "runs", "at least one run with a usable "
                                  f"restoring-force band (skipped: {skipped})")

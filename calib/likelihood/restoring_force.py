@@ -50,7 +50,19 @@ model force through its linear(ised) stiffness K(w), so inside the band
     S_k = E|R_k|^2 = sum(taper^2) [sigma_F^2 + sigma_A^2 |m1 - K(w_k) / w_k^2|^2
                                    (+ sigma_B^2 |K(w_k)|^2 / w_k^4 with a base sensor)];
 
-component: r_noise = F_n - K X_n, S_k = sum(taper^2) [sigma_F^2 + sigma_X^2 |K(w_k)|^2].
+component: r_noise = F_n - K X_n, S_k = sum(taper^2) [sigma_F^2 + sigma_X^2 g_k |K(w_k)|^2].
+
+Displacement noise (component tests). Fed to the law, the displacement's sensor noise makes
+model force K X_n wherever the record holds no motion (a sine test's bins away from its
+lines, a random test's above its drive band), and there sigma_X^2 |K|^2 in S_k rewards a
+small |K| (2 ln 2 per bin for halving it once sigma_X |K| >> sigma_F): on a null 10-Hz sine
+test a Maxwell branch with the truth's 10-Hz stiffness and a smaller |K| above scored 5038
+above the truth. The law is therefore driven by the motion's Wiener estimate from the
+displacement record alone (:mod:`calib.likelihood._rf_motion`: Blackman-Harris Welch
+spectrum above the declared noise, and single lines), and g_k is the fraction of the noise
+power its error carries to bin k (0 where no motion was measured, ~1 inside a random
+drive's band); at that null test's truth the error is then 0.999 and the truth wins.
+``denoise_displacement=False`` drives the law with the record itself (g_k = 1).
 Under a correct model R_k ~ CN(0, S_k) (circular complex Gaussian), log p = -log(pi S_k)
 - |R_k|^2 / S_k. K(w) per parameter set: k + i w c of the LinearSpring / ViscousDamper
 terms and of the other linear elements (Maxwell, Prony, fractional) exactly, plus the best
@@ -197,7 +209,7 @@ class RestoringForceLikelihood(Likelihood):
     @classmethod
     def from_dataset(cls, dataset, isolator, *, runs=None, band_hz="auto",
                      auto_snr: float = 30.0, edge_s=None, m1=None, noise_rms=None,
-                     **options):
+                     denoise_displacement: bool = True, **options):
         """Build from a :class:`sim.dataset.Dataset` (s.d.o.f. or component data).
 
         Args:
@@ -209,11 +221,15 @@ class RestoringForceLikelihood(Likelihood):
                 the slowest declared drive (``_rf_from_run.component_edge_s``).
             m1: isolated mass (kg), default the data set's ``rig.m1_kg``.
             noise_rms: ``{sensor name: r.m.s.}`` supplying / overriding declared noise.
+            denoise_displacement: component tests: drive the law with the motion
+                estimate of the displacement, not the record itself (module doc,
+                "Displacement noise"; default True).
             **options: :class:`RestoringForceLikelihood` options (block_hz, taper, ...).
         """
         out, skipped = rf_runs_from_dataset(dataset, runs=runs, band_hz=band_hz,
                                             auto_snr=auto_snr, edge_s=edge_s, m1=m1,
-                                            noise_rms=noise_rms)
+                                            noise_rms=noise_rms,
+                                            denoise_displacement=denoise_displacement)
         lik = cls(out, isolator, **options)
         lik.skipped = skipped
         return lik
@@ -379,7 +395,7 @@ class RestoringForceLikelihood(Likelihood):
     def _variance(self, K, r: int):
         run, p = self.runs[r], self._prep[r]
         if run.kind == "component":
-            v = run.sigma_f**2 + run.sigma_x**2 * np.abs(K) ** 2
+            v = run.sigma_f**2 + run.sigma_x**2 * p.gx * np.abs(K) ** 2
         else:
             w2 = p.om**2
             v = (run.sigma_f**2 + run.sigma_a**2 * np.abs(run.m1 - K / w2) ** 2
@@ -421,7 +437,7 @@ class RestoringForceLikelihood(Likelihood):
                            np.ascontiguousarray(cl, float), Gx if extra else empty,
                            Kx if extra else empty, extra, run.sigma_f**2, run.sigma_a**2,
                            run.sigma_b**2, run.sigma_x**2, run.m1, p.sw2,
-                           run.kind == "component", p.block_of, o)
+                           run.kind == "component", p.gx, p.block_of, o)
                 out[a:a + step, col:col + o.shape[1]] = o
                 col += o.shape[1]
         out[~ok] = -np.inf
