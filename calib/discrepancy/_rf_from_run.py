@@ -172,7 +172,8 @@ def component_edge_s(run, band) -> float:
 
 
 def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="nearest",
-                             edge_s=None, noise_rms=None) -> RestoringForce:
+                             edge_s=None, noise_rms=None,
+                             denoise_displacement=True) -> RestoringForce:
     """Reconstruct G, dx, dv of one run of an ``isolator-dataset/1`` data set.
 
     Sensors used (sign-corrected to +x): sdof -- force at m1, acceleration at m1 (minus a
@@ -194,6 +195,12 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
         edge_s: discarded ends (s); default 4 / f_lo, component tests
             :func:`component_edge_s`.
         noise_rms: {sensor name: r.m.s. (sensor unit)} overriding the declared noise.
+        denoise_displacement: component tests with a declared displacement noise: dx is
+            the displacement's Wiener motion estimate
+            (:func:`calib.likelihood._rf_motion.motion_gain`, as the restoring-force
+            likelihood), not the record itself -- where the record is noise only, its
+            noise through the model's stiffness would look like a rate-dependent force
+            (``sigma_dx`` stays the sensor's, an upper bound).
     """
     # imported here: restoring_force re-exports this module's names (no import cycle)
     from .restoring_force import (
@@ -214,8 +221,13 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
     if kind == "component":
         cs = component_signals(dataset, run, noise_rms=noise_rms)
         band = component_band(fs, None if isinstance(band_hz, str) else band_hz)
+        dx = cs.dx
+        if denoise_displacement and cs.noise_dx:
+            from calib.likelihood._rf_motion import denoise, motion_gain
+
+            dx = denoise(cs.dx, motion_gain(cs.dx, fs, cs.noise_dx))
         return component_restoring_force(
-            cs.G, cs.dx, fs, band_hz=band,
+            cs.G, dx, fs, band_hz=band,
             edge_s=component_edge_s(run, band) if edge_s is None else edge_s,
             noise_force=cs.noise_force, noise_displacement=cs.noise_dx,
             meta={"sensors": {"force": cs.force_sensor, "force_sign": cs.force_sign,

@@ -57,7 +57,9 @@ def test_virtual_component_data_reconstruct_the_isolator_force(component):
     for run in ds.runs:
         fs = run.sample_rate_hz
         # the 2-s sine records are 20 whole periods: short edges suffice
-        r = restoring_force_from_run(ds, run, edge_s=0.5 if run.excitation == "sine" else None)
+        # (the record itself, not its motion estimate: the exact read-back)
+        r = restoring_force_from_run(ds, run, edge_s=0.5 if run.excitation == "sine" else None,
+                                     denoise_displacement=False)
         assert r.kind == "component" and r.meta["sensors"]["dx"] == {"m1": None,
                                                                      "base": "x_base"}
         dx = -run.plus_x("x_base")  # the m1 side is blocked: dx = 0 - x_base

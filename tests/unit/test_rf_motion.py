@@ -131,3 +131,21 @@ def test_null_sine_truth_beats_a_branch_that_only_shrinks_K_off_the_drive(null_s
         # the measured displacement's noise fed to the law: the log-determinant of
         # sigma_F^2 + sigma_X^2 |K|^2 rewards the branch's smaller |K| off the drive
         assert l1 > l0 + 100.0
+
+
+@pytest.mark.parametrize("denoised", [True, False])
+def test_sindy_at_the_truth_sees_no_rate_dependence_in_the_motion_estimate(null_sine,
+                                                                           denoised):
+    """The term search's residual force at the true parameters: along the motion estimate
+    it is the force cell's noise; along the record the displacement noise through K looks
+    like a rate-dependent force (errors in variables)."""
+    from calib.discrepancy.restoring_force import restoring_force_from_run
+    from calib.discrepancy.term_search import term_search
+
+    ds, plan = null_sine
+    rf = [restoring_force_from_run(ds, r, denoise_displacement=denoised) for r in ds.runs]
+    ts = term_search(rf, isolator=plan.isolator, theta=plan.theta)
+    rate = {"maxwell", "prony_series", "fractional_kelvin_voigt"}
+    p = max([t.inclusion_probability for t in ts.ranked if rate & set(t.effects)],
+            default=0.0)
+    assert (p < 0.5) if denoised else (p > 0.5)
