@@ -347,6 +347,15 @@ class LikelihoodBuilder:
         return [i for i, r in enumerate(self.dataset.runs) if r.excitation == "random"
                 and float(r.level_rms_n) in keep]
 
+    def sine_only(self) -> bool:
+        """True when every run the likelihood uses is a sine run (restoring-force,
+        component tests without random runs): the evidence sits in drive lines, one group
+        per run (:func:`calib.discrepancy.ranking.significant`)."""
+        if self.kind == "modal-table":
+            return False
+        idx = self._random_runs(None)
+        return bool(idx) and all(self.dataset.runs[i].excitation == "sine" for i in idx)
+
     def drive_range_hz(self):
         """(lowest, highest) drive frequency (Hz) declared by the runs the likelihood uses
         (:func:`._rf_from_run.drive_range_hz`); None for table data or when one of them

@@ -18,6 +18,7 @@ parameter sets per phase.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -312,6 +313,7 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
     return ModelFit(spec, space.names, dict(zip(space.names, tmap.tolist(), strict=True)),
                     theta, ranking.loo(ll), errs, float(khat),
                     {"is_ess": ess, "n_obs": int(lik.n_obs), "log_post_map": -best.f,
+                     "obs_sizes": [math.prod(v) for v in lik.obs_shapes().values()],
                      "n_proposal": int(n_prop)})
 
 

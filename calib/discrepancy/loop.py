@@ -28,7 +28,8 @@
    the others), confounding shifts of the current parameters in sd units, and one line
    of physical reading from the fitted trend.
 4. **Iterate**: the best candidate is adopted when significant (``ranking.significant``:
-   delta > k se, delta > min_elpd, error falls); repeat until nothing is significant or
+   delta > k se -- sine-only data: or a gain > min_elpd in every run --, delta >
+   min_elpd, error falls); repeat until nothing is significant or
    ``max_iterations``.
 5. **Two-stage evaluation** (``screen=True``, default; successive halving,
    :mod:`calib.discrepancy.screen`). Stage 1 fits the current model and every candidate
@@ -116,7 +117,9 @@ class CandidateResult:
     ``screened``: True when the evidence is the screen's only (cut records, no full fit:
     ``reason`` says why; never significant, ranked after every fully fitted candidate);
     ``screen_delta_elpd`` +- ``screen_delta_elpd_se``: the screened evidence of every
-    candidate that went through a screen (NaN otherwise).
+    candidate that went through a screen (NaN otherwise). ``run_gains``: sine-only data,
+    the ELPD gain per run (the significance rule's alternative to k se:
+    :func:`calib.discrepancy.ranking.significant`).
     """
 
     effect: str
@@ -141,6 +144,7 @@ class CandidateResult:
     screened: bool = False
     screen_delta_elpd: float = float("nan")
     screen_delta_elpd_se: float = float("nan")
+    run_gains: list | None = None
     fit: ModelFit | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
@@ -216,8 +220,10 @@ def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
     res.heldout_after = heldout_error(builder, spec, fit.theta_map)
     res.reading = physical_reading(cand, *level_trend(builder, spec, fit.theta_map))
     res.pareto_k_bad = fit.loo.n_bad_k
+    if builder.sine_only():
+        res.run_gains = ranking.run_gains(current.loo, fit.loo, fit.info["obs_sizes"])
     res.significant = ranking.significant(d, se, current.error, fit.error, k=k_se,
-                                          min_elpd=min_elpd)
+                                          min_elpd=min_elpd, gains=res.run_gains)
     res.fit = fit
     return res
 

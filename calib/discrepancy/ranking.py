@@ -16,7 +16,8 @@ evaluation using leave-one-out cross-validation and WAIC"):
   >= 1 is reported.
 
 Significance rule (:func:`significant`): a candidate is selected when
-delta_ELPD > k se AND delta_ELPD > min_elpd AND its error is lower than the baseline's.
+delta_ELPD > k se AND delta_ELPD > min_elpd AND its error is lower than the baseline's
+(sine-only data: delta_ELPD > k se or a gain > min_elpd in every run, see there).
 Default k = 3, min_elpd = 4 (a log-evidence gain of 4 is a likelihood ratio e^4 ~ 55 out
 of sample). Why this keeps the null test at <= 1/10 false selections: for a nested model
 that adds p parameters to a correct baseline, the LOO gain is asymptotically
@@ -40,7 +41,7 @@ from sim.errors import ParameterError
 from ..diagnostics import import_arviz
 
 __all__ = ["K_SE", "MIN_ELPD", "NOISE_LEVEL_ERROR", "LooResult", "loo", "delta_elpd",
-           "compare_models", "normalised_error", "confounding_shifts", "significant",
+           "compare_models", "normalised_error", "confounding_shifts", "significant", "run_gains",
            "inference_data"]
 
 #: default significance: delta ELPD > K_SE se and > MIN_ELPD
@@ -199,7 +200,33 @@ def confounding_shifts(base_draws, cand_draws, names, cand_names=None,
     return out
 
 
+def run_gains(base: LooResult, cand: LooResult, sizes) -> list[float]:
+    """Paired ELPD gains cand - base summed per run: ``sizes`` the number of pointwise
+    terms of each run's observable, in the order of the pointwise arrays."""
+    d = cand.pointwise - base.pointwise
+    sizes = [int(n) for n in sizes]
+    if sum(sizes) != d.size:
+        raise ParameterError("sizes", f"run sizes summing to the {d.size} pointwise terms",
+                             sizes)
+    edges = np.cumsum([0] + sizes)
+    return [float(np.sum(d[a:b])) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
 def significant(d_elpd: float, d_se: float, error_before: float, error_after: float, *,
-                k: float = K_SE, min_elpd: float = MIN_ELPD) -> bool:
-    """The selection rule of the module docstring: d > k se, d > min_elpd, error falls."""
-    return bool(d_elpd > k * d_se and d_elpd > min_elpd and error_after < error_before)
+                k: float = K_SE, min_elpd: float = MIN_ELPD, gains=None) -> bool:
+    """The selection rule of the module docstring: d > k se, d > min_elpd, error falls.
+
+    ``gains``: per-run gains (:func:`run_gains`) of sine-only data, whose evidence sits in
+    a few drive-line blocks per run. There the block se is no standard error: with the
+    gain in m equal dominant blocks among n, d / se -> sqrt(m) (so 9 sine runs can never
+    reach 3 se unless their gains are equal). For them d > k se may be replaced by a gain
+    > min_elpd in *every* run (at least two). Null rate: a nested candidate of p
+    parameters on a correct baseline has LOO gains summing to ~ chi^2_p / 2 - p; all R
+    runs above min_elpd needs chi^2_p > 2 R min_elpd + 2 p: for R = 2, p = 2, min_elpd = 4
+    a probability 4.5e-5 (R = 1 would be the min_elpd condition alone: not used)."""
+    if not (d_elpd > min_elpd and error_after < error_before):
+        return False
+    if d_elpd > k * d_se:
+        return True
+    g = [] if gains is None else list(gains)
+    return bool(len(g) >= 2 and all(x > min_elpd for x in g))

@@ -111,15 +111,27 @@ def _screen_note(d) -> str:
 
 def verdict(diagnosis) -> str:
     """One line on the outcome: the effects selected, or why nothing was -- the final
-    model at the noise level (error <= ranking.NOISE_LEVEL_ERROR), or a misfit that no
-    candidate explains (an effect outside the library, or a candidate fit that stayed out
-    of its basin: its fitted parameters show which)."""
+    model at the noise level (error <= ranking.NOISE_LEVEL_ERROR), a first-ranked
+    candidate at the noise level whose evidence did not pass the rule, or a misfit that
+    no candidate explains (an effect outside the library, or a candidate fit that stayed
+    out of its basin: its fitted parameters show which)."""
     d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
     its = d.get("iterations") or []
     err = its[-1].get("error") if its else None
     if d.get("selected"):
         tail = "" if err is None else f" (error {err:.3g})"
         return ", ".join(d["selected"]) + tail
+    best = next((c for c in d.get("candidates") or [] if c.get("evaluable")
+                 and not c.get("screened")), None)
+    if (err is not None and err > NOISE_LEVEL_ERROR and best is not None
+            and best.get("error_after") is not None
+            and best["error_after"] <= NOISE_LEVEL_ERROR):
+        return (f"nothing significant, but {best['effect']} (ranked first) brings the "
+                f"error {err:.3g} to the noise level ({best['error_after']:.3g}); its "
+                f"evidence, delta ELPD {best.get('delta_elpd', float('nan')):.4g} +- "
+                f"{best.get('delta_elpd_se', float('nan')):.3g}, did not pass the rule "
+                "(few dominant terms make the se large): consider it, with its fitted "
+                "parameters")
     if err is not None and err > NOISE_LEVEL_ERROR:
         return (f"nothing significant, but the error {err:.3g} is above the noise level "
                 f"({NOISE_LEVEL_ERROR:g}): a misfit no candidate explains -- an effect "

@@ -84,6 +84,11 @@ def test_restoring_force_builder_leaves_out_noise_dominated_runs(sdof):
         b(spec)
 
 
+def test_random_runs_are_not_sine_only(sdof):
+    assert not LikelihoodBuilder(sdof).sine_only()
+    assert not LikelihoodBuilder(sdof, "spectral").sine_only()
+
+
 def test_spectral_builder_keeps_every_random_run(sdof):
     b = LikelihoodBuilder(sdof, "spectral", bin_stride=3)
     np.testing.assert_allclose(b.levels, [0.02, 0.6, 2.0])
@@ -114,6 +119,8 @@ def test_sine_only_component_test_uses_its_sine_runs(tmp_path):
     tr, te = b.level_split()
     lik_tr, _ = b(as_spec("paper"), tr)
     assert len(lik_tr.runs) == tr.size
+    # sine runs only: the evidence is grouped per run (ranking.significant's run rule)
+    assert b.sine_only()
 
 
 def test_data_no_likelihood_can_use_is_an_error_naming_what_each_needs(tmp_path):

@@ -117,6 +117,53 @@ def test_significance_rule_needs_error_drop():
     assert not ranking.significant(3.0, 0.1, 2.0, 1.0)   # below MIN_ELPD
 
 
+def _line_data(amp, rng, R=9, n=40, sigma=0.1):
+    """Sine-test-like evidence: R runs of n blocks; a regressor that is non-zero in one
+    'drive line' block per run only, with run-dependent size (3, 10, 30 Hz x levels)."""
+    scale = np.repeat([1.0, 1.5, 2.0], R // 3)[:R] * np.tile([1.0, 1.4, 2.0], R // 3)[:R]
+    z = np.zeros(R * n)
+    z[np.arange(R) * n] = scale
+    y = 1.0 + amp * z + rng.normal(0, sigma, z.size)
+    X0 = np.ones((z.size, 1))
+    X1 = np.stack([np.ones_like(z), z], 1)
+    ll0, _ = _linear_draws(X0, y, sigma, 800, rng)
+    ll1, _ = _linear_draws(X1, y, sigma, 800, rng)
+    b0, b1 = ranking.loo(ll0), ranking.loo(ll1)
+    r0 = np.sqrt(np.mean(((y - y.mean()) / sigma) ** 2))
+    c = np.linalg.lstsq(X1, y, rcond=None)[0]
+    r1 = np.sqrt(np.mean(((y - X1 @ c) / sigma) ** 2))
+    return b0, b1, r0, r1, [n] * R
+
+
+def test_line_evidence_passes_by_its_runs_where_the_block_se_cannot():
+    rng = np.random.default_rng(7)
+    b0, b1, r0, r1, sizes = _line_data(1.0, rng)
+    d, se = ranking.delta_elpd(b0, b1)
+    g = ranking.run_gains(b0, b1, sizes)
+    assert sum(g) == pytest.approx(d, rel=1e-9)
+    # the gain dwarfs min_elpd in every run, yet it sits in 9 unequal terms: < 3 se
+    assert min(g) > 10 * ranking.MIN_ELPD and d < ranking.K_SE * se
+    assert not ranking.significant(d, se, r0, r1)
+    assert ranking.significant(d, se, r0, r1, gains=g)
+    assert not ranking.significant(d, se, r0, r1, gains=g[:1])  # one run: not enough
+    assert not ranking.significant(d, se, r0, 1.01 * r0, gains=g)  # error must fall
+    g[3] = -1.0
+    assert not ranking.significant(d, se, r0, r1, gains=g)
+    with pytest.raises(ParameterError, match="sizes"):
+        ranking.run_gains(b0, b1, sizes[:-1])
+
+
+def test_line_evidence_rule_null_rate():
+    """No effect: the run rule never selects in 100 data sets (its null rate: ~0)."""
+    false = 0
+    for seed in range(100):
+        rng = np.random.default_rng(1000 + seed)
+        b0, b1, r0, r1, sizes = _line_data(0.0, rng)
+        d, se = ranking.delta_elpd(b0, b1)
+        false += ranking.significant(d, se, r0, r1, gains=ranking.run_gains(b0, b1, sizes))
+    assert false == 0
+
+
 def test_add_effect_and_library():
     base = builtin_spec("linear", model_error=False)
     spec = add_effect(base, CubicDamping())

@@ -28,3 +28,15 @@ def test_nothing_selected_above_the_noise_level_is_an_unexplained_misfit(tmp_pat
 def test_selected_effects_with_the_final_error():
     v = verdict(_d(["maxwell"], [1.36, 1.04]))
     assert v == "maxwell (error 1.04)"
+
+
+def test_nothing_selected_but_the_first_candidate_fits_to_the_noise():
+    d = _d([], [16.2])
+    d["candidates"] = [{"effect": "maxwell", "evaluable": True, "screened": False,
+                        "delta_elpd": 6.5e6, "delta_elpd_se": 3.6e6, "error_after": 0.957},
+                       {"effect": "bouc_wen", "evaluable": True, "error_after": 16.2}]
+    v = verdict(d)
+    assert "maxwell (ranked first)" in v and "0.957" in v and "16.2" in v
+    assert "did not reach its basin" not in v
+    d["candidates"][0]["error_after"] = 1.5 * NOISE_LEVEL_ERROR
+    assert "a misfit no candidate explains" in verdict(d)
