@@ -51,6 +51,8 @@ OPTION_KEYS = {
     "spectral": _COMMON + ("frf_method", "band_hz", "bin_stride", "nperseg", "noise",
                            "min_rel_sd"),
     "time-domain": _COMMON + ("decimate", "block_s", "preroll_s"),
+    "restoring-force": ("band_hz", "block_hz", "taper", "substeps", "quasi_static",
+                        "auto_snr", "denoise_displacement"),
 }
 
 
@@ -125,6 +127,9 @@ class SeriesLikelihood(Likelihood):
     def predict_mean(self, theta_full):
         """Noise-free model observables, flattened per observable: ({name: (N, n)}, ok)."""
         t = self._phys(theta_full)
+        if hasattr(self.inner, "model_force"):
+            G, ok = self.inner.model_force(t)
+            return {k: np.concatenate([g.real, g.imag], axis=1) for k, g in G.items()}, ok
         if hasattr(self.inner, "predict_frf"):
             H, ok = self.inner.predict_frf(t)
             return {k: np.concatenate([h.real, h.imag], axis=1) for k, h in H.items()}, ok
@@ -139,6 +144,11 @@ class SeriesLikelihood(Likelihood):
         """Sds of the ``predict_mean`` entries (class doc), {name: (N, n)}."""
         t = self._phys(theta_full)
         lk, out = self.inner, {}
+        if hasattr(lk, "model_force"):  # restoring force: CN(0, S_k) per bin
+            for k, S in lk.noise_variance(t).items():
+                s = np.sqrt(np.abs(S) / 2.0)
+                out[k] = np.concatenate([s, s], axis=1)
+            return out
         if hasattr(lk, "predict_frf"):
             for r, sp in enumerate(lk.spectra):
                 m = sp.n_effective - 1.0
@@ -219,6 +229,9 @@ def build_series(pb, name: str, options) -> None:
     from .likelihood.spectral import SpectralLikelihood
     from .likelihood.timedomain import TimeDomainLikelihood
     ds, spec = pb.dataset, pb.spec
+    if name == "restoring-force":
+        _build_restoring_force(pb, options)
+        return
     if not any(r.excitation == "random" for r in ds.runs):
         raise ParameterError("likelihood", f"time-series (random) runs in the data set for "
                              f"the {name} likelihood: data set '{ds.name}' has none (table-"
@@ -262,6 +275,52 @@ def build_series(pb, name: str, options) -> None:
     pb.log_post = LogPosterior(pb.space, pb.likelihood)
 
 
+def _build_restoring_force(pb, options) -> None:
+    """``likelihood="restoring-force"`` (:class:`calib.likelihood.restoring_force.
+    RestoringForceLikelihood`) on the runs the discrepancy loop uses
+    (:func:`calib.discrepancy.builder.rf_runs`: the random runs, or every run of a
+    component test without any; runs without a usable band are skipped and listed). The model's rig
+    parameters do not enter (the isolator force is compared directly): a free rig
+    parameter is an error, a fixed m1 of an s.d.o.f. spec is the isolated mass."""
+    from .discrepancy.builder import LikelihoodBuilder
+    from .likelihood.restoring_force import RestoringForceLikelihood
+    ds, spec = pb.dataset, pb.spec
+    if ds.rig.kind == "mdof":
+        raise ParameterError("likelihood", "an s.d.o.f. or component data set for the "
+                             "restoring-force likelihood (m.d.o.f.: spectral or "
+                             "time-domain)", ds.rig.kind)
+    if spec.rig_free:
+        raise ParameterError(spec.rig_free[0], "no free rig parameter with the "
+                             "restoring-force likelihood (it compares the isolator force; "
+                             "the rig does not enter)")
+    over = {t: v for n, v in spec.rig_overrides.items() for t in RIG_ALIASES.get(n, (n,))}
+    extra = sorted(set(over) - {"m1"})
+    if extra or (over and ds.rig.kind == "component"):
+        raise ParameterError((extra or list(over))[0], "no rig value with the "
+                             "restoring-force likelihood (s.d.o.f.: m1 only)")
+    opts = series_options(spec, "restoring-force", options)
+    pb.options = dict(opts)
+    m1 = {"m1": over["m1"]} if "m1" in over else {}
+    # the loop's run selection (rf_runs; runs without a usable band are skipped, listed)
+    b = LikelihoodBuilder(ds, "restoring-force", **m1, **opts)
+    inner = RestoringForceLikelihood.from_dataset(ds, spec.isolator,
+                                                  runs=b._random_runs(None), **m1, **opts)
+    inner.skipped = dict(b.skipped)
+    pb.rig = None
+    pb.inner = inner
+    band = inner.runs[0].rf.band_hz
+    pb.predictor = SeriesPredictor(spec.isolator, spec, "isolator force along the "
+                                   "measured motion", band)
+    pb.likelihood = SeriesLikelihood(inner, pb.predictor)
+    free = [f.param for f in spec.free if f.role != "error"]
+    po = spec.param_order()
+    free.sort(key=lambda p: po.index(p.name))
+    pb.space = ParameterSpace(free, fixed=dict(spec.fixed_isolator),
+                              order=list(spec.space(()).order))
+    pb.fisher_names = list(pb.space.names)
+    pb.log_post = LogPosterior(pb.space, pb.likelihood)
+
+
 def _noise_params(ds, lik):
     """Half-normal noise-sd Params per channel (module doc: scale)."""
     sens = {s.name: s for s in ds.sensors}
@@ -279,6 +338,16 @@ def _noise_params(ds, lik):
 def describe_series(pb) -> dict:
     """JSON-able problem description (summary.json ``problem``) of a series problem."""
     lik = pb.inner
+    if pb.likelihood_name == "restoring-force":
+        return {"dataset": pb.dataset.name, "rig_kind": pb.dataset.rig.kind,
+                "likelihood": pb.likelihood_name, "prediction": pb.predictor.method,
+                "levels_rms_n": [float(r.rf.level_rms_n) for r in lik.runs],
+                "band_hz": {r.label: [float(b) for b in r.rf.band_hz] for r in lik.runs},
+                "runs": [r.label for r in lik.runs], "skipped_runs": dict(lik.skipped),
+                "observations": list(lik.obs_names), "n_observations": int(lik.n_obs),
+                "options": {k: (list(v) if isinstance(v, tuple) else v)
+                            for k, v in pb.options.items()},
+                "model": pb.spec.describe(), "rig": {}}
     d = {"dataset": pb.dataset.name, "rig_kind": pb.dataset.rig.kind,
          "likelihood": pb.likelihood_name, "prediction": pb.predictor.method,
          "levels_rms_n": [float(r.level_rms_n) for r in lik.runs],

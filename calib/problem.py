@@ -6,8 +6,11 @@ the :class:`LogPosterior`. Likelihoods (:data:`LIKELIHOODS`): ``"modal-table"`` 
 per level from the data set's modal table), ``"spectral"`` (measured H1 FRFs of the random
 runs, :class:`calib.likelihood.spectral.SpectralLikelihood`) and ``"time-domain"``
 (measured response records, :class:`calib.likelihood.timedomain.TimeDomainLikelihood`,
-whose noise sds ``sigma_<channel>`` become free parameters); the last two need time-series
-(random) runs (:func:`default_likelihood`, :func:`likelihood_options`; calib/_series.py
+whose noise sds ``sigma_<channel>`` become free parameters); these two need time-series
+(random) runs; ``"restoring-force"`` (the isolator force reconstructed from the data
+against the model's along the measured motion, :class:`calib.likelihood.restoring_force.
+RestoringForceLikelihood`: s.d.o.f. random runs, every run of a component test, the
+default there) (:func:`default_likelihood`, :func:`likelihood_options`; calib/_series.py
 builds them). :func:`calibrate` runs, in order:
 
 1. MAP by multi-start optimisation (``calib.sampling.find_map``);
@@ -65,7 +68,7 @@ __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS"
            "load_dataset", "parameter_summary", "add_derived", "default_likelihood",
            "likelihood_options"]
 
-LIKELIHOODS = ("modal-table", "spectral", "time-domain")
+LIKELIHOODS = ("modal-table", "spectral", "time-domain", "restoring-force")
 
 
 def load_dataset(dataset) -> Dataset:
@@ -239,9 +242,12 @@ def _pivot_transform(pb):
 
 
 def default_likelihood(dataset) -> str:
-    """The CLI's default likelihood: ``"spectral"`` when the data set has time-series
-    (random) runs, else ``"modal-table"`` (table-only data)."""
+    """The CLI's default likelihood: ``"restoring-force"`` for a component test (the
+    isolator force and displacement are measured: no rig model), else ``"spectral"`` when
+    the data set has time-series (random) runs, else ``"modal-table"`` (table-only data)."""
     ds = load_dataset(dataset)
+    if ds.rig.kind == "component":
+        return "restoring-force"
     return "spectral" if any(r.excitation == "random" for r in ds.runs) else "modal-table"
 
 

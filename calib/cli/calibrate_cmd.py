@@ -1,13 +1,15 @@
 """``isocal calibrate``: posterior of a model's free parameters from a data set.
 
 ``isocal calibrate DATASET --model SPEC --out DIR [--likelihood {modal-table,spectral,
-time-domain}] [--frf-method {linearized,simulated}] [--band-hz LO HI] [--bin-stride N]
-[--oversample N] [--decimate N] [--block-s S] [--map-starts N] [--seed N] [--walkers N]
-[--ensembles N] [--max-steps N] [--steps N] [--no-report] [--quiet]``
+time-domain,restoring-force}] [--frf-method {linearized,simulated}] [--band-hz LO HI]
+[--bin-stride N] [--oversample N] [--decimate N] [--block-s S] [--map-starts N] [--seed N]
+[--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--no-report] [--quiet]``
 
-* --likelihood: default ``spectral`` when the data set has time-series (random) runs, else
-  ``modal-table`` (table-only data; the other two then exit 1 naming the data set).
-  ``time-domain`` adds the noise sds ``sigma_<channel>`` as free parameters. The
+* --likelihood: default ``restoring-force`` for a component test (the isolator force
+  against the model's along the measured displacement), else ``spectral`` when the data
+  set has time-series (random) runs, else ``modal-table`` (table-only data; spectral and
+  time-domain then exit 1 naming the data set). ``time-domain`` adds the noise sds
+  ``sigma_<channel>`` as free parameters. The
   likelihood flags override the spec's ``[likelihood]`` table (docs/model-spec.md).
 
 * DATASET: a data-set directory, its dataset.toml, or a bundled name (sdof-isolator-1...).
@@ -39,15 +41,19 @@ def register(sub) -> None:
                    help="built-in model (linear, paper) or model-spec TOML file")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--likelihood", default=None,
-                   choices=["modal-table", "spectral", "time-domain"],
+                   choices=["modal-table", "spectral", "time-domain", "restoring-force"],
                    help="likelihood: modal-table (f_n, zeta per level), spectral (H1 FRFs "
-                   "of the random runs) or time-domain (response records); default "
-                   "spectral when the data set has random runs, else modal-table")
+                   "of the random runs), time-domain (response records) or "
+                   "restoring-force (the isolator force along the measured motion: "
+                   "s.d.o.f. random runs, component tests); default restoring-force for "
+                   "a component test, spectral when the data set has random runs, else "
+                   "modal-table")
     p.add_argument("--frf-method", choices=["linearized", "simulated"], default=None,
                    help="spectral, non-linear isolator: model FRF by equivalent "
                    "linearisation (default) or by time simulation with the measured force")
     p.add_argument("--band-hz", type=float, nargs=2, default=None, metavar=("LO", "HI"),
-                   help="spectral: analysis band in Hz (default 5 100)")
+                   help="spectral: analysis band in Hz (default 5 100); restoring-force: "
+                   "the band of every run (default automatic)")
     p.add_argument("--bin-stride", type=int, default=None, metavar="N",
                    help="spectral: keep every N-th FRF bin (default 2)")
     p.add_argument("--oversample", type=int, default=None, metavar="N",

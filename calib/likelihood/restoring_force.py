@@ -456,6 +456,19 @@ class RestoringForceLikelihood(Likelihood):
             out[n] = z
         return out
 
+    def model_force(self, theta_full):
+        """``({G_<run>: (N, n_bins) complex}, ok (N,))``: the model force's tapered DFT at
+        the likelihood's bins (what the data's R_k are compared with; NaN rows invalid)
+        -- with :meth:`noise_variance` the Gaussian mean / variance pair of the Fisher
+        identifiability analysis."""
+        res, ok = self._evaluate(theta_full)
+        out = {}
+        for n, (Gm, _, _) in zip(self._names, res, strict=True):
+            G = np.array(Gm, dtype=complex)
+            G[~ok] = np.nan
+            out[n] = G
+        return out, ok
+
     def predict(self, theta_full, rng=None):
         """``{G_<run>: (N, n_blocks)}`` block PSD of the model force (rng None) or of a
         replicated measured force, model + CN(0, S_k) noise (N^2/Hz); NaN rows invalid."""

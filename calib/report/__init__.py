@@ -168,14 +168,19 @@ def _resid(idata):
 
 def figures(idata) -> dict[str, str]:
     """Base64 PNGs {trace, pair, ppc, residuals} (modal table), {trace, pair, frf,
-    residuals} (spectral) or {trace, pair, timeseries, residuals} (time-domain)."""
+    residuals} (spectral), {trace, pair, timeseries, residuals} (time-domain) or {trace,
+    pair, psd, residuals} (restoring force)."""
     from .series import (
+        force_psd_figure,
         frf_figure,
         likelihood_kind,
         series_residuals_figure,
         timeseries_figure,
     )
     kind = likelihood_kind(idata)
+    if kind == "restoring-force":
+        return {"trace": _trace(idata), "pair": _pair(idata), "psd": force_psd_figure(idata),
+                "residuals": series_residuals_figure(idata)}
     if kind == "spectral":
         return {"trace": _trace(idata), "pair": _pair(idata), "frf": frf_figure(idata),
                 "residuals": series_residuals_figure(idata)}
@@ -215,9 +220,12 @@ def write_report(idata, summary: dict, problem, path) -> Path:
     irows = [[n, _g(idf["relative_sd"][n]), _g(idf["info_ratio"][n])]
              for n in idf["parameters"]]
     fixed = ", ".join(f"{k} = {v:g}" for k, v in summary["fixed"].items()) or "none"
-    rig = ", ".join(f"{k} = {v}" for k, v in pb["rig"].items())
+    rig = ", ".join(f"{k} = {v}" for k, v in pb["rig"].items()) or "not used"
     img = "<img src='data:image/png;base64,{}' style='max-width:100%'>".format
-    if "frf" in figs:
+    if "psd" in figs:
+        ppc = (f"<h2 id='force-psd'>Posterior predictive isolator force spectra per run vs "
+               f"measured</h2>{img(figs['psd'])}")
+    elif "frf" in figs:
         ppc = (f"<h2 id='frf'>Posterior predictive FRFs per level vs measured H1</h2>"
                f"{img(figs['frf'])}")
     elif "timeseries" in figs:
@@ -228,7 +236,7 @@ def write_report(idata, summary: dict, problem, path) -> Path:
         mfig, why = modal_vs_level_figure(idata, problem)
         ppc += ("<h2 id='modes-vs-level'>f_n and zeta against level</h2>" +
                 (img(mfig) if mfig else f"<p>not available: {html.escape(why)}</p>"))
-    else:
+    elif "ppc" in figs:
         ppc = f"<h2>Posterior predictive vs measurements</h2>{img(figs['ppc'])}"
     doc = f"""<!DOCTYPE html><html><head><meta charset="utf-8">
 <title>isocal calibration: {html.escape(pb['dataset'])}</title>

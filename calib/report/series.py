@@ -20,14 +20,17 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["likelihood_kind", "frf_figure", "timeseries_figure", "series_residuals_figure",
-           "modal_vs_level_figure"]
+           "modal_vs_level_figure", "force_psd_figure"]
 
 
 def likelihood_kind(idata) -> str:
-    """``"modal-table"``, ``"spectral"`` or ``"time-domain"`` from the observables."""
+    """``"modal-table"``, ``"spectral"``, ``"time-domain"`` or ``"restoring-force"`` from
+    the observables."""
     names = list(idata.observed_data.data_vars)
     if any(n.endswith("_series") for n in names):
         return "time-domain"
+    if names and all(n.startswith("G_") for n in names):
+        return "restoring-force"
     if names and all(n.startswith("H_") for n in names):
         return "spectral"
     return "modal-table"
@@ -95,6 +98,36 @@ def frf_figure(idata) -> str:
     return _png(fig)
 
 
+def force_psd_figure(idata) -> str:
+    """Base64 PNG (restoring force): per run the measured isolator force's block PSD
+    against the posterior predictive (replicated force: model + noise) median and 90 %
+    band, N^2/Hz."""
+    from . import _png
+    plt = _plt()
+    names = [n for n in idata.observed_data.data_vars if n.startswith("G_")]
+    ncol, nrow = _grid(len(names))
+    fig, ax = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.4 * nrow), squeeze=False)
+    for i, n in enumerate(names):
+        a = ax[i // ncol][i % ncol]
+        obs = idata.observed_data[n]
+        f = np.asarray(obs.coords[obs.dims[0]].values, float)
+        pp = _pp(idata, n)
+        lo, md, hi = np.nanquantile(pp, [0.05, 0.5, 0.95], axis=0)
+        a.fill_between(f, lo, hi, color="C0", alpha=0.3, lw=0, label="predictive 90 %")
+        a.plot(f, md, color="C0", lw=1, label="predictive median")
+        a.plot(f, np.asarray(obs.values), ".", ms=2, color="k", label="measured")
+        a.set_xscale("log")
+        a.set_yscale("log")
+        a.set_title(n[2:], fontsize=9)
+        a.set_xlabel("frequency (Hz)")
+        a.set_ylabel("force PSD (N^2/Hz)")
+    for j in range(len(names), nrow * ncol):
+        ax[j // ncol][j % ncol].axis("off")
+    ax[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    return _png(fig)
+
+
 def timeseries_figure(idata, window_s: float = 0.25) -> str:
     """Base64 PNG: measured vs replicated records over the first ``window_s`` seconds."""
     from . import _png
@@ -152,7 +185,7 @@ def series_residuals_figure(idata) -> str:
         else:
             a.plot(x, r, "o-", ms=3, color=f"C{i % 10}", label=n[2:])
     a.axhline(0, color="k", lw=0.5)
-    a.set_xlabel("frequency (Hz)" if kind == "spectral" else "block start (s)")
+    a.set_xlabel("block start (s)" if kind == "time-domain" else "frequency (Hz)")
     a.set_ylabel("standardised residual")
     a.set_title("(observed - predictive median) / predictive sd")
     a.legend(fontsize=7, ncol=3)
