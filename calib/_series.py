@@ -279,9 +279,9 @@ def _build_restoring_force(pb, options) -> None:
     """``likelihood="restoring-force"`` (:class:`calib.likelihood.restoring_force.
     RestoringForceLikelihood`) on the runs the discrepancy loop uses
     (:func:`calib.discrepancy.builder.rf_runs`: the random runs, or every run of a
-    component test without any; runs without a usable band are skipped and listed). The model's rig
-    parameters do not enter (the isolator force is compared directly): a free rig
-    parameter is an error, a fixed m1 of an s.d.o.f. spec is the isolated mass."""
+    component test without any; runs without a usable band are skipped and listed). The
+    model's rig parameters do not enter (the isolator force is compared directly): a
+    free rig parameter is an error, a fixed m1 of an s.d.o.f. spec is the isolated mass."""
     from .discrepancy.builder import LikelihoodBuilder
     from .likelihood.restoring_force import RestoringForceLikelihood
     ds, spec = pb.dataset, pb.spec

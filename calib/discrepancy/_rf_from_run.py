@@ -223,9 +223,9 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
         band = component_band(fs, None if isinstance(band_hz, str) else band_hz)
         dx = cs.dx
         if denoise_displacement and cs.noise_dx:
-            from calib.likelihood._rf_motion import denoise, motion_gain
+            from calib.likelihood._rf_motion import motion_estimate
 
-            dx = denoise(cs.dx, motion_gain(cs.dx, fs, cs.noise_dx))
+            dx, _ = motion_estimate(cs.dx, fs, cs.noise_dx)
         return component_restoring_force(
             cs.G, dx, fs, band_hz=band,
             edge_s=component_edge_s(run, band) if edge_s is None else edge_s,

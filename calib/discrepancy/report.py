@@ -129,9 +129,8 @@ def verdict(diagnosis) -> str:
         return (f"nothing significant, but {best['effect']} (ranked first) brings the "
                 f"error {err:.3g} to the noise level ({best['error_after']:.3g}); its "
                 f"evidence, delta ELPD {best.get('delta_elpd', float('nan')):.4g} +- "
-                f"{best.get('delta_elpd_se', float('nan')):.3g}, did not pass the rule "
-                "(few dominant terms make the se large): consider it, with its fitted "
-                "parameters")
+                f"{best.get('delta_elpd_se', float('nan')):.3g}, did not pass the "
+                "significance rule: consider it, with its fitted parameters")
     if err is not None and err > NOISE_LEVEL_ERROR:
         return (f"nothing significant, but the error {err:.3g} is above the noise level "
                 f"({NOISE_LEVEL_ERROR:g}): a misfit no candidate explains -- an effect "

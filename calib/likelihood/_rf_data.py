@@ -26,7 +26,7 @@ from calib.discrepancy.restoring_force import (
 )
 from sim.errors import DatasetFormatError, ParameterError
 
-from ._rf_motion import denoise, motion_gain, passed_noise_fraction
+from ._rf_motion import motion_estimate, passed_noise_fraction
 
 __all__ = ["RFRun", "rf_runs_from_dataset"]
 
@@ -315,8 +315,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                 cband = component_band(r.sample_rate_hz, band)
                 dx, gain = cs.dx, None
                 if denoise_displacement and sx > 0.0:
-                    gain = motion_gain(cs.dx, r.sample_rate_hz, sx)
-                    dx = denoise(cs.dx, gain)
+                    dx, gain = motion_estimate(cs.dx, r.sample_rate_hz, sx)
                 rf = component_restoring_force(
                     cs.G, dx, r.sample_rate_hz, band_hz=cband, noise_force=sf,
                     noise_displacement=sx,

@@ -42,7 +42,7 @@ import numpy as np
 from scipy import fft as sfft
 from scipy import signal
 
-__all__ = ["denoise", "motion_gain", "passed_noise_fraction"]
+__all__ = ["denoise", "motion_estimate", "motion_gain", "passed_noise_fraction"]
 
 # standard errors of the Welch estimate by which it must exceed the noise level
 _WELCH_Z = 5.0
@@ -88,6 +88,13 @@ def denoise(x, beta) -> np.ndarray:
     """The Wiener estimate irfft(beta rfft(x)) of the motion in record x (n,)."""
     x = np.asarray(x, dtype=float)
     return sfft.irfft(beta * sfft.rfft(x), x.size)
+
+
+def motion_estimate(x, fs_hz: float, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """(the motion estimate of record x, its Wiener gain): :func:`denoise` with
+    :func:`motion_gain`."""
+    beta = motion_gain(x, fs_hz, sigma)
+    return denoise(x, beta), beta
 
 
 def passed_noise_fraction(beta, n: int, i0: int, i1: int, w, bins) -> np.ndarray:
