@@ -1,13 +1,15 @@
 """The discrepancy loop end to end on virtual-rig data with a hidden effect (reduced
-version of studies/hidden_effect_matrix.py): the hidden effect ranks first and is
-selected, its parameter is recovered and the error falls to the noise level; with no
-hidden effect nothing is selected; ``isocal diagnose`` writes diagnosis.json/report.html.
-The s.d.o.f. default is the restoring-force likelihood; cubic damping is also checked with
-the spectral one; asymmetric quadratic stiffness and Bouc-Wen (nearly invisible in H1) are
-detected by the default.
+version of studies/hidden_effect_matrix.py, each effect of its table once): the hidden
+effect ranks first and is selected, its parameter is recovered and the error falls to the
+noise level; with no hidden effect nothing is selected; ``isocal diagnose`` writes
+diagnosis.json/report.html. The s.d.o.f. default is the restoring-force likelihood; cubic
+damping is also checked with the spectral one; asymmetric quadratic stiffness and Bouc-Wen
+(nearly invisible in H1) are detected by the default; clamp compliance, a boundary effect
+of the m.d.o.f. rig, by the spectral likelihood (that rig's default).
 """
 
 import argparse
+import dataclasses
 import json
 
 import numpy as np
@@ -15,7 +17,7 @@ import pytest
 from _virtual import loop_dataset as _dataset
 
 from calib.cli import diagnose_cmd
-from calib.discrepancy.loop import diagnose
+from calib.discrepancy.loop import diagnose, strip_model_error
 
 CANDS = ["cubic_damping", "maxwell"]
 #: a cheap configuration: small draws, no SINDy; spectral: resonance band only,
@@ -96,3 +98,42 @@ def test_cli_writes_stable_json_and_html(tmp_path):
     assert np.isfinite(doc["iterations"][0]["error"])
     page = (out / "report.html").read_text()
     assert "<svg" in page and "http" not in page.replace("http://www.w3.org/2000/svg", "")
+
+
+@pytest.mark.parametrize("name, cands, key, rel", [
+    # dry friction: damping falls, stiffness rises with amplitude
+    ("coulomb_friction", ["coulomb_friction", "cubic_damping", "maxwell"], "F_c", 0.3),
+    # frequency-dependent stiffness: k_m is identified only through its corner, loosely
+    ("maxwell", ["maxwell", "coulomb_friction", "cubic_damping"], "k_m", 0.5),
+])
+def test_hidden_friction_and_maxwell_detected(tmp_path, name, cands, key, rel):
+    # the plans' five levels (friction's evidence sits at the low ones)
+    ds, truth = _dataset(tmp_path, name, 31, levels=(0.1, 0.3, 0.6, 1.0, 2.0))
+    d = diagnose(ds, "linear", candidates=cands, max_iterations=1, seed=0, **FAST)
+    first = d.candidates[0]
+    assert first.effect == name, [(c.effect, c.delta_elpd) for c in d.candidates]
+    assert d.selected == [name]
+    # the Maxwell branch is sized to move f_n by 0.5 %: the baseline's error over all
+    # bins is near the noise level already (~1.1), so only its fall is asserted
+    assert first.error_after <= 1.2 and first.error_after < first.error_before
+    assert first.params[key] == pytest.approx(truth[key], rel=rel)
+
+
+def test_hidden_clamp_compliance_detected_on_the_mdof_rig(tmp_path):
+    # a boundary effect: the m.d.o.f. default is the spectral likelihood, where the
+    # clamps' rotational springs move the beam modes, not the isolator force; the bare
+    # beam's damping ratio is a known input of the rig (the plan's 0.02), and the levels
+    # are the plan's (up to 0.8 N)
+    ds, truth = _dataset(tmp_path, "clamp_compliance", 31, levels=(0.1, 0.3, 0.8))
+    model = dataclasses.replace(strip_model_error("linear"),
+                                rig_overrides={"zeta_beam": 0.02})
+    d = diagnose(ds, model, candidates=["clamp_compliance", "cubic_damping", "maxwell"],
+                 max_iterations=1, seed=0, band_hz=(5.0, 380.0), **FAST)
+    assert d.settings["likelihood"] == "spectral"
+    first = d.candidates[0]
+    assert first.effect == "clamp_compliance", [(c.effect, c.delta_elpd)
+                                                for c in d.candidates]
+    assert d.selected == ["clamp_compliance"]
+    assert first.error_after <= 1.2 < first.error_before
+    # k_r (N m/rad) within a factor 2: it shifts the beam modes by a few percent only
+    assert truth["k_r"] / 2 < first.params["k_r"] < truth["k_r"] * 2
