@@ -101,7 +101,7 @@ def test_cli_writes_stable_json_and_html(tmp_path):
 
 
 @pytest.mark.parametrize("name, cands, key, rel", [
-    # dry friction: damping falls, stiffness rises with amplitude
+    # dry friction: the equivalent damping falls with amplitude (zeta 5.6 % -> 3.2 %)
     ("coulomb_friction", ["coulomb_friction", "cubic_damping", "maxwell"], "F_c", 0.3),
     # frequency-dependent stiffness: k_m is identified only through its corner, loosely
     ("maxwell", ["maxwell", "coulomb_friction", "cubic_damping"], "k_m", 0.5),
