@@ -304,7 +304,7 @@ def _build_restoring_force(pb, options) -> None:
     # the loop's run selection (rf_runs; runs without a usable band are skipped, listed)
     b = LikelihoodBuilder(ds, "restoring-force", **m1, **opts)
     inner = RestoringForceLikelihood.from_dataset(ds, spec.isolator,
-                                                  runs=b._random_runs(None), **m1, **opts)
+                                                  runs=b.run_indices(None), **m1, **opts)
     inner.skipped = dict(b.skipped)
     pb.rig = None
     pb.inner = inner

@@ -263,7 +263,7 @@ class LikelihoodBuilder:
 
     def record_seconds(self) -> list:
         """Record length (s) of every random run the likelihoods use."""
-        return [self.dataset.runs[i].duration_s for i in self._random_runs(None)]
+        return [self.dataset.runs[i].duration_s for i in self.run_indices(None)]
 
     def level_split(self):
         """(train, test) level index sets: every other level ascending (lowest and highest
@@ -335,7 +335,7 @@ class LikelihoodBuilder:
                                  "restoring-force")
         return keep
 
-    def _random_runs(self, levels):
+    def run_indices(self, levels):
         """Indices of the runs the likelihood uses on the level indices given (None: every
         level): spectral, the random runs; restoring-force, the runs it can use
         (:meth:`_rf_usable`: random runs, or every run of a data set without any)."""
@@ -353,7 +353,7 @@ class LikelihoodBuilder:
         per run (:func:`calib.discrepancy.ranking.significant`)."""
         if self.kind == "modal-table":
             return False
-        idx = self._random_runs(None)
+        idx = self.run_indices(None)
         return bool(idx) and all(self.dataset.runs[i].excitation == "sine" for i in idx)
 
     def drive_range_hz(self):
@@ -363,7 +363,7 @@ class LikelihoodBuilder:
         if self.kind == "modal-table":
             return None
         from ._rf_from_run import drive_range_hz
-        spans = [drive_range_hz(self.dataset.runs[i]) for i in self._random_runs(None)]
+        spans = [drive_range_hz(self.dataset.runs[i]) for i in self.run_indices(None)]
         if not spans or any(s is None for s in spans):
             return None
         return (min(s[0] for s in spans), max(s[1] for s in spans))
@@ -379,7 +379,7 @@ class LikelihoodBuilder:
                                  "restoring-force likelihood (set gamma_ref_m = \"none\")",
                                  spec.gamma_ref_m)
         lik = RestoringForceLikelihood.from_dataset(self.dataset, spec.isolator,
-                                                    runs=self._random_runs(levels),
+                                                    runs=self.run_indices(levels),
                                                     **self.options)
         return lik, spec.space(())
 
