@@ -11,6 +11,9 @@
 * :func:`swept_sine` -- a continuous linear or logarithmic sweep (chirp) with an exact
   instantaneous frequency.
 * :func:`fixed_sine` -- a sine at one frequency (the paper's fixed-sine harmonic tests).
+* :func:`multisine` / :func:`multisine_lines` -- a periodic random-phase multisine on chosen
+  DFT lines of one period (full, odd or random-odd line sets with detection lines; flat
+  or shaped amplitudes), repeated over whole periods (isocal's periodic runs).
 
 Every generator returns an :class:`Excitation`: ``t`` (s, shape (n,)), ``f`` (N, shape
 (n,)), the instantaneous drive frequency ``frequency_hz`` (Hz, shape (n,); NaN for
@@ -36,6 +39,9 @@ __all__ = [
     "stepped_sine",
     "swept_sine",
     "fixed_sine",
+    "MULTISINE_LINE_SETS",
+    "multisine_lines",
+    "multisine",
 ]
 
 
@@ -345,3 +351,130 @@ def swept_sine(
     params = {"start_hz": f_a, "stop_hz": f_b, "rate_hz_per_s": rate, "fs_hz": fs,
               "amplitude_n": amp, "direction": direction, "law": law, "duration_s": T}
     return Excitation("swept-sine", params, t, amp * np.sin(phase), f_inst)
+
+
+#: line sets of :func:`multisine_lines`
+MULTISINE_LINE_SETS = ("full", "odd", "random-odd")
+
+
+def multisine_lines(
+    samples_per_period: int,
+    fs_hz: float,
+    band_hz: tuple[float, float] | None = None,
+    kind: str = "full",
+    *,
+    group: int = 4,
+    rng: np.random.Generator | int | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Excited and detection lines of a multisine period (1-based rfft bins of one period).
+
+    Line k is at k fs / N Hz (N = samples_per_period); the candidates are the lines with
+    1 <= k < N / 2 (no DC, no Nyquist line) inside ``band_hz`` (inclusive). ``kind``:
+
+    * "full": every candidate line is excited; no detection line.
+    * "odd": the odd lines are excited; the even lines are detection lines (even
+      non-linearities put power there, odd ones do not: Pintelon & Schoukens 2012).
+    * "random-odd": the odd lines, minus one line chosen at random (``rng``) from each
+      block of ``group`` consecutive odd lines; the even lines and the omitted odd lines
+      are detection lines (the omitted odd lines see odd non-linear distortion).
+
+    Returns:
+        (excited, detection): increasing int arrays of line numbers.
+    """
+    N = samples_per_period
+    if isinstance(N, bool) or not isinstance(N, int | np.integer) or N < 4:
+        raise ParameterError("samples_per_period", "an integer >= 4", N)
+    fs = as_param("fs_hz", fs_hz, unit="Hz")
+    if kind not in MULTISINE_LINE_SETS:
+        raise ParameterError("kind", "one of " + ", ".join(MULTISINE_LINE_SETS), kind)
+    lo, hi = (0.0, fs / 2.0) if band_hz is None else (float(b) for b in band_hz)
+    if not 0.0 <= lo < hi <= fs / 2.0:
+        raise ParameterError("band_hz", f"0 <= f_lo < f_hi <= fs_hz/2 = {fs / 2} Hz", band_hz)
+    k = np.arange(1, (N - 1) // 2 + 1)
+    f = k * fs / N
+    k = k[(f >= lo) & (f <= hi)]
+    if k.size == 0:
+        raise ParameterError("band_hz", f"a band holding at least one line (spacing "
+                             f"{fs / N} Hz)", band_hz)
+    if kind == "full":
+        return k, k[:0]
+    odd, even = k[k % 2 == 1], k[k % 2 == 0]
+    if kind == "odd":
+        if odd.size == 0:
+            raise ParameterError("band_hz", "a band holding at least one odd line", band_hz)
+        return odd, even
+    if isinstance(group, bool) or not isinstance(group, int) or group < 2:
+        raise ParameterError("group", "an integer >= 2 (odd lines per block)", group)
+    g = _rng(rng)
+    drop = np.zeros(odd.size, dtype=bool)
+    for b in range(0, odd.size - group + 1, group):  # an incomplete last block keeps all
+        drop[b + int(g.integers(group))] = True
+    if not (~drop).any():
+        raise ParameterError("band_hz", "a band holding more odd lines than one block", band_hz)
+    return odd[~drop], np.sort(np.concatenate([even, odd[drop]]))
+
+
+def multisine(
+    samples_per_period: int,
+    fs_hz: float,
+    level_rms_n: float,
+    lines,
+    periods: int = 1,
+    rng: np.random.Generator | int | None = None,
+    *,
+    amplitudes=None,
+) -> Excitation:
+    """Random-phase multisine: one period of N samples on ``lines``, repeated ``periods``.
+
+    f(t) = sum_k A_k cos(2 pi k fs t / N + phi_k), phi_k uniform on [0, 2 pi) (seeded),
+    scaled to r.m.s. = ``level_rms_n`` exactly. Every line falls on a DFT bin of each
+    period: a steady-state response has no leakage over any whole number of periods.
+
+    Args:
+        samples_per_period: N (>= 4).
+        fs_hz: sample rate (Hz).
+        level_rms_n: r.m.s. force (N), > 0.
+        lines: excited lines, 1-based rfft bins of one period, 1 <= k < N/2, unique
+            (e.g. from :func:`multisine_lines`).
+        periods: P >= 1 repetitions; n = P N samples.
+        rng: seed or Generator of the phases.
+        amplitudes: None (flat amplitude spectrum), an array of relative A_k (>= 0, one
+            per line) or a callable A(frequency_hz) (shaped spectrum).
+
+    Returns:
+        Excitation of kind "multisine"; ``parameters`` hold samples_per_period, periods,
+        excited_lines (list of int), fs_hz, level_rms_n, duration_s.
+    """
+    N = samples_per_period
+    if isinstance(N, bool) or not isinstance(N, int | np.integer) or N < 4:
+        raise ParameterError("samples_per_period", "an integer >= 4", N)
+    N = int(N)
+    if isinstance(periods, bool) or not isinstance(periods, int | np.integer) or periods < 1:
+        raise ParameterError("periods", "an integer >= 1", periods)
+    fs = as_param("fs_hz", fs_hz, unit="Hz")
+    level = as_param("level_rms_n", level_rms_n, unit="N")
+    k = np.asarray(lines)
+    if k.ndim != 1 or k.size == 0 or k.dtype.kind not in "iu":
+        raise ParameterError("lines", "a non-empty 1-D array of integer line numbers", lines)
+    if np.any(np.diff(np.sort(k)) == 0) or k.min() < 1 or k.max() > (N - 1) // 2:
+        raise ParameterError("lines", f"unique lines 1 <= k <= {(N - 1) // 2} (below N/2)",
+                             lines)
+    if amplitudes is None:
+        a = np.ones(k.size)
+    elif callable(amplitudes):
+        a = np.asarray(amplitudes(k * fs / N), dtype=float)
+    else:
+        a = np.asarray(amplitudes, dtype=float)
+    if a.shape != k.shape or not np.all(np.isfinite(a)) or np.any(a < 0) or not a.any():
+        raise ParameterError("amplitudes", f"{k.size} finite amplitudes >= 0, not all zero",
+                             amplitudes if not callable(amplitudes) else "callable output")
+    phi = 2.0 * np.pi * _rng(rng).random(k.size)
+    spec = np.zeros(N // 2 + 1, dtype=complex)
+    spec[k] = a * np.exp(1j * phi)
+    one = np.fft.irfft(spec, N)
+    one *= level / np.sqrt(np.mean(one**2))
+    f = np.tile(one, int(periods))
+    params = {"samples_per_period": N, "periods": int(periods), "fs_hz": fs,
+              "level_rms_n": level, "excited_lines": [int(x) for x in np.sort(k)],
+              "duration_s": f.size / fs, "amplitudes": "flat" if amplitudes is None else "shaped"}
+    return Excitation("multisine", params, np.arange(f.size) / fs, f, np.full(f.size, np.nan))

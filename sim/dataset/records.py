@@ -22,11 +22,13 @@ import numpy as np
 
 from ..errors import DatasetFormatError
 from . import _checks as ck
+from . import _periodic
 
 __all__ = ["EXCITATIONS", "T_TOLERANCE", "Run", "StaticTest", "ModalTable"]
 
 #: Allowed ``excitation`` values of a run.
-EXCITATIONS = ("random", "sweep-up", "sweep-down", "sine")
+#: ``multisine`` is the isocal extension (periodic runs, :mod:`sim.dataset._periodic`).
+EXCITATIONS = ("random", "sweep-up", "sweep-down", "sine", "multisine")
 
 #: A ``t`` column is accepted when every sample lies within T_TOLERANCE / sample_rate_hz
 #: of t[0] + k / sample_rate_hz (1 % of a sample interval: catches a dropped sample, a
@@ -59,6 +61,10 @@ class Run:
         start_hz, stop_hz: sweep limits (Hz); sweeps only.
         rate_hz_per_s: continuous sweep rate (Hz/s, > 0; direction from ``excitation``).
         step_hz, dwell_s: stepped sweep: step (Hz, > 0) and dwell per step (s).
+        periods, samples_per_period, excited_lines, transient_periods: multisine runs only
+            (isocal extension): the record is ``periods`` x ``samples_per_period``
+            samples; ``excited_lines`` (tuple of int) are the excited 1-based rfft bins of
+            one period; the first ``transient_periods`` (None = 0) are to be discarded.
         extra: columns/arrays of the run file that are not declared sensors, kept as is.
         meta: unknown keys of the ``[[runs]]`` table, kept and written back.
         sensors: the data set's sensors (bound by :class:`Dataset`).
@@ -77,6 +83,10 @@ class Run:
     rate_hz_per_s: float | None = None
     step_hz: float | None = None
     dwell_s: float | None = None
+    periods: int | None = None
+    samples_per_period: int | None = None
+    excited_lines: tuple[int, ...] | None = None
+    transient_periods: int | None = None
     extra: Mapping[str, np.ndarray] = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
     sensors: tuple = field(default=(), repr=False)
@@ -121,6 +131,7 @@ class Run:
             s(self, "t_column", t)
         if not isinstance(self.meta, dict):
             raise DatasetFormatError(ck.TOML, where + "meta", "a table", self.meta)
+        _periodic.check_run(self, where)
 
     def _check_excitation(self, where: str, fs: float) -> None:
         s = object.__setattr__
@@ -141,14 +152,15 @@ class Run:
                                          list(b))
             s(self, "band_hz", (lo, hi))
         exc = self.excitation
-        allowed = {"random": (), "sine": _SINE_KEYS}.get(exc, _SWEEP_KEYS)
+        allowed = {"random": (), "multisine": (), "sine": _SINE_KEYS}.get(exc, _SWEEP_KEYS)
         for k in _SINE_KEYS + _SWEEP_KEYS:
             if getattr(self, k) is not None and k not in allowed:
                 raise DatasetFormatError(ck.TOML, where + k,
                                          f"no '{k}' for a {exc} run (it belongs to "
                                          f"{'sine' if k in _SINE_KEYS else 'sweep'} runs)",
                                          getattr(self, k))
-        for k in {"sine": _SINE_KEYS, "random": ()}.get(exc, ("start_hz", "stop_hz")):
+        for k in {"sine": _SINE_KEYS, "random": (), "multisine": ()}.get(exc, ("start_hz",
+                                                                               "stop_hz")):
             v = getattr(self, k)
             if v is None:
                 raise DatasetFormatError(ck.TOML, where + k, f"this key for a {exc} run")
@@ -239,7 +251,7 @@ class Run:
             return NotImplemented
         scal = ("file", "excitation", "sample_rate_hz", "level_rms_n_declared", "band_hz",
                 "frequency_hz", "start_hz", "stop_hz", "rate_hz_per_s", "step_hz", "dwell_s",
-                "meta")
+                "meta") + _periodic.KEYS
         if any(getattr(self, k) != getattr(other, k) for k in scal):
             return False
         if (self.t_column is None) != (other.t_column is None):

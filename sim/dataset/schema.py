@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, fields
 
 from ..errors import DatasetFormatError
 from . import _checks as ck
+from . import _periodic
 from .records import Run
 
 __all__ = [
@@ -324,7 +325,11 @@ def run_table_split(d: dict, index: int) -> tuple[dict, dict]:
             who = f'runs["{d["file"]}"].' if isinstance(d.get("file"), str) else \
                 f"runs[{index}]."
             raise DatasetFormatError(T, who + k, "this required key")
-    known, meta = _split(d, _RUN_KEYS)
+    keys = _RUN_KEYS + (_periodic.KEYS if d.get("excitation") == "multisine" else ())
+    known, meta = _split(d, keys)
+    if "excited_lines" in known:
+        known["excited_lines"] = _periodic.parse_lines(f'runs["{d["file"]}"].',
+                                                       known["excited_lines"])
     if "level_rms_n" in known:
         known["level_rms_n_declared"] = known.pop("level_rms_n")
     return known, meta
@@ -338,6 +343,10 @@ def run_to_table(run: Run) -> dict:
         v = getattr(run, k)
         if v is not None:
             out[k] = list(v) if isinstance(v, tuple) else v
+    for k in _periodic.KEYS:
+        v = getattr(run, k)
+        if v is not None:
+            out[k] = _periodic.lines_to_toml(v) if k == "excited_lines" else v
     out.update(run.meta)
     return out
 
