@@ -78,7 +78,7 @@ def simulate_motion(plan, run, structure, weights, exc, pre_s: float, fail):
     noisy = [s for s in plan.sensors if s.quantity != "force" and (s.noise_rms or 0) > 0]
     quiet = [s for s in plan.sensors if s.quantity != "force" and not (s.noise_rms or 0) > 0]
     tol = AUTO_TOL
-    rel = REL_TOL if run.excitation == "random" else REL_TOL_FIR
+    rel = REL_TOL if run.excitation in ("random", "multisine") else REL_TOL_FIR
     r = AUTO_START
     a = _at(plan, run, structure, weights, exc, pre_s, r, fail)
     b = _at(plan, run, structure, weights, exc, pre_s, 2 * r, fail)
@@ -117,7 +117,7 @@ def _richardson(a: Motion, b: Motion) -> dict:
 def _at(plan, run, structure, weights, exc, pre_s, r, fail) -> Motion:
     so = plan.simulation
     fs = run.sample_rate_hz
-    half = 0 if run.excitation == "random" else acquire.fir_half_length(r)
+    half = 0 if run.excitation in ("random", "multisine") else acquire.fir_half_length(r)
     n_pre = int(round(pre_s * r * fs)) + half
     wf = fine_waveform(exc, run, r, n_pre, 2 * half)
     need = {o for _, o in weights.values()}

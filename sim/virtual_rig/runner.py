@@ -177,7 +177,7 @@ def _preroll(plan, run, modes) -> float:
         return run.preroll_s
     if plan.simulation.preroll_s is not None:
         return plan.simulation.preroll_s
-    if modes is None or run.excitation not in ("random", "sine"):
+    if modes is None or run.excitation not in ("random", "sine", "multisine"):
         return 0.0
     rates = [s for s in modes["decay_rates_per_s"] if s > 0]
     t = math.log(1e6) / min(rates) if rates else _PREROLL_MAX_S
@@ -278,9 +278,10 @@ def _dataset_run(run, exc, kind, data) -> Run:
             kw["rate_hz_per_s"] = run.rate_hz_per_s
             meta["law"] = run.law
     if kind == "component":
-        meta["level_rms_m" if run.excitation == "random" else "amplitude_m"] = run.level
+        meta["level_rms_m" if run.excitation in ("random", "multisine") else "amplitude_m"] = \
+            run.level
     else:
-        if run.excitation == "random":
+        if run.excitation in ("random", "multisine"):
             kw["level_rms_n_declared"] = run.level
         else:
             kw["level_rms_n_declared"] = run.level / math.sqrt(2.0)
@@ -288,6 +289,12 @@ def _dataset_run(run, exc, kind, data) -> Run:
     if run.excitation == "random":
         meta["amplitudes"] = run.amplitudes
         meta["periods"] = run.periods
+    if run.excitation == "multisine":
+        p = exc.parameters
+        kw.update(periods=run.periods, samples_per_period=run.samples_per_period,
+                  excited_lines=tuple(p["excited_lines"]),
+                  transient_periods=run.transient_periods)
+        meta["line_set"] = run.lines
     return Run(file=run.file, excitation=run.excitation, sample_rate_hz=run.sample_rate_hz,
                data=data, meta=meta, **kw)
 

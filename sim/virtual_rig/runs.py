@@ -13,7 +13,7 @@ from ._checks import _err, _int, _need, _num, _only, _table
 
 __all__ = ["EXCITATION_TYPES", "PASSBAND_FRACTION", "RunPlan", "parse_runs"]
 
-EXCITATION_TYPES = ("random", "sweep-up", "sweep-down", "sine")
+EXCITATION_TYPES = ("random", "sweep-up", "sweep-down", "sine", "multisine")
 #: sine and sweep drive frequencies must lie in the flat pass band of the virtual
 #: anti-alias filter, 0 .. PASSBAND_FRACTION * sample_rate_hz / 2 (see runner)
 PASSBAND_FRACTION = 0.8
@@ -23,6 +23,8 @@ _RUN_COMMON = ("file", "type", "excitation", "level", "levels", "sample_rate_hz"
 _RUN_KEYS = {
     "random": ("duration_s", "band_hz", "amplitudes", "periods"),
     "sine": ("duration_s", "frequency_hz"),
+    "multisine": ("periods", "samples_per_period", "band_hz", "lines", "group",
+                  "transient_periods"),
     "sweep": ("start_hz", "stop_hz", "rate_hz_per_s", "law", "step_hz", "dwell_s",
               "settle_s"),
 }
@@ -36,7 +38,10 @@ class RunPlan:
     a ``component`` rig the imposed displacement's r.m.s. / peak (m). ``source`` is the
     1-based position of the ``[[runs]]`` entry it came from. ``periods`` (random): the
     record is ``periods`` repetitions of one random period (periodic "pseudo-random"
-    excitation; 1 = one period over the whole record).
+    excitation; 1 = one period over the whole record). multisine: ``periods`` x
+    ``samples_per_period`` samples (``duration_s`` derived), a flat random-phase multisine
+    on the ``lines`` set ("full", "odd", "random-odd" with blocks of ``group`` odd lines)
+    of ``band_hz``; ``transient_periods`` is written to the data set (to discard).
     """
 
     file: str
@@ -56,6 +61,10 @@ class RunPlan:
     step_hz: float | None = None
     dwell_s: float | None = None
     settle_s: float | None = None
+    samples_per_period: int | None = None
+    lines: str = "full"
+    group: int = 4
+    transient_periods: int = 0
     seed: int | None = None
     preroll_s: float | None = None
 
@@ -114,7 +123,19 @@ def _run(f, i, d, kind, fmt, n_before):
         if kw["duration_s"] * fs < 16:
             raise _err(f, w + "duration_s", "a record of at least 16 samples",
                        kw["duration_s"])
-    if family == "random":
+    if family == "multisine":
+        per = _int(f, w + "periods", _need(f, w, d, "periods"), 2)
+        spp = _int(f, w + "samples_per_period", _need(f, w, d, "samples_per_period"), 16)
+        tr = _int(f, w + "transient_periods", d.get("transient_periods", 0), 0)
+        if per - tr < 2:
+            raise _err(f, w + "transient_periods", f"at most periods - 2 = {per - 2} (two "
+                       "steady periods are needed for a noise estimate)", tr)
+        lines = d.get("lines", "full")
+        if lines not in ("full", "odd", "random-odd"):
+            raise _err(f, w + "lines", '"full", "odd" or "random-odd"', lines)
+        kw.update(periods=per, samples_per_period=spp, transient_periods=tr, lines=lines,
+                  duration_s=per * spp / fs, group=_int(f, w + "group", d.get("group", 4), 2))
+    if family in ("random", "multisine"):
         band = d.get("band_hz", [0.0, nyq])
         if not isinstance(band, list) or len(band) != 2:
             raise _err(f, w + "band_hz", "[low, high] in Hz", band)
@@ -126,6 +147,7 @@ def _run(f, i, d, kind, fmt, n_before):
             raise _err(f, w + "sample_rate_hz", f"at least twice the band's upper edge "
                        f"band_hz[1] = {hi} Hz (Nyquist), i.e. >= {2 * hi} Hz", fs)
         kw["band_hz"] = (lo, hi)
+    if family == "random":
         amp = d.get("amplitudes", "gaussian")
         if amp not in ("gaussian", "flat"):
             raise _err(f, w + "amplitudes", '"gaussian" or "flat"', amp)
@@ -142,7 +164,7 @@ def _run(f, i, d, kind, fmt, n_before):
         fr = _num(f, w + "frequency_hz", _need(f, w, d, "frequency_hz"), unit="Hz")
         _passband(f, w, "frequency_hz", fr, fs)
         kw["frequency_hz"] = fr
-    else:
+    elif family == "sweep":
         a = _num(f, w + "start_hz", _need(f, w, d, "start_hz"), unit="Hz")
         b = _num(f, w + "stop_hz", _need(f, w, d, "stop_hz"), unit="Hz")
         up = exc == "sweep-up"

@@ -12,6 +12,8 @@ its time derivatives u'(t), u''(t) at t_k = k / (r fs), k = -n_pre .. r n + n_po
   at or above fs/2), so its band-limited interpolation is the zero-padded inverse DFT,
   exact; derivatives are spectral; pre- and post-roll repeat the period (the shaker ran
   before acquisition started, as in a real test).
+* multisine: one period of ``sim.excitation.multisine`` (lines from ``multisine_lines``,
+  seeded by the same rng) repeated ``periods`` times: periodic, band-limited, as random.
 * sine: u = A sin(2 pi f0 t), analytic, for every t (pre-roll included).
 * continuous sweep: the generator's phase law (linear or log, ``sim.excitation.swept_sine``)
   for 0 <= t < n / fs, then the final frequency held with continuous phase; u = 0 before
@@ -30,7 +32,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..excitation import Excitation, fixed_sine, random_force, stepped_sine, swept_sine
+from ..excitation import (
+    Excitation,
+    fixed_sine,
+    multisine,
+    multisine_lines,
+    random_force,
+    stepped_sine,
+    swept_sine,
+)
 from .plan import RunPlan
 
 __all__ = ["Waveform", "run_excitation", "fine_waveform"]
@@ -78,6 +88,13 @@ def run_excitation(run: RunPlan, rng) -> Excitation:
         params = dict(one.parameters, duration_s=f.size / fs, periods=run.periods)
         return Excitation("random", params, np.arange(f.size) / fs, f,
                           np.full(f.size, np.nan))
+    if run.excitation == "multisine":
+        g = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        lines, det = multisine_lines(run.samples_per_period, fs, run.band_hz, run.lines,
+                                     group=run.group, rng=g)
+        exc = multisine(run.samples_per_period, fs, A, lines, run.periods, g)
+        exc.parameters.update(line_set=run.lines, detection_lines=[int(k) for k in det])
+        return exc
     if run.excitation == "sine":
         return fixed_sine(run.frequency_hz, run.duration_s, fs, A)
     direction = "up" if run.excitation == "sweep-up" else "down"
@@ -95,7 +112,7 @@ def fine_waveform(exc: Excitation, run: RunPlan, r: int, n_pre: int, n_post: int
     k = np.arange(-n_pre, r * n + n_post)
     t = k / (r * fs)
     A = run.level
-    if run.excitation == "random":
+    if run.excitation in ("random", "multisine"):
         F = np.fft.rfft(exc.f)
         nf = r * n
         Fp = np.zeros(nf // 2 + 1, dtype=complex)

@@ -7,7 +7,7 @@ non-linearities after a linear filter (exact parity of the distortion lines).
 
 import numpy as np
 import pytest
-from scipy import signal
+from scipy import signal, stats
 
 from sim.errors import ParameterError
 from sim.excitation import multisine, multisine_lines
@@ -60,9 +60,11 @@ def test_bla_equals_the_exact_frf_within_its_noise_and_transient_is_discarded():
     bla = best_linear_approximation(u, y, N, FS, lines, transient_periods=2)
     _, Gt = signal.freqz(b, a, worN=bla.frequency_hz, fs=FS)
     z = np.abs(bla.G - Gt) ** 2 / bla.variance
-    # |dG|^2 / var is ~ chi2(2)/2: mean 1 over 248 lines (s.e. ~ 0.07), few beyond 5
-    assert np.mean(z) == pytest.approx(1.0, abs=0.25)
-    assert np.mean(z > np.log(100)) < 0.03  # P(chi2_2/2 > ln 100) = 1 %
+    # |dG|^2 / (variance estimated from P = 8 periods) ~ F(2, 2(P - 1)): mean 7/6,
+    # s.e. of the mean over 248 lines ~ 0.08; about 1 % beyond its 99 % point
+    dof = 2 * (bla.periods - 1)
+    assert np.mean(z) == pytest.approx(dof / (dof - 2), abs=0.25)
+    assert np.mean(z > stats.f.ppf(0.99, 2, dof)) < 0.03
     # the noise estimates per channel come back too
     assert period_spectra(u, N, FS, 2).noise_rms == pytest.approx(su, rel=0.1)
     assert period_spectra(y, N, FS, 2).noise_rms == pytest.approx(sy, rel=0.1)
