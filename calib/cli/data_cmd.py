@@ -183,6 +183,12 @@ def summary_lines(ds) -> list[str]:
                 exc.append(f"{k} {_g(getattr(run, k))} {u}")
         if run.band_hz is not None:
             exc.append(f"band {_g(run.band_hz[0])}-{_g(run.band_hz[1])} Hz")
+        if run.excitation == "multisine":
+            k = run.excited_lines
+            df = run.sample_rate_hz / run.samples_per_period
+            exc.append(f"{run.periods} periods of {run.samples_per_period} samples "
+                       f"({run.transient_periods or 0} transient), {len(k)} excited lines "
+                       f"{_g(k[0] * df)}-{_g(k[-1] * df)} Hz")
         lvl = run.level_rms_n
         exc.append("level unknown" if lvl is None else
                    f"level {_g(lvl)} N r.m.s. ({run.level_source})")
