@@ -31,14 +31,14 @@ set (``sim.dataset.rig_from_dataset``).
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
+from sim._toml import read_toml
 from sim.effects import EFFECTS, Element, Isolator, Param, Prior, linear_model, paper_model
-from sim.errors import ParameterError
+from sim.errors import DatasetFormatError, ParameterError
 from sim.rigs import PARAMETER_UNITS
 
 from .likelihood.modal_table import ERROR_PARAMS, RIG_ALIASES, power_law_names
@@ -219,13 +219,14 @@ def builtin_spec(name: str, *, model_error: bool = True, gamma_ref_m: float | No
 def load_model_spec(path) -> ModelSpec:
     """Read and parse a model-spec TOML file (errors name the file and key)."""
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
+    if not path.exists():
         raise ParameterError("--model", "a built-in model name or an existing TOML file",
-                             str(path)) from None
-    except tomllib.TOMLDecodeError as e:
-        raise ParameterError(f"{path}", f"valid TOML ({e})") from None
+                             str(path))
+    try:
+        doc = read_toml(path)
+    except DatasetFormatError as e:  # a folder, not UTF-8, not TOML, a 400-digit integer
+        where = str(path) if e.field is None else _key(str(path), e.field)
+        raise ParameterError(where, e.expected, e.got) from None
     return parse_model_spec(doc, source=str(path))
 
 
@@ -254,11 +255,22 @@ def _prior(src, where, d) -> Prior:
         raise ParameterError(_key(src, where) + ".prior", "one of "
                              + ", ".join(sorted(set(PRIOR_KINDS))), d["prior"])
     try:
-        pr = Prior(kind, tuple(float(a) for a in args))
+        pr = Prior(kind, tuple(_float(src, where + ".args", a) for a in args))
         make_prior(where, pr)
     except ParameterError as e:
         raise ParameterError(_key(src, where), e.expected, e.got) from None
     return pr
+
+
+def _float(src, where, v) -> float:
+    """A TOML number (not a bool, not a string) as a float; a finite one unless "inf"."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ParameterError(_key(src, where), "numbers", v)
+    try:
+        return float(v)
+    except OverflowError:  # an integer beyond the float range
+        raise ParameterError(_key(src, where), "numbers within the float range",
+                             v) from None
 
 
 def _bounds(src, where, d, default):
@@ -267,7 +279,7 @@ def _bounds(src, where, d, default):
         return default
     if not (isinstance(b, list) and len(b) == 2):
         raise ParameterError(_key(src, where) + ".bounds", "[lo, hi]", b)
-    lo, hi = (float(x) for x in b)
+    lo, hi = (_float(src, where + ".bounds", x) for x in b)
     lo, hi = max(lo, default[0]), min(hi, default[1])
     if not lo < hi:
         raise ParameterError(_key(src, where) + ".bounds", f"an interval overlapping the "
@@ -297,7 +309,7 @@ def _effects(src, doc) -> Isolator:
                                  "one of " + ", ".join(EFFECTS), name)
         try:
             e = cls(**cfg)
-        except TypeError as err:
+        except (TypeError, ValueError) as err:
             raise ParameterError(f"{_key(src, 'model')}.effects[{i}] ({name})",
                                  f"valid options ({err})", cfg) from None
         if not isinstance(e, Element):
@@ -364,7 +376,7 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
         where = f"fixed.{n}"
         if isinstance(v, bool) or not isinstance(v, int | float) and v != "inf":
             raise ParameterError(_key(src, where), "a number (SI units) or \"inf\"", v)
-        v = float(v)
+        v = float(v) if v == "inf" else _float(src, where, v)
         if n in iso_params:
             if not iso_params[n].inside(v):
                 raise ParameterError(_key(src, where), f"a value in {iso_params[n].bounds_text()}"
@@ -388,14 +400,20 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     me = doc.get("model_error", {"enabled": True})
     if not isinstance(me, Mapping):
         raise ParameterError(_key(src, "model_error"), "a table {enabled, f_hz, zeta}", me)
-    enabled = bool(me.get("enabled", True))
+    enabled = me.get("enabled", True)
+    if not isinstance(enabled, bool):
+        raise ParameterError(_key(src, "model_error") + ".enabled", "a TOML boolean, true or "
+                             "false (not a string)", enabled)
     if enabled:
         pri = {}
         for k, key in (("f", "f_hz"), ("zeta", "zeta")):
             if key in me:
                 pri[k] = _prior(src, f"model_error.{key}", me[key])
         free += _error_params(pri)
-    lik = dict(doc.get("likelihood", {}))
+    lik = doc.get("likelihood", {})
+    if not isinstance(lik, Mapping):
+        raise ParameterError(_key(src, "likelihood"), "a table", lik)
+    lik = dict(lik)
     for k, v in lik.items():
         t = _LIK_KEYS.get(k)
         if t is None:

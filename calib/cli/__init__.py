@@ -3,6 +3,12 @@
 Each command group lives in its own module exposing ``register(subparsers)``; the module
 adds its parser(s) and sets ``func`` (``args -> int`` exit status) with ``set_defaults``.
 Adding a command touches its module and the ``_COMMANDS`` tuple only.
+
+:func:`main` is the one place that turns failures into messages: an ``IsocalError`` or an
+``OSError`` prints one line ``isocal CMD: error: ...`` (control characters escaped) and
+exits 1; Ctrl-C prints one line and exits 130; ``--out`` that is a file or lies under one
+is refused before any work. Global limit flags (``--max-run-samples`` ...; ``sim.limits``)
+come before the command.
 """
 
 from __future__ import annotations
@@ -11,10 +17,12 @@ import argparse
 import importlib
 import os
 import sys
+from pathlib import Path
 
-from sim.errors import IsocalError
+from sim.errors import IsocalError, ParameterError
+from sim.limits import ENV, FLAGS, Limits, use_limits
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "check_out_dir"]
 
 # module names under calib.cli, in the order they appear in --help
 _COMMANDS = ("data_cmd", "modes_cmd", "effects_cmd", "modal_cmd", "rig_cmd", "calibrate_cmd",
@@ -26,6 +34,19 @@ def build_parser() -> argparse.ArgumentParser:
         prog="isocal",
         description="Probabilistic calibration of rubber vibration-isolator models.",
     )
+    d = Limits()
+    for name, help_ in (
+            ("max_run_samples", f"samples per channel of one run (default {d.max_run_samples:g})"),
+            ("max_run_bytes", f"decompressed bytes of one .npz run file (default "
+                              f"{d.max_run_bytes})"),
+            ("max_oversample", f"plan oversample / substeps (default {d.max_oversample})"),
+            ("max_text_chars", f"characters of a description printed (default "
+                               f"{d.max_text_chars})")):
+        parser.add_argument(FLAGS[name], type=_count(FLAGS[name]), default=None,
+                            metavar="N", help=f"limit: {help_}; env {ENV[name]}")
+    parser.add_argument(FLAGS["allow_unphysical"], action="store_true", default=None,
+                        help="accept m1_kg / m2 mass_kg <= 1e-9 or >= 1e6 kg and rates >= "
+                        f"1e7 Hz; env {ENV['allow_unphysical']}=1")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in _COMMANDS:
@@ -33,15 +54,69 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _count(flag):
+    def parse(text: str) -> int:
+        try:
+            v = float(text)
+        except ValueError:
+            v = 0.0
+        if not (1 <= v < 2**63 and v == int(v)):
+            raise argparse.ArgumentTypeError(f"{flag}: expected a positive integer, got "
+                                             f"{text!r}")
+        return int(v)
+    return parse
+
+
+def _limits(args) -> dict:
+    return {k: getattr(args, k) for k in ENV if getattr(args, k, None) is not None}
+
+
+def check_out_dir(path) -> None:
+    """``--out DIR`` must be a directory or creatable as one: not an existing file, not
+    under a file. Checked before any work (a calibration must not fail after minutes)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ParameterError("--out", "a directory (or a path to create one)",
+                             f"{p} is an existing file")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ParameterError("--out", "a path under a directory",
+                                     f"{parent} is a file")
+            break
+
+
+def _printable(msg: str) -> str:
+    """Control characters escaped (newlines and tabs kept): terminal escapes read from a
+    file are shown, not executed."""
+    return "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in msg)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    cmd = args.command
     try:
-        return int(args.func(args) or 0)
+        if getattr(args, "out", None) is not None:
+            check_out_dir(args.out)
+        with use_limits(**_limits(args)):
+            return int(args.func(args) or 0)
     except IsocalError as exc:
-        print(f"isocal {args.command}: error: {exc}", file=sys.stderr)
+        print(f"isocal {cmd}: error: {_printable(str(exc))}", file=sys.stderr)
         return 1
     except BrokenPipeError:
         # output piped into e.g. `head`: the reader has gone, which is not an error of ours
         sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - silence the final flush
         return 0
+    except OSError as exc:  # a disk full, a permission, a path that is not a directory
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        what = exc.strerror or type(exc).__name__
+        print(f"isocal {cmd}: error: {_printable(what + where)}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(f"isocal {cmd}: error: out of memory (see the limits in isocal --help)",
+              file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"isocal {cmd}: interrupted", file=sys.stderr)
+        return 130

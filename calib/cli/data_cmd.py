@@ -148,7 +148,10 @@ def _g(x) -> str:
 
 
 def summary_lines(ds) -> list[str]:
-    """Human-readable summary of a data set (r.m.s. values with 10 significant digits)."""
+    """Human-readable summary of a data set (r.m.s. values with 10 significant digits).
+
+    User text (names, the description) is shown escaped (control characters as ``\\x1b``)
+    and cut at ``sim.limits`` max_text_chars per line with a note."""
     r = ds.rig
     out = [f"data set: {ds.name}  ({ds.path})", f"format: {ds.format}"]
     if ds.description:
@@ -210,7 +213,18 @@ def summary_lines(ds) -> list[str]:
         out.append(f"modal.csv: {mt.n_rows} rows, modes {', '.join(map(str, mt.modes))}, "
                    f"{np.unique(lv).size} levels"
                    + (", level-independent rows present" if lv.size < mt.n_rows else ""))
-    return out
+    return [_safe_line(ln) for ln in out]
+
+
+def _safe_line(line: str) -> str:
+    from sim.errors import quote_user_text
+    from sim.limits import FLAGS, current_limits
+
+    lim = current_limits().max_text_chars
+    text = quote_user_text(line, lim)
+    if len(line) > lim:
+        text += f" [cut; isocal {FLAGS['max_text_chars']} N shows more]"
+    return text
 
 
 def _check(args) -> int:

@@ -13,6 +13,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from ..errors import DatasetFormatError
+from ..limits import current_limits, override_hint
 
 __all__: list[str] = []
 
@@ -24,12 +25,29 @@ def number(file, field, value, *, unit="", positive=True, allow_zero=False) -> f
     u = f" in {unit}" if unit else ""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise DatasetFormatError(file, field, f"a number{u}", value)
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:
+        v = math.inf
     if not math.isfinite(v):
         raise DatasetFormatError(file, field, f"a finite number{u}", value)
     if positive and (v < 0 or (v == 0 and not allow_zero)):
         what = "non-negative" if allow_zero else "positive"
         raise DatasetFormatError(file, field, f"a {what} number{u}", value)
+    return v
+
+
+def plausible(file, field, v: float | None, *, lo: float | None = None,
+              hi: float | None = None, unit: str = "") -> float | None:
+    """``v`` unless it lies outside physical sense (``v <= lo`` or ``v >= hi``); then an
+    error naming the override (``allow_unphysical``), unless that limit is set."""
+    if v is None or current_limits().allow_unphysical:
+        return v
+    if (lo is not None and v <= lo) or (hi is not None and v >= hi):
+        rng = " and ".join(([f"> {lo:g}"] if lo is not None else [])
+                           + ([f"< {hi:g}"] if hi is not None else []))
+        raise DatasetFormatError(file, field, f"a value of physical sense, {rng} {unit}"
+                                 + override_hint("allow_unphysical"), v)
     return v
 
 

@@ -16,18 +16,19 @@ from __future__ import annotations
 
 import csv
 import os
-import tomllib
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import DatasetFormatError
+from .._toml import check_regular_file, read_toml
+from ..errors import DatasetFormatError, quote_user_text
+from ..limits import current_limits, override_hint
 from . import _checks as ck
 from .records import MODAL_OPTIONAL, MODAL_REQUIRED, ModalTable, Run, StaticTest
 from .schema import Dataset, Rig, Sensor, run_table_split
 
-__all__ = ["read_dataset", "read_csv_table", "dataset_root"]
+__all__ = ["read_dataset", "read_csv_table", "dataset_root", "inside"]
 
 STATIC_COLUMNS = ("displacement_m", "force_n")
 
@@ -38,8 +39,28 @@ def dataset_root(path) -> Path:
     if p.is_file() and p.name == ck.TOML:
         return p.parent
     if not p.is_dir():
+        got = "a file, not a directory" if p.exists() else "no such directory"
         raise DatasetFormatError(str(p), None, "a data-set directory containing dataset.toml",
-                                 "no such directory")
+                                 got)
+    return p
+
+
+def inside(root: Path, rel, field: str | None = None) -> Path:
+    """``root / rel`` if it resolves (symlinks followed) inside the data-set directory.
+
+    A data set is a closed folder: a run file, static.csv, modal.csv or dataset.toml that
+    is a symlink (or lies in a symlinked sub-folder) pointing outside ``root`` is refused;
+    the error names the file and never shows what it points to or contains.
+    """
+    p = root / rel
+    real_root = os.path.realpath(root)
+    real = os.path.realpath(p)
+    if os.path.commonpath([real_root, real]) != real_root:
+        name = str(rel)
+        raise DatasetFormatError(ck.TOML if field else name, field,
+                                 "a file inside the data-set directory (symlinks are "
+                                 "followed and must stay inside it)",
+                                 f"'{quote_user_text(name)}' resolves outside it")
     return p
 
 
@@ -64,15 +85,9 @@ def read_dataset(path) -> Dataset:
 
 def _read(root: Path) -> Dataset:
     toml_path = root / ck.TOML
-    if not toml_path.is_file():
+    if not toml_path.exists() and not toml_path.is_symlink():
         raise DatasetFormatError(str(toml_path), None, "the file dataset.toml", "missing")
-    try:
-        with open(toml_path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as e:
-        raise DatasetFormatError(ck.TOML, None, "valid TOML", str(e)) from None
-    except UnicodeDecodeError as e:
-        raise DatasetFormatError(ck.TOML, None, "UTF-8 text", str(e)) from None
+    doc = read_toml(inside(root, ck.TOML), ck.TOML)
     for k in ("format", "name", "rig", "sensors", "runs"):
         ck.required(ck.TOML, doc, k, "")
     if doc["format"] != "isolator-dataset/1":
@@ -88,12 +103,29 @@ def _read(root: Path) -> Dataset:
         dup = next(n for n in names if names.count(n) > 1)
         raise DatasetFormatError(ck.TOML, f'sensors["{dup}"].name', "unique sensor names", dup)
     runs = tuple(_read_run(root, d, i + 1, names) for i, d in enumerate(runs_doc))
-    static = _read_static(root) if (root / "static.csv").exists() else None
-    modal = _read_modal(root) if (root / "modal.csv").exists() else None
+    _check_distinct_files(root, runs)
+    static = _read_static(root) if _present(root / "static.csv") else None
+    modal = _read_modal(root) if _present(root / "modal.csv") else None
     meta = {k: v for k, v in doc.items() if k not in Dataset.TOP_KEYS}
     return Dataset(name=doc["name"], rig=rig, sensors=sensors, runs=runs,
                    description=doc.get("description"), static=static, modal=modal, meta=meta,
                    path=root, format=doc["format"])
+
+
+def _present(p: Path) -> bool:
+    return p.exists() or p.is_symlink()
+
+
+def _check_distinct_files(root: Path, runs) -> None:
+    """Two [[runs]] naming one file (``r1.csv`` and ``./r1.csv``, or a link to it)."""
+    seen: dict[str, str] = {}
+    for r in runs:
+        real = os.path.realpath(root / r.file)
+        if real in seen:
+            raise DatasetFormatError(ck.TOML, f'runs["{r.file}"].file', "each run file used "
+                                     f'by one run only (it is the file of runs["{seen[real]}"])',
+                                     r.file)
+        seen[real] = r.file
 
 
 def _run_path(root: Path, name, where: str) -> Path:
@@ -104,10 +136,11 @@ def _run_path(root: Path, name, where: str) -> Path:
     if rel.is_absolute() or ".." in rel.parts:
         raise DatasetFormatError(ck.TOML, where + "file", "a path relative to the data-set "
                                  "directory, inside it", name)
-    p = root / rel
-    if not p.is_file():
-        raise DatasetFormatError(ck.TOML, where + "file", f"an existing run file ({p})",
-                                 "no such file")
+    p = inside(root, rel, where + "file")
+    try:
+        check_regular_file(p, ck.TOML, f"an existing run file ({p})")
+    except DatasetFormatError as e:
+        raise DatasetFormatError(ck.TOML, where + "file", e.expected, e.got) from None
     return p
 
 
@@ -132,13 +165,7 @@ def _read_run(root: Path, d: dict, index: int, names: list[str]) -> Run:
 
 def _csv_lines(path: Path, file: str) -> tuple[list[str], list[str], list[int]]:
     """(header cells, data lines, their 1-based line numbers); comments/blank lines out."""
-    try:
-        with open(path, encoding="utf-8-sig", newline="") as fh:
-            lines = fh.read().splitlines()
-    except UnicodeDecodeError as e:
-        raise DatasetFormatError(file, None, "UTF-8 text", str(e)) from None
-    keep = [(i + 1, ln) for i, ln in enumerate(lines)
-            if ln.strip() and not ln.lstrip().startswith("#")]
+    keep = _csv_keep(path, file)
     if not keep:
         raise DatasetFormatError(file, None, "a header row of column names", "an empty file")
     header = [c.strip() for c in next(csv.reader([keep[0][1]], skipinitialspace=True))]
@@ -149,6 +176,43 @@ def _csv_lines(path: Path, file: str) -> tuple[list[str], list[str], list[int]]:
         if header.count(h) > 1:
             raise DatasetFormatError(file, h, "unique column names", "a repeated column")
     return header, [ln for _, ln in keep[1:]], [n for n, _ in keep[1:]]
+
+
+def _csv_keep(path: Path, file: str) -> list[tuple[int, str]]:
+    """(line number, line) of the non-comment lines, read line by line up to the limit of
+    rows (a header + max_run_samples), so an oversized file stops early."""
+    check_regular_file(path, file, "a CSV file")
+    cap = current_limits().max_run_samples + 1
+    keep = []
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            for i, ln in enumerate(_lines(fh)):
+                if ln.strip() and not ln.lstrip().startswith("#"):
+                    if len(keep) >= cap:
+                        raise DatasetFormatError(file, None, f"at most {cap - 1} data rows"
+                                                 + override_hint("max_run_samples"),
+                                                 f"more, at line {i + 1}")
+                    keep.append((i + 1, ln))
+    except UnicodeDecodeError as e:
+        raise DatasetFormatError(file, None, "UTF-8 text",
+                                 f"an invalid byte ({e.reason})") from None
+    except OSError as e:
+        raise DatasetFormatError(file, None, "a readable CSV file",
+                                 e.strerror or type(e).__name__) from None
+    return keep
+
+
+def _lines(fh, limit: int = 64 << 20):
+    """Lines without their end (universal newlines), each read with a length bound: a
+    single line longer than ``limit`` characters is refused rather than held."""
+    while True:
+        ln = fh.readline(limit + 1)
+        if not ln:
+            return
+        if len(ln) > limit:
+            raise UnicodeDecodeError("utf-8", b"", 0, 1, f"a line longer than {limit} "
+                                     "characters")
+        yield ln.rstrip("\n")
 
 
 def read_csv_table(path: Path, file: str) -> tuple[list[str], list[list[str]], list[int]]:
@@ -221,24 +285,75 @@ def _read_run_csv(p: Path, file: str) -> dict[str, np.ndarray]:
     return cols
 
 
+_NPZ_EXPECTED = "a NumPy .npz archive of 1-D arrays (no pickled objects)"
+_MAX_MEMBERS = 10_000
+
+
 def _read_npz(p: Path, file: str) -> dict[str, np.ndarray]:
+    """Arrays of an .npz run file; every member's .npy header (magic, dtype, shape) is
+    checked against the limits before any data are decompressed (a deflate bomb or a
+    header declaring 10^12 samples is refused without allocating)."""
+    lim = current_limits()
     try:
-        with np.load(p, allow_pickle=False) as z:
+        with zipfile.ZipFile(p) as z:
+            infos = z.infolist()
+            if len(infos) > _MAX_MEMBERS:
+                raise DatasetFormatError(file, None, f"at most {_MAX_MEMBERS} arrays",
+                                         len(infos))
+            heads = [_npy_header(z, zi, file, lim) for zi in infos]
+            total = sum(nbytes for _, _, _, nbytes in heads)
+            if total > lim.max_run_bytes:
+                raise DatasetFormatError(file, None, f"at most {lim.max_run_bytes} bytes of "
+                                         "array data" + override_hint("max_run_bytes"),
+                                         f"{total} bytes declared")
             out = {}
-            for k in z.files:
-                a = z[k]
-                if a.ndim != 1:
-                    raise DatasetFormatError(file, k, "a 1-D array of samples",
+            for zi, (name, dtype, n, _) in zip(infos, heads, strict=True):
+                with z.open(zi) as fh:
+                    a = np.lib.format.read_array(fh, allow_pickle=False)
+                if a.shape != (n,) or a.dtype != dtype:
+                    raise DatasetFormatError(file, name, "the array its .npy header declares",
                                              f"shape {a.shape}")
-                if a.dtype.kind not in "iuf":
-                    raise DatasetFormatError(file, k, "a real numeric array", f"dtype {a.dtype}")
-                out[k] = np.asarray(a, dtype=float)
+                out[name] = np.asarray(a, dtype=float)
             return out
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError,
+            NotImplementedError, RuntimeError) as e:
         if isinstance(e, DatasetFormatError):
             raise
-        raise DatasetFormatError(file, None, "a NumPy .npz archive of 1-D arrays (no pickled "
-                                 "objects)", str(e)) from None
+        raise DatasetFormatError(file, None, _NPZ_EXPECTED,
+                                 quote_user_text(str(e) or type(e).__name__)) from None
+
+
+def _npy_header(z: zipfile.ZipFile, zi: zipfile.ZipInfo, file: str, lim):
+    """(array name, dtype, n samples, data bytes) from one member's .npy header."""
+    if not zi.filename.endswith(".npy"):
+        raise DatasetFormatError(file, zi.filename, "a .npy array member (name.npy)",
+                                 "another kind of member")
+    name = zi.filename[:-4]
+    fmt = np.lib.format
+    with z.open(zi) as fh:
+        try:
+            version = fmt.read_magic(fh)
+            reader = {(1, 0): fmt.read_array_header_1_0,
+                      (2, 0): fmt.read_array_header_2_0}.get(version)
+            if reader is None:
+                raise ValueError(f"unsupported .npy version {version}")
+            shape, _fortran, dtype = reader(fh, max_header_size=10_000)
+        except (ValueError, EOFError, SyntaxError, TypeError) as e:
+            raise DatasetFormatError(file, name, "a NumPy .npy array (magic and header)",
+                                     quote_user_text(str(e) or type(e).__name__)) from None
+    if dtype.hasobject or dtype.kind not in "iuf":
+        raise DatasetFormatError(file, name, "a real numeric array", f"dtype {dtype}")
+    if len(shape) != 1:
+        raise DatasetFormatError(file, name, "a 1-D array of samples", f"shape {shape}")
+    n = int(shape[0])
+    if n > lim.max_run_samples:
+        raise DatasetFormatError(file, name, f"at most {lim.max_run_samples} samples"
+                                 + override_hint("max_run_samples"), f"{n} declared")
+    nbytes = n * dtype.itemsize
+    if zi.file_size > nbytes + 65536 + 16:
+        raise DatasetFormatError(file, name, "a member no larger than its .npy header "
+                                 "declares", f"{zi.file_size} bytes for {nbytes} of data")
+    return name, dtype, n, nbytes
 
 
 def _table_columns(file, header, required, optional=()):

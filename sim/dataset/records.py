@@ -21,6 +21,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..errors import DatasetFormatError
+from ..limits import MAX_RATE_HZ
 from . import _checks as ck
 
 __all__ = ["EXCITATIONS", "T_TOLERANCE", "Run", "StaticTest", "ModalTable"]
@@ -93,6 +94,7 @@ class Run:
                                      "data-set directory, inside it", self.file)
         ck.choice(ck.TOML, where + "excitation", self.excitation, EXCITATIONS)
         fs = ck.number(ck.TOML, where + "sample_rate_hz", self.sample_rate_hz, unit="Hz")
+        ck.plausible(ck.TOML, where + "sample_rate_hz", fs, hi=MAX_RATE_HZ, unit="Hz")
         s(self, "sample_rate_hz", fs)
         self._check_excitation(where, fs)
         data, n0, first = {}, None, None

@@ -14,9 +14,11 @@ Fields in error messages are TOML paths, with sensors and runs named by their ke
 
 from __future__ import annotations
 
+import posixpath
 from dataclasses import dataclass, field, fields
 
 from ..errors import DatasetFormatError
+from ..limits import MASS_RANGE_KG
 from . import _checks as ck
 from .records import Run
 
@@ -116,7 +118,9 @@ class Mass:
 
     def __post_init__(self):
         s = object.__setattr__
-        s(self, "mass_kg", ck.number(T, "rig.m2.mass_kg", self.mass_kg, unit="kg"))
+        s(self, "mass_kg", ck.plausible(T, "rig.m2.mass_kg", ck.number(
+            T, "rig.m2.mass_kg", self.mass_kg, unit="kg"), lo=MASS_RANGE_KG[0],
+            hi=MASS_RANGE_KG[1], unit="kg"))
         s(self, "location_m", ck.number(T, "rig.m2.location_m", self.location_m, unit="m",
                                         allow_zero=True))
         for k, u in (("radius_m", "m"), ("height_m", "m"), ("rotary_inertia_kg_m2", "kg m^2")):
@@ -199,7 +203,9 @@ class Rig:
 
     def __post_init__(self):
         ck.choice(T, "rig.kind", self.kind, KINDS)
-        object.__setattr__(self, "m1_kg", ck.opt_number(T, "rig.m1_kg", self.m1_kg, unit="kg"))
+        m1 = ck.opt_number(T, "rig.m1_kg", self.m1_kg, unit="kg")
+        object.__setattr__(self, "m1_kg", ck.plausible(T, "rig.m1_kg", m1, lo=MASS_RANGE_KG[0],
+                                                       hi=MASS_RANGE_KG[1], unit="kg"))
         if self.kind == "mdof":
             if self.beam is None:
                 raise DatasetFormatError(T, "rig.beam", 'a [rig.beam] table for kind "mdof"')
@@ -410,10 +416,12 @@ class Dataset:
         names = [s.name for s in self.sensors]
         files = set()
         for run in self.runs:
-            if run.file in files:
+            norm = posixpath.normpath(run.file.replace("\\", "/"))  # r1.csv == ./r1.csv
+            if norm in files:
                 raise DatasetFormatError(T, f'runs["{run.file}"].file', "each run file used "
-                                         "by one run only", run.file)
-            files.add(run.file)
+                                         "by one run only (names compared after path "
+                                         "normalisation: r1.csv is ./r1.csv)", run.file)
+            files.add(norm)
             for n in names:
                 if n not in run.data:
                     raise DatasetFormatError(run.file, n, f"a column/array for sensor '{n}' "

@@ -6,12 +6,17 @@ that reading back gives the same float64 values; ``.npz``: one array per column)
 modal.csv (empty cell for a missing value). Unknown keys (``meta``) and undeclared run
 columns (``Run.extra``) are written back, so ``read_dataset(write_dataset(ds))`` equals
 ``ds``.
+
+Nothing is written through a symlink: a target file that is a symlink, or that lies in a
+sub-folder resolving outside the data-set directory, is refused before anything is
+written (:func:`output_target`).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import os
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +27,7 @@ from . import _checks as ck
 from .records import MODAL_OPTIONAL, MODAL_REQUIRED, ModalTable, Run, StaticTest
 from .schema import Dataset, run_to_table
 
-__all__ = ["write_dataset", "dataset_to_toml"]
+__all__ = ["write_dataset", "dataset_to_toml", "output_target"]
 
 
 def dataset_to_toml(ds: Dataset) -> dict:
@@ -35,6 +40,27 @@ def dataset_to_toml(ds: Dataset) -> dict:
     doc["sensors"] = [s.to_table() for s in ds.sensors]
     doc["runs"] = [run_to_table(r) for r in ds.runs]
     return doc
+
+
+def output_target(root, rel) -> Path:
+    """``root / rel`` as a file to write, or DatasetFormatError if writing it would go
+    through a symlink: the file itself is a link, or a folder on the way resolves outside
+    ``root`` (``root`` itself may be a link: it is the folder the user named)."""
+    root = Path(root)
+    p = root / rel
+    if p.is_symlink():
+        raise DatasetFormatError(str(p), None, "a regular file or no file (outputs are never "
+                                 "written through a symlink)", "a symlink")
+    real_root = os.path.realpath(root)
+    real_dir = os.path.realpath(p.parent)
+    if os.path.commonpath([real_root, real_dir]) != real_root:
+        raise DatasetFormatError(str(p), None, "a path inside the output directory (outputs "
+                                 "are never written through a symlink)",
+                                 "a folder on the way resolves outside it")
+    if p.exists() and not p.is_file():
+        raise DatasetFormatError(str(p), None, "a regular file or no file", "a directory or "
+                                 "special file")
+    return p
 
 
 def write_dataset(ds: Dataset, path, *, overwrite: bool = False) -> Path:
@@ -59,14 +85,19 @@ def write_dataset(ds: Dataset, path, *, overwrite: bool = False) -> Path:
     except TypeError as e:
         raise DatasetFormatError(str(toml_path), "meta", "values TOML can hold (str, number, "
                                  "bool, date, list, table)", str(e)) from None
+    names = [r.file for r in ds.runs] + ["static.csv"] * (ds.static is not None) \
+        + ["modal.csv"] * (ds.modal is not None) + [ck.TOML]
+    if root.exists():
+        for n in names:
+            output_target(root, n)
     root.mkdir(parents=True, exist_ok=True)
     for run in ds.runs:
         _write_run(root, run)
     if ds.static is not None:
-        _write_static(root / "static.csv", ds.static)
+        _write_static(output_target(root, "static.csv"), ds.static)
     if ds.modal is not None:
-        _write_modal(root / "modal.csv", ds.modal)
-    toml_path.write_text(text, encoding="utf-8")
+        _write_modal(output_target(root, "modal.csv"), ds.modal)
+    output_target(root, ck.TOML).write_text(text, encoding="utf-8")
     return root
 
 
@@ -105,8 +136,9 @@ def _header(names) -> str:
 
 
 def _write_run(root: Path, run: Run) -> None:
-    p = root / run.file
-    p.parent.mkdir(parents=True, exist_ok=True)
+    output_target(root, run.file)
+    (root / run.file).parent.mkdir(parents=True, exist_ok=True)
+    p = output_target(root, run.file)
     cols = _columns(run)
     if p.suffix.lower() == ".npz":
         with open(p, "wb") as fh:

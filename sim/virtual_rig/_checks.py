@@ -15,9 +15,14 @@ def _err(file, field_, expected, got=None):
 
 def _num(file, where, v, *, unit="", allow_zero=False, positive=True):
     u = f" in {unit}" if unit else ""
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, int | float):
         raise _err(file, where, f"a finite number{u}", v)
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:  # an integer beyond float range
+        v = math.inf
+    if not math.isfinite(v):
+        raise _err(file, where, f"a finite number{u}", v)
     if positive and (v < 0 or (v == 0 and not allow_zero)):
         raise _err(file, where, f"a {'non-negative' if allow_zero else 'positive'} "
                    f"number{u}", v)

@@ -15,15 +15,16 @@ sensors by their 1-based position in the plan).
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._toml import read_toml
 from ..dataset.schema import Rig, Sensor
 from ..effects import EFFECTS, Isolator, RigEffect, get_effect
 from ..errors import DatasetFormatError, ParameterError
+from ..limits import current_limits, override_hint
 from ._checks import _err, _int, _need, _num, _only, _refile, _table
 from .runs import EXCITATION_TYPES, PASSBAND_FRACTION, RunPlan, parse_runs
 
@@ -211,6 +212,12 @@ class Plan:
         sim = _simulation(f, doc.get("simulation", {}))
         sensors = _sensors(f, _need(f, "", doc, "sensors"))
         runs = parse_runs(f, _need(f, "", doc, "runs"), rig.kind, sim.run_format)
+        lim = current_limits().max_run_samples
+        for r in runs:
+            if sim.preroll_s is not None and not sim.preroll_s * r.sample_rate_hz <= lim:
+                raise _err(f, "simulation.preroll_s", f"a settling time of at most {lim} "
+                           f"samples at {r.where}sample_rate_hz = {r.sample_rate_hz:g} Hz"
+                           + override_hint("max_run_samples"), sim.preroll_s)
         return cls(name=name, seed=seed, rig=rig, isolator=iso, theta=theta,
                    sensors=sensors, runs=runs, description=desc, model=model,
                    rig_effects=rig_eff, simulation=sim, source=doc, file=f)
@@ -231,14 +238,7 @@ def load_plan(plan) -> Plan:
     if isinstance(plan, dict):
         return Plan.from_dict(plan)
     p = Path(plan)
-    if not p.is_file():
-        raise DatasetFormatError(str(p), None, "a plan TOML file", "no such file")
-    try:
-        with open(p, "rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as e:
-        raise DatasetFormatError(str(p), None, "valid TOML", str(e)) from None
-    return Plan.from_dict(doc, file=str(p))
+    return Plan.from_dict(read_toml(p), file=str(p))
 
 
 # ---------------------------------------------------------------------------------------
@@ -326,9 +326,10 @@ def _simulation(f, d):
         v = d["oversample"]
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise _err(f, "simulation.oversample", '"auto" or an integer >= 1', v)
-        kw["oversample"] = int(v)
+        kw["oversample"] = _at_most(f, "simulation.oversample", int(v))
     if "substeps" in d:
-        kw["substeps"] = _int(f, "simulation.substeps", d["substeps"], 1)
+        kw["substeps"] = _at_most(f, "simulation.substeps",
+                                  _int(f, "simulation.substeps", d["substeps"], 1))
     if "preroll_s" in d:
         kw["preroll_s"] = _num(f, "simulation.preroll_s", d["preroll_s"], unit="s",
                                allow_zero=True)
@@ -340,6 +341,13 @@ def _simulation(f, d):
             raise _err(f, "simulation.run_format", '"npz" or "csv"', d["run_format"])
         kw["run_format"] = d["run_format"]
     return SimulationOptions(**kw)
+
+
+def _at_most(f, where, v: int) -> int:
+    lim = current_limits().max_oversample
+    if v > lim:
+        raise _err(f, where, f"an integer <= {lim}" + override_hint("max_oversample"), v)
+    return v
 
 
 def _sensors(f, lst):

@@ -50,6 +50,7 @@ import scipy.linalg
 from ..beam.fe import deflection, mdof_structure, with_linear_isolator
 from ..dataset import Dataset, Run, read_dataset, write_dataset
 from ..dataset.rig import rig_from_dataset
+from ..dataset.writer import output_target
 from ..errors import DatasetFormatError, IntegrationError, ParameterError
 from ..integrate import Status, simulate_component
 from ..measure.noise import add_sensor_noise
@@ -318,6 +319,12 @@ def simulate_plan(plan, out_dir, *, overwrite: bool = False, truth_path=None):
         raise DatasetFormatError(str(out / "dataset.toml"), None, "no existing data set at "
                                  "the target (pass overwrite=True / --overwrite)",
                                  "dataset.toml exists")
+    tp = truth_path_for(out) if truth_path is None else Path(truth_path)
+    for f in [r.file for r in plan.runs] + ["dataset.toml"]:  # refuse links before work
+        if out.exists():
+            output_target(out, f)
+    if tp.parent.exists():
+        output_target(tp.parent, tp.name)
     rig, structure = build_model(plan)
     k_lin, c_lin = (float(v) for v in plan.isolator.linear_coefficients(plan.theta))
     modes = None if structure is None else linear_modes(structure, k_lin, c_lin)
@@ -337,6 +344,7 @@ def simulate_plan(plan, out_dir, *, overwrite: bool = False, truth_path=None):
     truth = _truth(plan, rig, structure, k_lin, c_lin, modes, infos, out)
     tp = truth_path_for(out) if truth_path is None else Path(truth_path)
     tp.parent.mkdir(parents=True, exist_ok=True)
+    output_target(tp.parent, tp.name)
     tp.write_text(json.dumps(truth, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return read_dataset(root), truth
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..limits import MAX_RATE_HZ, current_limits, override_hint
 from ._checks import _err, _int, _need, _num, _only, _table
 
 __all__ = ["EXCITATION_TYPES", "PASSBAND_FRACTION", "RunPlan", "parse_runs"]
@@ -103,6 +104,9 @@ def _run(f, i, d, kind, fmt, n_before):
     else:
         levels = [_num(f, w + "level", d["level"], unit=unit)]
     fs = _num(f, w + "sample_rate_hz", _need(f, w, d, "sample_rate_hz"), unit="Hz")
+    if fs >= MAX_RATE_HZ and not current_limits().allow_unphysical:
+        raise _err(f, w + "sample_rate_hz", f"a rate of physical sense, < {MAX_RATE_HZ:g} Hz"
+                   + override_hint("allow_unphysical"), fs)
     nyq = fs / 2.0
     kw = {"excitation": exc, "sample_rate_hz": fs, "source": i}
     if "seed" in d:
@@ -180,6 +184,7 @@ def _run(f, i, d, kind, fmt, n_before):
             if law not in ("linear", "log"):
                 raise _err(f, w + "law", '"linear" or "log"', law)
             kw["law"] = law
+    _check_samples(f, w, kw, fs)
     runs = []
     for j, lev in enumerate(levels):
         name = d.get("file") or _run_name(n_before + j + 1, exc, lev, kind, fmt)
@@ -187,6 +192,26 @@ def _run(f, i, d, kind, fmt, n_before):
             raise _err(f, w + "file", "a run file name ending in .csv or .npz", name)
         runs.append(RunPlan(file=name, level=lev, **kw))
     return runs
+
+
+def _check_samples(f, w, kw, fs):
+    """The record's sample count (duration x rate; sweeps: from the sweep) within the
+    limit max_run_samples, before anything is allocated."""
+    if "duration_s" in kw:
+        key, T = "duration_s", kw["duration_s"]
+    elif "rate_hz_per_s" in kw:
+        key, T = "rate_hz_per_s", abs(kw["stop_hz"] - kw["start_hz"]) / kw["rate_hz_per_s"]
+    else:
+        steps = abs(kw["stop_hz"] - kw["start_hz"]) / kw["step_hz"] + 1
+        key, T = "step_hz", steps * kw["dwell_s"]
+    lim = current_limits().max_run_samples
+    if "preroll_s" in kw and not kw["preroll_s"] * fs <= lim:
+        key, T = "preroll_s", kw["preroll_s"]
+    n = T * fs
+    if not n <= lim:
+        raise _err(f, w + key, f"a record of at most {lim} samples (duration x "
+                   f"sample_rate_hz){override_hint('max_run_samples')}",
+                   f"{n:.4g} samples ({T:.4g} s at {fs:g} Hz)")
 
 
 def _passband(f, w, key, v, fs):
