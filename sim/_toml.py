@@ -10,6 +10,7 @@ and fail later in ``float()``).
 from __future__ import annotations
 
 import os
+import re
 import stat
 import tomllib
 
@@ -58,21 +59,24 @@ def read_toml(path, file: str | None = None) -> dict:
     except ValueError as e:  # e.g. an integer beyond Python's 4300-digit conversion limit
         raise DatasetFormatError(file, None, "valid TOML", str(e)[:200]) from None
     except RecursionError:
-        raise DatasetFormatError(file, None, "valid TOML nested at most a few hundred "
+        m = re.search(r"(?:[\[{][ \t]*){100}", text)
+        line = None if m is None else f"line {text.count(chr(10), 0, m.start()) + 1}"
+        raise DatasetFormatError(file, line, "valid TOML nested at most a few hundred "
                                  "levels deep", "deeper nesting") from None
     _check_ints(file, doc)
     return doc
 
 
 def _check_ints(file: str, doc: dict) -> None:
-    """Every integer within TOML's signed 64-bit range (iterative: no recursion)."""
+    """Every integer within TOML's signed 64-bit range (iterative: no recursion). The
+    field is the key path, arrays by 1-based position: ``runs[1].sample_rate_hz``."""
     stack: list[tuple[str, object]] = [("", doc)]
     while stack:
         where, v = stack.pop()
         if isinstance(v, dict):
             stack.extend(((f"{where}.{k}" if where else str(k)), x) for k, x in v.items())
         elif isinstance(v, list):
-            stack.extend((f"{where}[{i}]", x) for i, x in enumerate(v))
+            stack.extend((f"{where}[{i}]", x) for i, x in enumerate(v, start=1))
         elif isinstance(v, int) and not isinstance(v, bool) and not -_I64 <= v < _I64:
             raise DatasetFormatError(file, where, "a TOML integer within the signed 64-bit "
                                      "range (write large values as floats, e.g. 1e30)",

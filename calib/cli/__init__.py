@@ -93,10 +93,10 @@ def _printable(msg: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    cmd = args.command
+    cmd = ""
     try:
+        args = build_parser().parse_args(argv)
+        cmd = args.command
         if getattr(args, "out", None) is not None:
             check_out_dir(args.out)
         with use_limits(**_limits(args)):
@@ -118,5 +118,5 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"isocal {cmd}: interrupted", file=sys.stderr)
+        print(f"isocal{' ' * bool(cmd)}{cmd}: interrupted", file=sys.stderr)
         return 130

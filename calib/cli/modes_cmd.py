@@ -132,7 +132,12 @@ def _run(args) -> int:
 
     ds = read_dataset(resolve_dataset(args.dataset))
     overrides = parse_overrides(args.overrides, _valid_names(ds.rig.kind))
-    res = compute_modes(ds, overrides, args.n_modes)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        res = compute_modes(ds, overrides, args.n_modes)  # extreme forced values: checked
+    if not np.all(np.isfinite(res["frequencies_hz"])):
+        raise ParameterError("rig", "parameters giving finite natural frequencies (check "
+                             "m1_kg and the overrides)",
+                             [float(v) for v in res["frequencies_hz"]])
     if args.json:
         print(json.dumps({
             "frequencies_hz": [float(v) for v in res["frequencies_hz"]],

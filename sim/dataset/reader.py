@@ -371,9 +371,10 @@ def _table_columns(file, header, required, optional=()):
 
 def _read_static(root: Path) -> StaticTest:
     file = "static.csv"
-    header, _, _ = _csv_lines(root / file, file)
+    path = inside(root, file)
+    header, _, _ = _csv_lines(path, file)
     _table_columns(file, header, STATIC_COLUMNS)
-    _, c, _ = _numeric_columns(root / file, file)
+    _, c, _ = _numeric_columns(path, file)
     x, f = c["displacement_m"], c["force_n"]
     if x.size == 0:
         raise DatasetFormatError(file, None, "at least one row after the header", 0)
@@ -382,7 +383,7 @@ def _read_static(root: Path) -> StaticTest:
 
 def _read_modal(root: Path) -> ModalTable:
     file = "modal.csv"
-    header, cols, linenos = read_csv_table(root / file, file)
+    header, cols, linenos = read_csv_table(inside(root, file), file)
     _table_columns(file, header, MODAL_REQUIRED, MODAL_OPTIONAL)
     c = dict(zip(header, cols, strict=True))
     if not linenos:
