@@ -400,6 +400,10 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     me = doc.get("model_error", {"enabled": True})
     if not isinstance(me, Mapping):
         raise ParameterError(_key(src, "model_error"), "a table {enabled, f_hz, zeta}", me)
+    for k in me:
+        if k not in ("enabled", "f_hz", "zeta"):
+            raise ParameterError(_key(src, f"model_error.{k}"), "one of the keys enabled, "
+                                 "f_hz, zeta")
     enabled = me.get("enabled", True)
     if not isinstance(enabled, bool):
         raise ParameterError(_key(src, "model_error") + ".enabled", "a TOML boolean, true or "

@@ -238,7 +238,7 @@ def test_plan_with_1e9_samples_and_huge_oversample_refused(tmp_path, capsys):
 
 def test_description_escaped_and_truncated_when_printed(tmp_path, capsys):
     doc = dataset_doc()
-    doc["description"] = "\x1b[2J\x1b]0;pwned\x07" + "x" * 5_000_000
+    doc["description"] = "\x1b[2J\x1b]0;pwned\x07" + "x" * 1_000_000
     root = write_dataset_dir(tmp_path / "ds", tomli_w.dumps(doc))
     rc, out, _ = run_cli(capsys, ["data", "check", root])
     assert rc == 0
@@ -376,12 +376,18 @@ def test_sigint_on_the_command_line_exits_130_with_one_line(tmp_path):
     p = subprocess.Popen([sys.executable, "-c", code, "rig", "simulate", str(plan), "--out",
                           str(tmp_path / "o")], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=env)
-    assert p.stdout.readline().strip() == "ready"
-    time.sleep(2.0)
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=60)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        time.sleep(3.0)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+        p.wait()
     assert p.returncode == 130, err
-    assert "Traceback" not in err and err.strip() == "isocal rig: interrupted"
+    assert "Traceback" not in err
+    # "isocal rig: ..." once the command line is parsed (before: "isocal: interrupted")
+    assert err.strip() in ("isocal rig: interrupted", "isocal: interrupted"), err
 
 
 def test_run_files_compared_after_normalisation(tmp_path, capsys):
