@@ -20,11 +20,11 @@ UFF node mapping strings (CLI ``--node``): ``NODE=AT``, e.g. ``1=m1``, ``2=beam@
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from .._toml import read_toml
 from ..errors import DatasetFormatError, ParameterError
 from .records import Run
 from .schema import QUANTITIES, UNITS, Dataset, Rig, Sensor, run_table_split
@@ -100,14 +100,7 @@ def parse_node_spec(spec: str) -> tuple[int, tuple[str, float | None]]:
 def load_rig_toml(path) -> tuple[Rig, dict]:
     """Read a rig description file: ([rig] as Rig, {name, description} if present)."""
     p = Path(path)
-    try:
-        with open(p, "rb") as fh:
-            doc = tomllib.load(fh)
-    except OSError as e:
-        raise DatasetFormatError(str(p), None, "a readable TOML file with a [rig] table",
-                                 str(e)) from None
-    except tomllib.TOMLDecodeError as e:
-        raise DatasetFormatError(str(p), None, "valid TOML", str(e)) from None
+    doc = read_toml(p)
     if "rig" not in doc:
         raise DatasetFormatError(str(p), "rig", "a [rig] table as in dataset.toml")
     try:

@@ -15,6 +15,7 @@ sensors by their 1-based position in the plan).
 
 from __future__ import annotations
 
+import posixpath
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -143,9 +144,11 @@ class Plan:
         self._check_sensors()
         files = set()
         for r in self.runs:
-            if r.file in files:
-                raise _err(f, r.where + "file", "a run file name used once", r.file)
-            files.add(r.file)
+            norm = posixpath.normpath(r.file.replace("\\", "/"))  # r1.npz is ./r1.npz
+            if norm in files:
+                raise _err(f, r.where + "file", "a run file name used once (compared after "
+                           "path normalisation)", r.file)
+            files.add(norm)
         if not self.runs:
             raise _err(f, "runs", "at least one [[runs]] entry", [])
 

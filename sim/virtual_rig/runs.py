@@ -8,6 +8,7 @@ Part of :mod:`sim.virtual_rig.plan` (split for size); errors as there: a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import PurePosixPath
 
 from ..limits import MAX_RATE_HZ, current_limits, override_hint
 from ._checks import _err, _int, _need, _num, _only, _table
@@ -190,6 +191,9 @@ def _run(f, i, d, kind, fmt, n_before):
         name = d.get("file") or _run_name(n_before + j + 1, exc, lev, kind, fmt)
         if not isinstance(name, str) or not name.lower().endswith((".csv", ".npz")):
             raise _err(f, w + "file", "a run file name ending in .csv or .npz", name)
+        if PurePosixPath(name).is_absolute() or ".." in PurePosixPath(name).parts:
+            raise _err(f, w + "file", "a path relative to the data-set directory, inside it",
+                       name)
         runs.append(RunPlan(file=name, level=lev, **kw))
     return runs
 

@@ -390,12 +390,19 @@ def plan_cases():
         "band-above": ("band_hz = [0.0, 400.0]", "band_hz = [0.0, 4000.0]", "sample_rate_hz"),
         "sensor-noise-missing": ("noise_rms = 1e-4", "", "noise_rms"),
         "sensor-at": ('at = "m1"\nnoise_rms = 1e-4', 'at = "beam"\nnoise_rms = 1e-4', "at"),
+        "file-dotdot": ("level = 0.05", 'level = 0.05\nfile = "../x.npz"', "runs[1].file"),
+        "file-absolute": ("level = 0.05", 'level = 0.05\nfile = "/tmp/x.npz"', "runs[1].file"),
+        "file-suffix": ("level = 0.05", 'level = 0.05\nfile = "x.txt"', "runs[1].file"),
         "unknown-top": ('name = "fuzz-plan"', 'name = "fuzz-plan"\nflavour = "x"', "flavour"),
     }
     cases = []
     for k, (a, b, name) in subs.items():
         assert a in p, a
         _case(cases, f"plan-{k}", _plan_build(p.replace(a, b, 1)), "plan.toml", name)
+    two = p.replace("level = 0.05", 'level = 0.05\nfile = "r1.npz"') + p.split(
+        "[[runs]]")[1].replace("level = 0.05", 'level = 0.1\nfile = "./r1.npz"').join(
+        ["\n[[runs]]", ""])
+    _case(cases, "plan-file-twice", _plan_build(two), "plan.toml", "runs[2].file", "once")
     _case(cases, "plan-invalid-utf8", _plan_build(p + "# \udcff\n") if False else
           _plan_bytes(p.encode() + b"# \xff\n"), "plan.toml", "UTF-8")
     _case(cases, "plan-folder", lambda tmp: (tmp / "pd").mkdir() or
