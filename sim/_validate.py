@@ -27,6 +27,8 @@ def as_param(
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ParameterError(name, f"a real number{_u(unit)}", value) from None
+    except OverflowError:  # e.g. a 400-digit integer
+        raise ParameterError(name, f"a finite number{_u(unit)}", value) from None
     if np.any(np.isnan(arr)):
         raise ParameterError(name, f"a real number{_u(unit)}, not NaN", value)
     if not allow_inf and np.any(np.isinf(arr)):

@@ -68,7 +68,7 @@ class DatasetFormatError(IsocalError, ValueError):
         self.field = field
         self.expected = expected
         self.got = got
-        file_, fld = quote_user_text(self.file, 300), quote_user_text(field)
+        file_, fld = quote_user_text(self.file, 300), quote_user_text(field, 200)
         where = file_ if field is None else f"{file_}: field '{fld}'"
         msg = f"{where}: expected {expected}"
         if got is not None:

@@ -438,3 +438,13 @@ def test_csv_secret_header_not_dumped_in_bulk(tmp_path, capsys):
 
 def test_csv_base_text_is_valid():
     assert csv_text().count("\n") == 65
+
+
+def test_as_param_refuses_an_integer_beyond_float_range():
+    from sim._validate import as_param
+    from sim.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="k_d.*a finite number") as e:
+        as_param("k_d", 10**400, unit="N/m")
+    assert len(str(e.value)) < 200
+    assert as_param("k_d", 2**62) == float(2**62)
