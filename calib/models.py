@@ -303,7 +303,7 @@ def _effects(src, doc) -> Isolator:
         else:
             raise ParameterError(f"{_key(src, 'model')}.effects[{i}]", "an effect name or "
                                  "{name = ..., <options>}", it)
-        cls = EFFECTS.get(name)
+        cls = EFFECTS.get(name) if isinstance(name, str) else None
         if cls is None:
             raise ParameterError(f"{_key(src, 'model')}.effects[{i}]",
                                  "one of " + ", ".join(EFFECTS), name)

@@ -285,7 +285,7 @@ def _isolator(f, d):
             name = cfg.pop("name", None)
         else:
             name = item
-        if name not in EFFECTS:
+        if not isinstance(name, str) or name not in EFFECTS:
             raise _err(f, w, "an effect name, one of " + ", ".join(EFFECTS), name)
         try:
             e = get_effect(name, **cfg)

@@ -302,6 +302,8 @@ def spec_cases():
         "effects-string": (s.replace('effects = ["linear_spring", "viscous_damper"]',
                                      'effects = "linear_spring"'), "effects"),
         "effects-unknown": (s.replace('"viscous_damper"', '"flux_capacitor"'), "effects"),
+        "effects-name-list": (s.replace('"viscous_damper"', '{name = ["viscous_damper"]}'),
+                              "effects[1]"),
         "effects-bad-option": (s.replace('"viscous_damper"', '{name = "viscous_damper", '
                                          'zz = 1}'), "effects"),
         "prior-unknown": (s.replace('"log-uniform"', '"lognormalish"'), "prior"),
@@ -371,6 +373,7 @@ def plan_cases():
         "kd-bigint": ("k_d = 81e3", f"k_d = {BIG_INT}", "k_d"),
         "kd-deep": ("k_d = 81e3", f"k_d = {DEEP}", "nested"),
         "effect-unknown": ('"viscous_damper"]', '"warp_drive"]', "effects"),
+        "effect-list": ('"viscous_damper"]', '[["viscous_damper"]]]', "effects[2]"),
         "param-missing": ("c = 44.6", "", "isolator.params.c"),
         "param-extra": ("c = 44.6", "c = 44.6\nzeta = 1.0", "zeta"),
         "oversample-huge": ("oversample = 4", "oversample = 100000", "oversample"),
