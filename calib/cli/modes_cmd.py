@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from calib.paper import resolve_dataset
-from sim.errors import ParameterError
+from sim.errors import ParameterError, quote_user_text
 from sim.rigs import MdofRig, SdofRig
 
 __all__ = ["register", "parse_overrides", "compute_modes"]
@@ -145,7 +145,7 @@ def _run(args) -> int:
             "parameters": {k: _jsonable(v) for k, v in res["parameters"].items()},
         }, allow_nan=False))
         return 0
-    print(f"{ds.name}: {res['model']}")
+    print(f"{quote_user_text(ds.name, 200)}: {res['model']}")
     if ds.rig.kind == "sdof" and args.n_modes > 1:
         print("(an sdof rig has one mode)")
     labels = list(res["beam"])

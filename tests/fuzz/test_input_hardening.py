@@ -448,3 +448,12 @@ def test_as_param_refuses_an_integer_beyond_float_range():
         as_param("k_d", 10**400, unit="N/m")
     assert len(str(e.value)) < 200
     assert as_param("k_d", 2**62) == float(2**62)
+
+
+def test_names_printed_escaped(tmp_path, capsys):
+    doc = dataset_doc()
+    doc["name"] = "set\x1b[31m-red"
+    root = write_dataset_dir(tmp_path / "ds", tomli_w.dumps(doc))
+    for argv in (["data", "check", root], ["modes", root, "--set", "k_d=81e3"]):
+        rc, out, _ = run_cli(capsys, argv)
+        assert rc == 0 and "\x1b" not in out and "set\\x1b[31m-red" in out
