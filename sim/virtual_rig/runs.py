@@ -205,9 +205,11 @@ def _check_samples(f, w, kw, fs):
         key, T = "duration_s", kw["duration_s"]
     elif "rate_hz_per_s" in kw:
         key, T = "rate_hz_per_s", abs(kw["stop_hz"] - kw["start_hz"]) / kw["rate_hz_per_s"]
-    else:
+    elif "step_hz" in kw and "dwell_s" in kw:
         steps = abs(kw["stop_hz"] - kw["start_hz"]) / kw["step_hz"] + 1
         key, T = "step_hz", steps * kw["dwell_s"]
+    else:  # an excitation whose length is not known here
+        key, T = "preroll_s", 0.0
     lim = current_limits().max_run_samples
     if "preroll_s" in kw and not kw["preroll_s"] * fs <= lim:
         key, T = "preroll_s", kw["preroll_s"]

@@ -171,7 +171,7 @@ def test_npz_header_declaring_1e12_samples_is_refused_without_allocating(tmp_pat
 
 
 def test_deflate_bomb_is_refused_from_its_header(tmp_path):
-    n = 4_000_000  # 32 MB of zeros deflate to ~30 kB; the limit is set to 10^6 samples
+    n = 1_500_000  # 12 MB of zeros deflate to ~12 kB; the limit is set to 10^6 samples
     hdr = {"descr": "<f8", "fortran_order": False, "shape": (n,)}
     members = [_npz_member(k + ".npy", hdr, bytes(8 * n), zipfile.ZIP_DEFLATED)
                for k in ("f1", "a1", "x")]
@@ -183,7 +183,7 @@ def test_deflate_bomb_is_refused_from_its_header(tmp_path):
         read_dataset(root)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    assert peak < 5e6  # nothing near the 32 MB a member would decompress to
+    assert peak < 3e6  # nothing near the 12 MB a member would decompress to
     with use_limits(max_run_bytes=10**6), pytest.raises(DatasetFormatError,
                                                         match="max_run_bytes"):
         read_dataset(root)
