@@ -92,6 +92,10 @@ def _printable(msg: str) -> str:
     return "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in msg)
 
 
+def _who(cmd: str) -> str:
+    return f"isocal {cmd}" if cmd else "isocal"
+
+
 def main(argv: list[str] | None = None) -> int:
     cmd = ""
     try:
@@ -102,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         with use_limits(**_limits(args)):
             return int(args.func(args) or 0)
     except IsocalError as exc:
-        print(f"isocal {cmd}: error: {_printable(str(exc))}", file=sys.stderr)
+        print(f"{_who(cmd)}: error: {_printable(str(exc))}", file=sys.stderr)
         return 1
     except BrokenPipeError:
         # output piped into e.g. `head`: the reader has gone, which is not an error of ours
@@ -111,12 +115,12 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a disk full, a permission, a path that is not a directory
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
         what = exc.strerror or type(exc).__name__
-        print(f"isocal {cmd}: error: {_printable(what + where)}", file=sys.stderr)
+        print(f"{_who(cmd)}: error: {_printable(what + where)}", file=sys.stderr)
         return 1
     except MemoryError:
-        print(f"isocal {cmd}: error: out of memory (see the limits in isocal --help)",
+        print(f"{_who(cmd)}: error: out of memory (see the limits in isocal --help)",
               file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"isocal{' ' * bool(cmd)}{cmd}: interrupted", file=sys.stderr)
+        print(f"{_who(cmd)}: interrupted", file=sys.stderr)
         return 130

@@ -350,20 +350,31 @@ def test_out_under_a_file_or_an_existing_file_before_any_work(tmp_path, capsys, 
         assert_clean(rc, err, "--out")
 
 
-def test_keyboard_interrupt_in_process(monkeypatch, capsys):
-    def interrupted(args):
-        raise KeyboardInterrupt
+def _effects_raising(monkeypatch, exc):
+    def failing(args):
+        raise exc
 
     real = cli.build_parser
 
     def patched():
         p = real()
-        p._subparsers._group_actions[0].choices["effects"].set_defaults(func=interrupted)
+        p._subparsers._group_actions[0].choices["effects"].set_defaults(func=failing)
         return p
 
     monkeypatch.setattr(cli, "build_parser", patched)
+
+
+def test_keyboard_interrupt_in_process(monkeypatch, capsys):
+    _effects_raising(monkeypatch, KeyboardInterrupt())
     rc, _, err = run_cli(capsys, ["effects"])
     assert rc == 130 and err.strip() == "isocal effects: interrupted"
+
+
+def test_os_error_is_one_line(monkeypatch, capsys):
+    _effects_raising(monkeypatch, OSError(28, "No space left on device", "/out/x.nc"))
+    rc, _, err = run_cli(capsys, ["effects"])
+    assert rc == 1
+    assert err.strip() == "isocal effects: error: No space left on device (/out/x.nc)"
 
 
 def test_sigint_on_the_command_line_exits_130_with_one_line(tmp_path):
