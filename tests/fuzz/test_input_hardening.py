@@ -468,3 +468,24 @@ def test_names_printed_escaped(tmp_path, capsys):
     for argv in (["data", "check", root], ["modes", root, "--set", "k_d=81e3"]):
         rc, out, _ = run_cli(capsys, argv)
         assert rc == 0 and "\x1b" not in out and "set\\x1b[31m-red" in out
+
+
+def test_limit_settings_are_validated(monkeypatch, capsys, tmp_path):
+    from sim.errors import ParameterError
+
+    monkeypatch.setenv("ISOCAL_MAX_RUN_SAMPLES", "lots")
+    root = write_dataset_dir(tmp_path / "ds")
+    rc, _, err = run_cli(capsys, ["data", "check", root])
+    assert_clean(rc, err, "ISOCAL_MAX_RUN_SAMPLES", "a positive integer")
+    monkeypatch.setenv("ISOCAL_MAX_RUN_SAMPLES", "2e3")
+    monkeypatch.setenv("ISOCAL_ALLOW_UNPHYSICAL", "yes")
+    lim = current_limits()
+    assert lim.max_run_samples == 2000 and lim.allow_unphysical
+    with use_limits(max_run_samples=7) as inner:
+        assert inner.max_run_samples == 7 and current_limits().max_run_samples == 7
+    assert current_limits().max_run_samples == 2000
+    with pytest.raises(ParameterError, match="--max-oversample"), use_limits(max_oversample=0):
+        pass
+    with pytest.raises(SystemExit):
+        main(["--max-run-samples", "-5", "data", "check", str(root)])
+    assert "expected a positive integer" in capsys.readouterr().err
