@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from calib.paper import resolve_dataset
-from sim.errors import ParameterError
+from sim.errors import ParameterError, quote_user_text
 from sim.rigs import MdofRig, SdofRig
 
 __all__ = ["register", "parse_overrides", "compute_modes"]
@@ -132,7 +132,12 @@ def _run(args) -> int:
 
     ds = read_dataset(resolve_dataset(args.dataset))
     overrides = parse_overrides(args.overrides, _valid_names(ds.rig.kind))
-    res = compute_modes(ds, overrides, args.n_modes)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        res = compute_modes(ds, overrides, args.n_modes)  # extreme forced values: checked
+    if not np.all(np.isfinite(res["frequencies_hz"])):
+        raise ParameterError("rig", "parameters giving finite natural frequencies (check "
+                             "m1_kg and the overrides)",
+                             [float(v) for v in res["frequencies_hz"]])
     if args.json:
         print(json.dumps({
             "frequencies_hz": [float(v) for v in res["frequencies_hz"]],
@@ -140,7 +145,7 @@ def _run(args) -> int:
             "parameters": {k: _jsonable(v) for k, v in res["parameters"].items()},
         }, allow_nan=False))
         return 0
-    print(f"{ds.name}: {res['model']}")
+    print(f"{quote_user_text(ds.name, 200)}: {res['model']}")
     if ds.rig.kind == "sdof" and args.n_modes > 1:
         print("(an sdof rig has one mode)")
     labels = list(res["beam"])

@@ -15,15 +15,17 @@ sensors by their 1-based position in the plan).
 
 from __future__ import annotations
 
-import tomllib
+import posixpath
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._toml import read_toml
 from ..dataset.schema import Rig, Sensor
 from ..effects import EFFECTS, Isolator, RigEffect, get_effect
 from ..errors import DatasetFormatError, ParameterError
+from ..limits import current_limits, override_hint
 from ._checks import _err, _int, _need, _num, _only, _refile, _table
 from .runs import EXCITATION_TYPES, PASSBAND_FRACTION, RunPlan, parse_runs
 
@@ -142,9 +144,11 @@ class Plan:
         self._check_sensors()
         files = set()
         for r in self.runs:
-            if r.file in files:
-                raise _err(f, r.where + "file", "a run file name used once", r.file)
-            files.add(r.file)
+            norm = posixpath.normpath(r.file.replace("\\", "/"))  # r1.npz is ./r1.npz
+            if norm in files:
+                raise _err(f, r.where + "file", "a run file name used once (compared after "
+                           "path normalisation)", r.file)
+            files.add(norm)
         if not self.runs:
             raise _err(f, "runs", "at least one [[runs]] entry", [])
 
@@ -211,6 +215,12 @@ class Plan:
         sim = _simulation(f, doc.get("simulation", {}))
         sensors = _sensors(f, _need(f, "", doc, "sensors"))
         runs = parse_runs(f, _need(f, "", doc, "runs"), rig.kind, sim.run_format)
+        lim = current_limits().max_run_samples
+        for r in runs:
+            if sim.preroll_s is not None and not sim.preroll_s * r.sample_rate_hz <= lim:
+                raise _err(f, "simulation.preroll_s", f"a settling time of at most {lim} "
+                           f"samples at {r.where}sample_rate_hz = {r.sample_rate_hz:g} Hz"
+                           + override_hint("max_run_samples"), sim.preroll_s)
         return cls(name=name, seed=seed, rig=rig, isolator=iso, theta=theta,
                    sensors=sensors, runs=runs, description=desc, model=model,
                    rig_effects=rig_eff, simulation=sim, source=doc, file=f)
@@ -231,14 +241,7 @@ def load_plan(plan) -> Plan:
     if isinstance(plan, dict):
         return Plan.from_dict(plan)
     p = Path(plan)
-    if not p.is_file():
-        raise DatasetFormatError(str(p), None, "a plan TOML file", "no such file")
-    try:
-        with open(p, "rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as e:
-        raise DatasetFormatError(str(p), None, "valid TOML", str(e)) from None
-    return Plan.from_dict(doc, file=str(p))
+    return Plan.from_dict(read_toml(p), file=str(p))
 
 
 # ---------------------------------------------------------------------------------------
@@ -282,7 +285,7 @@ def _isolator(f, d):
             name = cfg.pop("name", None)
         else:
             name = item
-        if name not in EFFECTS:
+        if not isinstance(name, str) or name not in EFFECTS:
             raise _err(f, w, "an effect name, one of " + ", ".join(EFFECTS), name)
         try:
             e = get_effect(name, **cfg)
@@ -326,9 +329,10 @@ def _simulation(f, d):
         v = d["oversample"]
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise _err(f, "simulation.oversample", '"auto" or an integer >= 1', v)
-        kw["oversample"] = int(v)
+        kw["oversample"] = _at_most(f, "simulation.oversample", int(v))
     if "substeps" in d:
-        kw["substeps"] = _int(f, "simulation.substeps", d["substeps"], 1)
+        kw["substeps"] = _at_most(f, "simulation.substeps",
+                                  _int(f, "simulation.substeps", d["substeps"], 1))
     if "preroll_s" in d:
         kw["preroll_s"] = _num(f, "simulation.preroll_s", d["preroll_s"], unit="s",
                                allow_zero=True)
@@ -340,6 +344,13 @@ def _simulation(f, d):
             raise _err(f, "simulation.run_format", '"npz" or "csv"', d["run_format"])
         kw["run_format"] = d["run_format"]
     return SimulationOptions(**kw)
+
+
+def _at_most(f, where, v: int) -> int:
+    lim = current_limits().max_oversample
+    if v > lim:
+        raise _err(f, where, f"an integer <= {lim}" + override_hint("max_oversample"), v)
+    return v
 
 
 def _sensors(f, lst):
