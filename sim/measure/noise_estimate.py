@@ -1,0 +1,450 @@
+"""Sensor noise estimated from random-excitation data (when ``noise_rms`` is not declared).
+
+One rule, in this order, per sensor and run (docs/noise-estimation.md: method, why, and
+its validation):
+
+1. ``quiet``: a declared quiet segment (run key ``quiet_s = [t0, t1]``, s): the record
+   there is noise only; its detrended variance.
+2. ``out-of-band``: the input (force on m1; a component test's base displacement) above
+   the declared excitation band: its spectrum there is sensor noise. Local polynomial
+   (LPM) residuals absorb leakage; the floor is the longest run of mutually consistent
+   sub-bands (non-linear harmonics near the band and anti-alias roll-off near fs/2 stand out).
+3. ``lpm``: a response in the excited band: the local polynomial method of Pintelon,
+   Schoukens et al. (MSSP 2010): Y = G U + T locally polynomial; the residual variance per
+   DFT bin is v_k = N (s_y^2 + |G_k|^2 s_u^2) for white noise; a weighted fit over the band
+   gives s_y^2 (intercept) and s_u^2 (slope: the input's noise when no band is left out).
+A value whose relative standard error exceeds ``max_rel_se`` is not returned (rms None, the
+reason and a 2-sigma upper bound in ``note``). Nothing is guessed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from .._validate import as_param
+from ..errors import DatasetFormatError, ParameterError
+
+__all__ = ["NoiseEstimate", "lpm", "estimate_run_noise", "run_noise_methods",
+           "estimate_noise", "pool_estimates", "noise_input", "QUIET_KEY"]
+
+#: run key (dataset.toml ``[[runs]]``, kept in ``Run.meta``) of a noise-only segment [t0, t1] s
+QUIET_KEY = "quiet_s"
+
+
+@dataclass(frozen=True)
+class NoiseEstimate:
+    """A sensor's noise r.m.s. and how it was obtained.
+
+    Attributes:
+        sensor: sensor name.
+        rms: noise r.m.s. at the sample rate (sensor unit): sqrt(PSD_mean fs / 2), the
+            white noise with the band's mean one-sided PSD; None when no method is valid.
+        method: "declared", "quiet", "out-of-band", "lpm", or None.
+        dof: chi-square degrees of freedom of rms^2 (relative s.e. of rms ~ 1/sqrt(2 dof)).
+        band_hz: (low, high) band the estimate comes from (Hz), or None.
+        note: why this method, what was excluded, or why none applies.
+        bands: ((f_lo, f_hi, psd), ...): one-sided noise PSD (unit^2/Hz) per sub-band.
+        white: False when the sub-band PSDs differ beyond their scatter (coloured noise:
+            rms is then a white equivalent only over ``band_hz``).
+        upper_rms: an upper bound (about 2 s.e.) when rms is None but one exists.
+    """
+
+    sensor: str
+    rms: float | None
+    method: str | None
+    dof: float
+    band_hz: tuple[float, float] | None
+    note: str = ""
+    bands: tuple = ()
+    white: bool = True
+    upper_rms: float | None = None
+
+
+def lpm(U, Y=None, *, order: int = 2, half_width: int = 4):
+    """Local polynomial method over DFT bins: per-bin residual variance and FRF.
+
+    Around every bin k the window k-n..k+n (n = half_width) is fitted by
+    Y_{k+r} = G(r) U_{k+r} + T(r) with G, T polynomials of degree ``order`` in r
+    (Pintelon et al. 2010). Without Y, U itself is fitted by T alone (an output-only
+    spectrum: leakage and smooth signal removed, the noise left).
+
+    Args:
+        U: DFT values (K,) complex (the input, or the only channel).
+        Y: DFT values (K,) of the output, or None.
+
+    Returns:
+        (centres (M,) int bin indices into U, v (M,) residual variance: an unbiased
+        estimate of E|V_k|^2, G (M,) complex FRF at the centre (None without Y),
+        q = complex degrees of freedom per window).
+    """
+    return _lpm(U, Y, order, half_width)[:4]
+
+
+def _lpm(U, Y, order, half_width):
+    U = np.asarray(U, dtype=complex)
+    W = 2 * half_width + 1
+    if U.size < W:
+        raise ParameterError("U", f"at least {W} DFT bins for the LPM window", U.size)
+    r = np.arange(-half_width, half_width + 1) / max(half_width, 1)
+    P = r[:, None] ** np.arange(order + 1)
+    if Y is None:
+        target = sliding_window_view(U, W)
+        A = np.broadcast_to(P.astype(complex), (target.shape[0],) + P.shape)
+    else:
+        target = sliding_window_view(np.asarray(Y, dtype=complex), W)
+        Uw = sliding_window_view(U, W)
+        A = np.concatenate([Uw[:, :, None] * P, np.broadcast_to(P, Uw.shape + P.shape[1:])],
+                           axis=2)
+    p = A.shape[2]
+    q = W - p
+    if q < 1:
+        raise ParameterError("half_width", f"a window 2 n + 1 > {p} parameters", half_width)
+    Q, R = np.linalg.qr(A)
+    c = np.einsum("mwp,mw->mp", Q.conj(), target)
+    res = target - np.einsum("mwp,mp->mw", Q, c)
+    v = np.sum(np.abs(res) ** 2, axis=1) / q
+    centres = np.arange(target.shape[0]) + half_width
+    G = None
+    if Y is not None:
+        theta = np.linalg.solve(R, c[..., None])[..., 0]
+        G = theta[:, 0]
+    Mk = np.eye(W) - np.einsum("mwp,mvp->mwv", Q, Q.conj())  # residual projectors
+    return centres, v, G, q, _dof_function(Mk, q)
+
+
+def _dof_function(Mk, q):
+    """nu(i0, i1): chi-square dof of mean(v[i0:i1]) for white noise (independent DFT
+    bins): the sum is V^H A V with A = sum of the windows' projectors / q, so
+    nu = 2 tr(A)^2 / tr(A^2) exactly (overlapping windows share bins)."""
+    M, W = Mk.shape[:2]
+    t = [np.einsum("mij,mji->m", Mk, Mk).real / q**2]
+    for d in range(1, W):
+        t.append(np.einsum("mij,mji->m", Mk[:-d, d:, d:], Mk[d:, :W - d, :W - d]).real / q**2)
+    cums = [np.concatenate([[0.0], np.cumsum(td)]) for td in t]
+
+    def nu(i0: int, i1: int) -> float:
+        m = i1 - i0
+        tr2 = cums[0][i1] - cums[0][i0]
+        for d in range(1, min(W, m)):
+            tr2 += 2.0 * (cums[d][i1 - d] - cums[d][i0])
+        return 2.0 * m * m / tr2
+
+    return nu
+
+
+def _bins(n: int, fs: float, lo: float, hi: float):
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    return (f >= lo) & (f <= hi) & (f > 0) & (f < fs / 2)
+
+
+def _sub_bands(f, v, corr, nb, nu):
+    """Split bins into nb equal-count sub-bands: [(lo, hi, mean v, rel s.e., dof, i0, i1)];
+    nu(i0, i1): the chi-square dof of a mean over bins i0..i1-1."""
+    out = []
+    for idx in np.array_split(np.arange(f.size), nb):
+        if idx.size == 0:
+            continue
+        i0, i1 = int(idx[0]), int(idx[-1]) + 1
+        d = nu(i0, i1)
+        out.append((float(f[i0]), float(f[i1 - 1]), float(np.mean(v[idx] - corr[idx])),
+                    float(np.sqrt(2.0 / d)), d, i0, i1))
+    return out
+
+
+def _plateau(bands, tol):
+    """Longest run of adjacent sub-bands consistent with their pooled mean (3 s.e. + tol);
+    ties: the lower level. Returns (i0, i1) inclusive."""
+    best, nbest, lbest = (0, 0), 0, np.inf
+    for i0 in range(len(bands)):
+        for i1 in range(i0, len(bands)):
+            seg = bands[i0:i1 + 1]
+            w = np.array([b[6] - b[5] for b in seg], float)
+            m = np.sum(w * [b[2] for b in seg]) / w.sum()
+            ok = all(abs(b[2] - m) <= m * (3 * b[3] + tol) for b in seg)
+            if not ok:
+                break
+            n = int(w.sum())
+            if n > nbest or (n == nbest and m < lbest):
+                best, nbest, lbest = (i0, i1), n, m
+    return best
+
+
+def _from_bands(name, method, bands, n, fs, nu, band, note, tol, pick):
+    """NoiseEstimate from sub-bands (v units E|V|^2); pick: use the plateau or all."""
+    i0, i1 = _plateau(bands, tol) if pick else (0, len(bands) - 1)
+    seg = bands[i0:i1 + 1]
+    w = np.array([b[6] - b[5] for b in seg], float)
+    vm = float(np.sum(w * [b[2] for b in seg]) / w.sum())
+    dof = float(nu(seg[0][5], seg[-1][6]))
+    allw = np.array([b[6] - b[5] for b in bands], float)
+    pooled = float(np.sum(allw * [b[2] for b in bands]) / allw.sum())
+    white = all(abs(b[2] - pooled) <= pooled * (3 * b[3] + tol) for b in bands)
+    psd = tuple((b[0], b[1], 2.0 * b[2] / (n * fs)) for b in bands)
+    if pick and (i0 > 0 or i1 < len(bands) - 1):
+        note += (f"; floor from the consistent sub-bands {seg[0][0]:.4g}-{seg[-1][1]:.4g} Hz "
+                 f"(others differ: harmonics, roll-off or colour)")
+    elif not white:
+        note += "; coloured: the sub-band PSDs differ beyond their scatter (see bands)"
+    if vm <= 0:
+        return NoiseEstimate(name, None, None, dof, band, note + "; no positive floor", psd,
+                             white)
+    rms = float(np.sqrt(vm / n))
+    return NoiseEstimate(name, rms, method, dof, (seg[0][0], seg[-1][1]), note, psd, white)
+
+
+def estimate_run_noise(signals: dict, fs: float, *, input: str, band_hz=None,
+                       quiet_s=None, order: int = 2, half_width: int = 4,
+                       n_bands: int = 8, tol: float = 0.05,
+                       guard: float = 0.05) -> dict[str, NoiseEstimate]:
+    """Noise estimates of every channel of one random-excitation run.
+
+    Args:
+        signals: {sensor name: samples (n,)} in sensor units (sign irrelevant).
+        fs: sample rate (Hz).
+        input: name of the excitation channel (force on m1, or base displacement).
+        band_hz: declared excitation band (low, high) Hz, or None (then the whole 0-fs/2).
+        quiet_s: (t0, t1) s of a noise-only segment (time 0 = first sample), or None.
+        order, half_width: LPM polynomial degree and window half width (bins).
+        n_bands: sub-bands for the PSD profile and the plateau rule.
+        tol: relative PSD difference tolerated between sub-bands of one white floor.
+        guard: relative gap kept between the band edge / fs/2 and an out-of-band region.
+
+    Returns:
+        {name: NoiseEstimate}, in the order of ``signals``: per channel the first method
+        that gave a value, in the order quiet, out-of-band (input), lpm, out-of-band
+        (responses); else the input's "not identifiable" estimate or the last reason.
+    """
+    allm = run_noise_methods(signals, fs, input=input, band_hz=band_hz, quiet_s=quiet_s,
+                             order=order, half_width=half_width, n_bands=n_bands, tol=tol,
+                             guard=guard)
+    out = {}
+    for k, ests in allm.items():
+        ok = [e for e in ests.values() if e.rms is not None]
+        out[k] = ok[0] if ok else list(ests.values())[0]
+    return out
+
+
+def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, quiet_s=None,
+                      order: int = 2, half_width: int = 4, n_bands: int = 8,
+                      tol: float = 0.05, guard: float = 0.05) -> dict[str, dict]:
+    """Every applicable estimate of one run: {name: {method: NoiseEstimate}} in the order
+    of preference (arguments as :func:`estimate_run_noise`)."""
+    fs = as_param("fs", fs, unit="Hz")
+    if input not in signals:
+        raise ParameterError("input", "one of the signal names " + ", ".join(signals), input)
+    if int(n_bands) != n_bands or n_bands < 2:
+        raise ParameterError("n_bands", "an integer >= 2", n_bands)
+    x = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
+    n = x[input].size
+    nyq = fs / 2.0
+    if quiet_s is not None:
+        return {k: {"quiet": _quiet(k, a, fs, quiet_s, n_bands)} for k, a in x.items()}
+    lo, hi = (0.0, nyq) if band_hz is None else (float(band_hz[0]), float(band_hz[1]))
+    f_all = np.fft.rfftfreq(n, 1.0 / fs)
+    X = {k: np.fft.rfft(a - a.mean()) for k, a in x.items()}
+    out = {k: {} for k in x}
+    # the input: its spectrum above the excitation band
+    lo_o, hi_o = hi * (1 + guard), nyq * (1 - guard)
+    ob = _bins(n, fs, lo_o, hi_o)
+    if np.count_nonzero(ob) >= max(8 * n_bands, 2 * (2 * half_width + 1)):
+        c, v, _, q, nu = _lpm(X[input][ob], None, order, half_width)
+        bands = _sub_bands(f_all[ob][c], v, np.zeros_like(v), n_bands, nu)
+        out[input]["out-of-band"] = _from_bands(
+            input, "out-of-band", bands, n, fs, nu, (lo_o, hi_o),
+            f"input above the excitation band ({hi:.4g} Hz)", tol, pick=True)
+    e_u = out[input].get("out-of-band")
+    s_u2 = None if e_u is None or e_u.rms is None else e_u.rms ** 2
+    # responses: LPM residual against the input in the excited band
+    inb = _bins(n, fs, lo, hi)
+    bounds = []
+    for k in x:
+        if k == input:
+            continue
+        c, v, G, q, nu = _lpm(X[input][inb], X[k][inb], order, half_width)
+        f, g = f_all[inb][c], np.abs(G) ** 2
+        corr = np.zeros_like(v) if s_u2 is None else n * s_u2 * g
+        note = "LPM residual in the excited band"
+        note += (" (includes the input's noise through |G|^2: not separable)" if s_u2 is None
+                 else " less the input's noise through |G|^2")
+        bands = _sub_bands(f, v, corr, n_bands, nu)
+        out[k]["lpm"] = _from_bands(k, "lpm", bands, n, fs, nu, (float(f[0]), float(f[-1])),
+                                    note, tol, pick=True)
+        # v_k >= N |G_k|^2 s_u^2 in every bin: each sub-band bounds the input's noise
+        ub = _sub_bands(f, v / np.maximum(g, 1e-300), np.zeros_like(v), n_bands, nu)
+        bounds += [(b[2] * (1 + 2 * b[3]) / n, k) for b in ub]
+        if np.count_nonzero(ob) >= max(8 * n_bands, 2 * (2 * half_width + 1)):
+            c, v, _, q, nu = _lpm(X[input][ob], X[k][ob], order, half_width)
+            bands = _sub_bands(f_all[ob][c], v, np.zeros_like(v), n_bands, nu)
+            out[k]["out-of-band"] = _from_bands(
+                k, "out-of-band", bands, n, fs, nu, (lo_o, hi_o), "response above the "
+                f"excitation band ({hi:.4g} Hz; LPM against the input)", tol, pick=True)
+    if not out[input]:
+        why = ("the band fills 0-fs/2" if band_hz is None or hi_o <= lo_o else
+               f"too few bins above the band ({lo_o:.4g}-{hi_o:.4g} Hz)")
+        if bounds:
+            b2, k = min(bounds)
+            up = float(np.sqrt(b2))
+            why += (f"; the input's noise is not separable from the input (upper bound "
+                    f"{up:.3g} from the residual of '{k}')")
+        else:
+            up = None
+        out[input]["none"] = NoiseEstimate(input, None, None, 0.0, None,
+                                   f"not identifiable: {why}; declare noise_rms, a "
+                                   f"{QUIET_KEY} segment, or leave a band above the "
+                                   "excitation", upper_rms=up)
+    return out
+
+
+def _quiet(name, a, fs, quiet_s, n_bands):
+    t0, t1 = (float(t) for t in quiet_s)
+    i0, i1 = int(np.ceil(t0 * fs)), int(np.floor(t1 * fs)) + 1
+    seg = a[max(i0, 0):min(i1, a.size)]
+    if not 0 <= t0 < t1 or seg.size < 16:
+        raise ParameterError(QUIET_KEY, "[t0, t1] s inside the record with >= 16 samples",
+                             list(quiet_s))
+    k = np.arange(seg.size)
+    seg = seg - np.polyval(np.polyfit(k, seg, 1), k)
+    Xq = np.fft.rfft(seg)
+    f = np.fft.rfftfreq(seg.size, 1.0 / fs)
+    keep = (f > 0) & (f < fs / 2)
+    v = np.abs(Xq[keep]) ** 2
+    def nu(i0, i1):
+        return 2.0 * (i1 - i0)
+
+    bands = _sub_bands(f[keep], v, np.zeros_like(v), n_bands, nu)
+    est = _from_bands(name, "quiet", bands, seg.size, fs, nu, (0.0, fs / 2),
+                      f"declared quiet segment {t0:g}-{t1:g} s ({seg.size} samples)", 0.05,
+                      pick=False)
+    return NoiseEstimate(name, float(np.sqrt(np.mean(seg**2) * seg.size / (seg.size - 2))),
+                         "quiet", float(seg.size - 2), est.band_hz, est.note, est.bands,
+                         est.white)
+
+
+def _agree(v1, d1, v2, d2, tol):
+    """Two chi-square variance estimates agree within 3 s.e. + tol (relative)."""
+    v = (d1 * v1 + d2 * v2) / (d1 + d2)
+    return abs(v1 - v2) <= 3.0 * v * np.sqrt(2.0 / d1 + 2.0 / d2) + tol * v
+
+
+def pool_estimates(name: str, per_run, levels, *, tol: float = 0.05) -> NoiseEstimate:
+    """Pool one sensor's per-run estimates of one method: sensor noise does not depend on
+    the excitation level, distortion (and LPM bias at a resonance) grows with it.
+
+    From the lowest level up, a run joins while its variance agrees with the pool within
+    3 s.e. + ``tol``; the first that does not, and every run above it, are left out and
+    named in the note. If the two lowest-level runs already disagree the residual grows
+    with the level everywhere: no estimate (rms None, the lowest run's value as
+    ``upper_rms``). A single run is accepted with a note (no level check possible).
+    """
+    order = [int(i) for i in np.argsort(levels)]
+    good = [(levels[i], per_run[i]) for i in order if per_run[i].rms is not None]
+    ups = [e.upper_rms for e in per_run if e.upper_rms is not None]
+    if not good:
+        why = per_run[order[0]].note if per_run else "no usable run"
+        if len(per_run) > 1:
+            why += f" (lowest level; {len(per_run) - 1} more run(s) alike)"
+        return NoiseEstimate(name, None, None, 0.0, None, why,
+                             upper_rms=min(ups) if ups else None)
+    (l0, e0), pool, left = good[0], [good[0]], []
+    if len(good) >= 2 and not _agree(e0.rms**2, e0.dof, good[1][1].rms**2, good[1][1].dof,
+                                     tol):
+        return NoiseEstimate(name, None, None, 0.0, e0.band_hz,
+                             f"{e0.method}: the estimate changes with the level already "
+                             f"between the two lowest levels ({l0:.3g}: {e0.rms:.3g}, "
+                             f"{good[1][0]:.3g}: {good[1][1].rms:.3g}): distortion, not "
+                             "noise", e0.bands, e0.white, upper_rms=min([e0.rms, *ups]))
+    for lev, e in good[1:]:
+        d = sum(g.dof for _, g in pool)
+        v = sum(g.dof * g.rms**2 for _, g in pool) / d
+        if left or not _agree(v, d, e.rms**2, e.dof, tol):
+            left.append(lev)
+        else:
+            pool.append((lev, e))
+    d = sum(g.dof for _, g in pool)
+    rms = float(np.sqrt(sum(g.dof * g.rms**2 for _, g in pool) / d))
+    note = f"pooled over {len(pool)} run(s); " + e0.note
+    if len(good) == 1:
+        note += "; one level only: distortion cannot be told from noise by its level"
+    if left:
+        note += (f"; runs at levels {', '.join(f'{x:.3g}' for x in left)} left out (their "
+                 "estimate differs: distortion grows with level)")
+    bad = [i for i in order if per_run[i].rms is None]
+    if bad:
+        note += (f"; no estimate from the runs at levels "
+                 f"{', '.join(f'{levels[i]:.3g}' for i in bad)} ({per_run[bad[0]].note})")
+    return NoiseEstimate(name, rms, e0.method, float(d), e0.band_hz, note, e0.bands,
+                         all(g.white for _, g in pool))
+
+
+def noise_input(dataset):
+    """The excitation channel: the force on m1 (sdof/mdof) or the base displacement
+    (component); None if the data set has neither."""
+    for q, at in (("force", "m1"), ("displacement", "base")):
+        if dataset.rig.kind == "component" and q == "force":
+            continue
+        for s in dataset.sensors:
+            if s.quantity == q and s.at == at:
+                return s.name
+    return None
+
+
+def estimate_noise(dataset, **options) -> dict[str, NoiseEstimate]:
+    """Every sensor's noise: declared ``noise_rms`` kept, else pooled over random runs.
+
+    Per sensor, each method of :func:`run_noise_methods` is pooled over the runs
+    (:func:`pool_estimates`); the first method, in its order of preference, whose pool
+    is valid gives the value. ``options`` go to :func:`run_noise_methods`. A run may
+    declare a noise-only segment ``quiet_s = [t0, t1]`` (s) in its ``[[runs]]`` table.
+    Only ``excitation = "random"`` runs are used (periodic runs: the between-period
+    variance, sim.measure.periodic).
+
+    Returns:
+        {sensor name: NoiseEstimate} for every sensor of the data set.
+    """
+    inp = noise_input(dataset)
+    runs = [r for r in dataset.runs if r.excitation == "random"]
+    per, levels = {s.name: {} for s in dataset.sensors}, []
+    for r in runs if inp is not None else ():
+        q = r.meta.get(QUIET_KEY)
+        if q is not None and (not isinstance(q, list | tuple) or len(q) != 2):
+            raise DatasetFormatError("dataset.toml", f'runs["{r.file}"].{QUIET_KEY}',
+                                     "[t0, t1] in s (a noise-only segment)", q)
+        allm = run_noise_methods(dict(r.data), r.sample_rate_hz, input=inp,
+                                 band_hz=r.band_hz, quiet_s=q, **options)
+        for k, ests in allm.items():
+            for m, e in ests.items():
+                per[k].setdefault(m, {})[len(levels)] = e
+        levels.append(r.rms(inp))
+    out = {}
+    for s in dataset.sensors:
+        if s.noise_rms is not None:
+            out[s.name] = NoiseEstimate(s.name, s.noise_rms, "declared", np.inf, None,
+                                        "noise_rms declared in dataset.toml")
+            continue
+        if inp is None:
+            out[s.name] = NoiseEstimate(s.name, None, None, 0.0, None, "no excitation "
+                                        "channel (force at m1 / displacement at base)")
+            continue
+        if not runs:
+            out[s.name] = NoiseEstimate(s.name, None, None, 0.0, None,
+                                        "no random-excitation run")
+            continue
+        tried = []
+        for byrun in per[s.name].values():
+            idx = sorted(byrun)
+            e = pool_estimates(s.name, [byrun[i] for i in idx], [levels[i] for i in idx])
+            if e.rms is not None:
+                if tried:
+                    e = replace(e, note=e.note + "; not used: " + "; ".join(
+                        t.note for t in tried))
+                break
+            tried.append(e)
+        else:
+            ups = [t.upper_rms for t in tried if t.upper_rms is not None]
+            e = NoiseEstimate(s.name, None, None, 0.0, None, "; ".join(t.note for t in tried),
+                              upper_rms=min(ups) if ups else None)
+        out[s.name] = e
+    return out
