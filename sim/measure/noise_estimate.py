@@ -172,9 +172,17 @@ def _plateau(bands, tol):
     return best
 
 
-def _from_bands(name, method, bands, n, fs, nu, band, note, tol, pick):
-    """NoiseEstimate from sub-bands (v units E|V|^2); pick: use the plateau or all."""
+def _from_bands(name, method, bands, n, fs, nu, band, note, tol, pick, min_frac=0.0):
+    """NoiseEstimate from sub-bands (v units E|V|^2); pick: use the plateau (at least two
+    sub-bands) or all; a plateau narrower than min_frac of the band counts as colour (all
+    sub-bands used)."""
     i0, i1 = _plateau(bands, tol) if pick else (0, len(bands) - 1)
+    if pick and i1 == i0:
+        return NoiseEstimate(name, None, None, 0.0, band, note + "; no two adjacent "
+                             "sub-bands agree: no flat floor",
+                             tuple((b[0], b[1], 2.0 * b[2] / (n * fs)) for b in bands), False)
+    if bands[i1][6] - bands[i0][5] < min_frac * (bands[-1][6] - bands[0][5]):
+        i0, i1, pick = 0, len(bands) - 1, False  # no floor over min_frac of the band: colour
     seg = bands[i0:i1 + 1]
     w = np.array([b[6] - b[5] for b in seg], float)
     vm = float(np.sum(w * [b[2] for b in seg]) / w.sum())
@@ -187,7 +195,8 @@ def _from_bands(name, method, bands, n, fs, nu, band, note, tol, pick):
         note += (f"; floor from the consistent sub-bands {seg[0][0]:.4g}-{seg[-1][1]:.4g} Hz "
                  f"(others differ: harmonics, roll-off or colour)")
     elif not white:
-        note += "; coloured: the sub-band PSDs differ beyond their scatter (see bands)"
+        note += ("; coloured: the sub-band PSDs differ beyond their scatter and no flat "
+                 "floor covers half the band (see bands; rms: the band's mean PSD)")
     if vm <= 0:
         return NoiseEstimate(name, None, None, dof, band, note + "; no positive floor", psd,
                              white)
@@ -271,7 +280,7 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
                  else " less the input's noise through |G|^2")
         bands = _sub_bands(f, v, corr, n_bands, nu)
         out[k]["lpm"] = _from_bands(k, "lpm", bands, n, fs, nu, (float(f[0]), float(f[-1])),
-                                    note, tol, pick=True)
+                                    note, tol, pick=True, min_frac=0.5)
         # v_k >= N |G_k|^2 s_u^2 in every bin: each sub-band bounds the input's noise
         ub = _sub_bands(f, v / np.maximum(g, 1e-300), np.zeros_like(v), n_bands, nu)
         bounds += [(b[2] * (1 + 2 * b[3]) / n, k) for b in ub]
