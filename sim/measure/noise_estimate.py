@@ -1,20 +1,16 @@
 """Sensor noise estimated from random-excitation data (when ``noise_rms`` is not declared).
 
-One rule, in this order, per sensor and run (docs/noise-estimation.md: method, why, and
-its validation):
-
-1. ``quiet``: a declared quiet segment (run key ``quiet_s = [t0, t1]``, s): the record
-   there is noise only; its detrended variance.
-2. ``out-of-band``: the input (force on m1; a component test's base displacement) above
-   the declared excitation band: its spectrum there is sensor noise. Local polynomial
-   (LPM) residuals absorb leakage; the floor is the longest run of mutually consistent
-   sub-bands (non-linear harmonics near the band and anti-alias roll-off near fs/2 stand out).
-3. ``lpm``: a response in the excited band: the local polynomial method of Pintelon,
-   Schoukens et al. (MSSP 2010): Y = G U + T locally polynomial; the residual variance per
-   DFT bin is v_k = N (s_y^2 + |G_k|^2 s_u^2) for white noise; a weighted fit over the band
-   gives s_y^2 (intercept) and s_u^2 (slope: the input's noise when no band is left out).
-A value whose relative standard error exceeds ``max_rel_se`` is not returned (rms None, the
-reason and a 2-sigma upper bound in ``note``). Nothing is guessed.
+Methods, in order of preference per sensor (docs/noise-estimation.md: why, validation):
+``quiet`` -- a declared noise-only segment (run key ``quiet_s = [t0, t1]``, s);
+``out-of-band`` -- above the declared band: the input's (force on m1, or base displacement)
+spectrum, a response's after regression on the input; ``lpm`` -- a response in the excited
+band: the local polynomial method (Pintelon, Schoukens et al., MSSP 2010), Y = G U + T
+locally polynomial over DFT bins, whose residual variance is the noise (+ the input's
+noise through |G|^2, + stochastic non-linear distortion). LPM residuals absorb leakage.
+Sub-band PSDs give the profile; a floor is the longest run of consistent sub-bands (so
+harmonics near a band and roll-off near fs/2 stand out). Over runs the estimate must not
+change with the level (distortion does). The chi-square dof is exact for white noise.
+No valid method: rms None, with the reason (and an upper bound where one exists).
 """
 
 from __future__ import annotations
@@ -29,6 +25,9 @@ from ..errors import DatasetFormatError, ParameterError
 
 __all__ = ["NoiseEstimate", "lpm", "estimate_run_noise", "run_noise_methods",
            "estimate_noise", "pool_estimates", "noise_input", "QUIET_KEY"]
+
+#: fewest DFT bins per sub-band (fewer sub-bands when a region is short)
+MIN_BINS = 48
 
 #: run key (dataset.toml ``[[runs]]``, kept in ``Run.meta``) of a noise-only segment [t0, t1] s
 QUIET_KEY = "quiet_s"
@@ -141,9 +140,11 @@ def _bins(n: int, fs: float, lo: float, hi: float):
 
 
 def _sub_bands(f, v, corr, nb, nu):
-    """Split bins into nb equal-count sub-bands: [(lo, hi, mean v, rel s.e., dof, i0, i1)];
+    """Split bins into nb (fewer if < MIN_BINS each, >= 2) equal-count sub-bands:
+    [(lo, hi, mean v, rel s.e., dof, i0, i1)];
     nu(i0, i1): the chi-square dof of a mean over bins i0..i1-1."""
     out = []
+    nb = int(np.clip(f.size // MIN_BINS, 2, nb))
     for idx in np.array_split(np.arange(f.size), nb):
         if idx.size == 0:
             continue
@@ -172,11 +173,34 @@ def _plateau(bands, tol):
     return best
 
 
+def _far_floor(bands, k_se=2.0):
+    """Out of band: from the sub-band farthest from the excitation down towards it, while
+    each agrees with the pool beyond it within k_se s.e. (harmonics and leakage decay away
+    from the band; leaving a clean sub-band out costs dof, not bias); 3 s.e. if 2 left a
+    single sub-band. (i0, i1) inclusive."""
+    i1 = len(bands) - 1
+    i0 = i1
+    while i0 > 0:
+        seg = bands[i0:i1 + 1]
+        w = np.array([b[6] - b[5] for b in seg], float)
+        m = float(np.sum(w * [b[2] for b in seg]) / w.sum())
+        b = bands[i0 - 1]
+        scale = max(m, b[2])  # the s.e. of either, at the larger level (no false floor)
+        se_pool = scale * np.sqrt(2.0 / sum(c[4] for c in seg))
+        if abs(b[2] - m) > k_se * np.hypot(se_pool, scale * b[3]):
+            break
+        i0 -= 1
+    if i0 == i1 and k_se < 3.0:
+        return _far_floor(bands, 3.0)
+    return i0, i1
+
+
 def _from_bands(name, method, bands, n, fs, nu, band, note, tol, pick, min_frac=0.0):
-    """NoiseEstimate from sub-bands (v units E|V|^2); pick: use the plateau (at least two
-    sub-bands) or all; a plateau narrower than min_frac of the band counts as colour (all
-    sub-bands used)."""
-    i0, i1 = _plateau(bands, tol) if pick else (0, len(bands) - 1)
+    """NoiseEstimate from sub-bands (v units E|V|^2); pick: True the plateau, "far" the
+    floor from the far end (:func:`_far_floor`), False all; a floor needs two sub-bands; a
+    plateau narrower than min_frac of the band counts as colour (all sub-bands used)."""
+    i0, i1 = (_far_floor(bands) if pick == "far" else _plateau(bands, tol) if pick
+              else (0, len(bands) - 1))
     if pick and i1 == i0:
         return NoiseEstimate(name, None, None, 0.0, band, note + "; no two adjacent "
                              "sub-bands agree: no flat floor",
@@ -263,7 +287,7 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
         bands = _sub_bands(f_all[ob][c], v, np.zeros_like(v), n_bands, nu)
         out[input]["out-of-band"] = _from_bands(
             input, "out-of-band", bands, n, fs, nu, (lo_o, hi_o),
-            f"input above the excitation band ({hi:.4g} Hz)", tol, pick=True)
+            f"input above the excitation band ({hi:.4g} Hz)", tol, pick="far")
     e_u = out[input].get("out-of-band")
     s_u2 = None if e_u is None or e_u.rms is None else e_u.rms ** 2
     # responses: LPM residual against the input in the excited band
@@ -289,9 +313,10 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
             bands = _sub_bands(f_all[ob][c], v, np.zeros_like(v), n_bands, nu)
             out[k]["out-of-band"] = _from_bands(
                 k, "out-of-band", bands, n, fs, nu, (lo_o, hi_o), "response above the "
-                f"excitation band ({hi:.4g} Hz; LPM against the input)", tol, pick=True)
+                f"excitation band ({hi:.4g} Hz; LPM against the input)", tol, pick="far")
     if not out[input]:
-        why = ("the band fills 0-fs/2" if band_hz is None or hi_o <= lo_o else
+        why = ("no band_hz declared: the excitation is taken to fill 0-fs/2" if band_hz is None
+               else "the band fills 0-fs/2" if hi_o <= lo_o else
                f"too few bins above the band ({lo_o:.4g}-{hi_o:.4g} Hz)")
         if bounds:
             b2, k = min(bounds)
@@ -442,7 +467,8 @@ def estimate_noise(dataset, **options) -> dict[str, NoiseEstimate]:
                                         "no random-excitation run")
             continue
         tried = []
-        for byrun in per[s.name].values():
+        rank = {"quiet": 0, "lpm": 1, "out-of-band": 2}
+        for _, byrun in sorted(per[s.name].items(), key=lambda kv: rank.get(kv[0], 3)):
             idx = sorted(byrun)
             e = pool_estimates(s.name, [byrun[i] for i in idx], [levels[i] for i in idx])
             if e.rms is not None:
