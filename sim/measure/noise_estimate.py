@@ -110,18 +110,26 @@ def _lpm(U, Y, order, half_width):
     if Y is not None:
         theta = np.linalg.solve(R, c[..., None])[..., 0]
         G = theta[:, 0]
-    Mk = np.eye(W) - np.einsum("mwp,mvp->mwv", Q, Q.conj())  # residual projectors
-    return centres, v, G, q, _dof_function(Mk, q)
+    return centres, v, G, q, _dof_function(Q, q)
 
 
-def _dof_function(Mk, q):
+def _dof_function(Q, q, chunk=4096):
     """nu(i0, i1): chi-square dof of mean(v[i0:i1]) for white noise (independent DFT
-    bins): the sum is V^H A V with A = sum of the windows' projectors / q, so
-    nu = 2 tr(A)^2 / tr(A^2) exactly (overlapping windows share bins)."""
-    M, W = Mk.shape[:2]
-    t = [np.einsum("mij,mji->m", Mk, Mk).real / q**2]
-    for d in range(1, W):
-        t.append(np.einsum("mij,mji->m", Mk[:-d, d:, d:], Mk[d:, :W - d, :W - d]).real / q**2)
+    bins): the sum is V^H A V with A = sum of the windows' residual projectors / q, so
+    nu = 2 tr(A)^2 / tr(A^2) exactly (overlapping windows share bins). Q: (M, W, p)
+    orthonormal bases of the windows' regressors; projectors built in chunks."""
+    M, W = Q.shape[:2]
+    t = [np.zeros(M)] + [np.zeros(max(M - d, 0)) for d in range(1, W)]
+    for a in range(0, M, chunk):
+        b = min(M, a + chunk + W)
+        Mk = np.eye(W) - np.einsum("mwp,mvp->mwv", Q[a:b], Q[a:b].conj())
+        e = min(M, a + chunk) - a  # windows whose products start in this chunk
+        t[0][a:a + e] = np.einsum("mij,mji->m", Mk[:e], Mk[:e]).real / q**2
+        for d in range(1, W):
+            e_d = min(e, Mk.shape[0] - d)
+            if e_d > 0:
+                t[d][a:a + e_d] = np.einsum("mij,mji->m", Mk[:e_d, d:, d:],
+                                            Mk[d:d + e_d, :W - d, :W - d]).real / q**2
     cums = [np.concatenate([[0.0], np.cumsum(td)]) for td in t]
 
     def nu(i0: int, i1: int) -> float:
