@@ -92,7 +92,7 @@ def test_band_filling_nyquist_input_not_identifiable():
 
 
 def test_coloured_noise_psd_per_band():
-    """Acceleration noise low-passed at 30 Hz (its PSD falls 17x over 0-200 Hz): flagged
+    """Acceleration noise low-passed at 30 Hz (its PSD falls 45x over 0-200 Hz): flagged
     not white; the sub-band PSDs follow the true PSD (within 15 % outside the resonance
     band, where the LPM's interpolation bias adds); rms is the band's mean-PSD white
     equivalent within 10 %."""
@@ -246,3 +246,27 @@ def test_declared_noise_kept_and_bad_quiet_key(tmp_path):
     bad = dataclasses.replace(ds.runs[0], sensors=(), meta={"quiet_s": 3.0})
     with pytest.raises(DatasetFormatError, match="quiet_s"):
         estimate_noise(Dataset(name="x", rig=ds.rig, sensors=_strip(ds).sensors, runs=(bad,)))
+
+
+def test_quiet_segment_declared_in_dataset_toml(tmp_path):
+    """``quiet_s`` in a run's table survives write/read (Run.meta) and makes every sensor's
+    estimate "quiet": a virtual-rig run with 2 s of sensor noise only in front."""
+    from sim.dataset import read_dataset
+    from sim.dataset.records import Run
+    from sim.dataset.writer import write_dataset
+
+    ds = _simulate(tmp_path, "hidden_none", 6, (0.3,), 4.0)
+    run = ds.runs[0]
+    rng = np.random.default_rng(60)
+    n0 = int(2 * run.sample_rate_hz)
+    data = {s.name: np.concatenate([s.noise_rms * rng.standard_normal(n0), run.data[s.name]])
+            for s in ds.sensors}
+    quiet = Run(file="quiet.npz", excitation="random", sample_rate_hz=run.sample_rate_hz,
+                data=data, band_hz=run.band_hz, meta={"quiet_s": [0.0, 1.99]})
+    stripped = _strip(ds)
+    path = write_dataset(Dataset(name="q", rig=ds.rig, sensors=stripped.sensors,
+                                 runs=(quiet,)), tmp_path / "q")
+    est = estimate_noise(read_dataset(path))
+    for s in ds.sensors:
+        assert est[s.name].method == "quiet", est[s.name].note
+        assert abs(est[s.name].rms / s.noise_rms - 1) < 0.1
