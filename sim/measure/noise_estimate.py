@@ -83,7 +83,15 @@ def lpm(U, Y=None, *, order: int = 2, half_width: int = 4):
 
 
 def _lpm(U, Y, order, half_width):
+    if int(order) != order or order < 0:
+        raise ParameterError("order", "an integer >= 0 (LPM polynomial degree)", order)
+    if int(half_width) != half_width or half_width < 1:
+        raise ParameterError("half_width", "an integer >= 1 (LPM window half width, bins)",
+                             half_width)
+    order, half_width = int(order), int(half_width)
     U = np.asarray(U, dtype=complex)
+    if Y is not None and not np.any(U):
+        raise ParameterError("U", "a regressor that is not identically zero", "all zero")
     W = 2 * half_width + 1
     if U.size < W:
         raise ParameterError("U", f"at least {W} DFT bins for the LPM window", U.size)
@@ -317,7 +325,9 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
         ub = _sub_bands(f, v / np.maximum(g, 1e-300), np.zeros_like(v), n_bands, nu)
         bounds += [(b[2] * (1 + 2 * b[3]) / n, k) for b in ub]
         if np.count_nonzero(ob) >= max(8 * n_bands, 2 * (2 * half_width + 1)):
-            c, v, _, q, nu = _lpm(X[input][ob], X[k][ob], order, half_width)
+            reg = X[input][ob] if np.any(X[input][ob]) else None  # noise-free input
+            c, v, _, q, nu = (_lpm(X[k][ob], None, order, half_width) if reg is None else
+                              _lpm(reg, X[k][ob], order, half_width))
             bands = _sub_bands(f_all[ob][c], v, np.zeros_like(v), n_bands, nu)
             out[k]["out-of-band"] = _from_bands(
                 k, "out-of-band", bands, n, fs, nu, (lo_o, hi_o), "response above the "
@@ -344,8 +354,9 @@ def _quiet(name, a, fs, quiet_s, n_bands):
     t0, t1 = (float(t) for t in quiet_s)
     i0, i1 = int(np.ceil(t0 * fs)), int(np.floor(t1 * fs)) + 1
     seg = a[max(i0, 0):min(i1, a.size)]
-    if not 0 <= t0 < t1 or seg.size < 16:
-        raise ParameterError(QUIET_KEY, "[t0, t1] s inside the record with >= 16 samples",
+    if not 0 <= t0 < t1 <= a.size / fs or seg.size < 16:
+        raise ParameterError(QUIET_KEY, f"[t0, t1] s, 0 <= t0 < t1 <= {a.size / fs:g} s (the "
+                             "record) with >= 16 samples",
                              list(quiet_s))
     k = np.arange(seg.size)
     seg = seg - np.polyval(np.polyfit(k, seg, 1), k)
@@ -451,11 +462,19 @@ def estimate_noise(dataset, **options) -> dict[str, NoiseEstimate]:
     per, levels = {s.name: {} for s in dataset.sensors}, []
     for r in runs if inp is not None else ():
         q = r.meta.get(QUIET_KEY)
-        if q is not None and (not isinstance(q, list | tuple) or len(q) != 2):
-            raise DatasetFormatError("dataset.toml", f'runs["{r.file}"].{QUIET_KEY}',
-                                     "[t0, t1] in s (a noise-only segment)", q)
-        allm = run_noise_methods(dict(r.data), r.sample_rate_hz, input=inp,
-                                 band_hz=r.band_hz, quiet_s=q, **options)
+        field = f'runs["{r.file}"].{QUIET_KEY}'
+        want = (f"[t0, t1] in s, 0 <= t0 < t1, inside the record (0-{r.duration_s:g} s) "
+                "with >= 16 samples: a noise-only segment")
+        if q is not None and (not isinstance(q, list | tuple) or len(q) != 2 or not all(
+                isinstance(t, int | float) and not isinstance(t, bool) for t in q)):
+            raise DatasetFormatError("dataset.toml", field, want, q)
+        try:
+            allm = run_noise_methods(dict(r.data), r.sample_rate_hz, input=inp,
+                                     band_hz=r.band_hz, quiet_s=q, **options)
+        except ParameterError as err:
+            if err.name != QUIET_KEY:
+                raise
+            raise DatasetFormatError("dataset.toml", field, want, q) from None
         for k, ests in allm.items():
             for m, e in ests.items():
                 per[k].setdefault(m, {})[len(levels)] = e

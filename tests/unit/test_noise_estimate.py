@@ -270,3 +270,13 @@ def test_quiet_segment_declared_in_dataset_toml(tmp_path):
     for s in ds.sensors:
         assert est[s.name].method == "quiet", est[s.name].note
         assert abs(est[s.name].rms / s.noise_rms - 1) < 0.1
+
+
+def test_bad_quiet_segment_names_the_run(tmp_path):
+    """A quiet_s outside the record is an error naming the run's field (not clipped)."""
+    ds = _simulate(tmp_path, "hidden_none", 5, (0.3,), 2.0)
+    for q in ([1.0, 9.0], [1.0, 0.5], ["a", 1.0]):
+        bad = dataclasses.replace(ds.runs[0], sensors=(), meta={"quiet_s": q})
+        with pytest.raises(DatasetFormatError, match=r'runs\["01_random_300mN.npz"\].quiet_s'):
+            estimate_noise(Dataset(name="x", rig=ds.rig, sensors=_strip(ds).sensors,
+                                   runs=(bad,)))
