@@ -288,6 +288,9 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
         raise ParameterError("n_bands", "an integer >= 2", n_bands)
     x = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
     n = x[input].size
+    for k, a in x.items():
+        if a.shape != (n,):
+            raise ParameterError(f"signals['{k}']", f"shape ({n},) like '{input}'", a.shape)
     nyq = fs / 2.0
     if quiet_s is not None:
         return {k: {"quiet": _quiet(k, a, fs, quiet_s, n_bands)} for k, a in x.items()}
@@ -298,7 +301,7 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
     # the input: its spectrum above the excitation band
     lo_o, hi_o = hi * (1 + guard), nyq * (1 - guard)
     ob = _bins(n, fs, lo_o, hi_o)
-    if np.count_nonzero(ob) >= max(8 * n_bands, 2 * (2 * half_width + 1)):
+    if np.count_nonzero(ob) >= max(8 * n_bands, 2 * (2 * half_width + 1)):  # = enough
         c, v, _, q, nu = _lpm(X[input][ob], None, order, half_width)
         bands = _sub_bands(f_all[ob][c], v, np.zeros_like(v), n_bands, nu)
         out[input]["out-of-band"] = _from_bands(
@@ -309,8 +312,13 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
     # responses: LPM residual against the input in the excited band
     inb = _bins(n, fs, lo, hi)
     bounds = []
+    enough = max(8 * n_bands, 2 * (2 * half_width + 1))
     for k in x:
         if k == input:
+            continue
+        if np.count_nonzero(inb) < enough:
+            out[k]["lpm"] = NoiseEstimate(k, None, None, 0.0, (lo, hi), f"too few DFT bins "
+                                          f"in the band ({np.count_nonzero(inb)} < {enough})")
             continue
         c, v, G, q, nu = _lpm(X[input][inb], X[k][inb], order, half_width)
         f, g = f_all[inb][c], np.abs(G) ** 2
@@ -324,7 +332,7 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
         # v_k >= N |G_k|^2 s_u^2 in every bin: each sub-band bounds the input's noise
         ub = _sub_bands(f, v / np.maximum(g, 1e-300), np.zeros_like(v), n_bands, nu)
         bounds += [(b[2] * (1 + 2 * b[3]) / n, k) for b in ub]
-        if np.count_nonzero(ob) >= max(8 * n_bands, 2 * (2 * half_width + 1)):
+        if np.count_nonzero(ob) >= enough:
             reg = X[input][ob] if np.any(X[input][ob]) else None  # noise-free input
             c, v, _, q, nu = (_lpm(X[k][ob], None, order, half_width) if reg is None else
                               _lpm(reg, X[k][ob], order, half_width))
