@@ -184,13 +184,14 @@ def _strip(ds):
     return Dataset(name=ds.name, rig=ds.rig, sensors=sens, runs=runs)
 
 
-def _simulate(tmp, plan, seed, levels, duration, noise=None):
+def _simulate(tmp, plan, seed, levels, duration, noise=None, run_keys=None):
     doc = tomllib.loads((PLANS / f"{plan}.toml").read_text())
     doc["seed"] = seed
     doc["runs"] = [r for r in doc["runs"] if r["type"] == "random"][:1]
     r = doc["runs"][0]
     r.pop("level", None)
     r["levels"], r["duration_s"] = list(levels), duration
+    r.update(run_keys or {})
     for s in doc["sensors"]:
         if noise and s["name"] in noise:
             s["noise_rms"] = noise[s["name"]]
@@ -237,6 +238,18 @@ def test_virtual_component_true_noise(tmp_path, seed):
         assert e.method == "out-of-band", e.note
         assert abs(e.rms / s.noise_rms - 1) < 0.1, (s.name, e.rms, s.noise_rms, e.note)
     assert "distortion" in est["f_cell"].note
+
+
+def test_virtual_mdof_true_noise(tmp_path):
+    """m.d.o.f. plan (beam, m1 and two beam accelerometers), its band narrowed to 0-800 Hz
+    at 2048 Hz: the force out of band, every accelerometer by the LPM, within 10 %."""
+    doc_runs = {"band_hz": [0.0, 800.0]}
+    ds = _simulate(tmp_path, "mdof-isolator-1-nbe4", 7, (0.0134, 0.1611), 4.0,
+                   run_keys=doc_runs)
+    est = estimate_noise(_strip(ds))
+    assert est["f1"].method == "out-of-band"
+    for s in ds.sensors:
+        assert abs(est[s.name].rms / s.noise_rms - 1) < 0.1, (s.name, est[s.name].note)
 
 
 def test_declared_noise_kept_and_bad_quiet_key(tmp_path):
