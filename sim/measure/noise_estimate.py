@@ -2,15 +2,14 @@
 
 Methods, in order of preference per sensor (docs/noise-estimation.md: why, validation):
 ``quiet`` -- a declared noise-only segment (run key ``quiet_s = [t0, t1]``, s);
-``out-of-band`` -- above the declared band: the input's (force on m1, or base displacement)
-spectrum, a response's after regression on the input; ``lpm`` -- a response in the excited
-band: the local polynomial method (Pintelon, Schoukens et al., MSSP 2010), Y = G U + T
-locally polynomial over DFT bins, whose residual variance is the noise (+ the input's
-noise through |G|^2, + stochastic non-linear distortion). LPM residuals absorb leakage.
-Sub-band PSDs give the profile; a floor is the longest run of consistent sub-bands (so
-harmonics near a band and roll-off near fs/2 stand out). Over runs the estimate must not
-change with the level (distortion does). The chi-square dof is exact for white noise.
-No valid method: rms None, with the reason (and an upper bound where one exists).
+``lpm`` -- a response in the excited band: the residual of the local polynomial method
+(Pintelon, Schoukens et al., MSSP 2010; :mod:`sim.measure._lpm`) against the input;
+``out-of-band`` -- above the band (declared ``band_hz``, else a detected edge): the input's
+(force on m1, or base displacement) spectrum, a response's LPM residual on the input.
+Sub-band PSDs give the profile; floors leave out sub-bands that stand out (the resonance
+in band; harmonics and leakage near the band out of band, grown from the far end). Over
+runs the estimate must not change with the level (distortion does). The chi-square dof
+are exact for white noise. No valid method: rms None, the reason, an upper bound if any.
 """
 
 from __future__ import annotations
@@ -18,16 +17,13 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
 from .._validate import as_param
 from ..errors import DatasetFormatError, ParameterError
+from ._lpm import MIN_BINS, _bins, _far_floor, _lpm, _plateau, _sub_bands, lpm
 
 __all__ = ["NoiseEstimate", "lpm", "estimate_run_noise", "run_noise_methods",
            "estimate_noise", "pool_estimates", "noise_input", "QUIET_KEY"]
-
-#: fewest DFT bins per sub-band (fewer sub-bands when a region is short)
-MIN_BINS = 48
 
 #: run key (dataset.toml ``[[runs]]``, kept in ``Run.meta``) of a noise-only segment [t0, t1] s
 QUIET_KEY = "quiet_s"
@@ -60,155 +56,6 @@ class NoiseEstimate:
     bands: tuple = ()
     white: bool = True
     upper_rms: float | None = None
-
-
-def lpm(U, Y=None, *, order: int = 2, half_width: int = 4):
-    """Local polynomial method over DFT bins: per-bin residual variance and FRF.
-
-    Around every bin k the window k-n..k+n (n = half_width) is fitted by
-    Y_{k+r} = G(r) U_{k+r} + T(r) with G, T polynomials of degree ``order`` in r
-    (Pintelon et al. 2010). Without Y, U itself is fitted by T alone (an output-only
-    spectrum: leakage and smooth signal removed, the noise left).
-
-    Args:
-        U: DFT values (K,) complex (the input, or the only channel).
-        Y: DFT values (K,) of the output, or None.
-
-    Returns:
-        (centres (M,) int bin indices into U, v (M,) residual variance: an unbiased
-        estimate of E|V_k|^2, G (M,) complex FRF at the centre (None without Y),
-        q = complex degrees of freedom per window).
-    """
-    return _lpm(U, Y, order, half_width)[:4]
-
-
-def _lpm(U, Y, order, half_width):
-    if int(order) != order or order < 0:
-        raise ParameterError("order", "an integer >= 0 (LPM polynomial degree)", order)
-    if int(half_width) != half_width or half_width < 1:
-        raise ParameterError("half_width", "an integer >= 1 (LPM window half width, bins)",
-                             half_width)
-    order, half_width = int(order), int(half_width)
-    U = np.asarray(U, dtype=complex)
-    if Y is not None and not np.any(U):
-        raise ParameterError("U", "a regressor that is not identically zero", "all zero")
-    W = 2 * half_width + 1
-    if U.size < W:
-        raise ParameterError("U", f"at least {W} DFT bins for the LPM window", U.size)
-    r = np.arange(-half_width, half_width + 1) / max(half_width, 1)
-    P = r[:, None] ** np.arange(order + 1)
-    if Y is None:
-        target = sliding_window_view(U, W)
-        A = np.broadcast_to(P.astype(complex), (target.shape[0],) + P.shape)
-    else:
-        target = sliding_window_view(np.asarray(Y, dtype=complex), W)
-        Uw = sliding_window_view(U, W)
-        A = np.concatenate([Uw[:, :, None] * P, np.broadcast_to(P, Uw.shape + P.shape[1:])],
-                           axis=2)
-    p = A.shape[2]
-    q = W - p
-    if q < 1:
-        raise ParameterError("half_width", f"a window 2 n + 1 > {p} parameters", half_width)
-    Q, R = np.linalg.qr(A)
-    c = np.einsum("mwp,mw->mp", Q.conj(), target)
-    res = target - np.einsum("mwp,mp->mw", Q, c)
-    v = np.sum(np.abs(res) ** 2, axis=1) / q
-    centres = np.arange(target.shape[0]) + half_width
-    G = None
-    if Y is not None:
-        theta = np.linalg.solve(R, c[..., None])[..., 0]
-        G = theta[:, 0]
-    return centres, v, G, q, _dof_function(Q, q)
-
-
-def _dof_function(Q, q, chunk=4096):
-    """nu(i0, i1): chi-square dof of mean(v[i0:i1]) for white noise (independent DFT
-    bins): the sum is V^H A V with A = sum of the windows' residual projectors / q, so
-    nu = 2 tr(A)^2 / tr(A^2) exactly (overlapping windows share bins). Q: (M, W, p)
-    orthonormal bases of the windows' regressors; projectors built in chunks."""
-    M, W = Q.shape[:2]
-    t = [np.zeros(M)] + [np.zeros(max(M - d, 0)) for d in range(1, W)]
-    for a in range(0, M, chunk):
-        b = min(M, a + chunk + W)
-        Mk = np.eye(W) - np.einsum("mwp,mvp->mwv", Q[a:b], Q[a:b].conj())
-        e = min(M, a + chunk) - a  # windows whose products start in this chunk
-        t[0][a:a + e] = np.einsum("mij,mji->m", Mk[:e], Mk[:e]).real / q**2
-        for d in range(1, W):
-            e_d = min(e, Mk.shape[0] - d)
-            if e_d > 0:
-                t[d][a:a + e_d] = np.einsum("mij,mji->m", Mk[:e_d, d:, d:],
-                                            Mk[d:d + e_d, :W - d, :W - d]).real / q**2
-    cums = [np.concatenate([[0.0], np.cumsum(td)]) for td in t]
-
-    def nu(i0: int, i1: int) -> float:
-        m = i1 - i0
-        tr2 = cums[0][i1] - cums[0][i0]
-        for d in range(1, min(W, m)):
-            tr2 += 2.0 * (cums[d][i1 - d] - cums[d][i0])
-        return 2.0 * m * m / tr2
-
-    return nu
-
-
-def _bins(n: int, fs: float, lo: float, hi: float):
-    f = np.fft.rfftfreq(n, 1.0 / fs)
-    return (f >= lo) & (f <= hi) & (f > 0) & (f < fs / 2)
-
-
-def _sub_bands(f, v, corr, nb, nu):
-    """Split bins into nb (fewer if < MIN_BINS each, >= 2) equal-count sub-bands:
-    [(lo, hi, mean v, rel s.e., dof, i0, i1)];
-    nu(i0, i1): the chi-square dof of a mean over bins i0..i1-1."""
-    out = []
-    nb = int(np.clip(f.size // MIN_BINS, 2, nb))
-    for idx in np.array_split(np.arange(f.size), nb):
-        if idx.size == 0:
-            continue
-        i0, i1 = int(idx[0]), int(idx[-1]) + 1
-        d = nu(i0, i1)
-        out.append((float(f[i0]), float(f[i1 - 1]), float(np.mean(v[idx] - corr[idx])),
-                    float(np.sqrt(2.0 / d)), d, i0, i1))
-    return out
-
-
-def _plateau(bands, tol):
-    """Longest run of adjacent sub-bands consistent with their pooled mean (3 s.e. + tol);
-    ties: the lower level. Returns (i0, i1) inclusive."""
-    best, nbest, lbest = (0, 0), 0, np.inf
-    for i0 in range(len(bands)):
-        for i1 in range(i0, len(bands)):
-            seg = bands[i0:i1 + 1]
-            w = np.array([b[6] - b[5] for b in seg], float)
-            m = np.sum(w * [b[2] for b in seg]) / w.sum()
-            ok = all(abs(b[2] - m) <= m * (3 * b[3] + tol) for b in seg)
-            if not ok:
-                break
-            n = int(w.sum())
-            if n > nbest or (n == nbest and m < lbest):
-                best, nbest, lbest = (i0, i1), n, m
-    return best
-
-
-def _far_floor(bands, k_se=2.0):
-    """Out of band: from the sub-band farthest from the excitation down towards it, while
-    each agrees with the pool beyond it within k_se s.e. (harmonics and leakage decay away
-    from the band; leaving a clean sub-band out costs dof, not bias); 3 s.e. if 2 left a
-    single sub-band. (i0, i1) inclusive."""
-    i1 = len(bands) - 1
-    i0 = i1
-    while i0 > 0:
-        seg = bands[i0:i1 + 1]
-        w = np.array([b[6] - b[5] for b in seg], float)
-        m = float(np.sum(w * [b[2] for b in seg]) / w.sum())
-        b = bands[i0 - 1]
-        scale = max(m, b[2])  # the s.e. of either, at the larger level (no false floor)
-        se_pool = scale * np.sqrt(2.0 / sum(c[4] for c in seg))
-        if abs(b[2] - m) > k_se * np.hypot(se_pool, scale * b[3]):
-            break
-        i0 -= 1
-    if i0 == i1 and k_se < 3.0:
-        return _far_floor(bands, 3.0)
-    return i0, i1
 
 
 def _from_bands(name, method, bands, n, fs, nu, band, note, tol, pick, min_frac=0.0):
@@ -294,10 +141,14 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
     nyq = fs / 2.0
     if quiet_s is not None:
         return {k: {"quiet": _quiet(k, a, fs, quiet_s, n_bands)} for k, a in x.items()}
-    lo, hi = (0.0, nyq) if band_hz is None else (float(band_hz[0]), float(band_hz[1]))
     f_all = np.fft.rfftfreq(n, 1.0 / fs)
     X = {k: np.fft.rfft(a - a.mean()) for k, a in x.items()}
     out = {k: {} for k in x}
+    detected = None
+    if band_hz is None:
+        detected = _detect_band(X[input], f_all, fs, order, half_width, guard)
+    lo, hi = ((0.0, nyq) if band_hz is None and detected is None else (0.0, detected)
+              if band_hz is None else (float(band_hz[0]), float(band_hz[1])))
     # the input: its spectrum above the excitation band
     lo_o, hi_o = hi * (1 + guard), nyq * (1 - guard)
     ob = _bins(n, fs, lo_o, hi_o)
@@ -306,7 +157,8 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
         bands = _sub_bands(f_all[ob][c], v, np.zeros_like(v), n_bands, nu)
         out[input]["out-of-band"] = _from_bands(
             input, "out-of-band", bands, n, fs, nu, (lo_o, hi_o),
-            f"input above the excitation band ({hi:.4g} Hz)", tol, pick="far")
+            f"input above the excitation band ({hi:.4g} Hz"
+            + (", not declared: detected" if detected else "") + ")", tol, pick="far")
     e_u = out[input].get("out-of-band")
     s_u2 = None if e_u is None or e_u.rms is None else e_u.rms ** 2
     # responses: LPM residual against the input in the excited band
@@ -341,7 +193,9 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
                 k, "out-of-band", bands, n, fs, nu, (lo_o, hi_o), "response above the "
                 f"excitation band ({hi:.4g} Hz; LPM against the input)", tol, pick="far")
     if not out[input]:
-        why = ("no band_hz declared: the excitation is taken to fill 0-fs/2" if band_hz is None
+        why = ("no band_hz declared and no band edge detected (the input's spectrum has "
+               "no floor >= 10x below it): the excitation is taken to fill 0-fs/2"
+               if band_hz is None and detected is None
                else "the band fills 0-fs/2" if hi_o <= lo_o else
                f"too few bins above the band ({lo_o:.4g}-{hi_o:.4g} Hz)")
         if bounds:
@@ -356,6 +210,23 @@ def run_noise_methods(signals: dict, fs: float, *, input: str, band_hz=None, qui
                                    f"{QUIET_KEY} segment, or leave a band above the "
                                    "excitation", upper_rms=up)
     return out
+
+
+def _detect_band(U, f_all, fs, order, half_width, guard, ratio=10.0):
+    """Upper edge (Hz) of an undeclared excitation band, or None: the input's LPM
+    spectrum (16 sub-bands up to fs/2 (1 - guard)) has a floor grown from the top
+    (:func:`_far_floor`) and is >= ``ratio`` x that floor in every sub-band below it.
+    A flat excitation to fs/2 has no such edge (its "floor" would be the signal)."""
+    keep = _bins(U.size * 2 - 2, fs, 0.0, fs / 2 * (1 - guard))
+    if np.count_nonzero(keep) < 16 * MIN_BINS:
+        return None
+    c, v, _, _, nu = _lpm(U[keep], None, order, half_width)
+    bands = _sub_bands(f_all[keep][c], v, np.zeros_like(v), 16, nu)
+    i0, _ = _far_floor(bands)
+    floor = np.mean([b[2] for b in bands[i0:]])
+    if i0 == 0 or min(b[2] for b in bands[:i0]) < ratio * floor:
+        return None
+    return bands[i0 - 1][1]
 
 
 def _quiet(name, a, fs, quiet_s, n_bands):

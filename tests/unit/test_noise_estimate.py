@@ -91,6 +91,20 @@ def test_band_filling_nyquist_input_not_identifiable():
     assert abs(e["a1"].rms / 0.05 - 1) < 0.1
 
 
+def test_undeclared_band_detected():
+    """No band_hz: an excitation edge with the input's spectrum >= 10x a floor above it is
+    detected (the force's noise then from that floor, within 10 %); a flat excitation to
+    fs/2 has no edge and the force noise stays None (its "floor" would be the signal)."""
+    d, _, _ = _sdof(8192, 512.0, 8, (10, 120), 1e-3, 0.05)
+    e = estimate_run_noise(d, 512.0, input="f1")
+    assert e["f1"].method == "out-of-band" and "detected" in e["f1"].note
+    assert 120 < e["f1"].band_hz[0] < 140
+    assert abs(e["f1"].rms / 1e-3 - 1) < 0.1 and abs(e["a1"].rms / 0.05 - 1) < 0.1
+    d, _, _ = _sdof(8192, 512.0, 8, (0, 256), 1e-3, 0.05)
+    e = estimate_run_noise(d, 512.0, input="f1")
+    assert e["f1"].rms is None and "no band edge detected" in e["f1"].note
+
+
 def test_coloured_noise_psd_per_band():
     """Acceleration noise low-passed at 30 Hz (its PSD falls 45x over 0-200 Hz): flagged
     not white; the sub-band PSDs follow the true PSD (within 15 % outside the resonance
