@@ -57,6 +57,15 @@ class NoiseEstimate:
     white: bool = True
     upper_rms: float | None = None
 
+    def to_dict(self) -> dict:
+        """JSON-safe dict (summary.json / diagnosis.json): dof None when infinite
+        (declared), bands as [f_lo_hz, f_hi_hz, psd] lists."""
+        return {"sensor": self.sensor, "rms": self.rms, "method": self.method,
+                "dof": None if not np.isfinite(self.dof) else float(self.dof),
+                "band_hz": None if self.band_hz is None else [float(b) for b in self.band_hz],
+                "note": self.note, "white": bool(self.white), "upper_rms": self.upper_rms,
+                "bands": [[float(a), float(b), float(p)] for a, b, p in self.bands]}
+
 
 def _from_bands(name, method, bands, n, fs, nu, band, note, tol, pick, min_frac=0.0):
     """NoiseEstimate from sub-bands (v units E|V|^2); pick: True the plateau, "far" the

@@ -270,6 +270,12 @@ def test_declared_noise_kept_and_bad_quiet_key(tmp_path):
     ds = _simulate(tmp_path, "hidden_none", 5, (0.3,), 2.0)
     est = estimate_noise(ds)
     assert est["a1"].method == "declared" and est["a1"].rms == ds.sensor("a1").noise_rms
+    import json
+
+    doc = json.loads(json.dumps(est["a1"].to_dict(), allow_nan=False))
+    assert doc["dof"] is None and doc["method"] == "declared"
+    doc = json.loads(json.dumps(estimate_noise(_strip(ds))["f1"].to_dict(), allow_nan=False))
+    assert doc["method"] == "out-of-band" and len(doc["bands"]) >= 2
     bad = dataclasses.replace(ds.runs[0], sensors=(), meta={"quiet_s": 3.0})
     with pytest.raises(DatasetFormatError, match="quiet_s"):
         estimate_noise(Dataset(name="x", rig=ds.rig, sensors=_strip(ds).sensors, runs=(bad,)))
