@@ -4,7 +4,8 @@ A plan describes a complete virtual test campaign: the rig exactly as in dataset
 (``[rig]``, isolator-dataset/1), the model options of the m.d.o.f. FE beam (``[model]``),
 the true isolator -- a composition of ``sim.effects`` with its true parameter values
 (``[isolator]``) --, the sensors with their known noise (``[[sensors]]``), the excitation
-runs (``[[runs]]``) and a seed. The user documentation, with an example, is
+runs (``[[runs]]``), a seed and optionally the measurement chain's imperfections
+(``[chain]``, :mod:`sim.virtual_rig._chain`). The user documentation, with an example, is
 docs/rig-plan.md; :mod:`sim.virtual_rig.runner` turns a plan into a data set.
 
 Every error is a :class:`sim.errors.DatasetFormatError` whose ``file`` is the plan file
@@ -26,6 +27,7 @@ from ..dataset.schema import Rig, Sensor
 from ..effects import EFFECTS, Isolator, RigEffect, get_effect
 from ..errors import DatasetFormatError, ParameterError
 from ..limits import current_limits, override_hint
+from ._chain import ChainPlan, parse_chain
 from ._checks import _err, _int, _need, _num, _only, _refile, _table
 from .runs import EXCITATION_TYPES, PASSBAND_FRACTION, RunPlan, parse_runs
 
@@ -45,7 +47,7 @@ PLAN_FORMAT = "isocal-rig-plan/1"
 #: the file name used in errors for a plan given as a dict
 PLAN_FILE = "plan.toml"
 _TOP = ("format", "name", "description", "seed", "rig", "model", "isolator", "simulation",
-        "sensors", "runs")
+        "sensors", "runs", "chain")
 _MODEL = ("n_elements", "reduction", "mass", "zeta_beam", "damping")
 _SIM = ("oversample", "substeps", "preroll_s", "max_abs_dx_m", "max_abs_x_m", "run_format")
 
@@ -110,6 +112,8 @@ class Plan:
         sensors: tuple of :class:`sim.dataset.schema.Sensor` (``noise_rms`` set).
         runs: tuple of :class:`RunPlan`.
         simulation: :class:`SimulationOptions`.
+        chain: the measurement chain's imperfections (``[chain]``,
+            :class:`sim.virtual_rig._chain.ChainPlan`) or None (an ideal chain).
         source: the plan document as given (echoed into truth.json).
         file: the plan file name used in errors.
     """
@@ -125,6 +129,7 @@ class Plan:
     model: ModelOptions | None = None
     rig_effects: tuple = ()
     simulation: SimulationOptions = field(default_factory=SimulationOptions)
+    chain: ChainPlan | None = None
     source: dict = field(default_factory=dict, repr=False)
     file: str = PLAN_FILE
 
@@ -215,6 +220,7 @@ class Plan:
         sim = _simulation(f, doc.get("simulation", {}))
         sensors = _sensors(f, _need(f, "", doc, "sensors"))
         runs = parse_runs(f, _need(f, "", doc, "runs"), rig.kind, sim.run_format)
+        chain = parse_chain(f, doc.get("chain"), sensors)
         lim = current_limits().max_run_samples
         for r in runs:
             if sim.preroll_s is not None and not sim.preroll_s * r.sample_rate_hz <= lim:
@@ -223,7 +229,7 @@ class Plan:
                            + override_hint("max_run_samples"), sim.preroll_s)
         return cls(name=name, seed=seed, rig=rig, isolator=iso, theta=theta,
                    sensors=sensors, runs=runs, description=desc, model=model,
-                   rig_effects=rig_eff, simulation=sim, source=doc, file=f)
+                   rig_effects=rig_eff, simulation=sim, chain=chain, source=doc, file=f)
 
     @property
     def params(self) -> dict[str, float]:

@@ -18,7 +18,9 @@ Per run (sdof / mdof):
    transform), anti-aliased and decimated to fs (:mod:`sim.virtual_rig.acquire`); the force
    sensor records the ideal f1 at the samples;
 4. sensor noise (``noise_rms``, white Gaussian, ``sim.measure.add_sensor_noise``) and the
-   sign of ``direction`` ("-x" data are stored raw, negated).
+   sign of ``direction`` ("-x" data are stored raw, negated); with a ``[chain]`` table the
+   measurement chain's imperfections instead (:mod:`sim.virtual_rig._chain`: gain, coloured
+   noise, sign, offset, drift, hum, ADC range and bits), recorded in truth.json.
 
 Component rigs: the imposed relative displacement dx(t) (the base sensor; ``level`` in m)
 and the force-cell signal G(dx, dv, z), the isolator's force law sampled at the sample
@@ -37,6 +39,7 @@ truth.json is written NEXT TO the data set, ``<out_dir>.truth.json`` (override w
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import types
@@ -56,6 +59,7 @@ from ..integrate import Status, simulate_component
 from ..measure.noise import add_sensor_noise
 from ..rigs import SdofRig
 from ..structure import sdof_structure
+from ._chain import apply_sensor_chain
 from ._motion import AUTO_START, simulate_motion
 from .plan import PLAN_FORMAT, Plan, load_plan
 from .waveforms import fine_waveform, run_excitation
@@ -253,9 +257,17 @@ def _simulate_run(plan, run, structure, weights, modes):
     info.update(dx_rms_m=float(np.sqrt(np.mean(dx_rec**2))),
                 dx_max_abs_m=float(np.max(np.abs(dx_rec))),
                 G_rms_n=float(np.sqrt(np.mean(g_rec**2))))
-    for s in plan.sensors:
-        x = add_sensor_noise(data[s.name], s.noise_rms, seeds["noise"][s.name])
-        data[s.name] = s.sign * x
+    cp = plan.chain
+    if cp is None:
+        for s in plan.sensors:
+            x = add_sensor_noise(data[s.name], s.noise_rms, seeds["noise"][s.name])
+            data[s.name] = s.sign * x
+    else:
+        info["chain"] = {}
+        for s in plan.sensors:
+            data[s.name], info["chain"][s.name] = apply_sensor_chain(
+                cp, plan.seed, plan.seed if run.seed is None else run.seed, run.file, s,
+                data[s.name], fs, seeds["noise"][s.name])
     return _dataset_run(run, exc, kind, data), info
 
 
@@ -341,7 +353,12 @@ def simulate_plan(plan, out_dir, *, overwrite: bool = False, truth_path=None):
         r, info = _simulate_run(plan, run, structure, weights, modes)
         runs.append(r)
         infos.append(info)
-    ds = Dataset(name=plan.name, rig=plan.rig, sensors=plan.sensors, runs=tuple(runs),
+    rig_decl, sensors_decl = plan.rig, plan.sensors
+    if plan.chain is not None and not plan.chain.declare_m1:
+        rig_decl = dataclasses.replace(rig_decl, m1_kg=None)
+    if plan.chain is not None and not plan.chain.declare_noise:
+        sensors_decl = tuple(dataclasses.replace(s, noise_rms=None) for s in sensors_decl)
+    ds = Dataset(name=plan.name, rig=rig_decl, sensors=sensors_decl, runs=tuple(runs),
                  description=plan.description,
                  meta={"generated_by": "isocal rig simulate (sim.virtual_rig)"})
     root = write_dataset(ds, out, overwrite=overwrite)
@@ -419,6 +436,8 @@ def _truth(plan, rig, structure, k_lin, c_lin, modes, infos, out) -> dict:
         },
         "plan": plan.source,
     }
+    if plan.chain is not None:
+        t["chain"] = plan.chain.truth(plan)
     if structure is not None:
         params = dict(rig.parameters(), k_d=k_lin, c=c_lin)  # the linear part (rig docs)
         t["rig_model"] = {"class": type(rig).__name__, "parameters": params,
