@@ -66,10 +66,13 @@ def coloured_noise(n: int, fs: float, rms: float, shape: str = "white",
         return rms * w
     f = np.fft.rfftfreq(int(n), 1.0 / fs)
     h = np.sqrt(noise_psd_shape(f, shape, corner_hz, exponent))
-    # E|X_k|^2 = n |h_k|^2; E mean x^2 = sum over the full spectrum |h_k|^2 / n
-    full = h**2 * np.where((np.arange(f.size) == 0) | ((n % 2 == 0) & (np.arange(f.size)
-                                                                        == f.size - 1)), 1, 2)
-    h = h / np.sqrt(full.sum() / n)
+    # E|X_k|^2 = n |h_k|^2, so E mean(x^2) = (1/n) sum over all n bins of |h_k|^2: the
+    # rfft bins count twice except DC and (n even) the Nyquist bin
+    mult = np.full(f.size, 2.0)
+    mult[0] = 1.0
+    if n % 2 == 0:
+        mult[-1] = 1.0
+    h = h / np.sqrt(np.sum(mult * h**2) / n)
     return rms * np.fft.irfft(np.fft.rfft(w) * h, int(n))
 
 

@@ -29,6 +29,7 @@ _PER = ("offset", "offset_sd", "gain_error", "gain_error_sd", "drift_per_s",
         "noise_corner_hz", "noise_exponent")
 #: hum lines at or above this fraction of fs/2 are removed (the anti-alias pass band edge)
 HUM_BAND_FRACTION = 0.8
+MAX_HARMONICS = 64
 
 #: preset "realistic": globals, and per-sensor values as multiples of the sensor's
 #: noise_rms (sigma) where the value has the sensor's unit (see docs/rig-plan.md)
@@ -166,6 +167,8 @@ def _sensor_keys(f, w, t) -> dict:
         if not isinstance(h, list):
             raise _err(f, w + "hum", "a list of peak amplitudes (>= 0) of the mains "
                        "harmonics 1, 2, ...", h)
+        if len(h) > MAX_HARMONICS:
+            raise _err(f, w + "hum", f"at most {MAX_HARMONICS} harmonics", len(h))
         kw["hum"] = tuple(_num(f, f"{w}hum[{i}]", a, allow_zero=True)
                           for i, a in enumerate(h, start=1))
     if "full_scale" in t:

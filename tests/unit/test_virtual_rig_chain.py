@@ -88,6 +88,11 @@ def _pairs(sets, name):
             zip(a.runs, b.runs, tb["runs"], strict=True)]
 
 
+def test_existing_plans_have_no_chain():
+    for f in glob.glob(str(Path(__file__).parents[2] / "studies/plans/hidden_*.toml")):
+        assert load_plan(f).chain is None
+
+
 def test_off_is_bit_identical(sets):
     a, b = sets["clean"][0].path, sets["off"][0].path
     for f in sorted(Path(a).iterdir()):
@@ -235,6 +240,7 @@ def test_preset_realistic_and_overrides():
     ({"sensors": {"a1": {"gain_error": -1.0}}}, "chain.sensors.a1.gain_error"),
     ({"sensors": {"a1": {"offset_sd": -1.0}}}, "chain.sensors.a1.offset_sd"),
     ({"sensors": {"a1": {"hum": [0.1, -2]}}}, "chain.sensors.a1.hum[2]"),
+    ({"sensors": {"a1": {"hum": [0.0] * 65}}}, "chain.sensors.a1.hum"),
     ({"sensors": {"a1": {"noise_shape": "blue"}}}, "chain.sensors.a1.noise_shape"),
     ({"sensors": {"a1": {"full_scale": 0.0}}}, "chain.sensors.a1.full_scale"),
     ({"sensors": {"a1": {"bits": 3}}}, "chain.sensors.a1.bits"),
@@ -258,3 +264,25 @@ def test_realistic_study_plans_use_the_preset():
         assert len(p.isolator.elements) > 2  # a hidden effect beyond k_d and c
         kinds.add(p.rig.kind)
     assert kinds == {"sdof", "component"}
+
+
+def test_component_runs_get_the_chain_too(tmp_path):
+    comp = {
+        "name": "component", "seed": 2,
+        "rig": {"kind": "component", "isolator": {"name": "linear"}},
+        "isolator": {"effects": ["linear_spring", "viscous_damper"],
+                     "params": {"k_d": 81.0e3, "c": 44.6}},
+        "sensors": [
+            {"name": "x", "quantity": "displacement", "at": "base", "noise_rms": 0.0},
+            {"name": "f", "quantity": "force", "at": "m1", "noise_rms": 1e-3},
+        ],
+        "runs": [{"type": "sine", "level": 1e-4, "frequency_hz": 10.0, "duration_s": 1.0,
+                  "sample_rate_hz": 2048.0}],
+    }
+    a, _ = simulate_plan(comp, tmp_path / "a")
+    comp["chain"] = {"sensors": {"f": {"offset": 0.5, "gain_error": -0.02}}}
+    b, _ = simulate_plan(comp, tmp_path / "b")
+    fa, fb = a.runs[0].data["f"], b.runs[0].data["f"]
+    assert np.mean(fb - fa) == pytest.approx(0.5, abs=1e-6)  # whole cycles: mean(x) = 0
+    d = fb - 0.5
+    assert np.dot(d, fa) / np.dot(fa, fa) == pytest.approx(0.98, rel=1e-6)
