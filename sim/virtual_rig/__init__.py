@@ -5,6 +5,7 @@ The plan format is documented in docs/rig-plan.md (schema: :mod:`sim.virtual_rig
 the simulation chain in :mod:`sim.virtual_rig.runner`.
 """
 
+from ._chain import ChainPlan, SensorChain
 from .plan import (
     EXCITATION_TYPES,
     PLAN_FORMAT,
@@ -31,6 +32,8 @@ __all__ = [
     "RunPlan",
     "ModelOptions",
     "SimulationOptions",
+    "ChainPlan",
+    "SensorChain",
     "load_plan",
     "simulate_plan",
     "build_model",

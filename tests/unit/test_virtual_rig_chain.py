@@ -157,6 +157,10 @@ def test_undeclared_noise_and_unknown_m1_are_in_the_truth_only(sets):
     for s in PLAN["sensors"]:
         assert ch["sensors"][s["name"]]["noise_rms"] == s["noise_rms"]
     assert ch["sensors"]["a4"]["noise_shape"] == "pink"
+    assert ch["sensors"]["a3"]["drift_per_s"] == RAMP
+    assert ch["sensors"]["a5"]["drift_per_sqrt_s"] == WALK
+    assert ch["sensors"]["a2"]["hum"] == [HUM] and ch["sensors"]["a2"]["offset_sd"] == OFFSET_SD
+    assert ch["sensors"]["f1"]["gain"] == 1.0 and ch["sensors"]["f1"]["offset_value"] == 0.0
     assert sets["clean"][0].rig.m1_kg == 1.33
 
 
