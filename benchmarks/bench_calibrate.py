@@ -193,7 +193,7 @@ def main(argv=None) -> int:
                          "directly (reparametrise=False) and print its tau per parameter")
     ap.add_argument("--compare-moves", action="store_true",
                     help="also run the full calibration with moves='t-mixture' "
-                         "(independence t 0.8 + stretch 0.2, calib._sampling_indep)")
+                         "(independence t 0.8 + stretch 0.2, calib.sampling.indep)")
     a = ap.parse_args(argv)
     pb, truth = problem()
     t_vec, t_loop, n = _reduced(pb, truth)

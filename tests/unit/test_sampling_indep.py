@@ -1,4 +1,4 @@
-"""The independence-t move (calib._sampling_indep) in calib.sampling.sample: a correct MH
+"""The independence-t move (calib.sampling.indep) in calib.sampling.sample: a correct MH
 kernel (acceptance 1 when the target is the proposal), the closed-form moments of a
 correlated Gaussian within Monte-Carlo error with a far smaller tau than the stretch
 move, a heavy-tailed and a bimodal target still sampled, the kept window after the last

@@ -15,7 +15,7 @@ from collections.abc import Iterable
 import emcee
 import numpy as np
 
-from ._sampling_indep import IndependenceT
+from .indep import IndependenceT
 
 __all__: list[str] = []
 

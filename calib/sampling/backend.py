@@ -13,7 +13,7 @@ import numpy as np
 
 from sim.errors import DatasetFormatError, ParameterError
 
-from .posterior import EvalCounts
+from ..posterior import EvalCounts
 
 __all__: list[str] = []
 

@@ -211,7 +211,7 @@ def _moments(x, inflate: float = 1.0):
 def _kl_noise(x) -> float:
     """Symmetrised KL between the old and the new fit expected from noise alone for the
     chain window x (n_steps, n_walkers, d) (module doc)."""
-    from ._sampling_convergence import _integrated_time
+    from .convergence import _integrated_time
 
     x = np.asarray(x, dtype=float)
     d = x.shape[-1]
@@ -278,8 +278,8 @@ def laplace_t(log_post, z0, scale, *, n_ensembles: int, n_walkers: int, rng,
         (moves, starts (n_ensembles, n_walkers, d), LaplaceResult), or None when the
         Hessian at the mode is not negative definite (no Gaussian to propose from).
     """
-    from .executors import as_executor
-    from .laplace import laplace
+    from ..executors import as_executor
+    from ..laplace import laplace
 
     ex = as_executor(executor)
     log_density = _Density(log_post)

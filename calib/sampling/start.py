@@ -10,9 +10,9 @@ import numpy as np
 
 from sim.errors import IsocalError, ParameterError
 
-from .executors import as_executor
-from .posterior import LogPosterior
-from .space import ParameterSpace
+from ..executors import as_executor
+from ..posterior import LogPosterior
+from ..space import ParameterSpace
 
 __all__ = ["SamplingError", "MapResult", "find_map", "initial_ball"]
 
@@ -69,7 +69,7 @@ class _MapTarget:
     :mod:`calib.laplace` (picklable)."""
 
     def __init__(self, log_post: LogPosterior):
-        from .laplace import TargetZ
+        from ..laplace import TargetZ
         self.log_post = log_post
         self.scale = TargetZ(log_post).scale
 
@@ -87,12 +87,12 @@ class _Optimise:
     (z, -log p) in the unconstrained coordinates."""
 
     def __init__(self, log_post: LogPosterior):
-        from .laplace import BatchTarget
+        from ..laplace import BatchTarget
         self.m = _MapTarget(log_post)
         self.t = BatchTarget(self.m)
 
     def __call__(self, z0):
-        from .laplace import newton, optimise
+        from ..laplace import newton, optimise
         sc = self.m.scale
         u, f = optimise(self.t, np.asarray(z0, float) / sc)
         if f < _BIG:

@@ -74,7 +74,7 @@ def _converged(backends, it, b, tmax, history, mult, user_burn, burn_tau, rtol,
     if not (math.isfinite(prev) and abs(tmax - prev) / tmax < rtol):
         return False
     if rhat_max is not None and len(backends) > 1:
-        from .diagnostics import rhat_ensembles
+        from ..diagnostics import rhat_ensembles
 
         chain = np.stack([_model_chain(be, b, transform) for be in backends])
         rh = rhat_ensembles(chain)

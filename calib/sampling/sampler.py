@@ -23,7 +23,7 @@ Design (see also ``calib.diagnostics``):
   ensemble's own random stream (same draws, same order: the chains equal emcee's bit for
   bit) but evaluates the proposals of ALL ensembles of a half-step in ONE vectorised
   log-posterior call and writes the backends once per ``check_every`` block. It also runs
-  :class:`IndependenceT` (``moves="t-mixture"``; ``calib._sampling_indep``: independence
+  :class:`IndependenceT` (``moves="t-mixture"``; ``calib.sampling.indep``: independence
   Metropolis with a t proposal fitted per ensemble, tau ~3 instead of the stretch move's
   ~10 n_free). Other moves run through ``emcee.EnsembleSampler`` itself.
 * Checkpoints: with ``backend_path`` every block of ``check_every`` steps of every
@@ -37,11 +37,11 @@ Design (see also ``calib.diagnostics``):
   depend on it; with one chunk (serial default) the log posterior is called directly.
 
 Layout (one responsibility per module; every name is importable from here):
-``calib._sampling_start`` (seeds and streams, MAP, balls, ``init``),
-``calib._sampling_eval`` (log-posterior batches over the executor),
-``calib._sampling_convergence`` (tau, burn-in window, stopping rule),
-``calib._sampling_backend`` (HDF5 checkpoint attributes, resume check),
-``calib._lockstep`` (the engine); this module: :func:`sample` and :class:`SamplingResult`.
+``calib.sampling.start`` (seeds and streams, MAP, balls, ``init``),
+``calib.sampling.evaluate`` (log-posterior batches over the executor),
+``calib.sampling.convergence`` (tau, burn-in window, stopping rule),
+``calib.sampling.backend`` (HDF5 checkpoint attributes, resume check),
+``calib.sampling.lockstep`` (the engine); this module: :func:`sample` and :class:`SamplingResult`.
 """
 
 from __future__ import annotations
@@ -55,22 +55,27 @@ import numpy as np
 
 from sim.errors import ParameterError
 
+from ..executors import as_executor
+from ..posterior import EvalCounts, LogPosterior
+from ..reparam import TransformedPosterior
+from ..space import ParameterSpace
+from .backend import _CONFIG_ATTR as _CONFIG_ATTR
+from .backend import _COUNTS_ATTR, _HISTORY_ATTR, _open_checkpoint, _write_attrs
+from .backend import _read_attrs as _read_attrs
+from .convergence import _converged, _nanmax, _tau, _window
+from .convergence import _integrated_time as _integrated_time
+from .convergence import _model_chain as _model_chain
+from .evaluate import _MIN_CHUNK_S as _MIN_CHUNK_S
+from .evaluate import _BatchEval, _cheaper_chunking, _EmceeLogProb
+from .evaluate import _EvalChunk as _EvalChunk
+from .indep import IndependenceT, laplace_t, t_mixture
+
 # ``x as x``: names that moved to the split-off modules and that other code (tests,
 # benchmarks) imports from ``calib.sampling``, re-exported.
-from ._lockstep import _commit, _fast_moves, _lockstep, _run_block, _Walkers
-from ._sampling_backend import _CONFIG_ATTR as _CONFIG_ATTR
-from ._sampling_backend import _COUNTS_ATTR, _HISTORY_ATTR, _open_checkpoint, _write_attrs
-from ._sampling_backend import _read_attrs as _read_attrs
-from ._sampling_convergence import _converged, _nanmax, _tau, _window
-from ._sampling_convergence import _integrated_time as _integrated_time
-from ._sampling_convergence import _model_chain as _model_chain
-from ._sampling_eval import _MIN_CHUNK_S as _MIN_CHUNK_S
-from ._sampling_eval import _BatchEval, _cheaper_chunking, _EmceeLogProb
-from ._sampling_eval import _EvalChunk as _EvalChunk
-from ._sampling_indep import IndependenceT, laplace_t, t_mixture
-from ._sampling_start import _BIG as _BIG
-from ._sampling_start import _SERIAL_MAP_S as _SERIAL_MAP_S
-from ._sampling_start import (
+from .lockstep import _commit, _fast_moves, _lockstep, _run_block, _Walkers
+from .start import _BIG as _BIG
+from .start import _SERIAL_MAP_S as _SERIAL_MAP_S
+from .start import (
     MapResult,
     SamplingError,
     _initial_positions,
@@ -79,11 +84,7 @@ from ._sampling_start import (
     find_map,
     initial_ball,
 )
-from ._sampling_start import _Optimise as _Optimise
-from .executors import as_executor
-from .posterior import EvalCounts, LogPosterior
-from .reparam import TransformedPosterior
-from .space import ParameterSpace
+from .start import _Optimise as _Optimise
 
 __all__ = ["IndependenceT", "SamplingError", "MapResult", "SamplingResult", "find_map",
            "initial_ball", "laplace_t", "sample", "t_mixture"]
@@ -221,7 +222,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
             (:func:`t_mixture`: :class:`IndependenceT` 0.8 + stretch 0.2). An
             :class:`IndependenceT` in the list gets one proposal per ensemble, fitted to the
             start positions and refitted at checks from the ensemble's stored chain
-            (``calib._sampling_indep``); the kept window (burn-in) starts at or after the
+            (``calib.sampling.indep``); the kept window (burn-in) starts at or after the
             last refit, so the counted chain has a fixed kernel. The proposals are stored
             in the HDF5 file (exact resume).
         store_blobs: store pointwise log-likelihoods as blobs (memory: n_obs per state).
