@@ -103,7 +103,7 @@ def rf_runs(dataset) -> list:
     all its runs -- a machine test is often fixed-sine or swept only, and with the
     displacement measured (not integrated) the equation error of the force holds under
     any excitation. An s.d.o.f. sine run is not used: its displacement is integrated from
-    the acceleration over an automatic band (:func:`~calib.discrepancy.restoring_force.
+    the acceleration over an automatic band (:func:`~sim.measure.restoring_force.
     auto_band`) chosen for broadband motion, which a sine's few bins do not give."""
     ds = load_dataset(dataset)
     rnd = [r for r in ds.runs if r.excitation == "random"]
@@ -362,7 +362,7 @@ class LikelihoodBuilder:
         declares none."""
         if self.kind == "modal-table":
             return None
-        from ._rf_from_run import drive_range_hz
+        from sim.measure.rf_dataset import drive_range_hz
         spans = [drive_range_hz(self.dataset.runs[i]) for i in self.run_indices(None)]
         if not spans or any(s is None for s in spans):
             return None

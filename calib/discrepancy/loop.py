@@ -304,7 +304,8 @@ def sindy_probabilities(builder, fit: ModelFit) -> dict:
     random runs (or of every run when there are none: :func:`.builder.rf_runs`), with the
     calibrated model ``fit`` as baseline: ``{effect: P}``.
     Requires run data and a model without free rig parameters."""
-    from .restoring_force import restoring_force_from_run
+    from sim.measure.restoring_force import restoring_force_from_run
+
     from .term_search import term_search
 
     ds = builder.dataset

@@ -19,8 +19,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from sim.errors import ParameterError
-
-from .restoring_force import RestoringForce
+from sim.measure.restoring_force import RestoringForce
 
 __all__ = [
     "plot_hysteresis",

@@ -1,6 +1,6 @@
 """Term search: which physically named force term is missing from a calibrated model?
 
-Given reconstructed restoring forces (:mod:`calib.discrepancy.restoring_force`) of one or
+Given reconstructed restoring forces (:mod:`sim.measure.restoring_force`) of one or
 more runs and a calibrated model (an ``Isolator`` + theta, or its force G_model along the
 measured motion), the *residual force*
 
@@ -71,9 +71,8 @@ import numba
 import numpy as np
 
 from sim.errors import ParameterError
-
-from .restoring_force import RestoringForce
-from .restoring_force import as_runs as _runs
+from sim.measure.restoring_force import RestoringForce
+from sim.measure.restoring_force import as_runs as _runs
 
 __all__ = [
     "FAMILY_EFFECTS",

@@ -14,8 +14,9 @@ import numpy as np
 from scipy import fft as sfft
 from scipy.signal.windows import tukey
 
-from calib.discrepancy._rf_from_run import _noise_of, component_edge_s
-from calib.discrepancy.restoring_force import (
+from sim.errors import DatasetFormatError, ParameterError
+from sim.measure.motion import motion_estimate, passed_noise_fraction
+from sim.measure.restoring_force import (
     RestoringForce,
     auto_band,
     band_window,
@@ -24,9 +25,7 @@ from calib.discrepancy.restoring_force import (
     component_signals,
     restoring_force_from_run,
 )
-from sim.errors import DatasetFormatError, ParameterError
-
-from ._rf_motion import motion_estimate, passed_noise_fraction
+from sim.measure.rf_dataset import _noise_of, component_edge_s
 
 __all__ = ["RFRun", "rf_runs_from_dataset"]
 
@@ -50,7 +49,7 @@ class RFRun:
         raw: the record the law is driven by below and above the band (component: the
             displacement's motion estimate, s.d.o.f.: the force f1).
         x_gain: component tests: the Wiener gain (n // 2 + 1,) of the displacement's
-            motion estimate (:func:`calib.likelihood._rf_motion.motion_gain`; None:
+            motion estimate (:func:`sim.measure.motion.motion_gain`; None:
             the measured displacement drives the law).
     """
 

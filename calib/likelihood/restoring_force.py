@@ -1,7 +1,7 @@
 """Restoring-force likelihood: the equation error of the isolator force, per frequency.
 
 Data (per run). The isolator force G, relative displacement dx and velocity dv are
-reconstructed from the measurements (:func:`calib.discrepancy.restoring_force.
+reconstructed from the measurements (:func:`sim.measure.restoring_force.
 restoring_force_from_run`; Masri & Caughey's restoring-force surface): s.d.o.f. rig
 G = W(f1 - m1 a1), dx = W A1 / (i w)^2, dv = W A1 / (i w) (band window W over
 ``band_hz``); component test G = W(f), dx = W(x), dv = i w dx (the displacement sensor at
@@ -58,7 +58,7 @@ lines, a random test's above its drive band), and there sigma_X^2 |K|^2 in S_k r
 small |K| (2 ln 2 per bin for halving it once sigma_X |K| >> sigma_F): on a null 10-Hz sine
 test a Maxwell branch with the truth's 10-Hz stiffness and a smaller |K| above scored 5038
 above the truth. The law is therefore driven by the motion's Wiener estimate from the
-displacement record alone (:mod:`calib.likelihood._rf_motion`: Blackman-Harris Welch
+displacement record alone (:mod:`sim.measure.motion`: Blackman-Harris Welch
 spectrum above the declared noise, and single lines), and g_k is the fraction of the noise
 power its error carries to bin k (0 where no motion was measured, ~1 inside a random
 drive's band); at that null test's truth the error is then 0.999 and the truth wins.

@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 
 from calib.discrepancy import signatures as S
-from calib.discrepancy.restoring_force import sdof_restoring_force
 from calib.discrepancy.term_search import (
     FAMILY_EFFECTS,
     fit_linear_baseline,
@@ -42,6 +41,7 @@ from sim.effects import (
 from sim.excitation import random_force
 from sim.integrate import simulate
 from sim.measure import anti_alias, decimate
+from sim.measure.restoring_force import sdof_restoring_force
 from sim.rigs import MdofRig, SdofRig
 from sim.structure import sdof_structure
 
@@ -222,7 +222,7 @@ def test_term_search_true_family_first_other_seeds(effect, seed):
 def test_mdof_restoring_force_term_search(c3, family):
     """m.d.o.f. rig (FE, N_be = 4): G from m1's row, dx from m1 and the beam sensor under
     the isolator; hidden cubic damping found, null data select nothing."""
-    from calib.discrepancy.restoring_force import mdof_restoring_force
+    from sim.measure.restoring_force import mdof_restoring_force
 
     st = fe.mdof_structure(_mdof_rig(zeta_beam=0.01), 4, reduction="rotations")
     iso = LinearSpring() + ViscousDamper() + CubicDamping()

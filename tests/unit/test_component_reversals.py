@@ -104,8 +104,8 @@ def test_band_window_in_dct_form_equals_the_mirrored_fft_definition():
     """_Prepared.band (DCT form) == irfft(W rfft(mirror x))[:n] (band_apply)."""
     import types
 
-    from calib.discrepancy.restoring_force import band_apply, band_window
     from calib.likelihood._rf_data import _Prepared
+    from sim.measure.restoring_force import band_apply, band_window
 
     n = 4096
     x = np.random.default_rng(1).standard_normal((2, n))

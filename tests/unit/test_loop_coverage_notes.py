@@ -6,13 +6,13 @@ import types
 import numpy as np
 import pytest
 
-from calib.discrepancy._rf_from_run import drive_range_hz
 from calib.discrepancy.builder import as_spec
 from calib.discrepancy.candidates import library_candidates
 from calib.discrepancy.loop import coverage_notes
 from calib.discrepancy.report import write_html
 from calib.models import parse_model_spec
 from sim.effects.viscoelastic import Maxwell
+from sim.measure.rf_dataset import drive_range_hz
 
 
 def _run(**kw):

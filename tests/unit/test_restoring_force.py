@@ -1,4 +1,4 @@
-"""Restoring-force reconstruction (calib.discrepancy.restoring_force).
+"""Restoring-force reconstruction (sim.measure.restoring_force).
 
 References are independent of the code under test: closed-form motions (sums of sines with
 analytic derivatives), the integrators' own isolator force G, and the white-noise variance
@@ -10,7 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.discrepancy.restoring_force import (
+from sim.beam import fe
+from sim.effects import CubicDamping, LinearSpring, ViscousDamper
+from sim.errors import ParameterError
+from sim.excitation import random_force
+from sim.integrate import simulate
+from sim.measure import anti_alias, decimate
+from sim.measure.restoring_force import (
     band_apply,
     band_integrate,
     band_window,
@@ -19,12 +25,6 @@ from calib.discrepancy.restoring_force import (
     restoring_force_from_run,
     sdof_restoring_force,
 )
-from sim.beam import fe
-from sim.effects import CubicDamping, LinearSpring, ViscousDamper
-from sim.errors import ParameterError
-from sim.excitation import random_force
-from sim.integrate import simulate
-from sim.measure import anti_alias, decimate
 from sim.rigs import MdofRig, SdofRig
 from sim.structure import sdof_structure
 
@@ -198,7 +198,7 @@ def test_validation_names_the_parameter():
 def test_auto_band_keeps_the_acceleration_well_above_its_noise():
     from scipy import signal
 
-    from calib.discrepancy.restoring_force import auto_band
+    from sim.measure.restoring_force import auto_band
 
     fs, n = 512.0, 8192
     rng = np.random.default_rng(9)

@@ -1,6 +1,6 @@
 """Restoring force of component tests read from data sets (restoring_force_from_run).
 
-Signs (calib.discrepancy._rf_from_run): dx = x_m1 - x_base (a side without a
+Signs (sim.measure.rf_dataset): dx = x_m1 - x_base (a side without a
 displacement sensor is blocked), G = -f for a force cell at "m1", +f at "base" (the cell
 reads the force the isolator passes to its side, +x). Checked against the isolator force
 law evaluated here along the measured motion, with the true parameters of the plan.
@@ -15,16 +15,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.discrepancy._rf_from_run import component_edge_s, lowest_drive_hz
-from calib.discrepancy.restoring_force import (
+from sim.dataset import Dataset, Rig, Run, Sensor, read_dataset, write_dataset
+from sim.errors import DatasetFormatError, ParameterError
+from sim.integrate import simulate_component
+from sim.measure.restoring_force import (
     band_apply,
     band_window,
     component_signals,
     restoring_force_from_run,
 )
-from sim.dataset import Dataset, Rig, Run, Sensor, read_dataset, write_dataset
-from sim.errors import DatasetFormatError, ParameterError
-from sim.integrate import simulate_component
+from sim.measure.rf_dataset import component_edge_s, lowest_drive_hz
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
 

@@ -1,4 +1,4 @@
-"""Component tests: the displacement's motion estimate (calib.likelihood._rf_motion) and the
+"""Component tests: the displacement's motion estimate (sim.measure.motion) and the
 errors-in-variables bias it removes from the restoring-force likelihood.
 
 Statistics checked against independent Monte Carlo and against a virtual-rig data set
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.signal.windows import tukey
 
-from calib.likelihood._rf_motion import denoise, motion_gain, passed_noise_fraction
 from calib.likelihood.restoring_force import RestoringForceLikelihood
 from sim.effects import LinearSpring, Maxwell, PowerLawStiffness, ViscousDamper
+from sim.measure.motion import denoise, motion_gain, passed_noise_fraction
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
 
@@ -139,8 +139,8 @@ def test_sindy_at_the_truth_sees_no_rate_dependence_in_the_motion_estimate(null_
     """The term search's residual force at the true parameters: along the motion estimate
     it is the force cell's noise; along the record the displacement noise through K looks
     like a rate-dependent force (errors in variables)."""
-    from calib.discrepancy.restoring_force import restoring_force_from_run
     from calib.discrepancy.term_search import term_search
+    from sim.measure.restoring_force import restoring_force_from_run
 
     ds, plan = null_sine
     rf = [restoring_force_from_run(ds, r, denoise_displacement=denoised) for r in ds.runs]

@@ -15,11 +15,11 @@ import pytest
 
 from calib.discrepancy import plots
 from calib.discrepancy import signatures as S
-from calib.discrepancy.restoring_force import component_restoring_force
 from calib.discrepancy.term_search import fit_linear_baseline
 from sim.errors import ParameterError
 from sim.excitation import step_schedule
 from sim.measure import SineFRF
+from sim.measure.restoring_force import component_restoring_force
 
 FS, T, BAND = 512.0, 8.0, (8.0, 150.0)
 K, C, M1 = 81.0e3, 44.6, 1.3

@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.discrepancy.restoring_force import component_restoring_force
 from calib.discrepancy.term_search import (
     FAMILY_EFFECTS,
     candidate_terms,
@@ -31,6 +30,7 @@ from sim.effects import (
 )
 from sim.errors import ParameterError
 from sim.integrate import simulate_component
+from sim.measure.restoring_force import component_restoring_force
 
 FS, T, BAND = 512.0, 8.0, (8.0, 150.0)
 K, C, M1 = 81.0e3, 44.6, 1.3

@@ -7,8 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.errors import ParameterError
-
-from ..restoring_force import as_runs as _runs  # noqa: F401 (the signatures import it)
+from sim.measure.restoring_force import as_runs as _runs  # noqa: F401 (the signatures import it)
 
 #: default significance threshold (|z|).
 Z_CRIT = 3.0

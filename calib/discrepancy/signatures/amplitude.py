@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.errors import ParameterError
+from sim.measure.restoring_force import RestoringForce
 
-from ..restoring_force import RestoringForce
 from ._common import Z_CRIT, _blocks, _kc, _models, _runs, _Sig, _usable, _wls_slope
 
 

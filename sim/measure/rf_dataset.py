@@ -1,5 +1,5 @@
 """Restoring force of one run of an ``isolator-dataset/1`` data set: which sensors, which
-signs (re-exported by :mod:`calib.discrepancy.restoring_force`).
+signs (re-exported by :mod:`sim.measure.restoring_force`).
 
 Component tests (``rig.kind = "component"``: the isolator alone between a driven base and
 a force cell, displacement in, force out). G and dx are those of the rigs (§4, Eq. 7):
@@ -197,7 +197,7 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
         noise_rms: {sensor name: r.m.s. (sensor unit)} overriding the declared noise.
         denoise_displacement: component tests with a declared displacement noise: dx is
             the displacement's Wiener motion estimate
-            (:func:`calib.likelihood._rf_motion.motion_gain`, as the restoring-force
+            (:func:`sim.measure.motion.motion_gain`, as the restoring-force
             likelihood), not the record itself -- where the record is noise only, its
             noise through the model's stiffness would look like a rate-dependent force
             (``sigma_dx`` stays the sensor's, an upper bound).
@@ -223,7 +223,7 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
         band = component_band(fs, None if isinstance(band_hz, str) else band_hz)
         dx = cs.dx
         if denoise_displacement and cs.noise_dx:
-            from calib.likelihood._rf_motion import motion_estimate
+            from .motion import motion_estimate
 
             dx, _ = motion_estimate(cs.dx, fs, cs.noise_dx)
         return component_restoring_force(

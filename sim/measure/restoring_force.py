@@ -8,7 +8,7 @@ Eq. 7: the row of m1), so with the measured drive force f1 and acceleration a1 o
 and the relative motion across the isolator is dx = x1 - w(a) (w(a) = 0 on the rigid base
 of the s.d.o.f. rig; the beam deflection at the isolator for the m.d.o.f. rig). In a
 component test G and dx are measured directly (signs of a data set's force cell and
-base / m1 displacement sensors: :mod:`calib.discrepancy._rf_from_run`).
+base / m1 displacement sensors: :mod:`sim.measure.rf_dataset`).
 
 Band (what is measurable). Displacements come from accelerations integrated in the
 *frequency domain* over the whole record: X(f) = A(f) W(f) / (i 2 pi f)^2. The DC and
@@ -72,7 +72,7 @@ import numpy as np
 from sim.errors import ParameterError
 
 # the data-set side (which sensors, which signs)
-from ._rf_from_run import ComponentSignals, component_signals, restoring_force_from_run
+from .rf_dataset import ComponentSignals, component_signals, restoring_force_from_run
 
 __all__ = [
     "as_runs",
@@ -481,7 +481,7 @@ def component_restoring_force(force, displacement, fs_hz: float, *, band_hz=None
     removed (a sensor's zero and the static preload), and the default ``edge_s`` is then
     the upper ramp's transient only (:func:`edge_transient_s`, a few ms). A likelihood that
     integrates states from rest along the record needs more: ``edge_s`` of a few periods
-    of the slowest drive (:func:`calib.discrepancy._rf_from_run.component_edge_s`, what
+    of the slowest drive (:func:`sim.measure.rf_dataset.component_edge_s`, what
     :func:`restoring_force_from_run` and the restoring-force likelihood pass).
 
     Args:
