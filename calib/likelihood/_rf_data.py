@@ -25,7 +25,7 @@ from sim.measure.restoring_force import (
     component_signals,
     restoring_force_from_run,
 )
-from sim.measure.rf_dataset import _noise_of, component_edge_s
+from sim.measure.rf_dataset import component_edge_s, sensor_noise
 
 __all__ = ["RFRun", "rf_runs_from_dataset"]
 
@@ -238,7 +238,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                              "between beam sensors, an error this noise model does not "
                              "describe -- use the spectral likelihood "
                              "(calib.likelihood.spectral.SpectralLikelihood)", kind)
-    noise_of = _noise_of(dataset, noise_rms)  # checks the override's sensor names
+    noise_of = sensor_noise(dataset, noise_rms)  # checks the override's sensor names
 
     def sensor(q, at, required=True):
         for s in dataset.sensors:

@@ -35,11 +35,13 @@ import numpy as np
 
 from sim.errors import DatasetFormatError, ParameterError
 
+from .motion import motion_estimate
+
 if TYPE_CHECKING:
     from .restoring_force import RestoringForce
 
 __all__ = ["ComponentSignals", "component_signals", "component_edge_s", "lowest_drive_hz",
-           "drive_range_hz", "restoring_force_from_run"]
+           "drive_range_hz", "restoring_force_from_run", "sensor_noise"]
 
 
 @dataclass(frozen=True)
@@ -75,9 +77,26 @@ def _have(dataset) -> str:
         or "no sensors"
 
 
-def _noise_of(dataset, noise_rms):
-    """sensor -> noise r.m.s.: the declared ``noise_rms`` unless ``noise_rms`` (a dict
-    {sensor name: r.m.s.}) overrides it."""
+def sensor_noise(dataset, noise_rms=None):
+    """The noise r.m.s. of a data set's sensors: declared, unless overridden.
+
+    Parameters
+    ----------
+    dataset : sim.dataset.Dataset
+    noise_rms : dict or None
+        {sensor name: r.m.s. (the sensor's unit)} overriding the declared ``noise_rms``.
+
+    Returns
+    -------
+    callable
+        ``sensor -> float | None``: the override, else the sensor's declared noise r.m.s.
+        (None when it declares none).
+
+    Raises
+    ------
+    ParameterError
+        an override names no sensor of the data set.
+    """
     over = dict(noise_rms or {})
     names = {s.name for s in dataset.sensors}
     for k in over:
@@ -103,7 +122,7 @@ def component_signals(dataset, run, *, noise_rms=None) -> ComponentSignals:
         raise DatasetFormatError(run.file, "sensors", "a displacement sensor at 'base' (the "
                                  "imposed motion) or at 'm1' for the component test's "
                                  "relative displacement dx = x_m1 - x_base", _have(dataset))
-    noise_of = _noise_of(dataset, noise_rms)
+    noise_of = sensor_noise(dataset, noise_rms)
     fm, fb = _first(dataset, "force", "m1"), _first(dataset, "force", "base")
     fsen, sign = (fm, -1.0) if fm is not None else (fb, 1.0)
     if fsen is None:
@@ -217,14 +236,12 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
     fs = run.sample_rate_hz
     info = dict(excitation=run.excitation, frequency_hz=run.frequency_hz,
                 level_rms_n=run.level_rms_n, name=run.file)
-    noise_of = _noise_of(dataset, noise_rms)
+    noise_of = sensor_noise(dataset, noise_rms)
     if kind == "component":
         cs = component_signals(dataset, run, noise_rms=noise_rms)
         band = component_band(fs, None if isinstance(band_hz, str) else band_hz)
         dx = cs.dx
         if denoise_displacement and cs.noise_dx:
-            from .motion import motion_estimate
-
             dx, _ = motion_estimate(cs.dx, fs, cs.noise_dx)
         return component_restoring_force(
             cs.G, dx, fs, band_hz=band,

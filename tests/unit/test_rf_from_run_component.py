@@ -24,7 +24,7 @@ from sim.measure.restoring_force import (
     component_signals,
     restoring_force_from_run,
 )
-from sim.measure.rf_dataset import component_edge_s, lowest_drive_hz
+from sim.measure.rf_dataset import component_edge_s, lowest_drive_hz, sensor_noise
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
 
@@ -194,3 +194,16 @@ def test_lowest_drive_frequency_sets_the_component_edges():
     # a fast drive: the band window's own upper-ramp transient, 4 / (f_s/2 - f_hi)
     fast = component_edge_s(run(frequency_hz=400.0), band)
     assert fast == pytest.approx(4.0 / (512.0 - 0.8 * 512.0)) and fast > 2.0 / 400.0
+
+
+def test_sensor_noise_takes_the_override_else_the_declared_rms_and_names_a_bad_sensor(
+        component):
+    ds, _ = component
+    declared = {s.name: s.noise_rms for s in ds.sensors}
+    some = next(iter(declared))
+    noise = sensor_noise(ds, {some: 7.5e-3})
+    for s in ds.sensors:
+        assert noise(s) == (7.5e-3 if s.name == some else declared[s.name])
+    assert [sensor_noise(ds)(s) for s in ds.sensors] == list(declared.values())
+    with pytest.raises(ParameterError, match="noise_rms.*no_such_sensor"):
+        sensor_noise(ds, {"no_such_sensor": 1.0})
