@@ -62,7 +62,7 @@ from .likelihood.modal_table import (
 from .models import ModelSpec, resolve_model
 from .posterior import LogPosterior
 from .results import save, to_inference_data
-from .sampling import _indep_template, find_map, initial_ball, sample
+from .sampling import find_map, indep_template, initial_ball, sample
 
 __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS",
            "load_dataset", "parameter_summary", "add_derived", "default_likelihood",
@@ -226,14 +226,14 @@ def _pivot_transform(pb):
     f0, z0 = obs.value[low & (kind == "f")], obs.value[low & (kind == "zeta")]
     if f0.size == 0 or z0.size == 0:
         return None
-    from .likelihood.modal_predict import _sdof_variance
+    from .likelihood.modal_predict import sdof_variance
     from .reparam import PowerLawPivots
     m = float(np.asarray(pb.rig.m1, float))
     w = 2.0 * math.pi * float(f0[0])
     k, c = m * w * w, 2.0 * float(z0[0]) * m * w
     lo, hi = pr.band
-    sig = [math.sqrt(max(_sdof_variance(k, c, m, float(F) ** 2 / (hi - lo), 2 * math.pi * lo,
-                                        2 * math.pi * hi), 0.0))
+    sig = [math.sqrt(max(sdof_variance(k, c, m, float(F) ** 2 / (hi - lo), 2 * math.pi * lo,
+                                       2 * math.pi * hi), 0.0))
            for F in (obs.levels[0], obs.levels[-1])]
     if not (np.all(np.isfinite(sig)) and 0.0 < sig[0] < sig[1]):
         return None
@@ -384,7 +384,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     if moves == "stretch":
         moves = None
     indep = moves in ("laplace-t", "t-mixture") or (
-        not isinstance(moves, str) and _indep_template(moves) is not None)
+        not isinstance(moves, str) and indep_template(moves) is not None)
     nw = n_walkers or (max(8, 2 * space.n_free) if indep else max(32, 4 * space.n_free))
     nw += nw % 2
     transform = getattr(problem, "sampling_transform", None) if reparametrise else None

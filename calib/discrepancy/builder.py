@@ -322,9 +322,9 @@ class LikelihoodBuilder:
         from ..likelihood.restoring_force import RestoringForceLikelihood
         probe = RestoringForceLikelihood.from_dataset(self.dataset, linear_model(),
                                                       runs=None, **self.options)
-        from ..likelihood._rf_data import _label
+        from ..likelihood.restoring_force import run_label
         ids = {id(r) for r in runs}
-        mine = {_label(r, i) for i, r in enumerate(self.dataset.runs) if id(r) in ids}
+        mine = {run_label(r, i) for i, r in enumerate(self.dataset.runs) if id(r) in ids}
         self.skipped = {k: v for k, v in probe.skipped.items() if k in mine}
         usable = {rr.rf.name for rr in probe.runs}
         keep = [r for r in runs if r.file in usable]

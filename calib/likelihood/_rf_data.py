@@ -27,10 +27,10 @@ from sim.measure.restoring_force import (
 )
 from sim.measure.rf_dataset import component_edge_s, sensor_noise
 
-__all__ = ["RFRun", "rf_runs_from_dataset"]
+__all__ = ["RFRun", "rf_runs_from_dataset", "run_label"]
 
 
-def _label(run, i: int) -> str:
+def run_label(run, i: int) -> str:
     """Observable-safe run name: the run file's stem (as the spectral likelihood)."""
     stem = PurePath(run.file).stem if getattr(run, "file", None) else f"run{i}"
     return re.sub(r"[^0-9A-Za-z_]", "_", stem) or f"run{i}"
@@ -286,7 +286,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
     out, skipped = [], {}
     for i in sel:
         r = dataset.runs[i]
-        lab = _label(r, i)
+        lab = run_label(r, i)
         band = band_hz
         if isinstance(band_hz, str):
             if band_hz != "auto":

@@ -21,7 +21,8 @@ from sim.linearize.spectral import modes
 from sim.rigs import MdofRig, SdofRig
 from sim.structure import sdof_structure
 
-__all__ = ["ModalPredictor", "RIG_ALIASES", "power_law_names", "mdof_needs_beam_damping"]
+__all__ = ["ModalPredictor", "RIG_ALIASES", "power_law_names", "mdof_needs_beam_damping",
+           "sdof_variance"]
 
 #: rig parameter aliases: k_r sets both clamp rotational springs (paper §6)
 RIG_ALIASES = {"k_r": ("k_r0", "k_rL")}
@@ -424,3 +425,8 @@ def mdof_needs_beam_damping(rig) -> bool:
     """True for an m.d.o.f. rig without beam damping (undamped beam modes have infinite
     band-limited variance: the equivalent linearisation needs zeta_beam > 0)."""
     return isinstance(rig, MdofRig) and not np.all(np.asarray(rig.zeta_beam) > 0)
+
+
+#: public name of the band-limited s.d.o.f. variance kernel (calib.problem's starting
+#: pivots use it; the kernel keeps its private name next to its numba decorator)
+sdof_variance = _sdof_variance

@@ -137,10 +137,11 @@ from ._rf_data import (
     _mirror,
     _Prepared,
     rf_runs_from_dataset,
+    run_label,
 )
 from .base import Likelihood
 
-__all__ = ["RestoringForceLikelihood", "RFRun"]
+__all__ = ["RestoringForceLikelihood", "RFRun", "run_label"]
 
 _LOG_PI = math.log(math.pi)
 

@@ -87,7 +87,7 @@ from .start import (
 from .start import _Optimise as _Optimise
 
 __all__ = ["IndependenceT", "SamplingError", "MapResult", "SamplingResult", "find_map",
-           "initial_ball", "laplace_t", "sample", "t_mixture"]
+           "indep_template", "initial_ball", "laplace_t", "sample", "t_mixture"]
 
 
 # --------------------------------------------------------------------------------------
@@ -249,7 +249,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
     # the stretch move alone needs >= n_free + 1 walkers to leave their span (2 n_free:
     # emcee's advice); with an independence move in the mix every walker is its own
     # irreducible chain, so walkers only buy draws per step: 4 (two per half) suffice
-    w_min = 4 if _indep_template(moves if not isinstance(moves, str) else None) is not None \
+    w_min = 4 if indep_template(moves if not isinstance(moves, str) else None) is not None \
         or moves == "t-mixture" else 2 * nd
     if n_walkers < w_min or n_walkers % 2:
         raise ParameterError("n_walkers", f"an even number >= {w_min}"
@@ -268,7 +268,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         if moves != "t-mixture":
             raise ParameterError("moves", "emcee moves or 't-mixture'", moves)
         moves = t_mixture()
-    indep = _indep_template(moves)
+    indep = indep_template(moves)
     if indep is not None:
         indep.check_every = check_every
     target = int(n_steps) if n_steps is not None else int(max_steps)
@@ -446,7 +446,7 @@ def sample(log_post: LogPosterior, space: ParameterSpace | None = None, *,
         rhat=last.get("rhat") if converged else None)
 
 
-def _indep_template(moves):
+def indep_template(moves):
     """The :class:`IndependenceT` of a moves argument (at most one), or None."""
     if moves is None or isinstance(moves, emcee.moves.Move):
         ms = [moves]
