@@ -32,6 +32,7 @@ __all__ = [
     "PUBLISHED_TABLES",
     "bundled_dataset",
     "load_bundled",
+    "load_dataset",
     "resolve_dataset",
     "published_table",
     "provenance",
@@ -96,6 +97,24 @@ def load_bundled(name: str):
     from sim.dataset import read_dataset
 
     return read_dataset(bundled_dataset(name))
+
+
+def load_dataset(dataset):
+    """A :class:`Dataset`, a data-set path, or the name of a bundled set (paper or
+    hidden-effect, :func:`calib.paper.resolve_dataset`) -> Dataset."""
+    from sim.dataset import Dataset, read_dataset
+
+    if isinstance(dataset, Dataset):
+        return dataset
+    p = resolve_dataset(str(dataset))  # paths, paper and other bundled names
+    if not p.exists():
+        try:
+            return load_bundled(str(dataset))
+        except Exception:  # noqa: BLE001 - report the user's argument, not the lookup
+            raise ParameterError("dataset", "a data-set directory, its dataset.toml, or a "
+                                 "bundled data-set name (e.g. sdof-isolator-1)",
+                                 str(dataset)) from None
+    return read_dataset(p)
 
 
 def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:

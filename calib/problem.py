@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.dataset import Dataset, read_dataset, rig_from_dataset
+from sim.dataset import rig_from_dataset
 from sim.errors import IsocalError, ParameterError
 from sim.rigs import MdofRig
 
@@ -60,6 +60,7 @@ from .likelihood.modal_table import (
     mdof_needs_beam_damping,
 )
 from .models import ModelSpec, resolve_model
+from .paper import load_dataset
 from .posterior import LogPosterior
 from .results import save, to_inference_data
 from .sampling import find_map, indep_template, initial_ball, sample
@@ -69,24 +70,6 @@ __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS"
            "likelihood_options"]
 
 LIKELIHOODS = ("modal-table", "spectral", "time-domain", "restoring-force")
-
-
-def load_dataset(dataset) -> Dataset:
-    """A :class:`Dataset`, a data-set path, or the name of a bundled set (paper or
-    hidden-effect, :func:`calib.paper.resolve_dataset`) -> Dataset."""
-    if isinstance(dataset, Dataset):
-        return dataset
-    from .paper import resolve_dataset
-    p = resolve_dataset(str(dataset))  # paths, paper and other bundled names
-    if not p.exists():
-        from .paper import load_bundled
-        try:
-            return load_bundled(str(dataset))
-        except Exception:  # noqa: BLE001 - report the user's argument, not the lookup
-            raise ParameterError("dataset", "a data-set directory, its dataset.toml, or a "
-                                 "bundled data-set name (e.g. sdof-isolator-1)",
-                                 str(dataset)) from None
-    return read_dataset(p)
 
 
 class CalibrationProblem:
