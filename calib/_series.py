@@ -278,11 +278,11 @@ def build_series(pb, name: str, options) -> None:
 def _build_restoring_force(pb, options) -> None:
     """``likelihood="restoring-force"`` (:class:`calib.likelihood.restoring_force.
     RestoringForceLikelihood`) on the runs the discrepancy loop uses
-    (:func:`calib.discrepancy.builder.rf_runs`: the random runs, or every run of a
+    (:func:`calib.likelihood.factory.rf_selection`: the random runs, or every run of a
     component test without any; runs without a usable band are skipped and listed). The
     model's rig parameters do not enter (the isolator force is compared directly): a
     free rig parameter is an error, a fixed m1 of an s.d.o.f. spec is the isolated mass."""
-    from .discrepancy.builder import LikelihoodBuilder
+    from .likelihood.factory import rf_selection
     from .likelihood.restoring_force import RestoringForceLikelihood
     ds, spec = pb.dataset, pb.spec
     if ds.rig.kind == "mdof":
@@ -302,10 +302,12 @@ def _build_restoring_force(pb, options) -> None:
     pb.options = dict(opts)
     m1 = {"m1": over["m1"]} if "m1" in over else {}
     # the loop's run selection (rf_runs; runs without a usable band are skipped, listed)
-    b = LikelihoodBuilder(ds, "restoring-force", **m1, **opts)
-    inner = RestoringForceLikelihood.from_dataset(ds, spec.isolator,
-                                                  runs=b.run_indices(None), **m1, **opts)
-    inner.skipped = dict(b.skipped)
+    use, skipped = rf_selection(ds, **m1, **opts)
+    files = {r.file for r in use}
+    inner = RestoringForceLikelihood.from_dataset(
+        ds, spec.isolator, runs=[i for i, r in enumerate(ds.runs) if r.file in files],
+        **m1, **opts)
+    inner.skipped = dict(skipped)
     pb.rig = None
     pb.inner = inner
     band = inner.runs[0].rf.band_hz

@@ -9,9 +9,10 @@ runs, :class:`calib.likelihood.spectral.SpectralLikelihood`) and ``"time-domain"
 whose noise sds ``sigma_<channel>`` become free parameters); these two need time-series
 (random) runs; ``"restoring-force"`` (the isolator force reconstructed from the data
 against the model's along the measured motion, :class:`calib.likelihood.restoring_force.
-RestoringForceLikelihood`: s.d.o.f. random runs, every run of a component test, the
-default there) (:func:`default_likelihood`, :func:`likelihood_options`; calib/_series.py
-builds them). :func:`calibrate` runs, in order:
+RestoringForceLikelihood`: s.d.o.f. random runs, every run of a component test)
+(default: :func:`calib.likelihood.factory.default_kind`, the discrepancy loop's rule;
+options: :func:`likelihood_options`; calib/_series.py builds them).
+:func:`calibrate` runs, in order:
 
 1. MAP by multi-start optimisation (``calib.sampling.find_map``);
 2. identifiability at the MAP (``calib.identifiability``: warning + summary.json);
@@ -52,6 +53,7 @@ from sim.rigs import MdofRig
 
 from .diagnostics import check, import_arviz
 from .identifiability import IsocalIdentifiabilityWarning, fisher_identifiability
+from .likelihood.factory import KINDS, default_kind
 from .likelihood.modal_table import (
     RIG_ALIASES,
     ModalObservations,
@@ -69,7 +71,10 @@ __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS"
            "load_dataset", "parameter_summary", "add_derived", "default_likelihood",
            "likelihood_options"]
 
-LIKELIHOODS = ("modal-table", "spectral", "time-domain", "restoring-force")
+#: the likelihood kinds (:data:`calib.likelihood.factory.KINDS`)
+LIKELIHOODS = KINDS
+#: the default kind of a data set: the one rule calibrate and the loop share
+default_likelihood = default_kind
 
 
 class CalibrationProblem:
@@ -222,16 +227,6 @@ def _pivot_transform(pb):
         return None
     return PowerLawPivots(*(pb.space.index(n) for n in names), sig[0], sig[1],
                           pr.gamma_ref_m)
-
-
-def default_likelihood(dataset) -> str:
-    """The CLI's default likelihood: ``"restoring-force"`` for a component test (the
-    isolator force and displacement are measured: no rig model), else ``"spectral"`` when
-    the data set has time-series (random) runs, else ``"modal-table"`` (table-only data)."""
-    ds = load_dataset(dataset)
-    if ds.rig.kind == "component":
-        return "restoring-force"
-    return "spectral" if any(r.excitation == "random" for r in ds.runs) else "modal-table"
 
 
 def likelihood_options(spec, likelihood: str, options=None) -> dict:

@@ -5,10 +5,12 @@ time-domain,restoring-force}] [--frf-method {linearized,simulated}] [--band-hz L
 [--bin-stride N] [--oversample N] [--decimate N] [--block-s S] [--map-starts N] [--seed N]
 [--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--no-report] [--quiet]``
 
-* --likelihood: default ``restoring-force`` for a component test (the isolator force
-  against the model's along the measured displacement), else ``spectral`` when the data
-  set has time-series (random) runs, else ``modal-table`` (table-only data; spectral and
-  time-domain then exit 1 naming the data set). ``time-domain`` adds the noise sds
+* --likelihood: default as ``isocal diagnose`` (:func:`calib.likelihood.factory.
+  default_kind`): ``restoring-force`` when the isolator force of the runs can be
+  reconstructed (s.d.o.f./component data with force and motion sensors of declared
+  noise), else ``spectral`` when the data set has time-series (random) runs, else
+  ``modal-table`` (table-only data; spectral and time-domain then exit 1 naming the data
+  set). ``time-domain`` adds the noise sds
   ``sigma_<channel>`` as free parameters. The
   likelihood flags override the spec's ``[likelihood]`` table (docs/model-spec.md).
 
@@ -27,6 +29,8 @@ from __future__ import annotations
 import sys
 import warnings
 
+from calib.likelihood.factory import KINDS
+
 __all__ = ["register"]
 
 
@@ -40,14 +44,14 @@ def register(sub) -> None:
     p.add_argument("--model", required=True, metavar="SPEC",
                    help="built-in model (linear, paper) or model-spec TOML file")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--likelihood", default=None,
-                   choices=["modal-table", "spectral", "time-domain", "restoring-force"],
+    p.add_argument("--likelihood", default=None, choices=list(KINDS),
                    help="likelihood: modal-table (f_n, zeta per level), spectral (H1 FRFs "
                    "of the random runs), time-domain (response records) or "
                    "restoring-force (the isolator force along the measured motion: "
-                   "s.d.o.f. random runs, component tests); default restoring-force for "
-                   "a component test, spectral when the data set has random runs, else "
-                   "modal-table")
+                   "s.d.o.f. random runs, component tests); default (as isocal diagnose): "
+                   "restoring-force when the isolator force can be reconstructed (force "
+                   "and motion sensors of declared noise), else spectral when the data "
+                   "set has random runs, else modal-table")
     p.add_argument("--frf-method", choices=["linearized", "simulated"], default=None,
                    help="spectral, non-linear isolator: model FRF by equivalent "
                    "linearisation (default) or by time simulation with the measured force")
@@ -88,10 +92,11 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
-    from calib.problem import CalibrationProblem, calibrate, default_likelihood, load_dataset
+    from calib.likelihood.factory import default_kind
+    from calib.problem import CalibrationProblem, calibrate, load_dataset
 
     ds = load_dataset(args.dataset)
-    lik = args.likelihood or default_likelihood(ds)
+    lik = args.likelihood or default_kind(ds)
     flags = {"frf_method": args.frf_method, "band_hz": args.band_hz,
              "bin_stride": args.bin_stride, "oversample": args.oversample,
              "decimate": args.decimate, "block_s": args.block_s}

@@ -19,8 +19,10 @@ import math
 
 import numpy as np
 
-from sim.errors import DatasetFormatError, ParameterError
+from sim.errors import ParameterError
 
+from ..likelihood.factory import LOOP_KINDS as KINDS
+from ..likelihood.factory import default_kind, reconstructable, rf_runs, rf_selection
 from ..likelihood.modal_table import RIG_ALIASES
 from ..models import ModelSpec, resolve_model
 from ..problem import CalibrationProblem, load_dataset
@@ -28,6 +30,9 @@ from . import ranking
 
 __all__ = ["as_spec", "strip_model_error", "LikelihoodBuilder", "normalised_errors",
            "default_likelihood", "reconstructable", "rf_runs", "KINDS", "shortened_dataset"]
+
+#: the one default rule (:func:`calib.likelihood.factory.default_kind`), under its old name
+default_likelihood = default_kind
 
 
 def as_spec(model) -> ModelSpec:
@@ -63,9 +68,6 @@ def strip_model_error(spec) -> ModelSpec:
     return dataclasses.replace(spec, free=free, model_error=False)
 
 
-KINDS = ("restoring-force", "spectral", "modal-table")
-
-
 def shortened_dataset(dataset, duration_s: float):
     """The data set with every random run cut to its first ``duration_s`` seconds (a view
     in memory: the arrays are slices, nothing is written).
@@ -93,93 +95,13 @@ def shortened_dataset(dataset, duration_s: float):
     return dataclasses.replace(ds, runs=tuple(runs), path=ds.path)
 
 
-def _sensor(ds, quantity, at):
-    return next((x for x in ds.sensors if x.quantity == quantity and x.at == at), None)
-
-
-def rf_runs(dataset) -> list:
-    """The runs the restoring-force likelihood is built on: the random runs (broadband:
-    every bin of the pass band carries the law), or, in a component test without any,
-    all its runs -- a machine test is often fixed-sine or swept only, and with the
-    displacement measured (not integrated) the equation error of the force holds under
-    any excitation. An s.d.o.f. sine run is not used: its displacement is integrated from
-    the acceleration over an automatic band (:func:`~sim.measure.restoring_force.
-    auto_band`) chosen for broadband motion, which a sine's few bins do not give."""
-    ds = load_dataset(dataset)
-    rnd = [r for r in ds.runs if r.excitation == "random"]
-    return rnd if rnd or ds.rig.kind != "component" else list(ds.runs)
-
-
-def reconstructable(dataset) -> tuple[bool, str]:
-    """(True, "") when the isolator force of the data set's runs (:func:`rf_runs`) can be
-    reconstructed for the restoring-force likelihood, else (False, why).
-
-    s.d.o.f.: force and acceleration at m1, both with a declared ``noise_rms`` (the
-    likelihood's noise model propagates them; an undeclared one is an error there) and
-    ``rig.m1_kg``; component: force at m1 and displacement at m1 (or the imposed one at
-    "base") with declared noise; m.d.o.f.: never (the beam motion at the isolator is
-    interpolated, and boundary effects need the modal view of the spectral likelihood).
-    """
-    ds = load_dataset(dataset)
-    kind = ds.rig.kind
-    if not ds.runs:
-        return False, "no runs (table-only data)"
-    if not rf_runs(ds):
-        return False, ("no random runs (an s.d.o.f. or m.d.o.f. reconstruction needs "
-                       "broadband motion; sine and sweep runs are used by component tests "
-                       "only)")
-    if kind == "mdof":
-        return False, ("m.d.o.f. rig: the beam's boundary and modes are seen by the "
-                       "spectral likelihood")
-    motion = ("acceleration", ("m1",)) if kind == "sdof" else ("displacement", ("m1", "base"))
-    for q, ats in (("force", ("m1",)), motion):
-        sen = next((s for s in (_sensor(ds, q, at) for at in ats) if s is not None), None)
-        if sen is None:
-            return False, f"no {q} sensor at {' or '.join(ats)}"
-        if sen.noise_rms is None:
-            return False, f"{q} sensor '{sen.name}' has no declared noise_rms"
-    if kind == "sdof" and ds.rig.m1_kg is None:
-        return False, "rig.m1_kg (the isolated mass) is not declared"
-    return True, ""
-
-
-def default_likelihood(dataset) -> str:
-    """The likelihood kind the loop uses on a data set when none is given.
-
-    * ``"restoring-force"``: s.d.o.f./component data whose runs (:func:`rf_runs`: the
-      random ones, or every run of a component test without any) allow the force
-      reconstruction (:func:`reconstructable`): an equation error on the isolator force
-      sees even (x^2) and hysteretic terms that H1 FRFs barely see (a quadratic stiffness
-      enters H1 at O(k2^2)), and integrates state elements along the measured motion;
-    * ``"spectral"``: other data with random runs (m.d.o.f.: boundary effects such as
-      clamp compliance change the beam modes, not the isolator force);
-    * ``"modal-table"``: data with a modal table (``modal.csv``) and neither of the above.
-
-    Anything else (e.g. an s.d.o.f. data set of sine runs only, no table) is a
-    :class:`~sim.errors.DatasetFormatError` saying what each likelihood needs.
-    """
-    ds = load_dataset(dataset)
-    ok, why = reconstructable(ds)
-    if ok:
-        return "restoring-force"
-    if any(r.excitation == "random" for r in ds.runs):
-        return "spectral"
-    if ds.modal is not None:
-        return "modal-table"
-    raise DatasetFormatError(
-        str(getattr(ds, "path", None) or ds.name), "runs / modal.csv",
-        "data one of the loop's likelihoods can use: runs whose isolator force can be "
-        f"reconstructed (restoring-force; here: {why}), random runs (spectral) or a modal "
-        "table (modal-table)")
-
-
 class LikelihoodBuilder:
     """Picklable: data set + likelihood kind -> (likelihood, space) for any spec.
 
     Args:
         dataset: :class:`sim.dataset.Dataset`, path or bundled name.
         likelihood: "restoring-force", "spectral", "modal-table" or None
-            (:func:`default_likelihood`).
+            (:func:`calib.likelihood.factory.default_kind`).
         options: likelihood options, passed through (restoring-force: band_hz, block_hz,
             ...; spectral: band_hz, nperseg, bin_stride, ...; modal-table: modes,
             band_hz, ...).
@@ -195,7 +117,7 @@ class LikelihoodBuilder:
         if self.max_duration_s is not None:
             self.dataset = shortened_dataset(self.dataset, self.max_duration_s)
         has_random = any(r.excitation == "random" for r in self.dataset.runs)
-        kind = likelihood or default_likelihood(self.dataset)
+        kind = likelihood or default_kind(self.dataset)
         if kind not in KINDS:
             raise ParameterError("likelihood", " or ".join(f'"{k}"' for k in KINDS), kind)
         if kind == "spectral" and not has_random:
@@ -218,7 +140,8 @@ class LikelihoodBuilder:
         self.skipped: dict = {}
         if kind != "modal-table":
             if kind == "restoring-force":
-                use = self._rf_usable(rf_runs(self.dataset))
+                use, self.skipped = rf_selection(self.dataset, **self.options)
+                self._rf_files = {r.file for r in use}
             else:
                 use = [r for r in self.dataset.runs if r.excitation == "random"]
             lv = [r.level_rms_n for r in use]
@@ -313,32 +236,11 @@ class LikelihoodBuilder:
         prob = CalibrationProblem(ds, spec, **self.options)
         return prob.likelihood, prob.space
 
-    def _rf_usable(self, runs):
-        """The runs (:func:`rf_runs`) the restoring-force likelihood keeps: it leaves out runs
-        without a usable band (noise-dominated motion: ``skipped``, with the reason)
-        when it picks runs itself; probed once with the linear model."""
-        from sim.effects import linear_model
-
-        from ..likelihood.restoring_force import RestoringForceLikelihood
-        probe = RestoringForceLikelihood.from_dataset(self.dataset, linear_model(),
-                                                      runs=None, **self.options)
-        from ..likelihood.restoring_force import run_label
-        ids = {id(r) for r in runs}
-        mine = {run_label(r, i) for i, r in enumerate(self.dataset.runs) if id(r) in ids}
-        self.skipped = {k: v for k, v in probe.skipped.items() if k in mine}
-        usable = {rr.rf.name for rr in probe.runs}
-        keep = [r for r in runs if r.file in usable]
-        self._rf_files = {r.file for r in keep}
-        if not keep:
-            raise ParameterError("likelihood", "runs the restoring-force likelihood "
-                                 f"can use (skipped: {self.skipped}); use spectral",
-                                 "restoring-force")
-        return keep
-
     def run_indices(self, levels):
         """Indices of the runs the likelihood uses on the level indices given (None: every
         level): spectral, the random runs; restoring-force, the runs it can use
-        (:meth:`_rf_usable`: random runs, or every run of a data set without any)."""
+        (:func:`calib.likelihood.factory.rf_selection`: random runs, or every run of a
+        data set without any)."""
         keep = set(self.levels.tolist() if levels is None
                    else self.levels[np.asarray(levels)].tolist())
         if self.kind == "restoring-force":

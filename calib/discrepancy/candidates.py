@@ -62,6 +62,7 @@ from sim.effects import (
 )
 from sim.errors import ParameterError
 
+from ..likelihood.factory import LOOP_KINDS
 from ..models import FreeParam, ModelSpec, resolve_model
 
 __all__ = ["Candidate", "FAMILY_READING", "NOT_LINEARISABLE", "TERM_EFFECTS",
@@ -98,7 +99,8 @@ FAMILY_READING: dict[str, tuple[str, str]] = {
 NOT_LINEARISABLE = (BoucWen, BergFriction)
 
 #: the likelihood kinds of :class:`calib.discrepancy.builder.LikelihoodBuilder`
-LIKELIHOOD_KINDS = ("restoring-force", "spectral", "modal-table")
+#: (:data:`calib.likelihood.factory.LOOP_KINDS`)
+LIKELIHOOD_KINDS = LOOP_KINDS
 
 try:  # the single source of truth of what the linearisation handles (sim.linearize)
     from sim.linearize import unsupported_reason as _lin_unsupported

@@ -55,7 +55,8 @@ def spectral_run(dataset, tmp_path_factory):
     ds, _ = dataset
     out = tmp_path_factory.mktemp("cal-spec")
     rc = _main(["calibrate", str(ds), "--model", "linear", "--out", str(out),
-                "--seed", "1", "--walkers", "8", "--ensembles", "2", "--steps", "300",
+                "--likelihood", "spectral", "--seed", "1", "--walkers", "8",
+                "--ensembles", "2", "--steps", "300",
                 "--map-starts", "4", "--quiet"])
     return rc, out
 
@@ -134,8 +135,10 @@ def test_table_only_data_spectral_exits_1(tmp_path, capsys):
 
 
 def test_default_likelihood(dataset):
+    # the loop's rule (calib.likelihood.factory.default_kind): force and acceleration at
+    # m1 with declared noise and m1_kg -> the isolator force is reconstructable
     ds, _ = dataset
-    assert default_likelihood(ds) == "spectral"
+    assert default_likelihood(ds) == "restoring-force"
     assert default_likelihood("sdof-isolator-2") == "modal-table"
 
 
