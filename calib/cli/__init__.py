@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 
+from sim import __version__
 from sim.errors import IsocalError
 
 __all__ = ["main", "build_parser"]
@@ -26,6 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="isocal",
         description="Probabilistic calibration of rubber vibration-isolator models.",
     )
+    parser.add_argument("--version", action="version", version=f"isocal {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in _COMMANDS:
