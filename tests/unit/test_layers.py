@@ -18,11 +18,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 #: layer order, left to right; a module belongs to the layer of its longest listed prefix
+#: ("calib" itself, the package's __init__, matches only exactly: a new calib module must
+#: be placed here)
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("sim", ("sim",)),
-    # the statistical model: likelihoods, priors, parameter space, model specs, posterior
+    # the statistical model: likelihoods, priors, parameter space, model specs, posterior;
+    # calib._names (user-typed name checks, used by models) where it exists
     ("calib.likelihood", ("calib.likelihood", "calib.priors", "calib.space", "calib.models",
-                          "calib.posterior", "calib.paper")),
+                          "calib.posterior", "calib.paper", "calib._names")),
     # inference on it: sampling, MAP / Laplace, diagnostics, results, reports, calibrate()
     ("calib.sampling", ("calib.sampling", "calib.laplace", "calib.diagnostics",
                         "calib.executors", "calib.results", "calib.reparam",
@@ -37,8 +40,10 @@ _RANK = {p: i for i, (_, prefixes) in enumerate(LAYERS) for p in prefixes}
 
 def layer_of(module: str) -> int | None:
     """Rank of a module's layer (longest matching prefix), None if unlisted."""
+    if module == "calib":
+        return _RANK["calib"]
     parts = module.split(".")
-    for n in range(len(parts), 0, -1):
+    for n in range(len(parts), 1 if parts[0] == "calib" else 0, -1):
         rank = _RANK.get(".".join(parts[:n]))
         if rank is not None:
             return rank
@@ -107,21 +112,26 @@ def test_the_walk_sees_the_modules_and_imports_it_must_check():
     assert ("calib.sampling.sampler", "calib.sampling.lockstep") in found   # from .lockstep
     assert ("calib.sampling.start", "calib.laplace") in found               # inside a function
     assert ("calib.posterior", "calib.likelihood.base") in found
+    assert ("calib.discrepancy.builder", "calib.discrepancy") in found     # from . import
 
 
 def test_every_module_has_a_layer():
+    assert layer_of("calib.some_new_module") is None  # no catch-all under calib
     missing = [m for m in MODULES if layer_of(m) is None]
     assert not missing, f"modules in no layer (add them to LAYERS in {__file__}): {missing}"
 
 
 def test_layer_order():
     bad = []
-    for m, line, target, _ in IMPORTS:
-        lm, lt = layer_of(m), layer_of(target)
-        if lt is None or (lm is not None and lt > lm):
-            bad.append(f"{MODULES[m][0].relative_to(ROOT)}:{line}: {m} ({LAYERS[lm][0]}) "
-                       f"imports {target} ("
-                       + ("no layer" if lt is None else LAYERS[lt][0]) + ")")
+    for m, line, target, names in IMPORTS:
+        # ``from calib import laplace`` imports the module calib.laplace
+        for t in {f"{target}.{n}" if f"{target}.{n}" in MODULES else target
+                  for n in names} or {target}:
+            lm, lt = layer_of(m), layer_of(t)
+            if lt is None or (lm is not None and lt > lm):
+                bad.append(f"{MODULES[m][0].relative_to(ROOT)}:{line}: {m} ({LAYERS[lm][0]}) "
+                           f"imports {t} ("
+                           + ("no layer" if lt is None else LAYERS[lt][0]) + ")")
     assert not bad, "imports against the layer order " + " -> ".join(
         n for n, _ in LAYERS) + ":\n" + "\n".join(bad)
 
