@@ -36,10 +36,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
-from sim._toml import read_toml
 from sim.effects import EFFECTS, Element, Isolator, Param, Prior, linear_model, paper_model
 from sim.errors import DatasetFormatError, ParameterError
 from sim.rigs import PARAMETER_UNITS
+from sim.toml_input import read_toml
 
 from .likelihood.modal_table import ERROR_PARAMS, RIG_ALIASES, power_law_names
 from .priors import PRIOR_KINDS, make_prior

@@ -9,9 +9,10 @@ runs, :class:`calib.likelihood.spectral.SpectralLikelihood`) and ``"time-domain"
 whose noise sds ``sigma_<channel>`` become free parameters); these two need time-series
 (random) runs; ``"restoring-force"`` (the isolator force reconstructed from the data
 against the model's along the measured motion, :class:`calib.likelihood.restoring_force.
-RestoringForceLikelihood`: s.d.o.f. random runs, every run of a component test, the
-default there) (:func:`default_likelihood`, :func:`likelihood_options`; calib/_series.py
-builds them). :func:`calibrate` runs, in order:
+RestoringForceLikelihood`: s.d.o.f. random runs, every run of a component test)
+(default: :func:`calib.likelihood.factory.default_kind`, the discrepancy loop's rule;
+options: :func:`likelihood_options`; calib/_series.py builds them).
+:func:`calibrate` runs, in order:
 
 1. MAP by multi-start optimisation (``calib.sampling.find_map``);
 2. identifiability at the MAP (``calib.identifiability``: warning + summary.json);
@@ -46,12 +47,13 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.dataset import Dataset, read_dataset, rig_from_dataset
+from sim.dataset import rig_from_dataset
 from sim.errors import IsocalError, ParameterError
 from sim.rigs import MdofRig
 
 from .diagnostics import check, import_arviz
 from .identifiability import IsocalIdentifiabilityWarning, fisher_identifiability
+from .likelihood.factory import KINDS, default_kind
 from .likelihood.modal_table import (
     RIG_ALIASES,
     ModalObservations,
@@ -60,33 +62,19 @@ from .likelihood.modal_table import (
     mdof_needs_beam_damping,
 )
 from .models import ModelSpec, resolve_model
+from .paper import load_dataset
 from .posterior import LogPosterior
 from .results import save, to_inference_data
-from .sampling import _indep_template, find_map, initial_ball, sample
+from .sampling import find_map, indep_template, initial_ball, sample
 
 __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS",
            "load_dataset", "parameter_summary", "add_derived", "default_likelihood",
            "likelihood_options"]
 
-LIKELIHOODS = ("modal-table", "spectral", "time-domain", "restoring-force")
-
-
-def load_dataset(dataset) -> Dataset:
-    """A :class:`Dataset`, a data-set path, or the name of a bundled set (paper or
-    hidden-effect, :func:`calib.paper.resolve_dataset`) -> Dataset."""
-    if isinstance(dataset, Dataset):
-        return dataset
-    from .paper import resolve_dataset
-    p = resolve_dataset(str(dataset))  # paths, paper and other bundled names
-    if not p.exists():
-        from .paper import load_bundled
-        try:
-            return load_bundled(str(dataset))
-        except Exception:  # noqa: BLE001 - report the user's argument, not the lookup
-            raise ParameterError("dataset", "a data-set directory, its dataset.toml, or a "
-                                 "bundled data-set name (e.g. sdof-isolator-1)",
-                                 str(dataset)) from None
-    return read_dataset(p)
+#: the likelihood kinds (:data:`calib.likelihood.factory.KINDS`)
+LIKELIHOODS = KINDS
+#: the default kind of a data set: the one rule calibrate and the loop share
+default_likelihood = default_kind
 
 
 class CalibrationProblem:
@@ -226,29 +214,19 @@ def _pivot_transform(pb):
     f0, z0 = obs.value[low & (kind == "f")], obs.value[low & (kind == "zeta")]
     if f0.size == 0 or z0.size == 0:
         return None
-    from .likelihood.modal_predict import _sdof_variance
+    from .likelihood.modal_predict import sdof_variance
     from .reparam import PowerLawPivots
     m = float(np.asarray(pb.rig.m1, float))
     w = 2.0 * math.pi * float(f0[0])
     k, c = m * w * w, 2.0 * float(z0[0]) * m * w
     lo, hi = pr.band
-    sig = [math.sqrt(max(_sdof_variance(k, c, m, float(F) ** 2 / (hi - lo), 2 * math.pi * lo,
-                                        2 * math.pi * hi), 0.0))
+    sig = [math.sqrt(max(sdof_variance(k, c, m, float(F) ** 2 / (hi - lo), 2 * math.pi * lo,
+                                       2 * math.pi * hi), 0.0))
            for F in (obs.levels[0], obs.levels[-1])]
     if not (np.all(np.isfinite(sig)) and 0.0 < sig[0] < sig[1]):
         return None
     return PowerLawPivots(*(pb.space.index(n) for n in names), sig[0], sig[1],
                           pr.gamma_ref_m)
-
-
-def default_likelihood(dataset) -> str:
-    """The CLI's default likelihood: ``"restoring-force"`` for a component test (the
-    isolator force and displacement are measured: no rig model), else ``"spectral"`` when
-    the data set has time-series (random) runs, else ``"modal-table"`` (table-only data)."""
-    ds = load_dataset(dataset)
-    if ds.rig.kind == "component":
-        return "restoring-force"
-    return "spectral" if any(r.excitation == "random" for r in ds.runs) else "modal-table"
 
 
 def likelihood_options(spec, likelihood: str, options=None) -> dict:
@@ -384,7 +362,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
     if moves == "stretch":
         moves = None
     indep = moves in ("laplace-t", "t-mixture") or (
-        not isinstance(moves, str) and _indep_template(moves) is not None)
+        not isinstance(moves, str) and indep_template(moves) is not None)
     nw = n_walkers or (max(8, 2 * space.n_free) if indep else max(32, 4 * space.n_free))
     nw += nw % 2
     transform = getattr(problem, "sampling_transform", None) if reparametrise else None

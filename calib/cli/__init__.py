@@ -19,6 +19,7 @@ import os
 import sys
 from pathlib import Path
 
+from sim import __version__
 from sim.errors import IsocalError, ParameterError
 from sim.limits import ENV, FLAGS, Limits, use_limits
 
@@ -34,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="isocal",
         description="Probabilistic calibration of rubber vibration-isolator models.",
     )
+    parser.add_argument("--version", action="version", version=f"isocal {__version__}")
     d = Limits()
     for name, help_ in (
             ("max_run_samples", f"samples per channel of one run (default {d.max_run_samples:g})"),

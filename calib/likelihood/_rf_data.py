@@ -14,8 +14,9 @@ import numpy as np
 from scipy import fft as sfft
 from scipy.signal.windows import tukey
 
-from calib.discrepancy._rf_from_run import _noise_of, component_edge_s
-from calib.discrepancy.restoring_force import (
+from sim.errors import DatasetFormatError, ParameterError
+from sim.measure.motion import motion_estimate, passed_noise_fraction
+from sim.measure.restoring_force import (
     RestoringForce,
     auto_band,
     band_window,
@@ -24,14 +25,12 @@ from calib.discrepancy.restoring_force import (
     component_signals,
     restoring_force_from_run,
 )
-from sim.errors import DatasetFormatError, ParameterError
+from sim.measure.rf_dataset import component_edge_s, sensor_noise
 
-from ._rf_motion import motion_estimate, passed_noise_fraction
-
-__all__ = ["RFRun", "rf_runs_from_dataset"]
+__all__ = ["RFRun", "rf_runs_from_dataset", "run_label"]
 
 
-def _label(run, i: int) -> str:
+def run_label(run, i: int) -> str:
     """Observable-safe run name: the run file's stem (as the spectral likelihood)."""
     stem = PurePath(run.file).stem if getattr(run, "file", None) else f"run{i}"
     return re.sub(r"[^0-9A-Za-z_]", "_", stem) or f"run{i}"
@@ -50,7 +49,7 @@ class RFRun:
         raw: the record the law is driven by below and above the band (component: the
             displacement's motion estimate, s.d.o.f.: the force f1).
         x_gain: component tests: the Wiener gain (n // 2 + 1,) of the displacement's
-            motion estimate (:func:`calib.likelihood._rf_motion.motion_gain`; None:
+            motion estimate (:func:`sim.measure.motion.motion_gain`; None:
             the measured displacement drives the law).
     """
 
@@ -239,7 +238,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
                              "between beam sensors, an error this noise model does not "
                              "describe -- use the spectral likelihood "
                              "(calib.likelihood.spectral.SpectralLikelihood)", kind)
-    noise_of = _noise_of(dataset, noise_rms)  # checks the override's sensor names
+    noise_of = sensor_noise(dataset, noise_rms)  # checks the override's sensor names
 
     def sensor(q, at, required=True):
         for s in dataset.sensors:
@@ -287,7 +286,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
     out, skipped = [], {}
     for i in sel:
         r = dataset.runs[i]
-        lab = _label(r, i)
+        lab = run_label(r, i)
         band = band_hz
         if isinstance(band_hz, str):
             if band_hz != "auto":

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .._toml import read_toml
 from ..errors import DatasetFormatError, ParameterError
+from ..toml_input import read_toml
 from .records import Run
 from .schema import QUANTITIES, UNITS, Dataset, Rig, Sensor, run_table_split
 from .writer import write_dataset

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .._toml import check_regular_file, read_toml
 from ..errors import DatasetFormatError, quote_user_text
 from ..limits import current_limits, override_hint
+from ..toml_input import check_regular_file, read_toml
 from . import _checks as ck
 from .records import MODAL_OPTIONAL, MODAL_REQUIRED, ModalTable, Run, StaticTest
 from .schema import Dataset, Rig, Sensor, run_table_split

@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .._toml import read_toml
 from ..dataset.schema import Rig, Sensor
 from ..effects import EFFECTS, Isolator, RigEffect, get_effect
 from ..errors import DatasetFormatError, ParameterError
 from ..limits import current_limits, override_hint
+from ..toml_input import read_toml
 from ._chain import ChainPlan, parse_chain
 from ._checks import _err, _int, _need, _num, _only, _refile, _table
 from .runs import EXCITATION_TYPES, PASSBAND_FRACTION, RunPlan, parse_runs

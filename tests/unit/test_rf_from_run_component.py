@@ -1,6 +1,6 @@
 """Restoring force of component tests read from data sets (restoring_force_from_run).
 
-Signs (calib.discrepancy._rf_from_run): dx = x_m1 - x_base (a side without a
+Signs (sim.measure.rf_dataset): dx = x_m1 - x_base (a side without a
 displacement sensor is blocked), G = -f for a force cell at "m1", +f at "base" (the cell
 reads the force the isolator passes to its side, +x). Checked against the isolator force
 law evaluated here along the measured motion, with the true parameters of the plan.
@@ -15,16 +15,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.discrepancy._rf_from_run import component_edge_s, lowest_drive_hz
-from calib.discrepancy.restoring_force import (
+from sim.dataset import Dataset, Rig, Run, Sensor, read_dataset, write_dataset
+from sim.errors import DatasetFormatError, ParameterError
+from sim.integrate import simulate_component
+from sim.measure.restoring_force import (
     band_apply,
     band_window,
     component_signals,
     restoring_force_from_run,
 )
-from sim.dataset import Dataset, Rig, Run, Sensor, read_dataset, write_dataset
-from sim.errors import DatasetFormatError, ParameterError
-from sim.integrate import simulate_component
+from sim.measure.rf_dataset import component_edge_s, lowest_drive_hz, sensor_noise
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
 
@@ -194,3 +194,16 @@ def test_lowest_drive_frequency_sets_the_component_edges():
     # a fast drive: the band window's own upper-ramp transient, 4 / (f_s/2 - f_hi)
     fast = component_edge_s(run(frequency_hz=400.0), band)
     assert fast == pytest.approx(4.0 / (512.0 - 0.8 * 512.0)) and fast > 2.0 / 400.0
+
+
+def test_sensor_noise_takes_the_override_else_the_declared_rms_and_names_a_bad_sensor(
+        component):
+    ds, _ = component
+    declared = {s.name: s.noise_rms for s in ds.sensors}
+    some = next(iter(declared))
+    noise = sensor_noise(ds, {some: 7.5e-3})
+    for s in ds.sensors:
+        assert noise(s) == (7.5e-3 if s.name == some else declared[s.name])
+    assert [sensor_noise(ds)(s) for s in ds.sensors] == list(declared.values())
+    with pytest.raises(ParameterError, match="noise_rms.*no_such_sensor"):
+        sensor_noise(ds, {"no_such_sensor": 1.0})
