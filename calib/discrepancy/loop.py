@@ -498,6 +498,11 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                                "likelihood": builder.kind,
                                "levels_rms_n": builder.levels.tolist(), "seed": seed,
                                "n_draws": n_draws, "dataset": builder.dataset.name,
+                               # for the report's model curves (report.curves_for)
+                               "dataset_path": None if getattr(builder.dataset, "path",
+                                                               None) is None
+                               else str(builder.dataset.path),
+                               "likelihood_options": dict(options),
                                # runs the likelihood could not use, with the reason: a
                                # user must see what was left out, never lose it silently
                                "skipped_runs": dict(getattr(builder, "skipped", {}) or {}),

@@ -25,8 +25,14 @@ then carries ``drive_range_hz``, the declared drive frequencies' (lowest, highes
 level); ``delta_elpd`` +- ``delta_elpd_se`` the paired PSIS-LOO difference candidate -
 current model (:mod:`calib.discrepancy.ranking`). Non-finite numbers are written as null.
 
-report.html has no external resources: inline CSS and an inline SVG of the error history
-across model iterations.
+report.html has no external resources: inline CSS and figures embedded as base64 PNG
+(:mod:`calib.discrepancy.report_figures`): where the model fails (residual spectra per
+band and level, marked above the noise), measured vs model per level (restoring force:
+force-displacement / force-velocity loops and dynamic stiffness; spectral: FRF magnitude
+and phase) with the normalised residual, effective f_n and zeta per level, the candidate
+ranking (delta ELPD +- se, threshold) and the error history. The model curves come from
+:func:`calib.discrepancy.curves.model_curves` (the data set: ``settings.dataset_path``);
+when they cannot be computed the report says why and keeps the rest.
 """
 
 from __future__ import annotations
@@ -36,9 +42,12 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from .ranking import NOISE_LEVEL_ERROR
 
-__all__ = ["write_json", "write_html", "write_report", "error_history_svg", "verdict"]
+__all__ = ["write_json", "write_html", "write_report", "error_history_svg", "verdict",
+           "figures_html", "curves_for"]
 
 
 def write_json(diagnosis, path) -> Path:
@@ -140,9 +149,77 @@ def verdict(diagnosis) -> str:
     return "nothing significant: the baseline explains the data" + tail
 
 
-def write_html(diagnosis, path) -> Path:
-    """Write the self-contained HTML report; returns the path."""
+def curves_for(diagnosis, dataset=None):
+    """(:class:`calib.discrepancy.curves.ModelCurves` or None, note): the model curves of
+    a diagnosis, or None and why they could not be computed (never an exception: the
+    report is written without them)."""
+    from .curves import model_curves
+    try:
+        return model_curves(diagnosis, dataset), ""
+    except Exception as e:  # noqa: BLE001 - a report without curves beats no report
+        return None, f"{type(e).__name__}: {e}"
+
+
+def _fig(fig, alt):
+    from .report_figures import img_tag
+    return f'<figure>{img_tag(fig, alt)}</figure>'
+
+
+def figures_html(d: dict, curves=None, why: str = "") -> dict:
+    """HTML fragments {"fails", "runs", "trend", "ranking", "history"} with the embedded
+    figures of a diagnosis dict and its curves (None: a note saying why)."""
+    from . import report_figures as rf
+    out = {"fails": "", "runs": "", "trend": "", "ranking": "", "history": ""}
+    s = d.get("settings") or {}
+    if d.get("candidates"):
+        out["ranking"] = _fig(rf.fig_ranking(d["candidates"], float(s.get("k_se") or 3.0),
+                                             float(s.get("min_elpd") or 0.0)),
+                              "candidate ranking: delta ELPD +- se")
+    if d.get("iterations"):
+        out["history"] = _fig(rf.fig_error_history(d["iterations"]),
+                              "error and held-out error per model iteration")
+    if curves is None:
+        out["fails"] = ("<p><i>Model curves not available" + (f": {html.escape(why)}"
+                        if why else "") + ".</i></p>")
+        return out
+    if curves.runs:
+        out["fails"] = _fig(rf.fig_residual_spectra(curves.runs, curves.models),
+                            "residual spectra per level")
+        out["runs"] = "".join(_fig(rf.fig_run(rc, curves.models),
+                                   f"measured vs model, {rc.label}") for rc in curves.runs)
+    if curves.trend is not None:
+        out["trend"] = _fig(rf.fig_level_trend(curves.trend, curves.models),
+                            "effective f_n and zeta per level")
+    out["fails"] += "".join(f"<p><i>{html.escape(n)}.</i></p>" for n in curves.notes)
+    return out
+
+
+def _excess_table(curves) -> str:
+    """Per level and model: bands above the noise (count and frequency span)."""
+    from .curves import band_excess
+    rows = []
+    for rc in curves.runs if curves is not None else []:
+        cells = []
+        for m in rc.z2:
+            fc, _, _, ex = band_excess(rc.f_bins, rc.z2[m])
+            span = (f"{np.min(fc[ex]):.0f}-{np.max(fc[ex]):.0f} Hz" if ex.any() else "")
+            cells.append(f"{int(ex.sum())} of {ex.size}" + (f" ({span})" if span else ""))
+        rows.append(f"<tr><td>{html.escape(rc.label)}</td><td>{rc.level_rms_n:g}</td>"
+                    + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    if not rows:
+        return ""
+    heads = "".join(f"<th>{html.escape(m)}: bands above noise</th>"
+                    for m in curves.runs[0].z2)
+    return (f"<table><tr><th>run</th><th>level (N r.m.s.)</th>{heads}</tr>"
+            f"{''.join(rows)}</table>")
+
+
+def write_html(diagnosis, path, curves=None, curves_note: str = "") -> Path:
+    """Write the self-contained HTML report; returns the path. ``curves``: the model
+    curves (:func:`curves_for`; None: the report without them, ``curves_note`` says
+    why)."""
     d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
+    figs = figures_html(d, curves, curves_note)
     e = html.escape
     rows = []
     for i, c in enumerate(d["candidates"], 1):
@@ -180,9 +257,11 @@ def write_html(diagnosis, path) -> Path:
     skipped += "".join(f"<p><b>Note:</b> {e(str(n))}.</p>" for n in d.get("notes") or [])
     doc = f"""<!DOCTYPE html><html><head><meta charset="utf-8">
 <title>isocal diagnose: {e(str(s.get('dataset', '')))}</title>
-<style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}
-table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:4px 8px;
-font-size:13px;vertical-align:top}}th{{background:#eee}}</style></head><body>
+<style>body{{font-family:sans-serif;margin:2em auto;max-width:1100px;padding:0 1em}}
+table{{border-collapse:collapse;margin:1em 0;display:block;overflow-x:auto;max-width:100%}}
+td,th{{border:1px solid #ccc;padding:4px 8px;
+font-size:13px;vertical-align:top;overflow-wrap:anywhere}}th{{background:#eee}}
+figure{{margin:1em 0}}img{{max-width:100%;height:auto}}</style></head><body>
 <h1>Discrepancy diagnosis: {e(str(s.get('dataset', '')))}</h1>
 <p>Baseline model <b>{e(str(d['baseline']))}</b>; likelihood {e(str(s.get('likelihood')))};
 levels {e(", ".join(f"{x * 1e3:.4g} mN" for x in s.get('levels_rms_n', [])))}.</p>
@@ -190,10 +269,16 @@ levels {e(", ".join(f"{x * 1e3:.4g} mN" for x in s.get('levels_rms_n', [])))}.</
 <p>Significance: ΔELPD &gt; {s.get('k_se')} se and ΔELPD &gt; {s.get('min_elpd')} and the
 error falls. Error = normalised r.m.s. residual (1.0 = measurement noise).</p>
 {_screen_note(d)}
-<h2>Error history</h2>{error_history_svg(d['iterations'])}
+<h2>Where the model fails</h2>
+<p>Residual z = (measured - model) / noise sd per frequency bin of the likelihood; a band
+mean of |z|² near 1 is noise, above the dotted limit a misfit (▼).</p>
+{figs['fails']}{_excess_table(curves)}
+<h2>Measured vs model, per level</h2>{figs['runs']}
+<h2>Effective natural frequency and damping per level</h2>{figs['trend']}
+<h2>Error history</h2>{figs['history']}
 <table><tr><th>iteration</th><th>model</th><th>error</th><th>held-out error</th>
 <th>ELPD-LOO</th></tr>{its}</table>
-<h2>Candidates (first round, best first)</h2>
+<h2>Candidates (first round, best first)</h2>{figs['ranking']}
 <table><tr><th>#</th><th>effect</th><th>ΔELPD ± se</th><th>error before → after</th>
 <th>held-out before → after</th><th>fitted parameters (SI)</th>
 <th>confounded (shift)</th><th>physical reading</th></tr>{''.join(rows)}</table>
@@ -205,9 +290,16 @@ error falls. Error = normalised r.m.s. residual (1.0 = measurement noise).</p>
     return path
 
 
-def write_report(diagnosis, out_dir) -> tuple[Path, Path]:
-    """``out_dir/diagnosis.json`` and ``out_dir/report.html``."""
+def write_report(diagnosis, out_dir, *, curves="auto", dataset=None) -> tuple[Path, Path]:
+    """``out_dir/diagnosis.json`` and ``out_dir/report.html``.
+
+    ``curves``: "auto" (default) computes the model curves (:func:`curves_for`, from the
+    diagnosis's data set or ``dataset``), None leaves them out, or a ModelCurves."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
-    return write_json(d, out / "diagnosis.json"), write_html(d, out / "report.html")
+    note = ""
+    if isinstance(curves, str) and curves == "auto":
+        curves, note = curves_for(diagnosis, dataset)
+    js = write_json(d, out / "diagnosis.json")
+    return js, write_html(d, out / "report.html", curves, note)
