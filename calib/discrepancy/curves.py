@@ -11,7 +11,10 @@ effective (best linear) natural frequency and damping ratio.
   taper: what the likelihood compares), the residual (G - G_model) / sd_noise (the noise
   sd from the likelihood's bin variances S_k); effective k and c per level by weighted
   least squares G_k ~ k X_k + c V_k over the bins (weights 1 / S_k), the same fit on the
-  model force; f_n = sqrt(k / m1) / 2 pi, zeta = c / (2 sqrt(k m1)) (s.d.o.f.).
+  model force; f_n = sqrt(k / m1) / 2 pi, zeta = c / (2 sqrt(k m1)) (s.d.o.f.). The
+  measured motion's noise biases the measured values (errors in variables; ~0.1 % of
+  zeta at 2 N on hidden-maxwell, a few of their sd), as it biases the likelihood: a
+  fitted model absorbs it, a model at the true parameters sits that far off.
 * spectral likelihood: measured H1 and model FRF per run and channel, (H1 - H) / s.
 Residual spectra: |z|^2 per bin (1 under a correct model) for band means.
 """

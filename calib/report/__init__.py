@@ -8,7 +8,9 @@ bands of replicated data; level-independent observations at the lowest level), a
 standardised residuals (observed - posterior-predictive median) / predictive sd.
 Spectral calibrations show instead the posterior predictive FRFs per run (level):
 magnitude and phase bands over the measured H1; time-domain calibrations a short window of
-measured vs replicated records with bands (:mod:`calib.report.series`).
+measured vs replicated records with bands (:mod:`calib.report.series`). The report
+ends with a fit-adequacy verdict (posterior-predictive check of the residuals against
+the noise, :mod:`calib.report.adequacy`).
 """
 
 from __future__ import annotations
@@ -205,6 +207,7 @@ def _g(x):
 
 def write_report(idata, summary: dict, problem, path) -> Path:
     """Write the self-contained HTML report to ``path``; returns the path."""
+    from .adequacy import adequacy
     path = Path(path)
     figs = figures(idata)
     pars = summary["parameters"]
@@ -262,6 +265,9 @@ Fixed isolator parameters: {html.escape(fixed)}. Rig: {html.escape(rig)}.</p>
 <h2>Residuals</h2>{img(figs['residuals'])}
 <h2>Traces</h2>{img(figs['trace'])}
 <h2>Pair plot</h2>{img(figs['pair'])}
+<h2 id="adequacy">Fit adequacy</h2><p><b>{html.escape(adequacy(idata)['text'])}.</b>
+Posterior-predictive check: mean squared standardised residual of the measurements
+against that of replicated data, per observable (calib.report.adequacy).</p>
 </body></html>"""
     path.write_text(doc)
     return path

@@ -1,0 +1,98 @@
+"""calib.discrepancy.curves: the report's model-against-data curves, on the bundled
+hidden-maxwell set at its known truth (no fitting).
+
+At the true model (linear + Maxwell) the residuals must be noise: mean |z|^2 and the
+time-domain residual's r.m.s. in noise sd units near 1, few bands above the noise limit,
+the measured effective f_n / zeta within their sd (plus the measured motion's small
+errors-in-variables bias) of the model's. Without the Maxwell
+element (k_d, c at the truth) the misfit must show where it is: bands above the noise near
+the resonance (~40 Hz) at the highest level. A linear model's effective f_n / zeta are
+sqrt(k_d / m1) / 2 pi and c / (2 sqrt(k_d m1)) exactly. band_excess: false-alarm rate p
+under the noise law (Monte Carlo).
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from calib.discrepancy.curves import band_excess, model_curves
+
+M1 = 1.33  # kg, hidden-maxwell's rig.m1_kg
+
+
+def _truth():
+    from importlib.resources import files
+    t = json.loads((files("calib") / "data" / "hidden" / "hidden-maxwell.truth.json")
+                   .read_text())
+    return t["isolator"]["params"]
+
+
+@pytest.fixture(scope="module")
+def curves():
+    p = _truth()
+    d = {"baseline": "linear", "selected": ["maxwell"],
+         "baseline_params": {"k_d": p["k_d"], "c": p["c"]}, "final_params": dict(p),
+         "settings": {"likelihood": "restoring-force", "dataset": "hidden-maxwell"}}
+    return model_curves(d)
+
+
+def test_true_model_residuals_are_noise(curves):
+    assert curves.models == {"baseline": "linear", "selected": "linear + maxwell"}
+    assert len(curves.runs) >= 3
+    for rc in curves.runs:
+        n = rc.z2["selected"].size
+        # mean of n Exp(1) values: sd 1 / sqrt(n) (~0.015 here); 5 sd + leakage slack
+        assert np.mean(rc.z2["selected"]) == pytest.approx(1.0, abs=5 / math.sqrt(n) + 0.02)
+        # the time-domain residual in units of the noise sd derived from S_k
+        r = rc.resid["selected"]
+        assert np.sqrt(np.mean(r**2)) == pytest.approx(1.0, abs=0.06)
+        _, _, _, ex = band_excess(rc.f_bins, rc.z2["selected"], 40, 1e-3)
+        assert ex.sum() <= 2
+
+
+def test_missing_maxwell_shows_near_resonance(curves):
+    top = curves.runs[-1]
+    assert top.level_rms_n == max(rc.level_rms_n for rc in curves.runs)
+    fc, mean, thr, ex = band_excess(top.f_bins, top.z2["baseline"], 40, 1e-3)
+    assert ex.sum() >= 3
+    # the worst band within the rig's resonance region (f_n ~ 39.7 Hz)
+    assert 30.0 < fc[np.argmax(mean / thr)] < 50.0
+    assert np.mean(top.z2["baseline"]) > np.mean(top.z2["selected"]) + 0.1
+
+
+def test_effective_properties(curves):
+    p = _truth()
+    tr = curves.trend
+    assert tr.quantity == "f_n/zeta"
+    assert np.all(np.diff(tr.levels) > 0)
+    base = tr.model["baseline"]
+    f_lin = math.sqrt(p["k_d"] / M1) / (2 * math.pi)
+    z_lin = p["c"] / (2 * math.sqrt(p["k_d"] * M1))
+    np.testing.assert_allclose(base["f_n"], f_lin, rtol=1e-9)
+    np.testing.assert_allclose(base["zeta"], z_lin, rtol=1e-9)
+    m, s = tr.measured, tr.model["selected"]
+    assert np.all(m["f_sd"] > 0) and np.all(m["zeta_sd"] > 0)
+    # within their sd plus the errors-in-variables bias of the measured motion (curves
+    # module doc: 0.1-0.2 % of zeta at the truth, several sd at 2 N)
+    assert np.all(np.abs(m["f_n"] - s["f_n"]) < 4 * m["f_sd"] + 1e-4 * s["f_n"])
+    assert np.all(np.abs(m["zeta"] - s["zeta"]) < 4 * m["zeta_sd"] + 3e-3 * s["zeta"])
+    # that bias is small against what the plot is for (level trends of percents)
+    assert np.all(np.abs(m["zeta"] - s["zeta"]) < 0.01 * s["zeta"])
+
+
+def test_band_excess_false_alarm_rate():
+    rng = np.random.default_rng(5)
+    f = np.linspace(10.0, 200.0, 4000)
+    hits = total = 0
+    for _ in range(200):
+        _, mean, thr, ex = band_excess(f, rng.exponential(1.0, f.size), 40, 0.01)
+        hits += int(ex.sum())
+        total += ex.size
+    # binomial(8000, 0.01): 80 +- 8.9
+    assert 80 - 4 * 8.9 < hits < 80 + 4 * 8.9
+    z2 = rng.exponential(1.0, f.size)
+    z2[(f > 50) & (f < 60)] *= 2.0
+    fc, _, _, ex = band_excess(f, z2, 40, 1e-3)
+    assert np.all(ex[(fc > 51) & (fc < 59)])
