@@ -21,6 +21,10 @@ selected, ``reason`` = "screened out: ..."), and ``screen_delta_elpd`` +-
 frequency, where a Maxwell branch is indistinguishable from k_d and c; ``settings``
 then carries ``drive_range_hz``, the declared drive frequencies' (lowest, highest).
 
+``settings`` also carries ``dataset_path`` (the data set read, or null) and
+``likelihood_options`` (the options given to the likelihood), from which the report
+re-builds the likelihood for its model curves.
+
 ``error`` is the normalised r.m.s. residual over all observables (1.0: at the noise
 level); ``delta_elpd`` +- ``delta_elpd_se`` the paired PSIS-LOO difference candidate -
 current model (:mod:`calib.discrepancy.ranking`). Non-finite numbers are written as null.
@@ -204,7 +208,7 @@ def _excess_table(curves) -> str:
             fc, _, _, ex = band_excess(rc.f_bins, rc.z2[m])
             span = (f"{np.min(fc[ex]):.0f}-{np.max(fc[ex]):.0f} Hz" if ex.any() else "")
             cells.append(f"{int(ex.sum())} of {ex.size}" + (f" ({span})" if span else ""))
-        rows.append(f"<tr><td>{html.escape(rc.label)}</td><td>{rc.level_rms_n:g}</td>"
+        rows.append(f"<tr><td>{html.escape(rc.label)}</td><td>{rc.level_rms_n:.3g}</td>"
                     + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     if not rows:
         return ""

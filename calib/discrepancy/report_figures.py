@@ -71,6 +71,28 @@ def _window(rc, seconds=0.25, n_max=2000):
     return slice(a, a + k)
 
 
+def _n_eff(rc):
+    """Independent samples per sample of the band-limited residual: 2 B / f_s."""
+    fs = 1.0 / np.median(np.diff(rc.t_s))
+    band = float(rc.f_bins.max() - rc.f_bins.min())
+    return min(1.0, 2.0 * band / fs)
+
+
+def _binned(x, y, frac, n_bins=16):
+    """Means of y in quantile bins of x (whole record), se = sd / sqrt(n frac)."""
+    edges = np.quantile(x, np.linspace(0.005, 0.995, n_bins + 1))
+    k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, n_bins - 1)
+    inside = (x >= edges[0]) & (x <= edges[-1])
+    n = np.bincount(k[inside], minlength=n_bins).astype(float)
+    sy = np.bincount(k[inside], weights=y[inside], minlength=n_bins)
+    sx = np.bincount(k[inside], weights=x[inside], minlength=n_bins)
+    sq = np.bincount(k[inside], weights=y[inside] ** 2, minlength=n_bins)
+    ok = n > 3
+    mean = sy[ok] / n[ok]
+    sd = np.sqrt(np.maximum(sq[ok] / n[ok] - mean**2, 0.0))
+    return sx[ok] / n[ok], mean, sd / np.sqrt(n[ok] * frac)
+
+
 def fig_run(rc, models) -> Figure:
     """One run: restoring force (3 columns: G-dx, G-dv loops, dynamic stiffness) or FRF
     (magnitude, phase), the normalised residual in the row below."""
@@ -91,12 +113,14 @@ def _fig_rf(rc, models) -> Figure:
         for m, g in rc.model.items():
             a.plot(x[w] * scale, g[w], "-", lw=0.8, color=COLOURS[m],
                    label=_label(m, models), alpha=0.8)
-            b.plot(x[w] * scale, rc.resid[m][w], ".", ms=2, color=COLOURS[m], alpha=0.6)
-        for y in (-2, 2):
-            b.axhline(y, color="0.5", ls=":", lw=0.8)
+            c, mean, se = _binned(x, rc.resid[m], _n_eff(rc))
+            b.fill_between(c * scale, mean - 2 * se, mean + 2 * se, color=COLOURS[m],
+                           alpha=0.2, lw=0)
+            b.plot(c * scale, mean, "o-", ms=3, lw=1, color=COLOURS[m])
         b.axhline(0, color="k", lw=0.5)
         a.set_ylabel("force G (N)")
-        b.set_ylabel("residual / noise sd")
+        b.set_ylabel("mean residual / noise sd")
+        b.set_title("residual over the whole record: bin means ± 2 se", fontsize=8)
         b.set_xlabel(lab)
         a.set_title(f"force-{'displacement' if j == 0 else 'velocity'} "
                     f"({rc.t_s[w][-1] - rc.t_s[w][0]:.2f} s)", fontsize=9)
@@ -115,28 +139,31 @@ def _fig_rf(rc, models) -> Figure:
     b.set_ylabel("loss angle (°)")
     b.set_xlabel("frequency (Hz)")
     sd = ", ".join(f"{m} {v * 1e3:.3g} mN" for m, v in rc.noise_sd.items())
-    fig.suptitle(f"{rc.label}: {rc.level_rms_n:g} N r.m.s. (noise sd of the force "
+    fig.suptitle(f"{rc.label}: {rc.level_rms_n:.3g} N r.m.s. (noise sd of the force "
                  f"residual: {sd})", fontsize=10)
     return fig
 
 
 def _fig_frf(rc, models) -> Figure:
-    fig = Figure(figsize=(11.0, 3.6), layout="constrained")
-    a, p, b = fig.subplots(1, 3)
-    a.semilogy(rc.f_hz, np.abs(rc.h), ".", ms=2.5, color="0.25", label="measured H1")
-    p.plot(rc.f_hz, np.degrees(np.angle(rc.h)), ".", ms=2.5, color="0.25")
+    fig = Figure(figsize=(11.0, 5.0), layout="constrained")
+    ax = fig.subplot_mosaic([["mag", "ph"], ["res", "res"]], height_ratios=[3, 2])
+    a, p, b = ax["mag"], ax["ph"], ax["res"]
+    a.semilogy(rc.f_hz, np.abs(rc.h), ".", ms=3, color="k", label="measured H1", zorder=3)
+    p.plot(rc.f_hz, np.degrees(np.angle(rc.h)), ".", ms=3, color="k", zorder=3)
     for m, h in rc.model.items():
         a.semilogy(rc.f_hz, np.abs(h), "-", lw=1.0, color=COLOURS[m], label=_label(m, models))
         p.plot(rc.f_hz, np.degrees(np.angle(h)), "-", lw=1.0, color=COLOURS[m])
-        b.plot(rc.f_hz, np.abs(rc.resid[m]), ".", ms=2, color=COLOURS[m], alpha=0.7)
+        b.plot(rc.f_hz, np.abs(rc.resid[m]), ".-", ms=3, lw=0.4, color=COLOURS[m],
+               alpha=0.8)
     b.axhline(2, color="0.5", ls=":", lw=0.8)
+    _log_axis(a.yaxis)
     a.set_ylabel(f"|H| ({rc.unit})")
     p.set_ylabel("phase (°)")
     b.set_ylabel("|H1 - H| / noise sd")
     for x in (a, p, b):
         x.set_xlabel("frequency (Hz)")
     a.legend(fontsize=7)
-    fig.suptitle(f"{rc.label}: {rc.level_rms_n:g} N r.m.s.", fontsize=10)
+    fig.suptitle(f"{rc.label}: {rc.level_rms_n:.3g} N r.m.s.", fontsize=10)
     return fig
 
 
@@ -155,7 +182,7 @@ def fig_residual_spectra(runs, models, n_bands=40, p=1e-3) -> Figure:
         ax.axhline(1.0, color="k", lw=0.6)
         ax.set_yscale("log")
         _log_axis(ax.yaxis)
-        ax.set_ylabel(f"{rc.level_rms_n:g} N r.m.s.", fontsize=9)
+        ax.set_ylabel(f"{rc.level_rms_n:.3g} N r.m.s.", fontsize=9)
     axes[0].legend(fontsize=7, ncol=3, loc="upper right")
     axes[-1].set_xlabel("frequency (Hz)")
     fig.supylabel("band mean of |z|²", fontsize=9)
@@ -186,7 +213,8 @@ def fig_level_trend(trend, models) -> Figure:
             ax.errorbar(x, trend.measured[mk] * s, yerr=trend.measured[f"{key}_sd"] * s,
                         fmt="o", color="k", ms=4, capsize=3, label="measured ± sd")
         ax.set_xscale("log")
-        _log_axis(ax.xaxis)
+        ax.set_xticks(x, [f"{v:.3g}" for v in x])
+        ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
         ax.ticklabel_format(axis="y", useOffset=False, style="plain")
         ax.set_xlabel("level (N r.m.s.)")
         ax.set_ylabel(lab)

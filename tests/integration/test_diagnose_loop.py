@@ -97,7 +97,9 @@ def test_cli_writes_stable_json_and_html(tmp_path):
     assert [it["model"] for it in doc["iterations"]] == ["linear"]
     assert np.isfinite(doc["iterations"][0]["error"])
     page = (out / "report.html").read_text()
-    assert "<svg" in page and "http" not in page.replace("http://www.w3.org/2000/svg", "")
+    # figures embedded as PNG ("http" alone may occur in base64 text, "http:" cannot)
+    assert '<img src="data:image/png;base64,' in page
+    assert "http:" not in page and "https:" not in page
 
 
 @pytest.mark.parametrize("name, cands, key, rel", [

@@ -96,3 +96,26 @@ def test_band_excess_false_alarm_rate():
     z2[(f > 50) & (f < 60)] *= 2.0
     fc, _, _, ex = band_excess(f, z2, 40, 1e-3)
     assert np.all(ex[(fc > 51) & (fc < 59)])
+
+
+def test_spectral_curves_are_the_frf_model():
+    """Spectral likelihood: the baseline curve is the s.d.o.f. accelerance
+    -w^2 / (k_d - m1 w^2 + i w c) exactly; the true model's residuals are near the noise,
+    the baseline's far above it around the resonance."""
+    p = _truth()
+    d = {"baseline": "linear", "selected": ["maxwell"],
+         "baseline_params": {"k_d": p["k_d"], "c": p["c"]}, "final_params": dict(p),
+         "settings": {"likelihood": "spectral", "dataset": "hidden-maxwell",
+                      "likelihood_options": {"band_hz": [20.0, 80.0], "bin_stride": 3}}}
+    c = model_curves(d)
+    assert c.likelihood == "spectral" and c.trend is None
+    assert len(c.runs) == 5
+    for rc in c.runs:
+        w = 2 * np.pi * rc.f_hz
+        h = -(w**2) / (p["k_d"] - M1 * w**2 + 1j * w * p["c"])
+        np.testing.assert_allclose(rc.model["baseline"], h, rtol=1e-9)
+        assert rc.unit == "(m/s²)/N"
+        assert np.mean(rc.z2["selected"]) < 1.3
+        assert np.mean(rc.z2["baseline"]) > 10
+    fc, mean, thr, ex = band_excess(c.runs[-1].f_bins, c.runs[-1].z2["baseline"], 30)
+    assert 30.0 < fc[np.argmax(mean)] < 50.0
