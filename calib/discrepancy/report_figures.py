@@ -260,7 +260,10 @@ def fig_error_history(iterations) -> Figure:
     level 1 drawn in both."""
     fig = Figure(figsize=(10.0, 3.2), layout="constrained")
     axes = fig.subplots(1, 2, sharey=True)
-    names = [str(it.get("model")) for it in iterations]
+    full = [str(it.get("model")) for it in iterations]
+    # each iteration adds one effect: label it by what it adds
+    names = [n if i == 0 or not n.startswith(full[i - 1] + " + ")
+             else "+ " + n[len(full[i - 1]) + 3:] for i, n in enumerate(full)]
     x = np.arange(len(names))
     for ax, key, title in ((axes[0], "error", "error, all data"),
                            (axes[1], "heldout_error", "held-out levels")):
@@ -272,7 +275,8 @@ def fig_error_history(iterations) -> Figure:
                 ax.annotate(f"{vi:.3g}", (xi, vi), textcoords="offset points",
                             xytext=(0, 6), ha="center", fontsize=8)
         ax.axhline(1.0, color="0.4", ls="--", lw=1, label="noise level (error = 1)")
-        ax.set_xticks(x, names, fontsize=8)
+        ax.set_xticks(x, names, fontsize=8, rotation=0 if len(names) <= 2 else 15,
+                      ha="center" if len(names) <= 2 else "right")
         ax.set_xlim(-0.5, len(names) - 0.5)
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("model iteration")

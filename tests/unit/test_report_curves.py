@@ -119,3 +119,28 @@ def test_spectral_curves_are_the_frf_model():
         assert np.mean(rc.z2["baseline"]) > 10
     fc, mean, thr, ex = band_excess(c.runs[-1].f_bins, c.runs[-1].z2["baseline"], 30)
     assert 30.0 < fc[np.argmax(mean)] < 50.0
+
+
+def test_report_embeds_the_curves_or_says_why(curves, tmp_path):
+    from calib.discrepancy.report import write_html, write_report
+
+    p = _truth()
+    d = {"baseline": "linear", "selected": ["maxwell"], "candidates": [
+        {"effect": "maxwell", "delta_elpd": 3600.0, "delta_elpd_se": 580.0,
+         "significant": True, "evaluable": True}],
+         "iterations": [{"model": "linear", "error": 1.09, "elpd": 0.0},
+                        {"model": "linear + maxwell", "error": 1.0, "elpd": 1.0}],
+         "baseline_params": {"k_d": p["k_d"], "c": p["c"]}, "final_params": dict(p),
+         "settings": {"likelihood": "restoring-force", "dataset": "hidden-maxwell",
+                      "k_se": 3.0, "min_elpd": 4.0}}
+    page = write_html(d, tmp_path / "r.html", curves).read_text()
+    n_img = page.count('<img src="data:image/png;base64,')
+    # residual spectra + one per run + f_n/zeta trend + ranking + error history
+    assert n_img == 1 + len(curves.runs) + 3
+    assert "bands above noise" in page and "Model curves not available" not in page
+    # without a data set to rebuild the likelihood: the report, and the reason
+    d2 = {**d, "settings": {**d["settings"], "dataset": "no-such-dataset"}}
+    _, page2 = write_report(d2, tmp_path / "x")
+    doc = page2.read_text()
+    assert "Model curves not available" in doc and "no-such-dataset" in doc
+    assert doc.count('<img src="data:image/png;base64,') == 2  # ranking, error history
