@@ -15,7 +15,9 @@ effective (best linear) natural frequency and damping ratio.
   measured motion's noise biases the measured values (errors in variables; ~0.1 % of
   zeta at 2 N on hidden-maxwell, a few of their sd), as it biases the likelihood: a
   fitted model absorbs it, a model at the true parameters sits that far off.
-* spectral likelihood: measured H1 and model FRF per run and channel, (H1 - H) / s.
+* spectral likelihood: measured H1 and model FRF per run and channel, (H1 - H) / s;
+  spectral and modal-table: the models' first-mode f_n / zeta per level by equivalent
+  linearisation (``ModalPredictor``), against the data set's modal table if it has one.
 Residual spectra: |z|^2 per bin (1 under a correct model) for band means.
 """
 
@@ -278,6 +280,55 @@ def _spectral_curves(builder, fits):
     return runs
 
 
+def _modal_trend(builder, fits, n_draws, rng):
+    """First-mode f_n / zeta per level of each model (equivalent linearisation,
+    :class:`calib.likelihood.modal_predict.ModalPredictor`; bands over posterior draws),
+    measured: the data set's modal table (mode 1, with its sd) when it has one."""
+    from ..likelihood.modal_predict import ModalPredictor, power_law_names
+
+    lv = np.asarray(builder.levels, float)
+    band = tuple(builder.options.get("band_hz_excitation", (0.0, 1024.0)))
+    r0 = next((r for r in builder.dataset.runs if r.excitation == "random"), None)
+    if r0 is not None and r0.band_hz is not None:
+        band = tuple(r0.band_hz)
+    model = {}
+    for m, (spec, tmap, draws) in fits.items():
+        iso_names, _ = power_law_names(spec.isolator, getattr(spec, "gamma_ref_m", None))
+        names = tuple(iso_names) + tuple(spec.rig_free)
+        pr = ModalPredictor(builder.rig(spec), spec.isolator, names, spec.rig_free,
+                            levels=lv, band_hz=band, n_modes=1,
+                            gamma_ref_m=getattr(spec, "gamma_ref_m", None))
+        base = {**dict(spec.fixed_isolator), **tmap}
+        rows = [[base[n] for n in names]]
+        sub = _draw_rows(draws, n_draws, rng)
+        free = list(tmap)
+        for row in [] if sub is None else sub:
+            v = {**base, **dict(zip(free, row, strict=True))}
+            rows.append([v[n] for n in names])
+        f, z, ok = pr(np.asarray(rows, float))
+        f, z = np.where(ok, f[..., 0], np.nan), np.where(ok, z[..., 0], np.nan)
+        d = {"f_n": f[0], "zeta": z[0]}
+        if len(rows) > 2 and np.all(np.any(np.isfinite(f[1:]), axis=0)):
+            d["f_lo"], d["f_hi"] = np.nanquantile(f[1:], [0.05, 0.95], axis=0)
+            d["zeta_lo"], d["zeta_hi"] = np.nanquantile(z[1:], [0.05, 0.95], axis=0)
+        model[m] = d
+    meas = None
+    t = builder.dataset.modal
+    if t is not None:
+        lvl = np.asarray(t.level_rms_n, float)
+        mode = np.asarray(t.mode)
+        rows = [np.flatnonzero((mode == 1) & np.isclose(lvl, x, rtol=1e-9)) for x in lv]
+        if all(r.size == 1 for r in rows):
+            i = np.array([r[0] for r in rows])
+
+            def col(name):
+                v = getattr(t, name)
+                return np.full(lv.size, np.nan) if v is None else np.asarray(v, float)[i]
+            meas = {"f_n": col("frequency_hz"), "f_sd": col("frequency_sd_hz"),
+                    "zeta": col("damping_ratio"), "zeta_sd": col("damping_ratio_sd")}
+    return LevelTrend(lv, meas, model)
+
+
 def model_curves(diagnosis, dataset=None, *, model=None, likelihood=None, n_draws=60,
                  rng=0, **options) -> ModelCurves:
     """Curves of the baseline and the selected model against the data (module doc).
@@ -309,12 +360,18 @@ def model_curves(diagnosis, dataset=None, *, model=None, likelihood=None, n_draw
     notes = []
     if builder.kind == "restoring-force":
         runs, trend = _rf_curves(builder, fits, n_draws, rng)
-    elif builder.kind == "spectral":
-        runs, trend = _spectral_curves(builder, fits), None
-        notes.append("effective f_n / zeta per level: not estimated from spectral data")
     else:
-        runs, trend = [], None
-        notes.append("modal-table data: no records to plot against the model")
+        runs = _spectral_curves(builder, fits) if builder.kind == "spectral" else []
+        if builder.kind != "spectral":
+            notes.append("modal-table data: no records to plot against the model")
+        try:
+            trend = _modal_trend(builder, fits, n_draws, rng)
+        except Exception as e:  # noqa: BLE001 - the other curves stand without it
+            trend = None
+            notes.append(f"f_n / zeta per level not computed: {type(e).__name__}: {e}")
+        if trend is not None and trend.measured is None:
+            notes.append("first-mode f_n / zeta per level: the models' only (no modal "
+                         "table with these levels to compare with)")
     return ModelCurves(builder.kind, names, runs, trend, notes)
 
 

@@ -210,8 +210,12 @@ def fig_level_trend(trend, models) -> Figure:
                                 alpha=0.25, lw=0)
             ax.plot(x, d[mk] * s, "-", color=c, lw=1.2, label=_label(m, models))
         if trend.measured:
-            ax.errorbar(x, trend.measured[mk] * s, yerr=trend.measured[f"{key}_sd"] * s,
-                        fmt="o", color="k", ms=4, capsize=3, label="measured ± sd")
+            sd = np.asarray(trend.measured[f"{key}_sd"], float)
+            has = bool(np.any(np.isfinite(sd)))
+            ax.errorbar(x, trend.measured[mk] * s,
+                        yerr=np.where(np.isfinite(sd), sd, 0.0) * s if has else None,
+                        fmt="o", color="k", ms=4, capsize=3,
+                        label="measured ± sd" if has else "measured (no sd given)")
         ax.set_xscale("log")
         ax.set_xticks(x, [f"{v:.3g}" for v in x])
         ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _: ""))

@@ -108,7 +108,9 @@ def test_spectral_curves_are_the_frf_model():
          "settings": {"likelihood": "spectral", "dataset": "hidden-maxwell",
                       "likelihood_options": {"band_hz": [20.0, 80.0], "bin_stride": 3}}}
     c = model_curves(d)
-    assert c.likelihood == "spectral" and c.trend is None
+    assert c.likelihood == "spectral" and c.trend.measured is None
+    np.testing.assert_allclose(c.trend.model["baseline"]["f_n"],
+                               math.sqrt(p["k_d"] / M1) / (2 * math.pi), rtol=1e-3)
     assert len(c.runs) == 5
     for rc in c.runs:
         w = 2 * np.pi * rc.f_hz
@@ -144,3 +146,27 @@ def test_report_embeds_the_curves_or_says_why(curves, tmp_path):
     doc = page2.read_text()
     assert "Model curves not available" in doc and "no-such-dataset" in doc
     assert doc.count('<img src="data:image/png;base64,') == 2  # ranking, error history
+
+
+def test_modal_table_trend_is_the_table_against_the_model(tmp_path):
+    """Paper data (Table 2, s.d.o.f. isolator 1): measured points are the table's mode-1
+    rows; a linear model's first mode is sqrt(k_d / m1) / 2 pi (its damping ratio
+    c / (2 sqrt(k_d m1)) to the small shift of the damped peak)."""
+    from calib.discrepancy.builder import LikelihoodBuilder
+    from calib.discrepancy.report import write_html
+
+    k, c = 81095.4, 20.0
+    d = {"baseline": "linear", "selected": [], "baseline_params": {"k_d": k, "c": c},
+         "candidates": [], "iterations": [{"model": "linear", "error": 5.0, "elpd": 0.0}],
+         "settings": {"likelihood": "modal-table", "dataset": "sdof-isolator-1"}}
+    cv = model_curves(d)
+    assert cv.runs == [] and cv.trend is not None
+    t = LikelihoodBuilder("sdof-isolator-1", "modal-table").dataset.modal
+    np.testing.assert_allclose(cv.trend.measured["f_n"], np.asarray(t.frequency_hz))
+    np.testing.assert_allclose(cv.trend.measured["zeta"], np.asarray(t.damping_ratio))
+    base = cv.trend.model["baseline"]
+    np.testing.assert_allclose(base["f_n"], math.sqrt(k / M1) / (2 * math.pi), rtol=1e-3)
+    np.testing.assert_allclose(base["zeta"], c / (2 * math.sqrt(k * M1)), rtol=1e-2)
+    page = write_html(d, tmp_path / "r.html", cv).read_text()
+    assert page.count('<img src="data:image/png;base64,') == 2  # trend, error history
+
