@@ -67,9 +67,9 @@ import math
 import warnings
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
+from sim._jit import cached_njit
 from sim.errors import ParameterError
 
 from .restoring_force import RestoringForce
@@ -338,7 +338,7 @@ def _feature(term: CandidateTerm, r: RestoringForce) -> np.ndarray:
     raise ParameterError("term", "a term of candidate_terms()", term.name)
 
 
-@numba.njit(cache=True)
+@cached_njit
 def _bouc_wen_state(dv, h, beta, gam, m):
     """z of dz/dt = dv - beta |dv| z - gam dv |z| (A = 1, n = 1), z(0) = 0, along dv
     linearly interpolated between samples; classical RK4 with m steps per sample."""

@@ -24,6 +24,7 @@ from calib.discrepancy.restoring_force import (
     component_signals,
     restoring_force_from_run,
 )
+from sim._jit import cached_njit
 from sim.errors import DatasetFormatError, ParameterError
 
 from ._rf_motion import motion_estimate, passed_noise_fraction
@@ -66,7 +67,7 @@ class RFRun:
     x_gain: np.ndarray | None = None
 
 
-@numba.njit(parallel=True, error_model="numpy", cache=False)
+@cached_njit(parallel=True, error_model="numpy")
 def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2, component,
                gx, block_of, out):
     """Fused block log-likelihood: per set and bin R = G - (k XW + c VW + Gx),

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from sim._jit import cached_njit
 from sim.effects import Isolator, LinearSpring, PowerLawStiffness, ViscousDamper
 from sim.errors import ParameterError
 from sim.linearize.core import LinStatus, equivalent_linearization
@@ -259,7 +259,7 @@ class ModalPredictor:
 
 
 # ---------------------------------------------------------------------------------------
-@numba.njit(cache=False)
+@cached_njit
 def _sdof_variance(k, c, m, G0, w_lo, w_hi):
     """Exact band-limited displacement variance of m x'' + c x' + k x = f (flat one-sided
     force PSD G0 N^2/Hz on [w_lo, w_hi] rad/s); NaN if unstable or degenerate.
@@ -303,7 +303,7 @@ def _sdof_variance(k, c, m, G0, w_lo, w_hi):
     return G0 / (2.0 * np.pi) * s
 
 
-@numba.njit(cache=False)
+@cached_njit
 def _sdof_power_kernel(k_lin, c, m, alpha, gamma, G0, w_lo, w_hi, tol, max_iter,
                        f_out, z_out, ok_out):
     """Per set n and level l: fixed point sigma = sigma_x(k_eq(sigma)) with
@@ -356,7 +356,7 @@ def _sdof_power_kernel(k_lin, c, m, alpha, gamma, G0, w_lo, w_hi, tol, max_iter,
             ok_out[n, lv] = True
 
 
-@numba.njit(cache=False, nogil=True)  # the convergence-check thread runs meanwhile
+@cached_njit(nogil=True)  # the convergence-check thread runs meanwhile
 def _fused_kernel(t, n_iso, lo, hi, strict, allow_inf, kcols, ccols, ia, x_ref, m, rig_ok,
                   G0, w_lo, w_hi, tol, max_iter, f_out, z_out, ok_out):
     """Per set n: isolator parameters inside their bounds (``Param.inside``) and every

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from .._jit import cached_njit
 from ..errors import ParameterError
 from ..rigs import MdofRig
 from ._dynstiff import segment_j0, segment_terms
@@ -241,7 +241,7 @@ def ldl_inertia(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return neg.reshape(shp), det.reshape(shp)
 
 
-@numba.njit(cache=True, nogil=True)
+@cached_njit(nogil=True)
 def _ldl_kernel(A):  # pragma: no cover - compiled
     M, n, _ = A.shape
     neg = np.zeros(M, dtype=np.int64)

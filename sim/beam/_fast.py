@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from .._jit import cached_njit
 from ._dynstiff import _COEF, SERIES_X
 
 __all__ = ["count_and_det"]
@@ -21,7 +21,7 @@ __all__ = ["count_and_det"]
 _C = np.stack([_COEF[k] for k in ("delta", "f11", "f12", "f13", "f14", "f22", "f24")])
 
 
-@numba.njit(cache=True, nogil=True)
+@cached_njit(nogil=True)
 def _horner(c, x):  # pragma: no cover - compiled
     r = c[c.size - 1]
     for k in range(c.size - 2, -1, -1):
@@ -29,7 +29,7 @@ def _horner(c, x):  # pragma: no cover - compiled
     return r
 
 
-@numba.njit(cache=True, nogil=True)
+@cached_njit(nogil=True)
 def _kernel(w, seg, EI, rhoA, m1, kd, m2, I2, kt0, kr0, ktL, krL, kmap, n_nodes, node_a,
             node_a2, rigid, coef, series_x, want_count):  # pragma: no cover - compiled
     M = w.size

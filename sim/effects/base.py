@@ -68,9 +68,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from .._jit import cached_njit
 from ..errors import ParameterError
 
 __all__ = [
@@ -101,7 +101,7 @@ THETA_STATUS_NAMES = {
 
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def no_events(theta, dx, dv, z):
     """The event kernel of elements without discrete events: never changes z."""
     return False

@@ -13,7 +13,9 @@ The compiled composite (``kernel()``, ``tangent_kernel()``) has the same signatu
 element's (see ``sim.effects.base``). numba cannot loop over a heterogeneous list of
 functions, so the source of the composite is generated (one call per element on slices
 of theta, z and zdot) and njit-compiled; the result is cached on the tuple of
-(element kernel, n_params, n_states), so equal compositions share one compiled function.
+(element kernel, n_params, n_states), so equal compositions share one compiled function,
+and on disk across processes (``sim._jit.load_generated``: the generated module is named
+by the hash of its text and of the element kernels' fingerprints).
 
 Elements with discrete events (Berg friction) contribute to ``event_kernel()``
 (``ev(theta, dx, dv, z) -> bool``, updates z in place; call after every accepted step);
@@ -27,9 +29,9 @@ sum of all the *other* elements, on the full theta and z.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from .._jit import load_generated
 from ..errors import ParameterError
 from .base import THETA_OK, Element, Param, RigEffect, no_events
 
@@ -323,14 +325,19 @@ def _unique(name: str, used: set[str]) -> str:
 
 
 def _generate(parts, kind: str):
-    """Source-generate and njit the composite of ``parts`` (fn, p0, p1, z0, z1)."""
-    ns = {}
-    lines = []
+    """Source-generate and njit the composite of ``parts`` (fn, p0, p1, z0, z1).
+
+    The module is written to the kernel cache (``sim._jit.load_generated``: its name is
+    the hash of the text and of the element kernels' fingerprints), so numba's on-disk
+    cache serves it to later processes."""
+    refs = {}
+    lines = ["from sim._jit import cached_njit", "", "",
+             '@cached_njit(error_model="numpy")']
     if kind == "event":
         lines.append("def _composite_event(theta, dx, dv, z):")
         lines.append("    changed = False")
         for i, (fn, p0, p1, z0, z1) in enumerate(parts):
-            ns[f"_f{i}"] = fn
+            refs[f"_f{i}"] = fn
             lines.append(f"    if _f{i}(theta[{p0}:{p1}], dx, dv, z[{z0}:{z1}]):")
             lines.append("        changed = True")
         lines.append("    return changed")
@@ -340,7 +347,7 @@ def _generate(parts, kind: str):
         lines.append("    kx = 0.0")
         lines.append("    kv = 0.0")
         for i, (fn, p0, p1, z0, z1) in enumerate(parts):
-            ns[f"_f{i}"] = fn
+            refs[f"_f{i}"] = fn
             lines.append(f"    a, b = _f{i}(theta[{p0}:{p1}], dx, dv, z[{z0}:{z1}])")
             lines.append("    kx += a")
             lines.append("    kv += b")
@@ -350,13 +357,12 @@ def _generate(parts, kind: str):
         lines.append("def _composite_force(theta, dx, dv, z, zdot):")
         lines.append("    G = 0.0")
         for i, (fn, p0, p1, z0, z1) in enumerate(parts):
-            ns[f"_f{i}"] = fn
+            refs[f"_f{i}"] = fn
             lines.append(f"    G += _f{i}(theta[{p0}:{p1}], dx, dv, z[{z0}:{z1}], "
                          f"zdot[{z0}:{z1}])")
         lines.append("    return G")
         fname = "_composite_force"
     src = "\n".join(lines) + "\n"
-    exec(compile(src, f"<isocal composite {fname}>", "exec"), ns)  # noqa: S102
-    fn = numba.njit(error_model="numpy")(ns[fname])
+    fn = getattr(load_generated(f"composite_{kind}", src, refs), fname)
     fn.__isocal_source__ = src
     return fn

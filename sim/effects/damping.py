@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from scipy.special import gammaln
 
+from .._jit import cached_njit
 from .base import Element, Param, Prior
 
 __all__ = ["QuadraticDamping", "CubicDamping", "PowerDamping", "equivalent_viscous"]
@@ -31,27 +31,27 @@ __all__ = ["QuadraticDamping", "CubicDamping", "PowerDamping", "equivalent_visco
 _INF = math.inf
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _quad_kernel(theta, dx, dv, z, zdot):
     return theta[0] * dv * abs(dv)
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _quad_tangent(theta, dx, dv, z):
     return 0.0, 2.0 * theta[0] * abs(dv)
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _cubic_kernel(theta, dx, dv, z, zdot):
     return theta[0] * dv * dv * dv
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _cubic_tangent(theta, dx, dv, z):
     return 0.0, 3.0 * theta[0] * dv * dv
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _power_kernel(theta, dx, dv, z, zdot):
     c = theta[0]
     p = theta[1]
@@ -60,7 +60,7 @@ def _power_kernel(theta, dx, dv, z, zdot):
     return c * abs(dv) ** p * (1.0 if dv > 0.0 else -1.0)
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _power_tangent(theta, dx, dv, z):
     c = theta[0]
     p = theta[1]

@@ -45,6 +45,7 @@ import math
 import numba
 import numpy as np
 
+from .._jit import cached_njit
 from .._validate import as_param
 from .base import Element, Param, Prior
 
@@ -108,7 +109,7 @@ class CoulombFriction(Element):
 
 
 # ---------------------------------------------------------------------------------------
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _berg_branch_terms(fm, s, f, fs):
     """(w, D) of a Berg branch of direction s at force f after a reversal at fs: the
     remaining force headroom w = F_f_max - s F (>= 0: a state past F_f_max, e.g. after a
@@ -124,7 +125,7 @@ def _berg_branch_terms(fm, s, f, fs):
     return w, den
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _berg_kernel(theta, dx, dv, z, zdot):
     fm = theta[0]
     x2 = theta[1]
@@ -142,12 +143,12 @@ def _berg_kernel(theta, dx, dv, z, zdot):
     return f
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _berg_tangent(theta, dx, dv, z):
     return 0.0, 0.0
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _berg_event(theta, dx, dv, z):
     if dv == 0.0:
         return False
@@ -160,7 +161,7 @@ def _berg_event(theta, dx, dv, z):
     return True
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _berg_path(theta, px, pdir, pk, z, F, KT, Z, store):
     """Closed-form Berg force along an imposed motion (path kernel, ``sim.effects.base``).
 

@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from .._jit import cached_njit
 from .base import Element, Param, Prior
 
 __all__ = ["BoucWen"]
@@ -34,7 +34,7 @@ __all__ = ["BoucWen"]
 _INF = math.inf
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _bw_kernel(theta, dx, dv, z, zdot):
     k = theta[0]
     beta = theta[1]
@@ -47,7 +47,7 @@ def _bw_kernel(theta, dx, dv, z, zdot):
     return k * zz
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _bw_tangent(theta, dx, dv, z):
     return 0.0, 0.0
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from .._jit import cached_njit
 from .base import Element, Param, Prior, _freq_omega
 
 __all__ = ["LinearSpring", "ViscousDamper"]
@@ -20,22 +20,22 @@ __all__ = ["LinearSpring", "ViscousDamper"]
 _INF = math.inf
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _spring_kernel(theta, dx, dv, z, zdot):
     return theta[0] * dx
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _spring_tangent(theta, dx, dv, z):
     return theta[0], 0.0
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _damper_kernel(theta, dx, dv, z, zdot):
     return theta[0] * dv
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _damper_tangent(theta, dx, dv, z):
     return 0.0, theta[0]
 

@@ -32,6 +32,7 @@ import math
 import numba
 import numpy as np
 
+from .._jit import cached_njit
 from .._validate import as_param
 from ..errors import ParameterError
 from .base import Element, Param, Prior
@@ -47,7 +48,7 @@ __all__ = [
 _INF = math.inf
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _power_kernel(theta, dx, dv, z, zdot):
     alpha = theta[0]
     gamma = theta[1]
@@ -58,7 +59,7 @@ def _power_kernel(theta, dx, dv, z, zdot):
     return -gamma * dx * abs(dx) ** (alpha - 1.0)
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _power_tangent(theta, dx, dv, z):
     alpha = theta[0]
     gamma = theta[1]

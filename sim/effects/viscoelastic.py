@@ -38,6 +38,7 @@ import math
 import numba
 import numpy as np
 
+from .._jit import cached_njit
 from .._validate import as_param
 from ..errors import ParameterError
 from .base import Element, Param, Prior, _freq_omega
@@ -48,7 +49,7 @@ _INF = math.inf
 
 
 # ---------------------------------------------------------------------------------------
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _maxwell_kernel(theta, dx, dv, z, zdot):
     k = theta[0]
     c = theta[1]
@@ -57,7 +58,7 @@ def _maxwell_kernel(theta, dx, dv, z, zdot):
     return g
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _maxwell_tangent(theta, dx, dv, z):
     return theta[0], 0.0
 
@@ -113,7 +114,7 @@ class Maxwell(Element):
 
 
 # ---------------------------------------------------------------------------------------
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _prony_kernel(theta, dx, dv, z, zdot):
     n = z.shape[0]
     g = 0.0
@@ -124,7 +125,7 @@ def _prony_kernel(theta, dx, dv, z, zdot):
     return g
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _prony_tangent(theta, dx, dv, z):
     n = z.shape[0]
     k = 0.0
@@ -226,7 +227,7 @@ def _fkv_grid(band_hz, per_decade, margin_decades):
     return lo + 0.5 * h, h, n  # log of the first rate, step in ln r, number of branches
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def _fkv_tails(q, lr0, h, n):
     """(first branch weight w_0, spring g0, dashpot ginf) per unit c_f for order q.
 

@@ -17,10 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .._jit import cached_njit
+
 __all__: list[str] = []
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _segments(a, b, c, dt, bnd):
     """Split [0, dt] at the zeros of the velocity a s^2 + b s + c inside it (the
     reversals of the cubic Hermite dx: hysteresis and friction laws have a kink in dv
@@ -124,17 +126,17 @@ def _generate_paths(parts):
     return njit(cache=False, error_model="numpy")(ns["_paths"])
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _zero_kern(theta, dx, dv, z, zdot):
     return 0.0
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _zero_tan(theta, dx, dv, z):
     return 0.0, 0.0
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _path_nodes(x, coef, dt):
     """The motion as monotone pieces for path kernels (``sim.effects.base``): nodes at
     the samples and at the velocity reversals of the cubic Hermite interpolant inside
@@ -168,7 +170,7 @@ def _path_nodes(x, coef, dt):
     return px[:n], pdir[:n], pk[:n]
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _no_paths(theta, px, pdir, pk, z, F, KT, Z, store):
     return None
 

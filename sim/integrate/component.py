@@ -49,6 +49,7 @@ from numba import njit, prange
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
+from .._jit import cached_njit
 from ..errors import ParameterError
 from ._component_paths import _no_paths, _path_nodes, _segments, _Split, _split
 from .api import _force, _isolator, _positive, _thetas, _vector
@@ -384,7 +385,7 @@ def _make_core(kern, tan, nz, events, store=True, offsets=False):
     return run
 
 
-@njit
+@cached_njit
 def _no_event(theta, dx, dv, z):
     return False
 

@@ -18,8 +18,8 @@ import dataclasses
 import warnings
 
 import numpy as np
-from numba import njit
 
+from .._jit import cached_njit
 from ..effects import Isolator, LinearSpring, ViscousDamper
 from ..errors import ParameterError
 from .discrete import discretise
@@ -46,12 +46,12 @@ class Parts:
 _PARTS: dict = {}
 
 
-@njit
+@cached_njit
 def _zero_kernel(theta, dx, dv, z, zdot):
     return 0.0
 
 
-@njit
+@cached_njit
 def _zero_tangent(theta, dx, dv, z):
     return 0.0, 0.0
 

@@ -19,10 +19,12 @@ import math
 import numba
 import numpy as np
 
+from .._jit import cached_njit
+
 __all__ = ["sdof_fixed_point"]
 
 
-@numba.njit(cache=True)
+@cached_njit
 def _variances(m, k, c, G0, wlo, whi):
     """(ok, sigma_x^2, sigma_v^2) of m x'' + c x' + k x = f, flat PSD G0 on [wlo, whi]."""
     disc = cmath.sqrt(complex(c * c - 4.0 * m * k))
