@@ -2,6 +2,9 @@
 
 * ``cached_njit(**options)``: ``numba.njit(cache=True, **options)`` that still works where
   numba finds no writable cache location (it then compiles in memory, once per process).
+* ``cached_closure(stem, **options)``: the decorator for a kernel built inside a factory (a
+  closure over other kernels and constants, which numba cannot cache): its source is
+  regenerated as a module whose globals are the closure's values (``load_generated``).
 * ``load_generated(stem, source, refs)``: a generated kernel module (composite isolators,
   integrator drivers) written to ``kernel_cache_dir()`` under a name that is the hash of its
   text, the numba and Python versions and the deep fingerprints of the objects it is given
@@ -15,11 +18,15 @@
 
 from __future__ import annotations
 
+import ast
+import dis
 import hashlib
 import importlib.util
+import inspect
 import os
 import sys
 import tempfile
+import textwrap
 import types
 from pathlib import Path
 
@@ -27,8 +34,8 @@ import numba
 import numpy as np
 from numba.core.dispatcher import Dispatcher
 
-__all__ = ["cached_njit", "caching_enabled", "kernel_cache_dir", "fingerprint",
-           "load_generated"]
+__all__ = ["cached_njit", "cached_closure", "caching_enabled", "kernel_cache_dir",
+           "fingerprint", "load_generated"]
 
 
 def caching_enabled() -> bool:
@@ -88,8 +95,9 @@ def fingerprint(obj) -> str | None:
 
 def _feed(h, obj, seen: set) -> bool:
     if isinstance(obj, Dispatcher):
-        h.update(b"D" + repr(sorted(obj.targetoptions.items(), key=str)).encode())
-        return _feed_function(h, obj.py_func, seen)
+        h.update(b"D")
+        return _feed(h, dict(obj.targetoptions), seen) and _feed_function(h, obj.py_func,
+                                                                          seen)
     if isinstance(obj, types.FunctionType):
         return _feed_function(h, obj, seen)
     if obj is None or isinstance(obj, (bool, int, float, complex, str, bytes, np.generic)):
@@ -101,6 +109,10 @@ def _feed(h, obj, seen: set) -> bool:
     if isinstance(obj, (set, frozenset)):
         h.update(("set:" + ",".join(sorted(repr(v) for v in obj))).encode())
         return True
+    if isinstance(obj, dict):
+        items = sorted(obj.items(), key=lambda kv: repr(kv[0]))
+        h.update(f"dict{len(items)}(".encode())
+        return all(_feed(h, k, seen) and _feed(h, v, seen) for k, v in items)
     if isinstance(obj, np.ndarray):
         a = np.ascontiguousarray(obj)
         h.update(f"A{a.dtype.str}{a.shape}".encode())
@@ -116,37 +128,95 @@ def _feed(h, obj, seen: set) -> bool:
 
 
 def _feed_function(h, fn, seen: set) -> bool:
-    tag = f"F{fn.__module__}.{fn.__qualname__};"
-    h.update(tag.encode())
+    h.update(f"F{fn.__module__}.{fn.__qualname__};".encode())
     if id(fn) in seen:  # recursion: the name suffices
         return True
     seen.add(id(fn))
-    names: list[str] = []
-    _feed_code(h, fn.__code__, names)
+    _feed_code(h, fn.__code__)
     for cell in fn.__closure__ or ():
         if not _feed(h, cell.cell_contents, seen):
             return False
     g = fn.__globals__
-    for name in sorted(set(names)):
-        if name in g:
-            h.update(f"G{name}=".encode())
-            if not _feed(h, g[name], seen):
-                return False
+    attrs = set(_all_names(fn.__code__))
+    for name in sorted(_global_names(fn.__code__)):
+        if name not in g:
+            continue  # a builtin
+        v = g[name]
+        h.update(f"G{name}=".encode())
+        if not _feed(h, v, seen):
+            return False
+        if isinstance(v, types.ModuleType):  # mod.kernel(...): the kernels it names
+            for a in sorted(attrs):
+                w = getattr(v, a, None)
+                if isinstance(w, Dispatcher) and not _feed(h, w, seen):
+                    return False
     return True
 
 
-def _feed_code(h, code, names: list) -> None:
+def _feed_code(h, code) -> None:
     h.update(code.co_code)
     h.update(repr((code.co_argcount, code.co_kwonlyargcount, code.co_flags, code.co_names,
                    code.co_varnames, code.co_freevars)).encode())
-    names.extend(code.co_names)
     for c in code.co_consts:
         if isinstance(c, types.CodeType):
-            _feed_code(h, c, names)
+            _feed_code(h, c)
         elif isinstance(c, frozenset):
             h.update(("fs:" + ",".join(sorted(repr(v) for v in c))).encode())
         else:
             h.update(f"{type(c).__name__}:{c!r};".encode())
+
+
+def _global_names(code) -> set[str]:
+    """Names the code (and nested code) loads as globals."""
+    out = {i.argval for i in dis.get_instructions(code)
+           if i.opname in ("LOAD_GLOBAL", "LOAD_NAME")}
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            out |= _global_names(c)
+    return {n for n in out if isinstance(n, str)}
+
+
+def _all_names(code) -> list[str]:
+    out = list(code.co_names)
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            out.extend(_all_names(c))
+    return out
+
+
+def cached_closure(stem: str, **options):
+    """Decorator: ``numba.njit(**options)`` of a function defined inside a factory, cached
+    on disk.
+
+    numba cannot cache a closure over kernels (its cache key pickles them with a
+    per-process id). The function's source (decorators removed) is written as a module
+    whose globals are the closure's values and the globals its code loads, through
+    ``load_generated``; kernels it calls are compiled into it, so a later process loads
+    the machine code without compiling them. Without a source file (exec'd code), or
+    with a value that cannot be fingerprinted, it compiles in memory as numba would."""
+
+    def deco(fn):
+        refs = dict(zip(fn.__code__.co_freevars,
+                        (c.cell_contents for c in fn.__closure__ or ()), strict=True))
+        g = fn.__globals__
+        for name in _global_names(fn.__code__):
+            if name in g and name not in refs:
+                refs[name] = g[name]
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
+        except (OSError, TypeError, SyntaxError):
+            return numba.njit(cache=False, **options)(fn)
+        node = tree.body[0]
+        if not isinstance(node, ast.FunctionDef) or node.name != fn.__name__:
+            return numba.njit(cache=False, **options)(fn)
+        node.decorator_list = []
+        refs["_isocal_options"] = options
+        src = ("from sim._jit import cached_njit as _isocal_cached_njit\n\n\n"
+               + ast.unparse(node) + "\n\n\n"
+               + f"{fn.__name__} = _isocal_cached_njit(**_isocal_options)({fn.__name__})\n")
+        return getattr(load_generated(stem, src, refs), fn.__name__)
+
+    return deco
 
 
 # ---------------------------------------------------------------------------------------

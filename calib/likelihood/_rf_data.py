@@ -24,7 +24,7 @@ from calib.discrepancy.restoring_force import (
     component_signals,
     restoring_force_from_run,
 )
-from sim._jit import cached_njit
+from sim._jit import cached_closure, cached_njit
 from sim.errors import DatasetFormatError, ParameterError
 
 from ._rf_motion import motion_estimate, passed_noise_fraction
@@ -102,7 +102,7 @@ _STATELESS: dict = {}
 def _make_stateless(kern, tan):
     """Compiled stateless force along per-set motions; ``mean_kt``: also the mean of the
     tangent dG/d(dx) at the actual (dx, dv) into KT[j] (the quasi-static Jacobian)."""
-    @numba.njit(parallel=True, error_model="numpy", cache=False)
+    @cached_closure("rf_stateless", parallel=True, error_model="numpy")
     def run(thetas, x, v, check, max_dx, G, ok, mean_kt, KT):
         for j in numba.prange(x.shape[0]):
             z = np.zeros(1)

@@ -21,6 +21,7 @@ import warnings
 import numba
 import numpy as np
 
+from .._jit import load_generated
 from ..errors import ParameterError
 from .base import Element, Param, Prior
 
@@ -160,9 +161,10 @@ class CustomElement(Element):
                 f"    kx = (_uf(dx + hx, dv{sep}{a}) - _uf(dx - hx, dv{sep}{a})) / (2 * hx)\n"
                 f"    kv = (_uf(dx, dv + hv{sep}{a}) - _uf(dx, dv - hv{sep}{a})) / (2 * hv)\n"
                 "    return kx, kv\n")
-        exec(compile("\n".join(src), f"<isocal custom {self.name}>", "exec"), ns)  # noqa: S102
-        k = numba.njit(error_model="numpy")(ns["_k"])
-        t = numba.njit(error_model="numpy")(ns["_t"])
+        deco = '@cached_njit(error_model="numpy")\n'
+        mod = load_generated("custom", "from sim._jit import cached_njit\n\n\n"
+                             + "\n\n".join(deco + x for x in src), ns)
+        k, t = mod._k, mod._t
         th = np.ascontiguousarray(self.default_theta())
         z = np.zeros(0)
         k(th, 1e-4, 1e-2, z, z)  # trigger compilation now: failures surface here

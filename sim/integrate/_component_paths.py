@@ -15,9 +15,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from .._jit import cached_njit
+from .._jit import cached_njit, load_generated
 
 __all__: list[str] = []
 
@@ -117,13 +116,14 @@ def _split(iso, use_paths) -> _Split:
 def _generate_paths(parts):
     """Source-generate the sum of the path kernels ``parts`` (fn, p0, p1, z0, z1) on the
     full theta, z, Z (numba cannot loop over a heterogeneous tuple of functions)."""
-    ns, lines = {}, ["def _paths(theta, px, pdir, pk, z, F, KT, Z, store):"]
+    refs = {}
+    lines = ["from sim._jit import cached_njit", "", "", '@cached_njit(error_model="numpy")',
+             "def _paths(theta, px, pdir, pk, z, F, KT, Z, store):"]
     for i, (fn, p0, p1, z0, z1) in enumerate(parts):
-        ns[f"_p{i}"] = fn
+        refs[f"_p{i}"] = fn
         lines.append(f"    _p{i}(theta[{p0}:{p1}], px, pdir, pk, z[{z0}:{z1}], F, KT, "
                      f"Z[:, {z0}:{z1}], store)")
-    exec(compile("\n".join(lines) + "\n", "<isocal component paths>", "exec"), ns)  # noqa: S102
-    return njit(cache=False, error_model="numpy")(ns["_paths"])
+    return load_generated("component_paths", "\n".join(lines) + "\n", refs)._paths
 
 
 @cached_njit(error_model="numpy")

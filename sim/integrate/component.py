@@ -45,11 +45,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
-from .._jit import cached_njit
+from .._jit import cached_closure, cached_njit
 from ..errors import ParameterError
 from ._component_paths import _no_paths, _path_nodes, _segments, _Split, _split
 from .api import _force, _isolator, _positive, _thetas, _vector
@@ -243,7 +243,7 @@ def _make_batch(core, nz, paths, nz_full):
     has_path = paths is not None
     pf = paths if has_path else _no_paths
 
-    @njit(cache=False, parallel=True, error_model="numpy")
+    @cached_closure("component_batch", parallel=True, error_model="numpy")
     def batch(th_rest, th_full, x, v, coef, dt, m, z0r, z0f, max_dx, px, pdir, pk, G,
               status, n_valid):
         N = x.shape[0]
@@ -285,7 +285,7 @@ def _make_core(kern, tan, nz, events, store=True, offsets=False):
     has_ev = events is not None
     ev = events if has_ev else _no_event
 
-    @njit(cache=False, error_model="numpy")
+    @cached_closure("component_core", error_model="numpy")
     def run(theta, x, v, coef, dt, m, z0, max_dx, G, Z, Fp, KTp):
         N = x.shape[0]
         z = np.zeros(nzb)

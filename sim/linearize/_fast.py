@@ -16,10 +16,9 @@ import cmath
 import functools
 import math
 
-import numba
 import numpy as np
 
-from .._jit import cached_njit
+from .._jit import cached_closure, cached_njit
 
 __all__ = ["sdof_fixed_point"]
 
@@ -59,7 +58,7 @@ def _variances(m, k, c, G0, wlo, whi):
 def sdof_fixed_point(force, tangent):
     """The compiled loop for remainder kernels (force, tangent); cached per pair."""
 
-    @numba.njit(cache=False, nogil=True)
+    @cached_closure("linearize_sdof", nogil=True)
     def run(T, m, kS, cS, k_lin, c_lin, G0, wlo, whi, u, w, dep_x, dep_v, tol, max_iter,
             msig, k_out, c_out, sx_out, sv_out, err_out, it_out, st_out):
         N = T.shape[0]
