@@ -27,12 +27,15 @@ import os
 import sys
 import tempfile
 import textwrap
+import threading
 import types
 from pathlib import Path
 
 import numba
 import numpy as np
 from numba.core.dispatcher import Dispatcher
+
+_LOCK = threading.RLock()  # one import per generated module, also from threads
 
 __all__ = ["cached_njit", "cached_closure", "caching_enabled", "kernel_cache_dir",
            "fingerprint", "load_generated"]
@@ -236,27 +239,39 @@ def load_generated(stem: str, source: str, refs: dict) -> types.ModuleType:
             + f"# numba {numba.__version__}, python {sys.version.split()[0]}\n" + source)
     digest = hashlib.sha256(text.encode()).hexdigest()[:32]
     modname = f"_isocal_{stem}_{digest}"
-    if modname in sys.modules:
-        return sys.modules[modname]
-    path = d / f"{modname}.py"
+    with _LOCK:
+        if modname in sys.modules:
+            return sys.modules[modname]
+        path = d / f"{modname}.py"
+        if not path.exists() and not _write_atomic(d, path, text):
+            return _in_memory(stem, source, refs)
+        spec = importlib.util.spec_from_file_location(modname, path)
+        mod = importlib.util.module_from_spec(spec)
+        mod.__dict__.update(refs)
+        sys.modules[modname] = mod
+        try:
+            spec.loader.exec_module(mod)
+        except BaseException:
+            sys.modules.pop(modname, None)
+            raise
+        return mod
+
+
+def _write_atomic(d: Path, path: Path, text: str) -> bool:
+    """Write ``text`` to ``path`` through a temp file + os.replace (readers never see a
+    partial file; concurrent writers of the same name write the same text)."""
+    tmp = None
     try:
-        if not path.exists():
-            fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
+        fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide it from other users
+        os.replace(tmp, path)
+        return True
     except OSError:
-        return _in_memory(stem, source, refs)
-    spec = importlib.util.spec_from_file_location(modname, path)
-    mod = importlib.util.module_from_spec(spec)
-    mod.__dict__.update(refs)
-    sys.modules[modname] = mod
-    try:
-        spec.loader.exec_module(mod)
-    except BaseException:
-        sys.modules.pop(modname, None)
-        raise
-    return mod
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+        return False
 
 
 def _in_memory(stem: str, source: str, refs: dict) -> types.ModuleType:

@@ -182,3 +182,17 @@ def test_static_cached_kernels_call_only_their_own_module():
                 if isinstance(w, Dispatcher) and w.py_func.__module__ != name:
                     bad.append(f"{name}.{k} -> {w.py_func.__module__}.{g}")
     assert not bad, bad
+
+
+def test_disabled_by_environment(monkeypatch):
+    from sim._jit import cached_njit, kernel_cache_dir
+
+    monkeypatch.setenv("ISOCAL_KERNEL_CACHE", "0")
+    assert kernel_cache_dir() is None
+
+    @cached_njit
+    def f(x):
+        return 2.0 * x
+
+    assert f(1.5) == 3.0
+    assert f._cache.__class__.__name__ == "NullCache"
