@@ -1,7 +1,7 @@
 """Speed of the compiled integrator (sim.integrate) against scipy, measured in one run.
 
 Prints:
-  * numba compile time (first call), excluded from every timing below;
+  * numba first-call time (compile, or load from the kernel cache), excluded below;
   * per-record time of the compiled integrator on the paper-size case: 192 s at 2048 Hz
     (393,216 samples), reduced N_be = 4 m.d.o.f. FE model (4 DOFs), Eq. 8 isolator;
   * scipy on a short record scaled to 192 s: RK45 (rtol 1e-6, the paper's RKF45 class) and
@@ -58,7 +58,8 @@ def main(quick: bool = False) -> None:
 
     t0 = time.perf_counter()
     simulate(st, iso, THETA, f[:256], FS)
-    print(f"numba compile (first call, excluded below): {time.perf_counter() - t0:.2f} s")
+    print(f"numba first call (compile, or load from the on-disk cache; excluded below; "
+          f"cold vs warm: benchmarks/bench_startup.py): {time.perf_counter() - t0:.2f} s")
 
     rep = 3 if quick else 7
     t_full, t_full_med = _best(lambda: simulate(st, iso, THETA, f, FS), rep)

@@ -199,8 +199,11 @@ def cached_closure(stem: str, **options):
     with a value that cannot be fingerprinted, it compiles in memory as numba would."""
 
     def deco(fn):
-        refs = dict(zip(fn.__code__.co_freevars,
-                        (c.cell_contents for c in fn.__closure__ or ()), strict=True))
+        try:
+            refs = dict(zip(fn.__code__.co_freevars,
+                            (c.cell_contents for c in fn.__closure__ or ()), strict=True))
+        except ValueError:  # a cell still empty (bound after the definition)
+            return numba.njit(cache=False, **options)(fn)
         g = fn.__globals__
         for name in _global_names(fn.__code__):
             if name in g and name not in refs:
