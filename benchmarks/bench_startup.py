@@ -1,7 +1,7 @@
 """Start-up cost of a new process: cold numba cache against warm, measured in one run.
 
 Each case runs in fresh interpreters sharing one temporary NUMBA_CACHE_DIR (numba's cache
-of the package's kernels and isocal's generated kernel modules, ``sim._jit``): first cold
+of the package's kernels and isocal's generated kernel modules, ``sim.jit``): first cold
 (empty: everything is compiled and written), then warm (``--repeat`` times: loaded).
 Cases:
 

@@ -69,8 +69,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim._jit import cached_njit
 from sim.errors import ParameterError
+from sim.jit import cached_njit
 
 from .restoring_force import RestoringForce
 from .restoring_force import as_runs as _runs

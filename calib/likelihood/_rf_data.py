@@ -24,8 +24,8 @@ from calib.discrepancy.restoring_force import (
     component_signals,
     restoring_force_from_run,
 )
-from sim._jit import cached_closure, cached_njit
 from sim.errors import DatasetFormatError, ParameterError
+from sim.jit import cached_closure, cached_njit
 
 from ._rf_motion import motion_estimate, passed_noise_fraction
 

@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 
-from sim._jit import cached_njit
 from sim.effects import Isolator, LinearSpring, PowerLawStiffness, ViscousDamper
 from sim.errors import ParameterError
+from sim.jit import cached_njit
 from sim.linearize.core import LinStatus, equivalent_linearization
 from sim.linearize.spectral import modes
 from sim.rigs import MdofRig, SdofRig

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import cached_njit
 from ..errors import ParameterError
+from ..jit import cached_njit
 from ..rigs import MdofRig
 from ._dynstiff import segment_j0, segment_terms
 

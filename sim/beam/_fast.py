@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .._jit import cached_njit
+from ..jit import cached_njit
 from ._dynstiff import _COEF, SERIES_X
 
 __all__ = ["count_and_det"]

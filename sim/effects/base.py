@@ -70,8 +70,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import cached_njit
 from ..errors import ParameterError
+from ..jit import cached_njit
 
 __all__ = [
     "Prior",

@@ -14,7 +14,7 @@ element's (see ``sim.effects.base``). numba cannot loop over a heterogeneous lis
 functions, so the source of the composite is generated (one call per element on slices
 of theta, z and zdot) and njit-compiled; the result is cached on the tuple of
 (element kernel, n_params, n_states), so equal compositions share one compiled function,
-and on disk across processes (``sim._jit.load_generated``: the generated module is named
+and on disk across processes (``sim.jit.load_generated``: the generated module is named
 by the hash of its text and of the element kernels' fingerprints).
 
 Elements with discrete events (Berg friction) contribute to ``event_kernel()``
@@ -31,8 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import load_generated
 from ..errors import ParameterError
+from ..jit import load_generated
 from .base import THETA_OK, Element, Param, RigEffect, no_events
 
 __all__ = ["Isolator"]
@@ -327,11 +327,11 @@ def _unique(name: str, used: set[str]) -> str:
 def _generate(parts, kind: str):
     """Source-generate and njit the composite of ``parts`` (fn, p0, p1, z0, z1).
 
-    The module is written to the kernel cache (``sim._jit.load_generated``: its name is
+    The module is written to the kernel cache (``sim.jit.load_generated``: its name is
     the hash of the text and of the element kernels' fingerprints), so numba's on-disk
     cache serves it to later processes."""
     refs = {}
-    lines = ["from sim._jit import cached_njit", "", "",
+    lines = ["from sim.jit import cached_njit", "", "",
              '@cached_njit(error_model="numpy")']
     if kind == "event":
         lines.append("def _composite_event(theta, dx, dv, z):")

@@ -21,8 +21,8 @@ import warnings
 import numba
 import numpy as np
 
-from .._jit import load_generated
 from ..errors import ParameterError
+from ..jit import load_generated
 from .base import Element, Param, Prior
 
 __all__ = ["CustomElement", "CompiledFallbackWarning"]
@@ -162,7 +162,7 @@ class CustomElement(Element):
                 f"    kv = (_uf(dx, dv + hv{sep}{a}) - _uf(dx, dv - hv{sep}{a})) / (2 * hv)\n"
                 "    return kx, kv\n")
         deco = '@cached_njit(error_model="numpy")\n'
-        mod = load_generated("custom", "from sim._jit import cached_njit\n\n\n"
+        mod = load_generated("custom", "from sim.jit import cached_njit\n\n\n"
                              + "\n\n".join(deco + x for x in src), ns)
         k, t = mod._k, mod._t
         th = np.ascontiguousarray(self.default_theta())

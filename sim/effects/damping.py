@@ -23,7 +23,7 @@ import math
 import numpy as np
 from scipy.special import gammaln
 
-from .._jit import cached_njit
+from ..jit import cached_njit
 from .base import Element, Param, Prior
 
 __all__ = ["QuadraticDamping", "CubicDamping", "PowerDamping", "equivalent_viscous"]

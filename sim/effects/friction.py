@@ -45,8 +45,8 @@ import math
 import numba
 import numpy as np
 
-from .._jit import cached_njit
 from .._validate import as_param
+from ..jit import cached_njit
 from .base import Element, Param, Prior
 
 __all__ = ["CoulombFriction", "BergFriction", "berg_branch"]

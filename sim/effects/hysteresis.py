@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from .._jit import cached_njit
+from ..jit import cached_njit
 from .base import Element, Param, Prior
 
 __all__ = ["BoucWen"]

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._jit import cached_njit
+from ..jit import cached_njit
 from .base import Element, Param, Prior, _freq_omega
 
 __all__ = ["LinearSpring", "ViscousDamper"]

@@ -32,9 +32,9 @@ import math
 import numba
 import numpy as np
 
-from .._jit import cached_njit
 from .._validate import as_param
 from ..errors import ParameterError
+from ..jit import cached_njit
 from .base import Element, Param, Prior
 
 __all__ = [

@@ -38,9 +38,9 @@ import math
 import numba
 import numpy as np
 
-from .._jit import cached_njit
 from .._validate import as_param
 from ..errors import ParameterError
+from ..jit import cached_njit
 from .base import Element, Param, Prior, _freq_omega
 
 __all__ = ["Maxwell", "PronySeries", "FractionalKelvinVoigt"]

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import cached_njit, load_generated
+from ..jit import cached_njit, load_generated
 
 __all__: list[str] = []
 
@@ -117,7 +117,7 @@ def _generate_paths(parts):
     """Source-generate the sum of the path kernels ``parts`` (fn, p0, p1, z0, z1) on the
     full theta, z, Z (numba cannot loop over a heterogeneous tuple of functions)."""
     refs = {}
-    lines = ["from sim._jit import cached_njit", "", "", '@cached_njit(error_model="numpy")',
+    lines = ["from sim.jit import cached_njit", "", "", '@cached_njit(error_model="numpy")',
              "def _paths(theta, px, pdir, pk, z, F, KT, Z, store):"]
     for i, (fn, p0, p1, z0, z1) in enumerate(parts):
         refs[f"_p{i}"] = fn

@@ -65,7 +65,7 @@ threads); every set writes only its own slice and the arithmetic is the same as 
 call, so results are deterministic and identical to a loop of single calls. (A serial
 driver on Python threads compiles ~3x faster than a ``parallel=True`` prange driver.)
 The driver of each composition is cached on disk across processes
-(``sim._jit.cached_closure``).
+(``sim.jit.cached_closure``).
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .._jit import cached_closure
+from ..jit import cached_closure
 from .status import Status
 
 __all__ = ["get_core", "Z_STIFFNESS_LIMIT", "Z_CHECK_EVERY", "NEWTON_MIN_DENOMINATOR",

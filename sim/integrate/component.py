@@ -49,8 +49,8 @@ from numba import prange
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
-from .._jit import cached_closure, cached_njit
 from ..errors import ParameterError
+from ..jit import cached_closure, cached_njit
 from ._component_paths import _no_paths, _path_nodes, _segments, _Split, _split
 from .api import _force, _isolator, _positive, _thetas, _vector
 from .status import STATUS_MESSAGES, Status

@@ -19,9 +19,9 @@ import warnings
 
 import numpy as np
 
-from .._jit import cached_njit
 from ..effects import Isolator, LinearSpring, ViscousDamper
 from ..errors import ParameterError
+from ..jit import cached_njit
 from .discrete import discretise
 
 __all__ = ["Parts", "split_linear", "linear_parts", "discretise_sets"]

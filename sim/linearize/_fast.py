@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .._jit import cached_closure, cached_njit
+from ..jit import cached_closure, cached_njit
 
 __all__ = ["sdof_fixed_point"]
 

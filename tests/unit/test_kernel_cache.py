@@ -1,4 +1,4 @@
-"""On-disk numba kernel cache (sim._jit): same machine code from the cache as compiled,
+"""On-disk numba kernel cache (sim.jit): same machine code from the cache as compiled,
 never a stale entry, and kernels that still work where nothing can be cached.
 
 The cross-process tests run fresh interpreters with their own empty NUMBA_CACHE_DIR.
@@ -18,7 +18,7 @@ import numba
 import pytest
 from numba.core.dispatcher import Dispatcher
 
-from sim._jit import fingerprint, load_generated
+from sim.jit import fingerprint, load_generated
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -84,7 +84,7 @@ def test_nothing_writable_still_works_without_caching(tmp_path):
            "NUMBA_CACHE_LOCATOR_CLASSES": "UserProvidedCacheLocator"}  # no other place
     code = """
     import json, numpy as np
-    from sim._jit import kernel_cache_dir
+    from sim.jit import kernel_cache_dir
     from sim.effects import LinearSpring, Maxwell, PolynomialStiffness
     from sim.effects.linear import _spring_kernel
     iso = LinearSpring() + PolynomialStiffness(orders=(3,)) + Maxwell()
@@ -107,8 +107,8 @@ def test_changed_callee_source_is_never_served_stale(tmp_path):
     code = """
     import json
     import userkern
-    from sim._jit import load_generated
-    src = ("from sim._jit import cached_njit\\n\\n\\n@cached_njit\\n"
+    from sim.jit import load_generated
+    src = ("from sim.jit import cached_njit\\n\\n\\n@cached_njit\\n"
            "def call(x):\\n    return _f0(x)\\n")
     mod = load_generated("test_callee", src, {"_f0": userkern.g})
     print(json.dumps({"y": mod.call(1.0), "hits": sum(mod.call.stats.cache_hits.values())}))
@@ -146,7 +146,7 @@ def test_fingerprint_sees_closure_values_callees_and_globals():
 
 def test_unfingerprintable_refs_compile_in_memory(tmp_path, monkeypatch):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
-    src = "from sim._jit import cached_njit\n\n\n@cached_njit\ndef f(x):\n    return x + 1.0\n"
+    src = "from sim.jit import cached_njit\n\n\n@cached_njit\ndef f(x):\n    return x + 1.0\n"
     m1 = load_generated("t_mem", src, {"_unused": object()})
     assert m1.f(1.0) == 2.0
     assert not list((tmp_path / "isocal-kernels").glob("_isocal_t_mem_*.py"))
@@ -168,7 +168,7 @@ def test_static_cached_kernels_call_only_their_own_module():
             "sim.effects.hysteresis", "sim.effects.linear", "sim.effects.stiffness",
             "sim.effects.viscoelastic", "sim.integrate._component_paths",
             "sim.integrate.component", "sim.integrate.linear_part", "sim.linearize._fast"]
-    from sim._jit import _global_names
+    from sim.jit import _global_names
 
     bad = []
     for name in mods:
@@ -185,7 +185,7 @@ def test_static_cached_kernels_call_only_their_own_module():
 
 
 def test_disabled_by_environment(monkeypatch):
-    from sim._jit import cached_njit, kernel_cache_dir
+    from sim.jit import cached_njit, kernel_cache_dir
 
     monkeypatch.setenv("ISOCAL_KERNEL_CACHE", "0")
     assert kernel_cache_dir() is None

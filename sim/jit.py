@@ -217,7 +217,7 @@ def cached_closure(stem: str, **options):
             return numba.njit(cache=False, **options)(fn)
         node.decorator_list = []
         refs["_isocal_options"] = options
-        src = ("from sim._jit import cached_njit as _isocal_cached_njit\n\n\n"
+        src = ("from sim.jit import cached_njit as _isocal_cached_njit\n\n\n"
                + ast.unparse(node) + "\n\n\n"
                + f"{fn.__name__} = _isocal_cached_njit(**_isocal_options)({fn.__name__})\n")
         return getattr(load_generated(stem, src, refs), fn.__name__)
