@@ -15,6 +15,7 @@ from scipy import fft as sfft
 from scipy.signal.windows import tukey
 
 from sim.errors import DatasetFormatError, ParameterError
+from sim.jit import cached_closure, cached_njit
 from sim.measure.motion import motion_estimate, passed_noise_fraction
 from sim.measure.restoring_force import (
     RestoringForce,
@@ -65,7 +66,7 @@ class RFRun:
     x_gain: np.ndarray | None = None
 
 
-@numba.njit(parallel=True, error_model="numpy", cache=False)
+@cached_njit(parallel=True, error_model="numpy")
 def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2, component,
                gx, block_of, out):
     """Fused block log-likelihood: per set and bin R = G - (k XW + c VW + Gx),
@@ -100,7 +101,7 @@ _STATELESS: dict = {}
 def _make_stateless(kern, tan):
     """Compiled stateless force along per-set motions; ``mean_kt``: also the mean of the
     tangent dG/d(dx) at the actual (dx, dv) into KT[j] (the quasi-static Jacobian)."""
-    @numba.njit(parallel=True, error_model="numpy", cache=False)
+    @cached_closure("rf_stateless", parallel=True, error_model="numpy")
     def run(thetas, x, v, check, max_dx, G, ok, mean_kt, KT):
         for j in numba.prange(x.shape[0]):
             z = np.zeros(1)

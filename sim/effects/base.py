@@ -68,10 +68,10 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from ..errors import ParameterError
+from ..jit import cached_njit
 
 __all__ = [
     "Prior",
@@ -101,7 +101,7 @@ THETA_STATUS_NAMES = {
 
 
 
-@numba.njit(error_model="numpy")
+@cached_njit(error_model="numpy")
 def no_events(theta, dx, dv, z):
     """The event kernel of elements without discrete events: never changes z."""
     return False

@@ -15,12 +15,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from ..jit import cached_njit, load_generated
 
 __all__: list[str] = []
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _segments(a, b, c, dt, bnd):
     """Split [0, dt] at the zeros of the velocity a s^2 + b s + c inside it (the
     reversals of the cubic Hermite dx: hysteresis and friction laws have a kink in dv
@@ -115,26 +116,27 @@ def _split(iso, use_paths) -> _Split:
 def _generate_paths(parts):
     """Source-generate the sum of the path kernels ``parts`` (fn, p0, p1, z0, z1) on the
     full theta, z, Z (numba cannot loop over a heterogeneous tuple of functions)."""
-    ns, lines = {}, ["def _paths(theta, px, pdir, pk, z, F, KT, Z, store):"]
+    refs = {}
+    lines = ["from sim.jit import cached_njit", "", "", '@cached_njit(error_model="numpy")',
+             "def _paths(theta, px, pdir, pk, z, F, KT, Z, store):"]
     for i, (fn, p0, p1, z0, z1) in enumerate(parts):
-        ns[f"_p{i}"] = fn
+        refs[f"_p{i}"] = fn
         lines.append(f"    _p{i}(theta[{p0}:{p1}], px, pdir, pk, z[{z0}:{z1}], F, KT, "
                      f"Z[:, {z0}:{z1}], store)")
-    exec(compile("\n".join(lines) + "\n", "<isocal component paths>", "exec"), ns)  # noqa: S102
-    return njit(cache=False, error_model="numpy")(ns["_paths"])
+    return load_generated("component_paths", "\n".join(lines) + "\n", refs)._paths
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _zero_kern(theta, dx, dv, z, zdot):
     return 0.0
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _zero_tan(theta, dx, dv, z):
     return 0.0, 0.0
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _path_nodes(x, coef, dt):
     """The motion as monotone pieces for path kernels (``sim.effects.base``): nodes at
     the samples and at the velocity reversals of the cubic Hermite interpolant inside
@@ -168,7 +170,7 @@ def _path_nodes(x, coef, dt):
     return px[:n], pdir[:n], pk[:n]
 
 
-@njit(cache=False, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _no_paths(theta, px, pdir, pk, z, F, KT, Z, store):
     return None
 

@@ -64,6 +64,8 @@ Batches loop over parameter sets in compiled code (``nogil``: the API runs chunk
 threads); every set writes only its own slice and the arithmetic is the same as a single
 call, so results are deterministic and identical to a loop of single calls. (A serial
 driver on Python threads compiles ~3x faster than a ``parallel=True`` prange driver.)
+The driver of each composition is cached on disk across processes
+(``sim.jit.cached_closure``).
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..jit import cached_closure
 from .status import Status
 
 __all__ = ["get_core", "Z_STIFFNESS_LIMIT", "Z_CHECK_EVERY", "NEWTON_MIN_DENOMINATOR",
@@ -475,7 +478,7 @@ def _make_core(kern, tan, n_states, n_dof, events, n_lin):  # noqa: C901 - one l
             n_valid = k + 1
         return status, n_valid, steps
 
-    @njit(nogil=True, cache=False, fastmath=_FASTMATH, error_model="numpy")
+    @cached_closure("integrator_core", nogil=True, fastmath=_FASTMATH, error_model="numpy")
     def run_batch(thetas, Phi, gf0, gf1, grn, grc, grp, grn1, grc1, gf2, gf3, gf4, gf5,
                   g4n, g4c, g4p, g4pp, Ds, gs, bf, br, avec, kl, force, m, h, s0, z0, max_x,
                   max_dx, order, fdeg,

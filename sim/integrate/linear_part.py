@@ -18,10 +18,10 @@ import dataclasses
 import warnings
 
 import numpy as np
-from numba import njit
 
 from ..effects import Isolator, LinearSpring, ViscousDamper
 from ..errors import ParameterError
+from ..jit import cached_njit
 from .discrete import discretise
 
 __all__ = ["Parts", "split_linear", "linear_parts", "discretise_sets"]
@@ -46,12 +46,12 @@ class Parts:
 _PARTS: dict = {}
 
 
-@njit
+@cached_njit
 def _zero_kernel(theta, dx, dv, z, zdot):
     return 0.0
 
 
-@njit
+@cached_njit
 def _zero_tangent(theta, dx, dv, z):
     return 0.0, 0.0
 
