@@ -8,6 +8,7 @@ accelerance -w^2 / (k - m w^2 + i w c) -- not by the code under test.
 import numpy as np
 import pytest
 
+from sim.limits import use_limits
 from sim.virtual_rig import simulate_plan
 
 M1, K, C = 1.33, 81e3, 44.6
@@ -60,7 +61,8 @@ def test_noisy_sensor_error_is_far_below_the_noise_over_the_whole_record(tmp_pat
         e = run.data["a1"] - _exact(run.data["f1"])  # = the sensor noise + the model error
         assert np.std(e) == pytest.approx(noise, rel=4 / np.sqrt(e.size))
     # the discretisation part alone: the noise is the same draw (same seeds) at any rate
-    fine, _ = simulate_plan(dict(_plan(512, noise), name="conv"), tmp_path / "fine")
+    with use_limits(max_oversample=512):  # the reference rate is above the default limit
+        fine, _ = simulate_plan(dict(_plan(512, noise), name="conv"), tmp_path / "fine")
     d = np.concatenate([a.data["a1"] - b.data["a1"] for a, b in zip(ds.runs, fine.runs,
                                                                     strict=True)])
     assert np.linalg.norm(d) / noise < 0.05  # AUTO_TOL 0.02 per run, 2 runs
