@@ -6,6 +6,8 @@ studies that run many independent calibrations.
 
 * :class:`SerialExecutor` -- in-process ``map`` (the reference).
 * :class:`PoolExecutor` -- a ``multiprocessing`` pool (owned or borrowed).
+* :class:`LazyPoolExecutor` -- an owned ``spawn`` pool started at its first parallel map,
+  workers ignoring SIGINT (the command line's ``--workers``).
 * :class:`FuturesExecutor` -- any ``concurrent.futures.Executor`` (threads or processes).
 * :class:`DaskExecutor` -- a Dask ``distributed.Client``: ``client.map`` + ``gather``.
 
@@ -33,6 +35,8 @@ __all__ = [
     "Executor",
     "SerialExecutor",
     "PoolExecutor",
+    "LazyPoolExecutor",
+    "worker_count",
     "FuturesExecutor",
     "DaskExecutor",
     "as_executor",
@@ -122,6 +126,63 @@ class PoolExecutor(Executor):
         if self._owned:
             self.pool.close()
             self.pool.join()
+
+
+def _ignore_sigint() -> None:
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def worker_count(n, name: str = "workers") -> int:
+    """``n`` worker processes (None: ``os.cpu_count()``), checked: an integer >= 1."""
+    if n is None:
+        return int(os.cpu_count() or 1)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParameterError(name, "an integer >= 1 (worker processes)", n)
+    return n
+
+
+class LazyPoolExecutor(Executor):
+    """A ``spawn`` process pool of ``processes`` workers started at its first use (a run
+    that never maps two items in parallel pays no process start-up), whose workers
+    ignore SIGINT: Ctrl-C reaches the parent only, which reports once and calls
+    :meth:`terminate`. Owned: closed by :meth:`close`."""
+
+    def __init__(self, processes: int | None = None):
+        self.n_workers = worker_count(processes, "processes")
+        self.pool = None
+
+    def _pool(self):
+        if self.pool is None:
+            self.pool = multiprocessing.get_context("spawn").Pool(
+                self.n_workers, initializer=_ignore_sigint)
+        return self.pool
+
+    def map(self, fn, items) -> list:
+        items = list(items)
+        if self.n_workers == 1 or len(items) < 2:
+            return [fn(x) for x in items]
+        return list(self._pool().map(fn, items, chunksize=1))
+
+    def imap_unordered(self, fn, items):
+        items = list(items)
+        if self.n_workers == 1 or len(items) < 2:
+            yield from ((i, fn(x)) for i, x in enumerate(items))
+            return
+        yield from self._pool().imap_unordered(_Indexed(fn), enumerate(items), chunksize=1)
+
+    def terminate(self) -> None:
+        """Stop the workers at once (after an interrupt)."""
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+            self.pool = None
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
+            self.pool.join()
+            self.pool = None
 
 
 class FuturesExecutor(Executor):

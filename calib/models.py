@@ -222,8 +222,9 @@ def load_model_spec(path) -> ModelSpec:
     try:
         doc = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ParameterError("--model", "a built-in model name or an existing TOML file",
-                             str(path)) from None
+        from ._names import unknown_name
+        raise unknown_name("--model", str(path), BUILTIN_MODELS,
+                           "an existing TOML model-spec file or a built-in model:") from None
     except tomllib.TOMLDecodeError as e:
         raise ParameterError(f"{path}", f"valid TOML ({e})") from None
     return parse_model_spec(doc, source=str(path))

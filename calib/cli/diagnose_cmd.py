@@ -3,7 +3,13 @@
 Fits the baseline model, tries every candidate effect of the library (each added to the
 model and re-calibrated, warm-started), ranks them by PSIS-LOO ELPD and held-out error,
 adopts the best while it is significant, and writes ``DIR/diagnosis.json`` (stable
-interface, :mod:`calib.discrepancy.report`) and the self-contained ``DIR/report.html``.
+interface, :mod:`calib.discrepancy.report`) and the self-contained ``DIR/report.html``
+-- after every fit, marked ``"complete": false`` until the end, the fits themselves in
+``DIR/diagnose-state/`` (:mod:`calib.discrepancy.checkpoint`), so ``--resume`` continues
+an interrupted run without refitting. Every option and name is checked before the first
+fit. Ctrl-C: one line, the partial results kept, exit status 130. One progress line per
+fitted candidate (elapsed, ETA of the stage) on stderr; ``--quiet``: errors only.
+``--workers N`` processes fit the candidates of a stage in parallel (default: the cores).
 """
 
 from __future__ import annotations
@@ -39,26 +45,63 @@ def register(sub) -> None:
                         "records cut to --screen-s, then full fits of the promising ones)")
     p.add_argument("--screen-s", type=float, default=8.0, metavar="S",
                    help="screen record length in s (default 8)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--no-sindy", action="store_true",
+                   help="skip the SINDy term search on the baseline (advisory)")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="NAME=VALUE", help="fix a rig parameter (SI), e.g. m1=1.33 "
+                   "(kg; the restoring-force likelihood uses m1 only); repeatable")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes fitting candidates in parallel (default: the cores, "
+                   "os.cpu_count(); 1: in this process)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the interrupted diagnosis in --out (its fits are reused, "
+                   "not refitted; the same options are required)")
+    p.add_argument("--quiet", action="store_true", help="print errors only")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    import os
     import sys
 
+    from calib.cli.modes_cmd import parse_overrides, valid_rig_names
     from calib.discrepancy import ranking
+    from calib.discrepancy.checkpoint import Checkpoint
     from calib.discrepancy.loop import diagnose
-    from calib.discrepancy.report import verdict, write_report
+    from calib.discrepancy.report import verdict
+    from calib.executors import LazyPoolExecutor, worker_count
+    from calib.paper import resolve_dataset
+    from calib.problem import load_dataset
 
-    d = diagnose(args.dataset, args.model, candidates=args.candidates,
-                 likelihood=args.likelihood,
-                 k_se=ranking.K_SE if args.k_se is None else args.k_se,
-                 max_iterations=args.max_iterations, seed=args.seed,
-                 screen=not args.no_screen, screen_duration_s=args.screen_s,
-                 progress=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
-    js, page = write_report(d, args.out)
-    print(f"selected: {verdict(d)}")
-    for n in d.notes:
-        print(f"note: {n}")
-    print(f"wrote {js} and {page}")
+    workers = worker_count(args.workers, "--workers")
+    ds = load_dataset(resolve_dataset(args.dataset))
+    rig = parse_overrides(args.overrides, valid_rig_names(ds.rig.kind))
+    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    ck = Checkpoint(args.out, resume=args.resume)
+    ex = LazyPoolExecutor(workers)
+    try:
+        d = diagnose(ds, args.model, candidates=args.candidates,
+                     likelihood=args.likelihood,
+                     k_se=ranking.K_SE if args.k_se is None else args.k_se,
+                     max_iterations=args.max_iterations, seed=args.seed,
+                     screen=not args.no_screen, screen_duration_s=args.screen_s,
+                     sindy=False if args.no_sindy else None, rig_overrides=rig,
+                     executor=ex, checkpoint=ck, progress=say)
+    except KeyboardInterrupt:
+        ex.terminate()
+        where = "partial results kept in" if ck.started else "nothing fitted yet in"
+        print(f"isocal diagnose: interrupted; {where} {os.fspath(args.out)} "
+              "(diagnosis.json \"complete\": false); continue with --resume",
+              file=sys.stderr, flush=True)
+        return 130
+    finally:
+        ex.close()
+    js, page = ck.out / "diagnosis.json", ck.out / "report.html"
+    if not args.quiet:
+        print(f"selected: {verdict(d)}")
+        for n in d.notes:
+            print(f"note: {n}")
+        if ck.reused:
+            print(f"resumed: {len(ck.reused)} stored results reused")
+        print(f"wrote {js} and {page}")
     return 0

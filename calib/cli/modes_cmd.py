@@ -24,11 +24,12 @@ import math
 
 import numpy as np
 
+from calib._names import unknown_name
 from calib.paper import resolve_dataset
 from sim.errors import ParameterError
 from sim.rigs import MdofRig, SdofRig
 
-__all__ = ["register", "parse_overrides", "compute_modes"]
+__all__ = ["register", "parse_overrides", "valid_rig_names", "compute_modes"]
 
 _MODELS = {
     "sdof": "sdof: rigid base, f = sqrt(k_d/m1)/(2 pi)",
@@ -68,7 +69,7 @@ def parse_overrides(items, valid: tuple[str, ...]) -> dict:
             raise ParameterError("--set", "NAME=VALUE with a parameter name and a value, "
                                  "e.g. --set k_d=81e3", item)
         if name not in valid:
-            raise ParameterError(name, "a parameter of this rig: " + ", ".join(valid), item)
+            raise unknown_name(name, name, valid, "a parameter of this rig:")
         if name == "boundary":
             out[name] = value
             continue
@@ -77,6 +78,11 @@ def parse_overrides(items, valid: tuple[str, ...]) -> dict:
         except ValueError:
             raise ParameterError(name, "a number in SI units (e.g. 81e3)", value) from None
     return out
+
+
+def valid_rig_names(kind: str) -> tuple[str, ...]:
+    """The ``--set`` names of a data set's rig kind ("sdof", "mdof"; others: none)."""
+    return _valid_names(kind) if kind in _MODELS else ()
 
 
 def _valid_names(kind: str) -> tuple[str, ...]:

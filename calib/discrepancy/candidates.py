@@ -62,6 +62,7 @@ from sim.effects import (
 )
 from sim.errors import ParameterError
 
+from .._names import unknown_name
 from ..models import FreeParam, ModelSpec, resolve_model
 
 __all__ = ["Candidate", "FAMILY_READING", "NOT_LINEARISABLE", "TERM_EFFECTS",
@@ -196,8 +197,8 @@ def as_candidate(obj, *, source: str = "user", name: str | None = None,
     if isinstance(obj, str):
         cls = EFFECTS.get(obj)
         if cls is None:
-            raise ParameterError("candidate", "one of " + ", ".join(EFFECTS)
-                                 + " or an effect instance", obj)
+            raise unknown_name("candidate", obj, EFFECTS,
+                               "an effect instance or one of")
         obj = cls()
         source = "library" if source == "user" else source
     if not isinstance(obj, (Element, RigEffect)):

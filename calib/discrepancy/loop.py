@@ -98,12 +98,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..executors import as_executor
+from sim.errors import ParameterError
+
+from ..problem import load_dataset
 from . import ranking
-from .builder import LikelihoodBuilder, as_spec, normalised_errors, rf_runs, strip_model_error
+from ._stages import check_numbers, describe, evaluate_all, two_stage
+from .builder import (
+    LikelihoodBuilder,
+    as_spec,
+    default_likelihood,
+    normalised_errors,
+    rf_runs,
+    strip_model_error,
+)
 from .candidates import Candidate, add_effect, as_candidate, library_candidates, physical_reading
+from .checkpoint import Runner
 from .fitting import ModelFit, fit_model, heldout_error, level_trend
-from .screen import ScreenFit, ScreenSettings, choose, fit_screen_current
+from .screen import ScreenSettings
 
 __all__ = ["as_spec", "ModelFit", "CandidateResult", "Diagnosis", "LikelihoodBuilder", "fit_model",
            "evaluate_candidate", "diagnose", "strip_model_error", "heldout_error",
@@ -240,6 +251,8 @@ class Diagnosis:
             "elpd", "heldout_error"}]`` from the baseline on; final_fit: the last model.
         settings: k_se, min_elpd, likelihood kind, levels, seed, drive_range_hz.
         notes: what the data cannot tell apart (:func:`coverage_notes`).
+        complete: False in the partial diagnoses written while the loop runs
+            (``progress``: ``{"stage", "done", "total"}``).
     """
 
     baseline: str
@@ -250,6 +263,8 @@ class Diagnosis:
     final_fit: ModelFit
     settings: dict
     notes: list = field(default_factory=list)
+    complete: bool = True
+    progress: dict | None = None
 
     @property
     def candidates(self) -> list:
@@ -267,6 +282,10 @@ class Diagnosis:
             "final_params": self.final_fit.theta_map,
             "settings": self.settings,
             "notes": list(self.notes),
+            # false in the partial documents written while the loop runs (progress:
+            # the stage it is in); resume with --resume
+            "complete": bool(self.complete),
+            "progress": self.progress,
         })
 
 
@@ -330,45 +349,6 @@ def _rank(results):
     return ev + sc + [r for r in results if not r.evaluable]
 
 
-def _two_stage(builder, short, current, cands, fn, ex, st, *, seed, n_proposal, k_se,
-               min_elpd, say):
-    """Screen on the cut records, full fits of the kept candidates from their screened
-    MAP (module docstring, "Two-stage evaluation"); None when the current model cannot
-    be fitted on the cut records (the caller evaluates every candidate fully)."""
-    try:
-        cur_s = fit_screen_current(short, current, seed=seed, settings=st,
-                                   n_proposal=n_proposal)
-    except Exception as e:  # noqa: BLE001 - no screen then, never a lost candidate
-        say(f"screen skipped (current model on the cut records: {type(e).__name__}: {e})")
-        return None
-    ev = [c for c in cands if c.evaluable]
-    out = list(ex.map(ScreenFit(short, cur_s, seed, st, n_proposal), ev))
-    fits = {c.name: f for c, (f, _) in zip(ev, out, strict=True) if f is not None}
-    scale = sum(builder.record_seconds()) / sum(short.record_seconds())
-    dec = choose(fits, cur_s, max(scale, 1.0), st, k_se=k_se, min_elpd=min_elpd)
-    full = [c for c in cands if not c.evaluable or c.name not in dec or dec[c.name].kept]
-    fn.starts = {n: fits[n].theta_map for n, x in dec.items() if x.kept}
-    res = list(ex.map(fn, full))
-    for r in res:
-        if r.effect in dec:
-            r.screen_delta_elpd = dec[r.effect].delta_elpd
-            r.screen_delta_elpd_se = dec[r.effect].delta_elpd_se
-    for c in ev:
-        x = dec.get(c.name)
-        if x is None or x.kept:
-            continue
-        f = fits[c.name]
-        res.append(CandidateResult(
-            c.name, c.family, True, delta_elpd=x.delta_elpd, delta_elpd_se=x.delta_elpd_se,
-            error_before=cur_s.error, error_after=f.error, errors_before=cur_s.errors,
-            errors_after=f.errors, params=dict(f.theta_map), reason=x.why, screened=True,
-            screen_delta_elpd=x.delta_elpd, screen_delta_elpd_se=x.delta_elpd_se,
-            pareto_k_bad=f.loo.n_bad_k))
-    say(f"screen ({st.duration_s:g}-s records): {len(full)} of {len(cands)} candidates "
-        "fitted on the full data")
-    return res
-
-
 def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
              likelihood: str | None = None, k_se: float = ranking.K_SE,
              min_elpd: float = ranking.MIN_ELPD, max_iterations: int = 3, seed=0,
@@ -376,6 +356,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
              model_error: bool = False, sindy: bool | None = None, executor=None,
              progress=None, screen: bool = True, screen_duration_s: float = 8.0,
              screen_keep: int = 3, screen_margin: float = 2.0,
+             rig_overrides: dict | None = None, checkpoint=None,
              **options) -> Diagnosis:
     """Run the discrepancy loop (module docstring) on a data set.
 
@@ -410,78 +391,152 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
             single-stage loop, exactly) when False, with modal-table data, when the
             records are no longer than ``screen_duration_s`` or at most
             ``screen_keep`` candidates are evaluable.
+        rig_overrides: ``{name: SI value}`` fixed rig parameters (``isocal diagnose --set
+            m1=1.33``): the restoring-force likelihood uses m1 only; the others go to
+            the spec's ``rig_overrides``.
+        checkpoint: a :class:`calib.discrepancy.checkpoint.Checkpoint`: every fit stored
+            as it finishes, diagnosis.json / report.html rewritten after each
+            (``"complete": false`` until the end), stored fits reused when resuming.
         **options: likelihood options (e.g. band_hz, bin_stride, nperseg, modes).
+
+    Every name and number is checked before the first fit (unknown names: the valid
+    ones and the closest, :func:`calib._names.unknown_name`).
     """
-    builder = LikelihoodBuilder(dataset, likelihood, **options)
-    ex = as_executor(executor)
-    say = progress or (lambda s: None)
-    for run, why in (getattr(builder, "skipped", {}) or {}).items():
-        say(f"run {run} left out of the {builder.kind} likelihood: {why}")
+    check_numbers(k_se=k_se, min_elpd=min_elpd, max_iterations=max_iterations,
+                   n_draws=n_draws, n_proposal=n_proposal, n_starts=n_starts,
+                   screen_duration_s=screen_duration_s, screen_keep=screen_keep,
+                   screen_margin=screen_margin)
+    ds = load_dataset(dataset)
+    rig_set = dict(rig_overrides or {})
+    if rig_set and (likelihood or default_likelihood(ds)) == "restoring-force":
+        other = sorted(set(rig_set) - {"m1"})
+        if other:
+            raise ParameterError("--set", "m1 only with the restoring-force likelihood "
+                                 "(the reconstructed isolator force depends on no other "
+                                 "rig parameter)", ", ".join(other))
+        options = {**options, "m1": float(rig_set.pop("m1"))}
+    builder = LikelihoodBuilder(ds, likelihood, **options)
+    lk = builder.kind
+    # every name before the first fit: a typo costs a second, not a baseline fit
+    user = None if candidates is None else [as_candidate(c, likelihood=lk)
+                                            for c in candidates]
+    extra = [as_candidate(c, likelihood=lk) for c in extra_candidates]
     spec = as_spec(model) if model_error else strip_model_error(model)
-    current = fit_model(builder, spec, rng=seed, n_draws=n_draws, n_proposal=n_proposal,
-                        n_starts=n_starts)
+    if rig_set:
+        spec = dataclasses.replace(spec, rig_overrides={**spec.rig_overrides, **rig_set})
+    st = ScreenSettings(duration_s=float(screen_duration_s), keep=int(screen_keep),
+                        margin=float(screen_margin))
+    ck = checkpoint
+    if ck is not None:
+        ck.start({"dataset": str(getattr(builder.dataset, "path", None) or ds.name),
+                  "model": model if isinstance(model, str) else spec.name,
+                  "rig_overrides": dict(spec.rig_overrides), "likelihood": lk,
+                  "candidates": None if user is None else [c.name for c in user],
+                  "extra_candidates": [c.name for c in extra], "k_se": k_se,
+                  "min_elpd": min_elpd, "max_iterations": int(max_iterations),
+                  "seed": seed, "n_draws": n_draws, "n_proposal": n_proposal,
+                  "n_starts": n_starts, "model_error": model_error, "sindy": sindy,
+                  "screen": bool(screen), "screen_settings": dataclasses.asdict(st),
+                  "options": {k: repr(v) for k, v in sorted(options.items())}})
+    say = progress or (lambda s: None)
+    run = Runner(executor, ck, say)
+    for r, why in (getattr(builder, "skipped", {}) or {}).items():
+        say(f"run {r} left out of the {builder.kind} likelihood: {why}")
+    say(f"baseline {spec.name}: fitting ({builder.kind} likelihood, "
+        f"{builder.levels.size} levels)")
+    current = run.once("baseline", lambda: fit_model(
+        builder, spec, rng=seed, n_draws=n_draws, n_proposal=n_proposal,
+        n_starts=n_starts))
     base_fit = current
     say(f"baseline {spec.name}: error {current.error:.3g}, elpd {current.elpd:.1f}")
-    ho = heldout_error(builder, spec, current.theta_map)
+    ho = run.once("baseline-heldout", lambda: heldout_error(builder, spec,
+                                                             current.theta_map))
     iterations = [{"model": spec.name, "error": current.error, "elpd": current.elpd,
                    "heldout_error": ho}]
     rounds, selected = [], []
     kind = builder.dataset.rig.kind
     span = builder.drive_range_hz()
-    notes = coverage_notes(spec, span, library_candidates(spec, kind, likelihood=builder.kind))
+    notes = coverage_notes(spec, span, library_candidates(spec, kind, likelihood=lk))
     for n in notes:
         say(f"note: {n}")
-    sindy_p: dict = {}
     if sindy is None:
-        sindy = builder.kind in ("spectral", "restoring-force") and not spec.rig_free
-    if sindy:
+        sindy = lk in ("spectral", "restoring-force") and not spec.rig_free
+
+    def _sindy():
         try:
-            sindy_p = sindy_probabilities(builder, current)
+            return sindy_probabilities(builder, current)
+        except Exception as e:  # noqa: BLE001 - the term search is advisory
+            return {"error": f"{type(e).__name__}: {e}"}
+
+    sindy_p: dict = {}
+    if sindy:
+        sindy_p = run.once("sindy", _sindy)
+        if "error" not in sindy_p:
             say("SINDy inclusion probabilities: " + ", ".join(
                 f"{k} {v:.2f}" for k, v in sindy_p.items() if v > 0))
-        except Exception as e:  # noqa: BLE001 - the term search is advisory
-            sindy_p = {"error": f"{type(e).__name__}: {e}"}
     proposed = [k for k, v in sindy_p.items() if isinstance(v, float) and v >= 0.5]
-    st = ScreenSettings(duration_s=float(screen_duration_s), keep=int(screen_keep),
-                        margin=float(screen_margin))
     short = None
-    if screen and builder.kind != "modal-table":
+    if screen and lk != "modal-table":
         try:
             short = builder.shortened(st.duration_s)
         except Exception as e:  # noqa: BLE001 - e.g. every cut run without a band
             say(f"no screen: the {st.duration_s:g}-s records give no likelihood "
                 f"({type(e).__name__}: {e})")
-    for _ in range(int(max_iterations)):
-        lk = builder.kind
-        if candidates is None:
+    settings = {"k_se": k_se, "min_elpd": min_elpd, "likelihood": lk,
+                "levels_rms_n": builder.levels.tolist(), "seed": seed,
+                "n_draws": n_draws, "dataset": builder.dataset.name,
+                # runs the likelihood could not use, with the reason: a user must see
+                # what was left out, never lose it silently
+                "skipped_runs": dict(getattr(builder, "skipped", {}) or {}),
+                "sindy": sindy_p, "rig_overrides": dict(spec.rig_overrides),
+                "drive_range_hz": None if span is None else list(span),
+                "screen": None if short is None else {
+                    "duration_s": st.duration_s, "keep": st.keep,
+                    "margin": st.margin, "n_draws": st.n_draws}}
+
+    def snapshot(stage, partial=(), complete=False):
+        rs = rounds + ([_rank(list(partial))] if partial else [])
+        return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rs,
+                         selected=list(selected), iterations=list(iterations),
+                         final_fit=current, notes=notes, settings=settings,
+                         complete=complete, progress=None if complete else {
+                             "stage": stage, "done": len(partial)})
+
+    if ck is not None:
+        ck.write(snapshot("baseline fitted"))
+    for it in range(int(max_iterations)):
+        key = f"round{it + 1}"
+        if user is None:
             cands = library_candidates(current.spec, kind, likelihood=lk)
         else:
-            have = {c for c in selected}
-            cands = [as_candidate(c, likelihood=lk) for c in candidates]
-            cands = [c for c in cands if c.name not in have]
-        cands += [as_candidate(c, likelihood=lk) for c in extra_candidates
-                  if as_candidate(c).name not in selected]
+            cands = [c for c in user if c.name not in selected]
+        cands += [c for c in extra if c.name not in selected]
         names = {c.name for c in cands}
         cands += [as_candidate(k, source="sindy", likelihood=lk) for k in proposed
                   if k not in names and k not in selected
                   and k not in {as_candidate(e).name for e in current.spec.isolator.elements}]
         if not cands:
             break
+
+        def on_result(done, key=key):
+            if ck is not None:
+                ck.write(snapshot(key, done))
+
+        say(f"{key}: {sum(c.evaluable for c in cands)} candidates against {current.spec.name}")
         fn = _EvalCandidate(builder, current, k_se, min_elpd, seed, n_draws, ho, n_proposal)
         res = None
         if short is not None and sum(c.evaluable for c in cands) > st.keep:
-            res = _two_stage(builder, short, current, cands, fn, ex, st, seed=seed,
-                             n_proposal=n_proposal, k_se=k_se, min_elpd=min_elpd, say=say)
-        res = _rank(ex.map(fn, cands) if res is None else res)
+            res = two_stage(builder, short, current, cands, fn, run, st, key=key,
+                             seed=seed, n_proposal=n_proposal, k_se=k_se,
+                             min_elpd=min_elpd, say=say, on_result=on_result)
+        res = _rank(evaluate_all(run, key, fn, cands, on_result) if res is None else res)
         for r in res:
             p = sindy_p.get(r.effect)
             r.sindy_probability = p if isinstance(p, float) else None
         rounds.append(res)
         for r in res:
             if r.evaluable:
-                say(f"  {r.effect:24s} dELPD {r.delta_elpd:9.1f} +- {r.delta_elpd_se:6.1f}"
-                    f"  error {r.error_before:.3g} -> {r.error_after:.3g}"
-                    f"{'  *' if r.significant else ''}")
+                say(f"  {r.effect:24s} {describe(r)}")
         best = res[0] if res and res[0].evaluable else None
         if best is None or not best.significant:
             break
@@ -491,19 +546,9 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         iterations.append({"model": current.spec.name, "error": current.error,
                            "elpd": current.elpd, "heldout_error": ho})
         say(f"selected {best.effect}: {best.reading}")
-    return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rounds,
-                     selected=selected, iterations=iterations, final_fit=current,
-                     notes=notes,
-                     settings={"k_se": k_se, "min_elpd": min_elpd,
-                               "likelihood": builder.kind,
-                               "levels_rms_n": builder.levels.tolist(), "seed": seed,
-                               "n_draws": n_draws, "dataset": builder.dataset.name,
-                               # runs the likelihood could not use, with the reason: a
-                               # user must see what was left out, never lose it silently
-                               "skipped_runs": dict(getattr(builder, "skipped", {}) or {}),
-                               "sindy": sindy_p,
-                               "drive_range_hz": None if span is None else list(span),
-                               "screen": None if short is None else {
-                                   "duration_s": st.duration_s, "keep": st.keep,
-                                   "margin": st.margin, "n_draws": st.n_draws}})
-
+        if ck is not None:
+            ck.write(snapshot(f"{key} done"))
+    d = snapshot("", complete=True)
+    if ck is not None:
+        ck.write(d)
+    return d
