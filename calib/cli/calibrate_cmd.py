@@ -3,7 +3,8 @@
 ``isocal calibrate DATASET --model SPEC --out DIR [--likelihood {modal-table,spectral,
 time-domain,restoring-force}] [--frf-method {linearized,simulated}] [--band-hz LO HI]
 [--bin-stride N] [--oversample N] [--decimate N] [--block-s S] [--map-starts N] [--seed N]
-[--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--no-report] [--quiet]``
+[--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--workers N] [--no-report]
+[--quiet]``
 
 * --likelihood: default ``restoring-force`` for a component test (the isolator force
   against the model's along the measured displacement), else ``spectral`` when the data
@@ -82,14 +83,20 @@ def register(sub) -> None:
                         "+ 0.2 stretch) or laplace-t (the same with the proposal fixed at "
                         "the Laplace fit at the MAP: the shortest runs on near-Gaussian "
                         "posteriors, e.g. time-domain)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes for the MAP starts and walker batches (default: "
+                   "the cores, os.cpu_count(); used only where a batch is slow enough to "
+                   "pay for shipping it; 1: in this process)")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    from calib.executors import LazyPoolExecutor, worker_count
     from calib.problem import CalibrationProblem, calibrate, default_likelihood, load_dataset
 
+    workers = worker_count(args.workers, "--workers")
     ds = load_dataset(args.dataset)
     lik = args.likelihood or default_likelihood(ds)
     flags = {"frf_method": args.frf_method, "band_hz": args.band_hz,
@@ -115,13 +122,13 @@ def _run(args) -> int:
     print(f"isocal calibrate: {pb.dataset.name} ({pb.dataset.rig.kind}), model "
           f"{pb.spec.name}: free {', '.join(pb.space.names)}; {pb.likelihood.n_obs} "
           f"observations; likelihood {lik}; {pb.predictor.method}", file=sys.stderr)
-    with warnings.catch_warnings(record=True) as wl:
+    with warnings.catch_warnings(record=True) as wl, LazyPoolExecutor(workers) as ex:
         warnings.simplefilter("always")
         res = calibrate(pb, args.out, seed=args.seed, n_walkers=args.walkers,
                         n_ensembles=args.ensembles, max_steps=args.max_steps,
                         n_steps=args.steps, progress=not args.quiet,
                         report=not args.no_report, n_starts=args.map_starts,
-                        moves=args.moves)
+                        moves=args.moves, executor=ex)
     for w in wl:
         print(f"warning: {w.message}", file=sys.stderr)
     print(f"{'parameter':<18}{'unit':<10}{'median':>12}{'5 %':>12}{'95 %':>12}"

@@ -191,6 +191,18 @@ class _Null:
         return None
 
 
+class _Timed:
+    """Picklable: ``fn(x)`` with its wall and CPU time in the process that ran it."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __call__(self, x):
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = self.fn(x)
+        return r, time.perf_counter() - t0, time.process_time() - c0
+
+
 class Runner:
     """Runs the loop's fits: stored ones reused, new ones stored as each finishes.
 
@@ -208,6 +220,9 @@ class Runner:
         self.ck = checkpoint if checkpoint is not None else _Null()
         self.say = say or (lambda s: None)
         self.clock = clock
+        #: {key: (wall s, CPU s)} of every fit run here (not the reused ones), as timed
+        #: in the process that ran it (``benchmarks/bench_diagnose.py``)
+        self.timings: dict = {}
 
     def once(self, key: str, fn):
         """``fn()``, or its stored result."""
@@ -215,7 +230,8 @@ class Runner:
         if v is not _MISSING:
             self.say(f"{key}: reused from the checkpoint")
             return v
-        v = fn()
+        v, wall, cpu = _Timed(lambda _: fn())(None)
+        self.timings[key] = (wall, cpu)
         self.ck.put(key, v)
         return v
 
@@ -235,9 +251,10 @@ class Runner:
         ex = self.executor if (self.executor.n_workers > 1 and len(todo) > 1) \
             else SerialExecutor()
         prog = Progress(key, len(todo), self.clock)
-        for j, r in ex.imap_unordered(fn, [items[i] for i in todo]):
+        for j, (r, wall, cpu) in ex.imap_unordered(_Timed(fn), [items[i] for i in todo]):
             i = todo[j]
             out[i] = r
+            self.timings[f"{key}/{names[i]}"] = (wall, cpu)
             self.ck.put(f"{key}/{names[i]}", r)
             if on_result is not None:
                 on_result([v for v in out if v is not _MISSING])

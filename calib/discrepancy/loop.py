@@ -252,7 +252,9 @@ class Diagnosis:
         settings: k_se, min_elpd, likelihood kind, levels, seed, drive_range_hz.
         notes: what the data cannot tell apart (:func:`coverage_notes`).
         complete: False in the partial diagnoses written while the loop runs
-            (``progress``: ``{"stage", "done", "total"}``).
+            (``progress``: ``{"stage", "done"}``).
+        timings: ``{fit key: (wall s, CPU s)}`` of the fits this call ran (not in the
+            JSON document).
     """
 
     baseline: str
@@ -265,6 +267,7 @@ class Diagnosis:
     notes: list = field(default_factory=list)
     complete: bool = True
     progress: dict | None = None
+    timings: dict = field(default_factory=dict, repr=False)
 
     @property
     def candidates(self) -> list:
@@ -449,14 +452,38 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         n_starts=n_starts))
     base_fit = current
     say(f"baseline {spec.name}: error {current.error:.3g}, elpd {current.elpd:.1f}")
-    ho = run.once("baseline-heldout", lambda: heldout_error(builder, spec,
-                                                             current.theta_map))
     iterations = [{"model": spec.name, "error": current.error, "elpd": current.elpd,
-                   "heldout_error": ho}]
+                   "heldout_error": None}]
     rounds, selected = [], []
     kind = builder.dataset.rig.kind
     span = builder.drive_range_hz()
     notes = coverage_notes(spec, span, library_candidates(spec, kind, likelihood=lk))
+    settings = {"k_se": k_se, "min_elpd": min_elpd, "likelihood": lk,
+                "levels_rms_n": builder.levels.tolist(), "seed": seed,
+                "n_draws": n_draws, "dataset": builder.dataset.name,
+                # runs the likelihood could not use, with the reason: a user must see
+                # what was left out, never lose it silently
+                "skipped_runs": dict(getattr(builder, "skipped", {}) or {}),
+                "sindy": {}, "rig_overrides": dict(spec.rig_overrides),
+                "drive_range_hz": None if span is None else list(span), "screen": None}
+
+    def snapshot(stage, partial=(), complete=False):
+        rs = rounds + ([_rank(list(partial))] if partial else [])
+        return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rs,
+                         selected=list(selected), iterations=list(iterations),
+                         final_fit=current, notes=notes, settings=settings,
+                         complete=complete, progress=None if complete else {
+                             "stage": stage, "done": len(partial)})
+
+    def write(stage, partial=()):
+        if ck is not None:
+            ck.write(snapshot(stage, partial))
+
+    write("baseline fitted")
+    ho = run.once("baseline-heldout", lambda: heldout_error(builder, spec,
+                                                             current.theta_map))
+    iterations[0]["heldout_error"] = ho
+    write("baseline held-out error")
     for n in notes:
         say(f"note: {n}")
     if sindy is None:
@@ -474,6 +501,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         if "error" not in sindy_p:
             say("SINDy inclusion probabilities: " + ", ".join(
                 f"{k} {v:.2f}" for k, v in sindy_p.items() if v > 0))
+    settings["sindy"] = sindy_p
     proposed = [k for k, v in sindy_p.items() if isinstance(v, float) and v >= 0.5]
     short = None
     if screen and lk != "modal-table":
@@ -482,28 +510,10 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         except Exception as e:  # noqa: BLE001 - e.g. every cut run without a band
             say(f"no screen: the {st.duration_s:g}-s records give no likelihood "
                 f"({type(e).__name__}: {e})")
-    settings = {"k_se": k_se, "min_elpd": min_elpd, "likelihood": lk,
-                "levels_rms_n": builder.levels.tolist(), "seed": seed,
-                "n_draws": n_draws, "dataset": builder.dataset.name,
-                # runs the likelihood could not use, with the reason: a user must see
-                # what was left out, never lose it silently
-                "skipped_runs": dict(getattr(builder, "skipped", {}) or {}),
-                "sindy": sindy_p, "rig_overrides": dict(spec.rig_overrides),
-                "drive_range_hz": None if span is None else list(span),
-                "screen": None if short is None else {
-                    "duration_s": st.duration_s, "keep": st.keep,
-                    "margin": st.margin, "n_draws": st.n_draws}}
-
-    def snapshot(stage, partial=(), complete=False):
-        rs = rounds + ([_rank(list(partial))] if partial else [])
-        return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rs,
-                         selected=list(selected), iterations=list(iterations),
-                         final_fit=current, notes=notes, settings=settings,
-                         complete=complete, progress=None if complete else {
-                             "stage": stage, "done": len(partial)})
-
-    if ck is not None:
-        ck.write(snapshot("baseline fitted"))
+    if short is not None:
+        settings["screen"] = {"duration_s": st.duration_s, "keep": st.keep,
+                              "margin": st.margin, "n_draws": st.n_draws}
+    write("SINDy term search done" if sindy else "baseline done")
     for it in range(int(max_iterations)):
         key = f"round{it + 1}"
         if user is None:
@@ -519,8 +529,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
             break
 
         def on_result(done, key=key):
-            if ck is not None:
-                ck.write(snapshot(key, done))
+            write(key, done)
 
         say(f"{key}: {sum(c.evaluable for c in cands)} candidates against {current.spec.name}")
         fn = _EvalCandidate(builder, current, k_se, min_elpd, seed, n_draws, ho, n_proposal)
@@ -546,9 +555,9 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         iterations.append({"model": current.spec.name, "error": current.error,
                            "elpd": current.elpd, "heldout_error": ho})
         say(f"selected {best.effect}: {best.reading}")
-        if ck is not None:
-            ck.write(snapshot(f"{key} done"))
+        write(f"{key} done")
     d = snapshot("", complete=True)
+    d.timings = dict(run.timings)
     if ck is not None:
         ck.write(d)
     return d
