@@ -52,6 +52,8 @@ def two_stage(builder, short, current, cands, fn, run, st, *, key, seed, n_propo
         except Exception as e:  # noqa: BLE001 - no screen then, never a lost candidate
             return None, f"{type(e).__name__}: {e}"
 
+    say(f"{key}/screen: the current model on the {st.duration_s:g}-s records, then "
+        f"{sum(c.evaluable for c in cands)} candidates")
     cur_s, why = run.once(f"{key}/screen-current", current_s)
     if cur_s is None:
         say(f"screen skipped (current model on the cut records: {why})")

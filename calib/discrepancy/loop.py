@@ -342,6 +342,10 @@ def sindy_probabilities(builder, fit: ModelFit) -> dict:
     return out
 
 
+def _fmt(x) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.3g}"
+
+
 def _rank(results):
     """Fully fitted (best first), then screened-out (by screened delta), then the rest:
     only a fully fitted candidate can rank first and be selected."""
@@ -483,6 +487,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     ho = run.once("baseline-heldout", lambda: heldout_error(builder, spec,
                                                              current.theta_map))
     iterations[0]["heldout_error"] = ho
+    say(f"baseline held-out error {_fmt(ho)} (fit on every other level)")
     write("baseline held-out error")
     for n in notes:
         say(f"note: {n}")
@@ -497,10 +502,14 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
 
     sindy_p: dict = {}
     if sindy:
+        say("SINDy term search on the baseline's restoring-force residual ...")
         sindy_p = run.once("sindy", _sindy)
         if "error" not in sindy_p:
             say("SINDy inclusion probabilities: " + ", ".join(
                 f"{k} {v:.2f}" for k, v in sindy_p.items() if v > 0))
+        else:
+            say(f"SINDy term search failed (advisory, the loop goes on): "
+                f"{sindy_p['error']}")
     settings["sindy"] = sindy_p
     proposed = [k for k, v in sindy_p.items() if isinstance(v, float) and v >= 0.5]
     short = None

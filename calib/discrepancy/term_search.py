@@ -374,16 +374,25 @@ def _banded_feature(term: CandidateTerm, r: RestoringForce) -> np.ndarray:
     return f if term.effect == "maxwell" else r.band(f)
 
 
-def _stlsq(X, y, threshold):
-    """pysindy STLSQ on the compressed problem (R, Q^T y), X = Q R: the same thresholded
-    least-squares iterates as on (X, y), since ||y - X_S xi|| differs by a constant."""
+def _stlsq_gram(XtX, Xty, threshold):
+    """:func:`_stlsq` from the normal equations: any (R, c) with R^T R = X^T X and
+    R^T c = X^T y gives ||c - R xi||^2 = ||y - X xi||^2 - const, so STLSQ on (R, c)
+    runs the same thresholded least-squares iterates as on (X, y) (Cholesky R; an
+    eigen-factor when X^T X is singular, e.g. a feature that is zero on the sample)."""
     import pysindy as ps
 
-    Q, R = np.linalg.qr(X)
+    try:
+        R = np.linalg.cholesky(XtX).T
+        c = np.linalg.solve(R.T, Xty)
+    except np.linalg.LinAlgError:
+        lam, V = np.linalg.eigh(XtX)
+        ok = lam > lam.max() * 1e-13
+        R = np.sqrt(lam[ok])[:, None] * V[:, ok].T
+        c = (V[:, ok].T @ Xty) / np.sqrt(lam[ok])
     opt = ps.STLSQ(threshold=threshold, alpha=1e-8, max_iter=30)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        opt.fit(R, (Q.T @ y)[:, None])
+        opt.fit(R, c[:, None])
     return np.asarray(opt.coef_, dtype=float).reshape(-1)
 
 
@@ -475,17 +484,36 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
     fs = runs[0].fs_hz
     blk = max(8, int(round((8.0 / f_ref if block_s is None else float(block_s)) * fs)))
 
-    def fit(idx):
-        Zi, Fi, ri = Z[idx], F[idx], res[idx]
-        Fp = _project(Fi, Zi)
-        rp = _project(ri[:, None], Zi)
-        sc = np.sqrt(np.mean(Fp**2, axis=0))
-        sc[sc == 0] = 1.0
-        xi = _stlsq(Fp / sc, rp[:, 0] / s_G, threshold)
+    # Each fit (full data, every bootstrap resample) needs only the Gram matrix of the
+    # resampled rows of [dx, dv, features, residual]: the projection off span(dx, dv) is
+    # its Schur complement and STLSQ runs on the normal equations (_stlsq_gram) -- the
+    # same least-squares problems as QR on the (n, p) rows, at one weighted product
+    # per resample (n = 655,360 samples: ~40x faster). Columns are scaled to unit r.m.s.
+    # first (no change to the solutions; keeps the Gram matrix well conditioned).
+    A = np.column_stack([Z, F, res])
+    s_A = np.sqrt(np.mean(A**2, axis=0))
+    s_A[s_A == 0] = 1.0
+    A = A / s_A
+    nt = F.shape[1]
+
+    def fit(w):
+        M = (A.T * w) @ A
+        m = float(np.sum(w))
+        Mz = M[:2, :2]
+        B = np.linalg.solve(Mz, M[:2, 2:])          # (2, nt + 1)
+        S = M[2:, 2:] - M[2:, :2] @ B                # Schur complement: projected Gram
+        sc_s = np.sqrt(np.clip(np.diag(S)[:nt], 0.0, None) / m)
+        zero = sc_s == 0
+        sc_s[zero] = 1.0
+        XtX = S[:nt, :nt] / np.outer(sc_s, sc_s)
+        Xty = S[:nt, nt] / sc_s * (s_A[-1] / s_G)
+        xi = _stlsq_gram(XtX, Xty, threshold)
+        sc = sc_s * s_A[2:2 + nt]
+        sc[zero] = 1.0
         return xi, sc
 
     n = G.size
-    xi_full, sc_full = fit(np.arange(n))
+    xi_full, sc_full = fit(np.ones(n))
     # full-data physical coefficients and linear correction (joint regression on support)
     coef = xi_full * s_G / sc_full
     lin, *_ = np.linalg.lstsq(Z, res - F @ coef, rcond=None)
@@ -502,7 +530,7 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
         st = gen.integers(0, starts_max, n_blocks)
         idx = (st[:, None] + np.arange(blk)[None, :]).reshape(-1)[:n]
         idx = idx[idx < n]
-        xi_b, sc_b = fit(idx)
+        xi_b, sc_b = fit(np.bincount(idx, minlength=n).astype(float))
         sel[b] = xi_b != 0
         xis[b] = xi_b * s_G / sc_b
     p_term = sel.mean(axis=0)

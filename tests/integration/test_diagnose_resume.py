@@ -81,10 +81,14 @@ def test_killed_mid_round_resumes_to_the_same_selection(data, tmp_path, capsys):
     full = json.loads((ref / "diagnosis.json").read_text())
     assert full["selected"] == resumed["selected"]
     assert full["selected"][:1] == ["cubic_damping"]  # the hidden effect, found
-    # deterministic fits (same seed): the same numbers, not merely the same winner
-    assert _candidates(full) == _candidates(resumed)
-    assert [it["error"] for it in full["iterations"]] == \
-        [it["error"] for it in resumed["iterations"]]
+    # deterministic fits (same seed): the same numbers, not merely the same winner (to
+    # rounding: summation order may differ between processes, ~1e-13 relative)
+    a, b = _candidates(full), _candidates(resumed)
+    assert [[c[0] for c in r] for r in a] == [[c[0] for c in r] for r in b]
+    assert [x for r in a for c in r for x in c[1:]] == pytest.approx(
+        [x for r in b for c in r for x in c[1:]], rel=1e-9)
+    assert [it["error"] for it in full["iterations"]] == pytest.approx(
+        [it["error"] for it in resumed["iterations"]], rel=1e-9)
 
 
 def test_sigint_keeps_the_partial_results_and_exits_130(data, tmp_path):
