@@ -171,6 +171,13 @@ class LazyPoolExecutor(Executor):
             return
         yield from self._pool().imap_unordered(_Indexed(fn), enumerate(items), chunksize=1)
 
+    def warm(self, fn, arg=None) -> None:
+        """Start the workers now and run ``fn(arg)`` once per worker in the background
+        (imports, numba compilation), so that they are ready when the first parallel
+        map comes; its result and errors are ignored. No-op with one worker."""
+        if self.n_workers > 1:
+            self._pool().map_async(fn, [arg] * self.n_workers, chunksize=1)
+
     def terminate(self) -> None:
         """Stop the workers at once (after an interrupt)."""
         if self.pool is not None:

@@ -16,7 +16,7 @@ from sim.errors import ParameterError
 
 from .screen import ScreenFit, choose, fit_screen_current
 
-__all__ = ["describe", "evaluate_all", "two_stage", "check_numbers"]
+__all__ = ["describe", "evaluate_all", "two_stage", "check_numbers", "fingerprint", "Warm"]
 
 
 def describe(r) -> str:
@@ -102,3 +102,28 @@ def check_numbers(**kw) -> None:
         if not ok:
             raise ParameterError(n, "a finite number " + (
                 ">= 0" if n in ("min_elpd", "screen_margin") else "> 0"), v)
+
+
+def fingerprint(builder, ds, model, spec, user, extra, st, options, **kw) -> dict:
+    """The settings a checkpoint's fits belong to (``--resume`` requires the same)."""
+    import dataclasses
+    return {"dataset": str(getattr(builder.dataset, "path", None) or ds.name),
+            "model": model if isinstance(model, str) else spec.name,
+            "rig_overrides": dict(spec.rig_overrides), "likelihood": builder.kind,
+            "candidates": None if user is None else [c.name for c in user],
+            "extra_candidates": [c.name for c in extra],
+            "screen_settings": dataclasses.asdict(st),
+            "options": {k: repr(v) for k, v in sorted(options.items())},
+            **{k: (bool(v) if k == "screen" else v) for k, v in kw.items()}}
+
+
+class Warm:
+    """Picklable: one log-posterior evaluation of ``spec`` in a fresh worker process."""
+
+    def __init__(self, builder, spec):
+        self.builder, self.spec = builder, spec
+
+    def __call__(self, _=None):
+        from ..posterior import LogPosterior
+        lik, space = self.builder(self.spec)
+        LogPosterior(space, lik).evaluate(space.ppf(np.full((2, space.n_free), 0.5)))

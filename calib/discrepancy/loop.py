@@ -102,13 +102,13 @@ from sim.errors import ParameterError
 
 from ..problem import load_dataset
 from . import ranking
-from ._stages import check_numbers, describe, evaluate_all, two_stage
+from ._notes import coverage_notes, sindy_probabilities
+from ._stages import Warm, check_numbers, describe, evaluate_all, fingerprint, two_stage
 from .builder import (
     LikelihoodBuilder,
     as_spec,
     default_likelihood,
     normalised_errors,
-    rf_runs,
     strip_model_error,
 )
 from .candidates import Candidate, add_effect, as_candidate, library_candidates, physical_reading
@@ -292,56 +292,6 @@ class Diagnosis:
         })
 
 
-def coverage_notes(spec, span, candidates) -> list:
-    """What the data cannot tell apart, from what they cover: ``span`` (lowest, highest)
-    declared drive frequency (Hz) of the runs used, or None.
-
-    At one drive frequency a linear element beyond the spring and dashpot (Maxwell,
-    Prony series, fractional Kelvin-Voigt: complex stiffness K(w)) acts as the stiffness
-    Re K(w) and the damping Im K(w) / w only, which a free k_d and c absorb exactly; such
-    data can neither show nor rule out a frequency dependence, and the loop's finding
-    "nothing significant" is then no evidence against one."""
-    from sim.effects.linear import LinearSpring, ViscousDamper
-
-    if span is None or span[0] != span[1]:
-        return []
-    iso = spec.isolator
-    ks, cs = iso.linear_indices()
-    names, free = iso.param_names, set(spec.free_names)
-    if not (any(names[i] in free for i in ks) and any(names[i] in free for i in cs)):
-        return []
-    rate = [c.name for c in candidates if getattr(c.effect, "linear", False)
-            and type(c.effect) not in (LinearSpring, ViscousDamper)]
-    if not rate:
-        return []
-    return [f"every run drives at {span[0]:g} Hz: there a linear rate-dependent element "
-            f"({', '.join(rate)}) is a stiffness and a damping only, which k_d and c "
-            "absorb, so these data can neither show nor rule out a frequency dependence "
-            "of the isolator (test at several frequencies)"]
-
-
-def sindy_probabilities(builder, fit: ModelFit) -> dict:
-    """Inclusion probability per registry effect from the SINDy term search
-    (:func:`calib.discrepancy.term_search.term_search`) on the restoring forces of the
-    random runs (or of every run when there are none: :func:`.builder.rf_runs`), with the
-    calibrated model ``fit`` as baseline: ``{effect: P}``.
-    Requires run data and a model without free rig parameters."""
-    from .restoring_force import restoring_force_from_run
-    from .term_search import term_search
-
-    ds = builder.dataset
-    rf = [restoring_force_from_run(ds, r) for r in rf_runs(ds)]
-    spec = fit.spec
-    vals = {**dict(spec.fixed_isolator), **fit.theta_map}
-    theta = np.array([vals[n] for n in spec.isolator.param_names])
-    ts = term_search(rf, isolator=spec.isolator, theta=theta)
-    out: dict = {}
-    for t in ts.ranked:
-        for e in t.effects:
-            out[e] = max(out.get(e, 0.0), float(t.inclusion_probability))
-    return out
-
-
 def _fmt(x) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{x:.3g}"
 
@@ -435,18 +385,16 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                         margin=float(screen_margin))
     ck = checkpoint
     if ck is not None:
-        ck.start({"dataset": str(getattr(builder.dataset, "path", None) or ds.name),
-                  "model": model if isinstance(model, str) else spec.name,
-                  "rig_overrides": dict(spec.rig_overrides), "likelihood": lk,
-                  "candidates": None if user is None else [c.name for c in user],
-                  "extra_candidates": [c.name for c in extra], "k_se": k_se,
-                  "min_elpd": min_elpd, "max_iterations": int(max_iterations),
-                  "seed": seed, "n_draws": n_draws, "n_proposal": n_proposal,
-                  "n_starts": n_starts, "model_error": model_error, "sindy": sindy,
-                  "screen": bool(screen), "screen_settings": dataclasses.asdict(st),
-                  "options": {k: repr(v) for k, v in sorted(options.items())}})
+        ck.start(fingerprint(builder, ds, model, spec, user, extra, st, options,
+                             k_se=k_se, min_elpd=min_elpd, max_iterations=max_iterations,
+                             seed=seed, n_draws=n_draws, n_proposal=n_proposal,
+                             n_starts=n_starts, model_error=model_error, sindy=sindy,
+                             screen=screen))
     say = progress or (lambda s: None)
     run = Runner(executor, ck, say)
+    if hasattr(executor, "warm") and (user is None or len(user) + len(extra) > 1):
+        # workers start (imports, numba compilation) while the baseline is fitted here
+        executor.warm(Warm(builder, spec))
     for r, why in (getattr(builder, "skipped", {}) or {}).items():
         say(f"run {r} left out of the {builder.kind} likelihood: {why}")
     say(f"baseline {spec.name}: fitting ({builder.kind} likelihood, "
