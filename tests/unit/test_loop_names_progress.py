@@ -125,3 +125,18 @@ def test_partial_report_is_marked_incomplete(tmp_path):
     assert json.loads(js.read_text())["complete"] is False
     assert "Incomplete" in page.read_text()
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_lazy_pool_starts_no_process_until_two_items_run_in_parallel():
+    from calib.executors import LazyPoolExecutor, worker_count
+
+    with LazyPoolExecutor(2) as ex:
+        assert ex.map(abs, [-3]) == [3]  # one item: in this process
+        assert list(ex.imap_unordered(abs, [-2])) == [(0, 2)]
+        assert ex.pool is None
+    with LazyPoolExecutor(1) as ex:
+        assert ex.map(abs, [-1, -2]) == [1, 2] and ex.pool is None
+    assert worker_count(None) >= 1
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ParameterError, match="workers"):
+            worker_count(bad, "--workers")
