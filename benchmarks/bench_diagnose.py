@@ -53,6 +53,18 @@ def _simulate(tmp: Path, a):
     return tmp / "data", time.perf_counter() - t0
 
 
+def _sets(d) -> dict:
+    """{fit key: parameter sets} of the fits whose ModelFit is at hand (the baseline and
+    every fully fitted candidate: ``info["n_sets"]``; screen fits keep no ModelFit)."""
+    out = {"baseline": d.baseline_fit.info.get("n_sets")}
+    for i, rr in enumerate(d.rounds, 1):
+        for r in rr:
+            if r.fit is not None:
+                n = r.fit.info.get("n_sets")
+                out[f"round{i}/{r.effect}"] = out[f"round{i}/full/{r.effect}"] = n
+    return out
+
+
 def _report(d, wall, cpu, load0, load1, workers):
     t = d.timings
     full = {k: v for k, v in t.items() if k.count("/") == 1 and k.startswith("round")
@@ -66,8 +78,11 @@ def _report(d, wall, cpu, load0, load1, workers):
                       ("full candidate fits", full)):
         print(f"  {name:28s} {len(grp):3d} fits  {sum(w for w, _ in grp.values()):8.0f} s"
               f"  (CPU {sum(c for _, c in grp.values()):.0f} s)")
-    for k, (w, c) in sorted(t.items(), key=lambda kv: -kv[1][0])[:12]:
-        print(f"    {k:40s} {w:7.1f} s  CPU {c:7.1f} s")
+    sets = _sets(d)
+    for k, (w, c) in sorted(t.items(), key=lambda kv: -kv[1][0])[:14]:
+        n = sets.get(k)
+        per = "" if not n else f"  {n:6d} sets, {1e3 * c / n:6.1f} CPU-ms per set"
+        print(f"    {k:40s} {w:7.1f} s  CPU {c:7.1f} s{per}")
     n_full = [len(r) for r in d.rounds]
     mean_full = (sum(w for w, _ in full.values()) / len(full)) if full else float("nan")
     unscreened = sum(w for w, _ in single.values()) + sum(

@@ -70,6 +70,18 @@ class ModelFit:
 
 
 
+def _count_sets(lp) -> list:
+    """Count the parameter sets ``lp.evaluate`` receives (this instance only; the fit
+    runs in one process): a one-element list, updated in place."""
+    n, ev = [0], lp.evaluate
+
+    def evaluate(theta):
+        n[0] += int(np.atleast_2d(np.asarray(theta)).shape[0])
+        return ev(theta)
+    lp.evaluate = evaluate
+    return n
+
+
 def _warm_starts(lp, start: dict, rng, n_screen: int, n_keep: int,
                  n_profile: int = 16, max_rounds: int = 16) -> list:
     """Starts of a warm-started fit: the parameters in ``start`` at their values, the new
@@ -266,6 +278,7 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
     rng = np.random.default_rng(rng)
     lik, space = builder(spec)
     lp = LogPosterior(space, lik)
+    n_sets = _count_sets(lp)
     tz = TargetZ(lp)
     if start is None:
         m = find_map(lp, rng=rng, n_starts=n_starts)
@@ -314,7 +327,9 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
                     theta, ranking.loo(ll), errs, float(khat),
                     {"is_ess": ess, "n_obs": int(lik.n_obs), "log_post_map": -best.f,
                      "obs_sizes": [math.prod(v) for v in lik.obs_shapes().values()],
-                     "n_proposal": int(n_prop)})
+                     "n_proposal": int(n_prop),
+                     # parameter sets evaluated by this fit (benchmarks/bench_diagnose.py)
+                     "n_sets": int(n_sets[0])})
 
 
 def heldout_error(builder, spec, theta_map) -> float | None:
