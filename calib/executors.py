@@ -146,16 +146,31 @@ class LazyPoolExecutor(Executor):
     """A ``spawn`` process pool of ``processes`` workers started at its first use (a run
     that never maps two items in parallel pays no process start-up), whose workers
     ignore SIGINT: Ctrl-C reaches the parent only, which reports once and calls
-    :meth:`terminate`. Owned: closed by :meth:`close`."""
+    :meth:`terminate`. Each worker runs one BLAS / OpenMP / numba thread
+    (:attr:`THREAD_ENV`, unless the user set them). Owned: closed by :meth:`close`."""
 
     def __init__(self, processes: int | None = None):
         self.n_workers = worker_count(processes, "processes")
         self.pool = None
 
+    #: thread-pool sizes of the worker processes (unless set by the user): one process
+    #: per core already, so a multi-threaded BLAS / numba in each would oversubscribe
+    #: the cores (measured on 2 cores under load: a 655,360 x 18 Gram product costs 2 s
+    #: of CPU with OpenBLAS's threads spinning, 0.05 s with one thread)
+    THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                  "NUMBA_NUM_THREADS")
+
     def _pool(self):
         if self.pool is None:
-            self.pool = multiprocessing.get_context("spawn").Pool(
-                self.n_workers, initializer=_ignore_sigint)
+            set_here = [k for k in self.THREAD_ENV if k not in os.environ]
+            for k in set_here:  # inherited by the spawned workers only
+                os.environ[k] = "1"
+            try:
+                self.pool = multiprocessing.get_context("spawn").Pool(
+                    self.n_workers, initializer=_ignore_sigint)
+            finally:
+                for k in set_here:
+                    del os.environ[k]
         return self.pool
 
     def map(self, fn, items) -> list:
