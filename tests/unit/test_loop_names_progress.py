@@ -140,3 +140,26 @@ def test_lazy_pool_starts_no_process_until_two_items_run_in_parallel():
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ParameterError, match="workers"):
             worker_count(bad, "--workers")
+
+
+def test_set_m1_reaches_the_restoring_force_likelihood(monkeypatch):
+    import calib.discrepancy.loop as loop
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def builder(ds, likelihood, **options):
+        seen.update(options, kind=likelihood)
+        raise Stop
+
+    monkeypatch.setattr(loop, "LikelihoodBuilder", builder)
+    with pytest.raises(Stop):
+        diagnose("hidden-maxwell", "linear", likelihood="restoring-force",
+                 rig_overrides={"m1": 1.4})
+    assert seen["m1"] == 1.4
+    # the reconstructed force G = f1 - m1 a1 depends on no other rig parameter
+    with pytest.raises(ParameterError, match="m1 only"):
+        diagnose("hidden-maxwell", "linear", likelihood="restoring-force",
+                 rig_overrides={"k_d": 8e4})
