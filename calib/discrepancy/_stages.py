@@ -90,7 +90,7 @@ def two_stage(builder, short, current, cands, fn, run, st, *, key, seed, n_propo
 def check_numbers(**kw) -> None:
     """The loop's numeric settings, before any fit (ParameterError naming the option)."""
     ints = {"max_iterations": 0, "n_draws": 2, "n_proposal": 1, "n_starts": 1,
-            "screen_keep": 1}
+            "screen_keep": 0}
     for n, v in kw.items():
         if n in ints:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < ints[n]:
