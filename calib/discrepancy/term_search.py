@@ -497,7 +497,7 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
     nt = F.shape[1]
 
     def fit(w):
-        M = (A.T * w) @ A
+        M = (A * w[:, None]).T @ A
         m = float(np.sum(w))
         Mz = M[:2, :2]
         B = np.linalg.solve(Mz, M[:2, 2:])          # (2, nt + 1)
