@@ -6,6 +6,8 @@ studies that run many independent calibrations.
 
 * :class:`SerialExecutor` -- in-process ``map`` (the reference).
 * :class:`PoolExecutor` -- a ``multiprocessing`` pool (owned or borrowed).
+* :class:`LazyPoolExecutor` -- an owned ``spawn`` pool started at its first parallel map,
+  workers ignoring SIGINT (the command line's ``--workers``).
 * :class:`FuturesExecutor` -- any ``concurrent.futures.Executor`` (threads or processes).
 * :class:`DaskExecutor` -- a Dask ``distributed.Client``: ``client.map`` + ``gather``.
 
@@ -33,6 +35,8 @@ __all__ = [
     "Executor",
     "SerialExecutor",
     "PoolExecutor",
+    "LazyPoolExecutor",
+    "worker_count",
     "FuturesExecutor",
     "DaskExecutor",
     "as_executor",
@@ -122,6 +126,85 @@ class PoolExecutor(Executor):
         if self._owned:
             self.pool.close()
             self.pool.join()
+
+
+def _ignore_sigint() -> None:
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def worker_count(n, name: str = "workers") -> int:
+    """``n`` worker processes (None: ``os.cpu_count()``), checked: an integer >= 1."""
+    if n is None:
+        return int(os.cpu_count() or 1)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParameterError(name, "an integer >= 1 (worker processes)", n)
+    return n
+
+
+class LazyPoolExecutor(Executor):
+    """A ``spawn`` process pool of ``processes`` workers started at its first use (a run
+    that never maps two items in parallel pays no process start-up), whose workers
+    ignore SIGINT: Ctrl-C reaches the parent only, which reports once and calls
+    :meth:`terminate`. Each worker runs one BLAS / OpenMP / numba thread
+    (:attr:`THREAD_ENV`, unless the user set them). Owned: closed by :meth:`close`."""
+
+    def __init__(self, processes: int | None = None):
+        self.n_workers = worker_count(processes, "processes")
+        self.pool = None
+
+    #: thread-pool sizes of the worker processes (unless set by the user): one process
+    #: per core already, so a multi-threaded BLAS / numba in each would oversubscribe
+    #: the cores (measured on 2 cores under load: a 655,360 x 18 Gram product costs 2 s
+    #: of CPU with OpenBLAS's threads spinning, 0.05 s with one thread)
+    THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                  "NUMBA_NUM_THREADS")
+
+    def _pool(self):
+        if self.pool is None:
+            set_here = [k for k in self.THREAD_ENV if k not in os.environ]
+            for k in set_here:  # inherited by the spawned workers only
+                os.environ[k] = "1"
+            try:
+                self.pool = multiprocessing.get_context("spawn").Pool(
+                    self.n_workers, initializer=_ignore_sigint)
+            finally:
+                for k in set_here:
+                    del os.environ[k]
+        return self.pool
+
+    def map(self, fn, items) -> list:
+        items = list(items)
+        if self.n_workers == 1 or len(items) < 2:
+            return [fn(x) for x in items]
+        return list(self._pool().map(fn, items, chunksize=1))
+
+    def imap_unordered(self, fn, items):
+        items = list(items)
+        if self.n_workers == 1 or len(items) < 2:
+            yield from ((i, fn(x)) for i, x in enumerate(items))
+            return
+        yield from self._pool().imap_unordered(_Indexed(fn), enumerate(items), chunksize=1)
+
+    def warm(self, fn, arg=None) -> None:
+        """Start the workers now and run ``fn(arg)`` once per worker in the background
+        (imports, numba compilation), so that they are ready when the first parallel
+        map comes; its result and errors are ignored. No-op with one worker."""
+        if self.n_workers > 1:
+            self._pool().map_async(fn, [arg] * self.n_workers, chunksize=1)
+
+    def terminate(self) -> None:
+        """Stop the workers at once (after an interrupt)."""
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+            self.pool = None
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
+            self.pool.join()
+            self.pool = None
 
 
 class FuturesExecutor(Executor):

@@ -41,6 +41,7 @@ from sim.errors import DatasetFormatError, ParameterError
 from sim.rigs import PARAMETER_UNITS
 from sim.toml_input import read_toml
 
+from ._names import unknown_name
 from .likelihood.modal_table import ERROR_PARAMS, RIG_ALIASES, power_law_names
 from .priors import PRIOR_KINDS, make_prior
 from .space import ParameterSpace
@@ -220,8 +221,8 @@ def load_model_spec(path) -> ModelSpec:
     """Read and parse a model-spec TOML file (errors name the file and key)."""
     path = Path(path)
     if not path.exists():
-        raise ParameterError("--model", "a built-in model name or an existing TOML file",
-                             str(path))
+        raise unknown_name("--model", str(path), BUILTIN_MODELS,
+                           "an existing TOML model-spec file or a built-in model:")
     try:
         doc = read_toml(path)
     except DatasetFormatError as e:  # a folder, not UTF-8, not TOML, a 400-digit integer

@@ -62,6 +62,7 @@ from sim.effects import (
 )
 from sim.errors import ParameterError
 
+from .._names import unknown_name
 from ..likelihood.factory import LOOP_KINDS
 from ..models import FreeParam, ModelSpec, resolve_model
 
@@ -198,8 +199,8 @@ def as_candidate(obj, *, source: str = "user", name: str | None = None,
     if isinstance(obj, str):
         cls = EFFECTS.get(obj)
         if cls is None:
-            raise ParameterError("candidate", "one of " + ", ".join(EFFECTS)
-                                 + " or an effect instance", obj)
+            raise unknown_name("candidate", obj, EFFECTS,
+                               "an effect instance or one of")
         obj = cls()
         source = "library" if source == "user" else source
     if not isinstance(obj, (Element, RigEffect)):
