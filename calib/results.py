@@ -11,11 +11,15 @@ Layout of the InferenceData (arviz 0.2x schema):
   :func:`ensemble_rhat` below on the file.
 * ``sample_stats``: ``lp`` (log posterior), ``accepted`` (int8: the walker moved at that
   step), attrs ``acceptance_fraction`` (per chain), ``tau``, ``burn``, ``thin``.
-* ``log_likelihood``: pointwise log-likelihood per observable with the likelihood's
-  named observation dims (for ``az.loo`` / ``az.waic``; pass ``var_name`` when there
-  are several observables).
+* ``log_likelihood``: ``all_obs`` (:data:`ALL_OBS`), the pointwise log-likelihood of
+  every observable concatenated along ``all_obs_id`` (labels ``name:coordinate``), so
+  ``az.loo(idata)`` and ``az.compare`` work as is; float32 and, when the file would
+  exceed its budget (20 MB), a regular subset of the draws (``draw`` coordinate = the
+  posterior draws used). ``keep_all``: float64, all draws, and the per-observable
+  variables with the likelihood's named observation dims beside it.
 * ``posterior_predictive``: replicated data of every observable (noise included) for a
-  thinned subset of draws (``draw`` coordinate = the posterior draws used).
+  thinned subset of draws (``draw`` coordinate = the posterior draws used); float32
+  unless ``keep_all``.
 * ``observed_data`` and ``constant_data`` from the likelihood.
 """
 
@@ -34,11 +38,16 @@ from .diagnostics import import_arviz, rhat_ensembles
 from .likelihood.base import Likelihood
 from .space import ParameterSpace
 
-__all__ = ["to_inference_data", "save", "load", "ensemble_rhat"]
+__all__ = ["to_inference_data", "save", "load", "ensemble_rhat", "ALL_OBS"]
+
+#: the combined pointwise log-likelihood variable (every observable, concatenated)
+ALL_OBS = "all_obs"
+ALL_OBS_DIM = "all_obs_id"
 
 
 def to_inference_data(result, likelihood: Likelihood, space: ParameterSpace, *,
-                      thin: int | None = None, max_predictive: int = 400, seed=0):
+                      thin: int | None = None, max_predictive: int = 400, seed=0,
+                      keep_all: bool = False, max_bytes: float = 20e6):
     """Convert a :class:`calib.sampling.SamplingResult` to ``arviz.InferenceData``.
 
     Args:
@@ -48,6 +57,11 @@ def to_inference_data(result, likelihood: Likelihood, space: ParameterSpace, *,
         thin: keep every ``thin``-th step; default ``max(1, floor(min tau / 2))``.
         max_predictive: upper bound on posterior-predictive replicates (chains x draws).
         seed: seed of the predictive noise draws.
+        keep_all: float64 everywhere, every kept draw in ``log_likelihood`` and the
+            per-observable pointwise variables beside the combined one (then pass
+            ``var_name=ALL_OBS`` to ``az.loo``); default lean: the file within
+            ``max_bytes`` (float32 log-likelihood and replicates, their draws thinned).
+        max_bytes: size budget of the lean file (bytes; default 20 MB).
 
     Returns:
         ``arviz.InferenceData`` with the groups described in the module docstring.
@@ -104,19 +118,40 @@ def to_inference_data(result, likelihood: Likelihood, space: ParameterSpace, *,
     else:
         ll = ll.transpose(0, 2, 1, 3).reshape(E * W, D, -1)
     blocks = likelihood.split_pointwise(ll)
-    loglik = xr.Dataset({n: (("chain", "draw", *odims[n]), v) for n, v in blocks.items()},
-                        coords={**base, **_used(lcoords, odims)})
+    dims_used = _used(lcoords, odims)
+    budget = float(max_bytes)
+    if keep_all:
+        ll_sel = np.arange(D)
+    else:  # lean: float32, draws thinned to ~60 % of the budget (PSIS-LOO needs hundreds)
+        n_ll = E * W * D * ll.shape[-1] * 4
+        ll_sel = np.arange(0, D, max(1, math.ceil(n_ll / (0.6 * budget))))
+    ll_coords = {**base, "draw": ll_sel}
+    comb = ll[:, ll_sel].astype(np.float64 if keep_all else np.float32)
+    lvars = {ALL_OBS: (("chain", "draw", ALL_OBS_DIM), comb)}
+    if keep_all:
+        lvars.update({n: (("chain", "draw", *odims[n]), v) for n, v in blocks.items()})
+    loglik = xr.Dataset(lvars, coords={**ll_coords, ALL_OBS_DIM: _labels(blocks, odims,
+                                                                          lcoords),
+                                       **(dims_used if keep_all else {})},
+                        attrs={"observables": list(blocks), "draws_thinned_by":
+                               int(ll_sel[1] - ll_sel[0]) if ll_sel.size > 1 else 1})
 
+    n_pp = sum(int(np.prod(np.shape(v)[2:])) for v in blocks.values())
+    if not keep_all:  # the replicates: at most ~25 % of the budget
+        max_predictive = min(int(max_predictive),
+                             max(20, int(0.25 * budget / (4 * max(1, n_pp)))))
     stride = max(1, math.ceil(E * W * D / max(1, int(max_predictive))))
     dsel = np.arange(0, D, stride)
     sub = pc[:, dsel].reshape(-1, P)
     pred = likelihood.predict(space.full_theta(sub)[:, _perm(space, likelihood)],
                               rng=np.random.default_rng(seed))
     pp_coords = {**base, "draw": dsel}
+    ptype = np.float64 if keep_all else np.float32
     pp = xr.Dataset({n: (("chain", "draw", *odims[n]),
-                         np.asarray(v).reshape(E * W, dsel.size, *np.shape(v)[1:]))
+                         np.asarray(v).reshape(E * W, dsel.size, *np.shape(v)[1:])
+                         .astype(ptype))
                      for n, v in pred.items()},
-                    coords={**pp_coords, **_used(lcoords, odims)})
+                    coords={**pp_coords, **dims_used})
 
     obs = likelihood.observed()
     observed = xr.Dataset({n: (tuple(odims[n]), np.asarray(v)) for n, v in obs.items()},
@@ -130,6 +165,23 @@ def to_inference_data(result, likelihood: Likelihood, space: ParameterSpace, *,
     return az.InferenceData(posterior=post, sample_stats=stats, log_likelihood=loglik,
                             posterior_predictive=pp, observed_data=observed,
                             constant_data=const)
+
+
+def _labels(blocks, odims, lcoords) -> np.ndarray:
+    """``name:coordinate`` of every pointwise term of the combined variable, in the
+    order of :meth:`Likelihood.split_pointwise` (flat index where a block has no 1-D
+    coordinate)."""
+    out = []
+    for n, v in blocks.items():
+        shape = np.shape(v)[2:]
+        d = odims[n]
+        if len(shape) == 1 and d and d[0] in lcoords and len(lcoords[d[0]]) == shape[0]:
+            c = lcoords[d[0]]
+            out += [f"{n}:{x:g}" if isinstance(x, (float, np.floating)) else f"{n}:{x}"
+                    for x in c]
+        else:
+            out += [f"{n}:{i}" for i in range(int(np.prod(shape)))]
+    return np.array(out)
 
 
 def _perm(space, likelihood):
@@ -146,17 +198,31 @@ def save(idata, path: str | os.PathLike) -> str:
     return idata.to_netcdf(os.fspath(path), engine="h5netcdf")
 
 
-def load(path: str | os.PathLike):
+def load(path: str | os.PathLike, *, verify: bool | None = None):
     """Read an InferenceData written by :func:`save` (all groups loaded into memory).
 
+    Args:
+        path: the netCDF file.
+        verify: check the output set the file belongs to (:func:`calib.outputs.
+            verify_set`: the folder's manifest lists the file with its size and sha256);
+            None (default): when the folder has a manifest (``isocal calibrate``'s
+            sets do), False: never, True: always (no manifest is an error).
+
     Raises:
-        DatasetFormatError: missing file or no ``posterior`` group.
+        DatasetFormatError: missing file, no ``posterior`` group, a set whose manifest
+            does not match (a changed file, a mix of two runs, an incomplete set).
     """
+    from .outputs import MANIFEST, verify_set
     az = import_arviz()
     path = os.fspath(path)
     if not os.path.exists(path):
         raise DatasetFormatError(path, None, "an existing netCDF file written by "
                                  "calib.results.save")
+    folder = os.path.dirname(os.path.abspath(path))
+    if verify or (verify is None and (os.path.lexists(os.path.join(folder, MANIFEST))
+                                      or os.path.isdir(os.path.join(folder,
+                                                                    ".isocal-commit")))):
+        verify_set(folder, [os.path.basename(path)])
     idata = az.from_netcdf(path, engine="h5netcdf")
     if "posterior" not in idata.groups():
         raise DatasetFormatError(path, "posterior", "a posterior group", idata.groups())

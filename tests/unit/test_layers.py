@@ -28,7 +28,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
                           "calib.posterior", "calib.paper", "calib._names")),
     # inference on it: sampling, MAP / Laplace, diagnostics, results, reports, calibrate()
     ("calib.sampling", ("calib.sampling", "calib.laplace", "calib.diagnostics",
-                        "calib.executors", "calib.results", "calib.reparam",
+                        "calib.executors", "calib.outputs", "calib.results", "calib.reparam",
                         "calib.identifiability", "calib.problem", "calib._series",
                         "calib.report")),
     ("calib.discrepancy", ("calib.discrepancy",)),

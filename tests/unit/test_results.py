@@ -9,7 +9,7 @@ import pytest
 from calib.diagnostics import check, import_arviz, rhat_ensembles
 from calib.likelihood import GaussianLinearLikelihood
 from calib.posterior import LogPosterior
-from calib.results import ensemble_rhat, load, save, to_inference_data
+from calib.results import ALL_OBS, ensemble_rhat, load, save, to_inference_data
 from calib.sampling import sample
 from calib.space import ParameterSpace
 from sim.effects.base import Param, Prior
@@ -35,7 +35,7 @@ def run():
 
 def test_groups_dims_and_values(run):
     res, lik, sp = run
-    idata = to_inference_data(res, lik, sp, thin=5)
+    idata = to_inference_data(res, lik, sp, thin=5, keep_all=True)
     assert set(idata.groups()) == {"posterior", "sample_stats", "log_likelihood",
                                    "posterior_predictive", "observed_data", "constant_data"}
     post = idata.posterior
@@ -116,6 +116,58 @@ def test_without_blobs_log_likelihood_is_recomputed(run):
                   seed=9, store_blobs=False)
     assert res2.get_loglik() is None
     assert np.array_equal(res2.get_chain(), res.get_chain())
-    a = to_inference_data(res, lik, sp, thin=5).log_likelihood["y"].values
-    b = to_inference_data(res2, lik, sp, thin=5).log_likelihood["y"].values
+    a = to_inference_data(res, lik, sp, thin=5, keep_all=True).log_likelihood["y"].values
+    b = to_inference_data(res2, lik, sp, thin=5, keep_all=True).log_likelihood["y"].values
     assert np.allclose(a, b, rtol=1e-12)
+
+
+def test_lean_default_one_float32_log_likelihood_loo_and_compare_as_is(run, tmp_path):
+    """Default (lean): one float32 pointwise variable, the keep-all terms rounded;
+    ``az.loo`` needs no var_name and gives the keep-all elpd; ``az.compare`` ranks the
+    true 2-parameter model above an intercept-only one (the data have slope -1.5 over
+    2 s, i.e. ~12 sd of noise across the record)."""
+    res, lik, sp = run
+    az = import_arviz()
+    lean = to_inference_data(res, lik, sp, thin=5)
+    full = to_inference_data(res, lik, sp, thin=5, keep_all=True)
+    assert list(lean.log_likelihood.data_vars) == [ALL_OBS]
+    v = lean.log_likelihood[ALL_OBS]
+    assert v.dtype == np.float32 and lean.posterior_predictive["y"].dtype == np.float32
+    assert np.array_equal(v.values, full.log_likelihood["y"].values.astype(np.float32))
+    assert str(v.coords["all_obs_id"].values[3]) == f"y:{lik.x[3]:g}"
+    a, b = az.loo(lean), az.loo(full, var_name=ALL_OBS)
+    assert a.elpd_loo == pytest.approx(b.elpd_loo, abs=1e-3)
+    save(lean, tmp_path / "lean.nc")
+    back = load(tmp_path / "lean.nc")
+    assert az.loo(back).elpd_loo == pytest.approx(a.elpd_loo, abs=1e-6)
+    # an intercept-only model on the same data
+    X1 = lik.X[:, :1]
+    lik1 = GaussianLinearLikelihood(X1, lik.y, SIG, coef_names=("k_d",), x=lik.x)
+    sp1 = ParameterSpace([Param("k_d", "N/m", "offset", 0.0, (-math.inf, math.inf),
+                                Prior("normal", (0, 5)))])
+    res1 = sample(LogPosterior(sp1, lik1), n_walkers=8, n_ensembles=2, n_steps=400,
+                  burn=100, seed=2)
+    one = to_inference_data(res1, lik1, sp1, thin=5)
+    cmp = az.compare({"slope": lean, "intercept": one})
+    assert list(cmp.index) == ["slope", "intercept"]
+    assert cmp.loc["intercept", "elpd_diff"] > 4 * cmp.loc["intercept", "dse"]
+
+
+def test_lean_file_keeps_to_its_budget_by_thinning_draws(run, tmp_path):
+    res, lik, sp = run
+    az = import_arviz()
+    full = to_inference_data(res, lik, sp, thin=1, keep_all=True)
+    n_ll = full.log_likelihood[ALL_OBS].size * 4  # bytes as float32
+    budget = n_ll / 5.0
+    lean = to_inference_data(res, lik, sp, thin=1, max_bytes=budget)
+    ll = lean.log_likelihood[ALL_OBS]
+    assert ll.nbytes <= 0.6 * budget + ll.nbytes / ll.sizes["draw"]
+    step = int(lean.log_likelihood.attrs["draws_thinned_by"])
+    assert step >= 5 - 1
+    # the kept draws are the posterior's draws at the stored indices
+    d = ll.coords["draw"].values
+    assert np.array_equal(d, np.arange(0, full.posterior.sizes["draw"], step))
+    assert np.array_equal(ll.values, full.log_likelihood["y"].values[:, d]
+                          .astype(np.float32))
+    assert lean.posterior.sizes["draw"] == full.posterior.sizes["draw"]
+    assert 1.0 < az.loo(lean).p_loo < 3.5
