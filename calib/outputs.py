@@ -15,10 +15,12 @@ kill (the HDF5 checkpoint) live beside the set, outside it (:meth:`OutputSet.wor
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import hashlib
 import json
 import os
+import resource
 import shutil
 import sys
 import time
@@ -26,7 +28,7 @@ from pathlib import Path
 
 from sim.errors import DatasetFormatError, ParameterError
 
-__all__ = ["OutputSet", "verify_set", "MANIFEST", "MANIFEST_FORMAT"]
+__all__ = ["OutputSet", "verify_set", "ensure_room", "MANIFEST", "MANIFEST_FORMAT"]
 
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = "isocal-output-set/1"
@@ -47,6 +49,25 @@ def _sha256(path: Path) -> str:
 def _version() -> str:
     from sim import __version__
     return str(__version__)
+
+
+def ensure_room(path, n_bytes: float) -> None:
+    """Raise the OSError a write of ``n_bytes`` more to ``path`` would meet (the
+    process's file-size limit, RLIMIT_FSIZE; the free space of its file system) BEFORE
+    writing. Why: HDF5 (h5py, netCDF-4) cannot close a file whose write failed -- the
+    process crashes (SIGSEGV) -- so its writers check first; a margin covers metadata."""
+    path = Path(path)
+    need = int(1.5 * float(n_bytes)) + (1 << 16)
+    size = path.stat().st_size if path.exists() else 0
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if soft != resource.RLIM_INFINITY and size + need > soft:
+        raise OSError(errno.EFBIG, f"{os.strerror(errno.EFBIG)}: the file-size limit "
+                      f"(ulimit -f) is {soft} bytes, writing needs about {size + need}",
+                      str(path))
+    st = os.statvfs(path.parent if path.parent.exists() else ".")
+    if st.f_bavail * st.f_frsize < need:
+        raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)}: about {need} bytes "
+                      "needed", str(path))
 
 
 def _fsync_dir(path: Path) -> None:

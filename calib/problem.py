@@ -38,12 +38,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -62,14 +60,15 @@ from .likelihood.modal_table import (
     mdof_needs_beam_damping,
 )
 from .models import ModelSpec, resolve_model
+from .outputs import MANIFEST, OutputSet
 from .paper import load_dataset
 from .posterior import LogPosterior
 from .results import save, to_inference_data
 from .sampling import find_map, indep_template, initial_ball, sample
 
 __all__ = ["CalibrationProblem", "CalibrationResult", "calibrate", "LIKELIHOODS",
-           "load_dataset", "parameter_summary", "add_derived", "default_likelihood",
-           "likelihood_options"]
+           "load_dataset", "parameter_summary", "stable_moments", "add_derived",
+           "default_likelihood", "likelihood_options"]
 
 #: the likelihood kinds (:data:`calib.likelihood.factory.KINDS`)
 LIKELIHOODS = KINDS
@@ -255,8 +254,10 @@ class CalibrationResult:
 
 
 def parameter_summary(idata) -> dict:
-    """Per free parameter of ``idata.posterior``: median, mean, sd, q05, q95 (arviz),
-    R-hat across ensembles and bulk ESS (arviz, walkers as chains)."""
+    """Per free parameter of ``idata.posterior``: median, q05, q95 (quantiles: robust to
+    heavy tails, e.g. the derived gamma), mean and sd (arviz) when :func:`stable_moments`
+    holds, else None with ``moments`` saying why; R-hat across ensembles and bulk ESS
+    (arviz, walkers as chains)."""
     az = import_arviz()
     names = list(idata.posterior.data_vars)
     with warnings.catch_warnings():
@@ -267,17 +268,37 @@ def parameter_summary(idata) -> dict:
                          hdi_prob=0.9, round_to="none")
         ess = az.ess(idata, var_names=names, method="bulk")
     rh = _rhat_all(idata, names)
-    q = {}
-    for n in names:
-        x = idata.posterior[n].values.ravel()
-        q[n] = (float(np.quantile(x, 0.05)), float(np.quantile(x, 0.95)))
     out = {}
     for n in names:
+        x = idata.posterior[n].values.ravel()
+        ok, why = stable_moments(x)
         out[n] = {"unit": idata.posterior[n].attrs.get("units", ""),
-                  "median": float(med.loc[n, "median"]), "mean": float(sm.loc[n, "mean"]),
-                  "sd": float(sm.loc[n, "sd"]), "q05": q[n][0], "q95": q[n][1],
+                  "median": float(med.loc[n, "median"]),
+                  "mean": float(sm.loc[n, "mean"]) if ok else None,
+                  "sd": float(sm.loc[n, "sd"]) if ok else None,
+                  "q05": float(np.quantile(x, 0.05)), "q95": float(np.quantile(x, 0.95)),
                   "r_hat": float(rh[n]), "ess_bulk": float(ess[n].values)}
+        if not ok:
+            out[n]["moments"] = why
     return out
+
+
+def stable_moments(x, max_ratio: float = 3.0) -> tuple[bool, str]:
+    """Whether the mean and sd of the draws ``x`` are finite and stable: every draw
+    finite and the sd at most ``max_ratio`` times the normal-equivalent spread of the
+    5-95 % quantiles ((q95 - q05) / 3.29). Gaussian, Student-t with >= 3 degrees of
+    freedom and log-normal (sigma <= 1) draws pass (ratio 1, ~1.2, ~1.4); a Cauchy-like
+    tail, whose mean and sd wander with every draw added, fails. Returns (ok, reason)."""
+    x = np.asarray(x, float).ravel()
+    if x.size < 2 or not np.all(np.isfinite(x)):
+        return False, "omitted: non-finite draws"
+    q05, q95 = np.quantile(x, [0.05, 0.95])
+    robust = (q95 - q05) / 3.29
+    sd = float(np.std(x))
+    if sd == 0.0 or (robust > 0 and sd <= max_ratio * robust):
+        return True, ""
+    return False, (f"omitted: heavy tail (sd {sd:.3g} > {max_ratio:g} x the 5-95 % "
+                   f"spread / 3.29 = {robust:.3g}); use the median and quantiles")
 
 
 def _rhat_all(idata, names) -> dict:
@@ -298,7 +319,8 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
               min_tau_multiple: float = 50.0, check_every: int = 100, n_starts: int = 8,
               executor=None, progress: bool = False, report: bool = True,
               checkpoint: bool = False, max_predictive: int = 400,
-              moves="auto", reparametrise: bool = True) -> CalibrationResult:
+              moves="auto", reparametrise: bool = True, resume: bool = False,
+              keep_all: bool = False, command: str | None = None) -> CalibrationResult:
     """Calibrate: MAP, identifiability, MCMC, diagnostics, posterior.nc + summary.json +
     report.html in ``out_dir`` (module docstring).
 
@@ -312,7 +334,12 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
             draws per step, while the stopping rule counts steps).
         n_starts: MAP starts; executor: ``calib.executors`` executor for walker batches.
         progress: one status line per check on stderr.
-        report: write report.html; checkpoint: HDF5 chain file ``chain.h5`` (resumable).
+        report: write report.html; checkpoint: write the chain as it goes to
+            ``out_dir/chain.h5`` (kept beside the output set; a new run replaces it);
+            resume: continue the run stored there (implies checkpoint; same settings and
+            seed: the chain equals an uninterrupted run's bit for bit).
+        keep_all: posterior.nc with everything (``calib.results.to_inference_data``);
+            default lean (<= 20 MB). command: recorded in the set's manifest.
         moves: ``"auto"`` (default): ``"laplace-t"`` with the time-domain likelihood
             (its posteriors are near-Gaussian -- thousands of samples per parameter --,
             and a stretch-move run would cost hours: tau ~50 steps x 128 walkers of a
@@ -323,9 +350,31 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
             :func:`calib.sampling.laplace_t`; the fastest on near-Gaussian posteriors).
         reparametrise: sample in the problem's ``sampling_transform`` coordinates when it
             has one (:mod:`calib.reparam`: same posterior, shorter autocorrelation).
+
+    The files are one output set (:class:`calib.outputs.OutputSet`): ``out_dir`` is
+    locked for the run, the set is committed atomically with its manifest at the end.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with OutputSet(out_dir, seed=seed, command=command) as oset:
+        return _calibrate(problem, oset, seed, n_walkers=n_walkers,
+                          n_ensembles=n_ensembles, max_steps=max_steps, n_steps=n_steps,
+                          min_tau_multiple=min_tau_multiple, check_every=check_every,
+                          n_starts=n_starts, executor=executor, progress=progress,
+                          report=report, checkpoint=checkpoint or resume, resume=resume,
+                          keep_all=keep_all, max_predictive=max_predictive, moves=moves,
+                          reparametrise=reparametrise)
+
+
+def _calibrate(problem, oset, seed, *, n_walkers, n_ensembles, max_steps, n_steps,
+               min_tau_multiple, check_every, n_starts, executor, progress, report,
+               checkpoint, resume, keep_all, max_predictive, moves, reparametrise):
+    """:func:`calibrate` inside its locked output set ``oset``."""
+    out = oset.out
+    ck = oset.work_path("chain.h5")
+    if resume and not ck.is_file():
+        raise ParameterError("--resume", f"the checkpoint {ck} of an interrupted run",
+                             "no such file")
+    if checkpoint and not resume and ck.exists():
+        ck.unlink()  # a new run: the previous run's chain must not be resumed
     t0 = time.perf_counter()
     root = np.random.SeedSequence(int(seed) if seed is not None else None)
     s_map, s_ball, s_run = (np.random.default_rng(s) for s in root.spawn(3))
@@ -384,19 +433,16 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
                  check_every=check_every, init=init, seed=s_run, executor=executor,
                  progress=progress, moves=moves,
                  transform=transform,
-                 backend_path=str(out / "chain.h5") if checkpoint else None)
+                 backend_path=str(ck) if checkpoint else None)
     res.map = m
     diag = check(res, min_tau_multiple=min_tau_multiple)
     cap = getattr(problem, "max_predictive", None)  # time-domain: bounded record copies
     if cap:
         max_predictive = min(int(max_predictive), int(cap))
     idata = to_inference_data(res, problem.likelihood, space, max_predictive=max_predictive,
-                              seed=int(root.generate_state(1)[0]))
+                              seed=int(root.generate_state(1)[0]), keep_all=keep_all)
     add_derived(idata, problem)
-    nc = out / "posterior.nc"
-    if nc.exists():
-        os.remove(nc)
-    save(idata, nc)  # the summary below reads the same arrays the file now holds
+    save(idata, oset.path("posterior.nc"))  # the summary reads the arrays the file holds
     summary = {
         "format": "isocal-summary/1",
         "problem": problem.describe(),
@@ -409,14 +455,16 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         "diagnostics": {**_diag_dict(diag, res), "moves": label},
         "seed": None if seed is None else int(seed),
         "wall_time_s": time.perf_counter() - t0,
-        "files": {"posterior": "posterior.nc", "summary": "summary.json"},
+        "files": {"posterior": "posterior.nc", "summary": "summary.json",
+                  "manifest": MANIFEST, **({"checkpoint": ck.name} if checkpoint else {})},
     }
-    paths = {"posterior": str(nc), "summary": str(out / "summary.json")}
+    paths = {"posterior": str(out / "posterior.nc"), "summary": str(out / "summary.json")}
     if report:
         from .report import write_report
-        paths["report"] = str(write_report(idata, summary, problem, out / "report.html"))
+        write_report(idata, summary, problem, oset.path("report.html"))
+        paths["report"] = str(out / "report.html")
         summary["files"]["report"] = "report.html"
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    oset.path("summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
     return CalibrationResult(idata=idata, summary=summary, paths=paths, sampling=res,
                              diagnostics=diag, identifiability=ident)
 

@@ -194,7 +194,11 @@ def _used(coords, dims):
 
 
 def save(idata, path: str | os.PathLike) -> str:
-    """Write ``idata`` to a netCDF-4 file (h5netcdf engine); returns the path."""
+    """Write ``idata`` to a netCDF-4 file (h5netcdf engine); returns the path. The room
+    for it is checked first (:func:`calib.outputs.ensure_room`: a failed HDF5 write
+    would crash the process)."""
+    from .outputs import ensure_room
+    ensure_room(path, sum(idata[g].nbytes for g in idata.groups()))
     return idata.to_netcdf(os.fspath(path), engine="h5netcdf")
 
 

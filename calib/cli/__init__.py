@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -94,6 +95,28 @@ def _printable(msg: str) -> str:
     return "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in msg)
 
 
+def _os_message(exc: OSError) -> str:
+    """One line: the OS error and its file; an HDF5 driver error (several lines with
+    buffer addresses) reduced to its ``error message`` and ``filename``."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+    m = re.search(r"error message = '([^']*)'", what)
+    if m:
+        f = re.search(r"filename = '([^']*)'", what)
+        what, where = m.group(1), f" ({f.group(1)})" if f else where
+    return " ".join((what + where).split())
+
+
+def _hdf5_failed(exc: BaseException) -> bool:
+    """Whether the error came out of h5py (HDF5 writes: the checkpoint, netCDF-4)."""
+    tb = exc.__traceback__
+    while tb is not None:
+        if "h5py" in tb.tb_frame.f_code.co_filename:
+            return True
+        tb = tb.tb_next
+    return "errno = " in str(exc)
+
+
 def _who(cmd: str) -> str:
     return f"isocal {cmd}" if cmd else "isocal"
 
@@ -115,14 +138,20 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - silence the final flush
         return 0
     except OSError as exc:  # a disk full, a permission, a path that is not a directory
-        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
-        what = exc.strerror or type(exc).__name__
-        print(f"{_who(cmd)}: error: {_printable(what + where)}", file=sys.stderr)
+        print(f"{_who(cmd)}: error: {_printable(_os_message(exc))}", file=sys.stderr)
+        if argv is None and _hdf5_failed(exc):
+            # a failed HDF5 write leaves the library in a state in which its exit
+            # handler crashes (SIGSEGV): the process ends here, its outputs are safe
+            # (calib.outputs: the previous set untouched)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(1)
         return 1
     except MemoryError:
         print(f"{_who(cmd)}: error: out of memory (see the limits in isocal --help)",
               file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"{_who(cmd)}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:  # a command may say what it kept (args[0])
+        note = f"; {_printable(str(exc.args[0]))}" if exc.args else ""
+        print(f"{_who(cmd)}: interrupted{note}", file=sys.stderr)
         return 130

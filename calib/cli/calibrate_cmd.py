@@ -3,7 +3,8 @@
 ``isocal calibrate DATASET --model SPEC --out DIR [--likelihood {modal-table,spectral,
 time-domain,restoring-force}] [--frf-method {linearized,simulated}] [--band-hz LO HI]
 [--bin-stride N] [--oversample N] [--decimate N] [--block-s S] [--map-starts N] [--seed N]
-[--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--no-report] [--quiet]``
+[--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--resume] [--keep-all]
+[--no-report] [--quiet]``
 
 * --likelihood: default as ``isocal diagnose`` (:func:`calib.likelihood.factory.
   default_kind`): ``restoring-force`` when the isolator force of the runs can be
@@ -22,10 +23,19 @@ time-domain,restoring-force}] [--frf-method {linearized,simulated}] [--band-hz L
   stderr (step, tau, N/tau, acceptance). Failed diagnostics and identifiability findings
   are printed as warnings and stored in summary.json; the exit status is 0 unless an
   error occurs (a failed diagnostic is a finding, not an error).
+* The three files are one output set (calib.outputs, docs/outputs.md): written aside,
+  committed atomically with DIR/manifest.json last; DIR is locked (a second run on it
+  exits 1). The chain is written as it goes to DIR/chain.h5; after a kill or Ctrl-C
+  (one line, exit 130, the checkpoint kept) ``--resume`` with the same arguments
+  continues it to the chain of an uninterrupted run, bit for bit.
+* posterior.nc is lean (<= 20 MB: float32 combined log-likelihood ``all_obs``, thinned
+  replicates) unless ``--keep-all``.
 """
 
 from __future__ import annotations
 
+import os
+import shlex
 import sys
 import warnings
 
@@ -86,6 +96,12 @@ def register(sub) -> None:
                         "+ 0.2 stretch) or laplace-t (the same with the proposal fixed at "
                         "the Laplace fit at the MAP: the shortest runs on near-Gaussian "
                         "posteriors, e.g. time-domain)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the interrupted run checkpointed in DIR/chain.h5 (same "
+                   "arguments and seed: the same chain as an uninterrupted run)")
+    p.add_argument("--keep-all", action="store_true",
+                   help="posterior.nc with everything: float64, every draw's pointwise "
+                   "log-likelihood per observable (default: lean, <= 20 MB)")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_run)
@@ -122,11 +138,19 @@ def _run(args) -> int:
           f"observations; likelihood {lik}; {pb.predictor.method}", file=sys.stderr)
     with warnings.catch_warnings(record=True) as wl:
         warnings.simplefilter("always")
-        res = calibrate(pb, args.out, seed=args.seed, n_walkers=args.walkers,
-                        n_ensembles=args.ensembles, max_steps=args.max_steps,
-                        n_steps=args.steps, progress=not args.quiet,
-                        report=not args.no_report, n_starts=args.map_starts,
-                        moves=args.moves)
+        try:
+            res = calibrate(pb, args.out, seed=args.seed, n_walkers=args.walkers,
+                            n_ensembles=args.ensembles, max_steps=args.max_steps,
+                            n_steps=args.steps, progress=not args.quiet,
+                            report=not args.no_report, n_starts=args.map_starts,
+                            moves=args.moves, checkpoint=True, resume=args.resume,
+                            keep_all=args.keep_all, command=shlex.join(
+                                ["isocal", *sys.argv[1:]]))
+        except KeyboardInterrupt:
+            ck = os.path.join(args.out, "chain.h5")
+            raise KeyboardInterrupt(
+                f"checkpoint kept in {ck}; continue with --resume" if os.path.isfile(ck)
+                else "nothing written") from None
     for w in wl:
         print(f"warning: {w.message}", file=sys.stderr)
     print(f"{'parameter':<18}{'unit':<10}{'median':>12}{'5 %':>12}{'95 %':>12}"

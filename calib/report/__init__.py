@@ -200,6 +200,8 @@ def _table(rows, head):
 
 
 def _g(x):
+    if x is None:  # e.g. a heavy-tailed quantity's mean / sd (summary "moments")
+        return "n/a"
     return f"{x:.5g}" if isinstance(x, float) else str(x)
 
 

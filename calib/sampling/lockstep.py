@@ -15,6 +15,7 @@ from collections.abc import Iterable
 import emcee
 import numpy as np
 
+from ..outputs import ensure_room
 from .indep import IndependenceT
 
 __all__: list[str] = []
@@ -239,6 +240,8 @@ def _append(be, x, lp, ll, acc, rstate):
     if ll is not None:
         blobs = np.empty(x.shape[1], dtype=np.dtype([("loglik", np.float64, ll.shape[2:])]))
     if isinstance(be, emcee.backends.HDFBackend):
+        ensure_room(be.filename, x.nbytes + lp.nbytes + (0 if ll is None else ll.nbytes)
+                    + 8 * acc.size)
         be.grow(k, blobs)
         with be.open("a") as f:
             g = f[be.name]

@@ -34,7 +34,7 @@ def run(tmp_path_factory):
         warnings.simplefilter("ignore", IsocalSamplingWarning)
         rc = _cli(["calibrate", "sdof-isolator-2", "--model", "linear", "--out", str(out),
                    "--seed", "3", "--walkers", "10", "--ensembles", "2", "--steps", "300",
-                   "--quiet"])
+                   "--quiet", "--keep-all"])
     return rc, out
 
 
@@ -63,8 +63,11 @@ def test_summary_equals_arviz_on_the_file(run):
     for n in names:
         p = s["parameters"][n]
         x = idata.posterior[n].values
-        assert p["mean"] == pytest.approx(float(st.loc[n, "mean"]), rel=1e-12)
-        assert p["sd"] == pytest.approx(float(st.loc[n, "sd"]), rel=1e-12)
+        if p["mean"] is None:  # heavy tail: quantiles only (calib.problem.stable_moments)
+            assert p["sd"] is None and p["moments"].startswith("omitted")
+        else:
+            assert p["mean"] == pytest.approx(float(st.loc[n, "mean"]), rel=1e-12)
+            assert p["sd"] == pytest.approx(float(st.loc[n, "sd"]), rel=1e-12)
         assert p["median"] == pytest.approx(float(np.median(x)), rel=1e-12)
         assert p["q05"] == pytest.approx(float(np.quantile(x, 0.05)), rel=1e-12)
         assert p["q95"] == pytest.approx(float(np.quantile(x, 0.95)), rel=1e-12)

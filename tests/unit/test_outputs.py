@@ -154,3 +154,19 @@ def test_sigkill_at_random_points_leaves_old_or_new_never_a_mix(tmp_path, seed):
         for n in man["files"]:
             data = (tmp_path / n).read_bytes()
             assert data == tag * (len(data) // len(tag)), n  # every file of one run
+
+
+def test_ensure_room_refuses_a_write_beyond_the_file_size_limit(tmp_path, monkeypatch):
+    import errno
+
+    import calib.outputs as mod
+    from calib.outputs import ensure_room
+    p = tmp_path / "chain.h5"
+    p.write_bytes(b"x" * 10_000)
+    ensure_room(p, 1000)  # no limit: fine
+    monkeypatch.setattr(mod.resource, "getrlimit", lambda _: (200_000, 200_000))
+    ensure_room(p, 1000)  # 10 kB + 1.5 kB + 64 kB margin < 200 kB
+    with pytest.raises(OSError) as e:
+        ensure_room(p, 100_000)  # 10 kB + 150 kB + 64 kB > 200 kB
+    assert e.value.errno == errno.EFBIG and e.value.filename == str(p)
+    assert "File too large" in e.value.strerror
