@@ -10,6 +10,9 @@ once per block instead of once per step.
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 from collections.abc import Iterable
 
 import emcee
@@ -76,9 +79,10 @@ def _lockstep(backends, walkers, starts, stop, evaluate, moves_cdf, store_blobs)
 
 
 def _commit(backends, walkers, block):
-    for e, (k, x, lp, ll, acc) in enumerate(block):
-        if k > 0:
-            _append(backends[e], x, lp, ll, acc, walkers[e].rs.get_state())
+    with _sigint_deferred():  # Ctrl-C: every ensemble's block written, or none
+        for e, (k, x, lp, ll, acc) in enumerate(block):
+            if k > 0:
+                _append(backends[e], x, lp, ll, acc, walkers[e].rs.get_state())
 
 
 def _run_block(walkers, starts, stop, evaluate, moves_cdf, store_blobs):
@@ -240,6 +244,7 @@ def _append(be, x, lp, ll, acc, rstate):
     if ll is not None:
         blobs = np.empty(x.shape[1], dtype=np.dtype([("loglik", np.float64, ll.shape[2:])]))
     if isinstance(be, emcee.backends.HDFBackend):
+        # room first: HDF5 crashes closing a file whose write failed (calib.outputs)
         ensure_room(be.filename, x.nbytes + lp.nbytes + (0 if ll is None else ll.nbytes)
                     + 8 * acc.size)
         be.grow(k, blobs)
@@ -265,3 +270,22 @@ def _append(be, x, lp, ll, acc, rstate):
     be.accepted += acc
     be.random_state = rstate
     be.iteration = it + k
+
+
+@contextlib.contextmanager
+def _sigint_deferred():
+    """Hold SIGINT while the block is written (main thread only), then raise the
+    KeyboardInterrupt it asked for: the checkpoint holds whole blocks."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got = []
+    old = signal.signal(signal.SIGINT, lambda *_: got.append(1))
+    if old is None:  # a handler installed outside Python
+        old = signal.default_int_handler
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if got:
+        raise KeyboardInterrupt
