@@ -3,7 +3,8 @@ SIGKILL mid-sampling then ``--resume`` gives the uninterrupted run's chain bit f
 SIGINT ends with one line, exit 130, the checkpoint kept; a write failure (file-size
 limit) exits 1 naming the OS error and leaves the previous complete set untouched; a
 second writer on one ``--out`` is refused; a symlink in ``--out`` is never written
-through; the lean default file works with ``az.loo`` as is."""
+through; a re-run killed at points of its run leaves the old or the new set; the lean
+default file works with ``az.loo`` as is."""
 
 from __future__ import annotations
 
@@ -169,3 +170,42 @@ def test_lean_default_file_loo_as_is_and_equal_to_keep_all(reference, tmp_path):
     assert (tmp_path / "posterior.nc").stat().st_size <= 20e6
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["files"]["manifest"] == "manifest.json"
+
+
+@pytest.mark.parametrize("frac", [0.35, 0.8, 0.97])
+def test_sigkill_at_points_of_a_rerun_leaves_the_old_or_the_new_set(reference, tmp_path,
+                                                                     frac):
+    """A complete set (seed 5), then a run with seed 6 killed at a fraction of its
+    duration (measured on the first re-run): afterwards the folder verifies and every
+    file belongs to one run (the summary's seed is the manifest's)."""
+    ref, _ = reference
+    for n in ("posterior.nc", "summary.json", "report.html", "manifest.json"):
+        (tmp_path / n).write_bytes((ref / n).read_bytes())
+    cmd = _cmd(tmp_path)
+    cmd[cmd.index("--seed") + 1] = "6"
+    duration = _rerun_seconds()
+    p = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + frac * duration
+    while time.monotonic() < deadline and p.poll() is None:
+        time.sleep(0.02)
+    p.kill()
+    p.wait()
+    man = verify_set(tmp_path, ["posterior.nc", "summary.json"])
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["seed"] == man["seed"] in (5, 6)
+    idata = load(tmp_path / "posterior.nc")
+    assert idata.posterior.attrs["n_steps"] == STEPS
+
+
+_RERUN: list[float] = []
+
+
+def _rerun_seconds() -> float:
+    """Wall time of one complete run on this machine now (measured once)."""
+    if not _RERUN:
+        import tempfile
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.monotonic()
+            assert _run(d).returncode == 0
+            _RERUN.append(time.monotonic() - t0)
+    return _RERUN[0]
