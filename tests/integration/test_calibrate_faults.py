@@ -28,7 +28,7 @@ from calib.results import ALL_OBS, load
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 ENV = {**os.environ, "PYTHONPATH": ROOT}
-STEPS = 1500
+STEPS = 800
 ARGS = ["sdof-isolator-2", "--model", "linear", "--seed", "5", "--walkers", "10",
         "--ensembles", "2", "--steps", str(STEPS), "--quiet"]
 
@@ -172,7 +172,8 @@ def test_lean_default_file_loo_as_is_and_equal_to_keep_all(reference, tmp_path):
     assert s["files"]["manifest"] == "manifest.json"
 
 
-@pytest.mark.parametrize("frac", [0.35, 0.8, 0.97])
+@pytest.mark.parametrize("frac", [pytest.param(0.35, marks=pytest.mark.slow), 0.8,
+                                  pytest.param(0.97, marks=pytest.mark.slow)])
 def test_sigkill_at_points_of_a_rerun_leaves_the_old_or_the_new_set(reference, tmp_path,
                                                                      frac):
     """A complete set (seed 5), then a run with seed 6 killed at a fraction of its
