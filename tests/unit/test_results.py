@@ -171,3 +171,19 @@ def test_lean_file_keeps_to_its_budget_by_thinning_draws(run, tmp_path):
                           .astype(np.float32))
     assert lean.posterior.sizes["draw"] == full.posterior.sizes["draw"]
     assert 1.0 < az.loo(lean).p_loo < 3.5
+
+
+def test_load_refuses_a_set_whose_manifest_does_not_match(run, tmp_path):
+    from calib.outputs import OutputSet
+    res, lik, sp = run
+    with OutputSet(tmp_path, seed=9) as s:
+        save(to_inference_data(res, lik, sp, thin=5), s.path("posterior.nc"))
+        s.path("summary.json").write_text("{}")
+    assert load(tmp_path / "posterior.nc").posterior.sizes["draw"] == 100
+    (tmp_path / "summary.json").write_text('{"seed": 1}')  # another run's summary
+    with pytest.raises(DatasetFormatError, match="summary.json.*sha256"):
+        load(tmp_path / "posterior.nc")
+    assert load(tmp_path / "posterior.nc", verify=False).posterior.sizes["draw"] == 100
+    (tmp_path / "manifest.json").unlink()
+    with pytest.raises(DatasetFormatError, match="no manifest"):
+        load(tmp_path / "posterior.nc", verify=True)
