@@ -62,14 +62,12 @@ def register(sub) -> None:
 
 def _run(args) -> int:
     import os
+    import shlex
     import sys
 
     from calib.cli.modes_cmd import parse_overrides, valid_rig_names
-    from calib.discrepancy import ranking
-    from calib.discrepancy.checkpoint import Checkpoint
-    from calib.discrepancy.loop import diagnose
-    from calib.discrepancy.report import verdict
-    from calib.executors import LazyPoolExecutor, worker_count
+    from calib.executors import worker_count
+    from calib.outputs import OutputSet
     from calib.paper import resolve_dataset
     from calib.problem import load_dataset
 
@@ -77,7 +75,24 @@ def _run(args) -> int:
     ds = load_dataset(resolve_dataset(args.dataset))
     rig = parse_overrides(args.overrides, valid_rig_names(ds.rig.kind))
     say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    ck = Checkpoint(args.out, resume=args.resume)
+    try:
+        with OutputSet(args.out, seed=args.seed,
+                       command=shlex.join(["isocal", *sys.argv[1:]])) as final:
+            return _diagnose(args, ds, rig, say, workers, final)
+    except KeyboardInterrupt as e:  # the set is not committed: the partial results stay
+        print(f"isocal diagnose: interrupted; {e} {os.fspath(args.out)} (diagnosis.json "
+              "\"complete\": false); continue with --resume", file=sys.stderr, flush=True)
+        return 130
+
+
+def _diagnose(args, ds, rig, say, workers, final) -> int:
+    from calib.discrepancy import ranking
+    from calib.discrepancy.checkpoint import Checkpoint
+    from calib.discrepancy.loop import diagnose
+    from calib.discrepancy.report import verdict
+    from calib.executors import LazyPoolExecutor
+
+    ck = Checkpoint(args.out, resume=args.resume, final=final)
     ex = LazyPoolExecutor(workers)
     try:
         d = diagnose(ds, args.model, candidates=args.candidates,
@@ -89,11 +104,8 @@ def _run(args) -> int:
                      executor=ex, checkpoint=ck, progress=say)
     except KeyboardInterrupt:
         ex.terminate()
-        where = "partial results kept in" if ck.started else "nothing fitted yet in"
-        print(f"isocal diagnose: interrupted; {where} {os.fspath(args.out)} "
-              "(diagnosis.json \"complete\": false); continue with --resume",
-              file=sys.stderr, flush=True)
-        return 130
+        raise KeyboardInterrupt("partial results kept in" if ck.started
+                                else "nothing fitted yet in") from None
     finally:
         ex.close()
     js, page = ck.out / "diagnosis.json", ck.out / "report.html"

@@ -91,10 +91,14 @@ class Checkpoint:
         resume: continue the interrupted run stored there (its settings must equal this
             run's: :meth:`start`); False: start afresh (any stored fits are removed).
         report: also rewrite report.html with every diagnosis.json.
+        final: a :class:`calib.outputs.OutputSet` open on ``out_dir`` (or None): the
+            complete diagnosis goes into it (committed with its manifest when the set is
+            closed); partial ones are written in ``out_dir`` directly, marked incomplete.
     """
 
-    def __init__(self, out_dir, *, resume: bool = False, report: bool = True):
+    def __init__(self, out_dir, *, resume: bool = False, report: bool = True, final=None):
         self.out = Path(out_dir)
+        self.final = final
         self.state = self.out / STATE_DIR
         self.resume, self.report = bool(resume), bool(report)
         self.reused: list = []
@@ -151,12 +155,18 @@ class Checkpoint:
 
         d = diagnosis if isinstance(diagnosis, dict) else diagnosis.to_dict()
         self.out.mkdir(parents=True, exist_ok=True)
-        js = self.out / "diagnosis.json"
+        complete = d.get("complete") is not False
+        if complete and self.final is not None:  # staged; committed with the manifest
+            js, page = self.final.path("diagnosis.json"), self.final.path("report.html")
+        else:
+            js, page = self.out / "diagnosis.json", self.out / "report.html"
+            for p in (js, page):
+                if p.is_symlink():  # replaced, never written through
+                    p.unlink()
         write_json(d, js.with_name(js.name + ".tmp"))
         os.replace(js.with_name(js.name + ".tmp"), js)
         if not self.report:
             return js, None
-        page = self.out / "report.html"
         tmp = page.with_name(page.name + ".tmp")
         if d.get("complete") is False:  # the model curves (5-30 s) only in the final page
             write_html(d, tmp)

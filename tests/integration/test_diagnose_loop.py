@@ -10,7 +10,9 @@ of the m.d.o.f. rig, by the spectral likelihood (that rig's default).
 
 import argparse
 import dataclasses
+import fcntl
 import json
+import os
 
 import numpy as np
 import pytest
@@ -18,6 +20,8 @@ from _virtual import loop_dataset as _dataset
 
 from calib.cli import diagnose_cmd
 from calib.discrepancy.loop import diagnose, strip_model_error
+from calib.outputs import verify_set
+from sim.errors import ParameterError
 
 CANDS = ["cubic_damping", "maxwell"]
 #: a cheap configuration: small draws, no SINDy; spectral: resonance band only,
@@ -100,6 +104,18 @@ def test_cli_writes_stable_json_and_html(tmp_path):
     # figures embedded as PNG ("http" alone may occur in base64 text, "http:" cannot)
     assert '<img src="data:image/png;base64,' in page
     assert "http:" not in page and "https:" not in page
+    # one committed output set: its manifest lists both files with their hashes
+    man = verify_set(out, names=("diagnosis.json", "report.html"))
+    assert man["seed"] == 0 and "diagnose" in man["command"]
+    # a second writer on the same --out is refused before any fit, the set unchanged
+    fd = os.open(out / ".lock", os.O_RDWR)  # as another isocal process holds it
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        with pytest.raises(ParameterError, match="--out"):
+            args.func(args)
+    finally:
+        os.close(fd)
+    assert verify_set(out)["files"] == man["files"]
 
 
 @pytest.mark.parametrize("name, cands, key, rel", [
