@@ -49,11 +49,12 @@ import numpy as np
 
 from sim.dataset import rig_from_dataset
 from sim.errors import IsocalError, ParameterError
+from sim.measure.data_noise import noise_report
 from sim.rigs import MdofRig
 
 from .diagnostics import check, import_arviz
 from .identifiability import IsocalIdentifiabilityWarning, fisher_identifiability
-from .likelihood.factory import KINDS, default_kind
+from .likelihood.factory import KINDS, default_kind, prepared
 from .likelihood.modal_table import (
     RIG_ALIASES,
     ModalObservations,
@@ -97,7 +98,8 @@ class CalibrationProblem:
     def __init__(self, dataset, model_spec, likelihood: str = "modal-table", **options):
         if likelihood not in LIKELIHOODS:
             raise ParameterError("likelihood", "one of " + ", ".join(LIKELIHOODS), likelihood)
-        self.dataset = load_dataset(dataset)
+        # undeclared sensor noise estimated from the data (summary.json "noise")
+        self.dataset = prepared(dataset)
         self.spec: ModelSpec = resolve_model(model_spec)
         self.likelihood_name = likelihood
         if likelihood != "modal-table":
@@ -406,6 +408,7 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         "map_start": "spectral MAP" if warm is not None else f"{len(m.starts)} prior draws",
         "fixed": dict(space.fixed),
         "identifiability": ident.to_dict(),
+        "noise": noise_report(problem.dataset),
         "diagnostics": {**_diag_dict(diag, res), "moves": label},
         "seed": None if seed is None else int(seed),
         "wall_time_s": time.perf_counter() - t0,

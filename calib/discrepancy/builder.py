@@ -21,8 +21,15 @@ import numpy as np
 
 from sim.errors import ParameterError
 
+from ..likelihood.factory import (
+    BROADBAND,
+    default_kind,
+    prepared,
+    reconstructable,
+    rf_runs,
+    rf_selection,
+)
 from ..likelihood.factory import LOOP_KINDS as KINDS
-from ..likelihood.factory import default_kind, reconstructable, rf_runs, rf_selection
 from ..likelihood.modal_table import RIG_ALIASES
 from ..models import ModelSpec, resolve_model
 from ..problem import CalibrationProblem, load_dataset
@@ -112,11 +119,12 @@ class LikelihoodBuilder:
 
     def __init__(self, dataset, likelihood: str | None = None, *,
                  max_duration_s: float | None = None, **options):
-        self.dataset = load_dataset(dataset)
+        # undeclared sensor noise estimated from the whole records (factory.prepared)
+        self.dataset = prepared(load_dataset(dataset))
         self.max_duration_s = None if max_duration_s is None else float(max_duration_s)
         if self.max_duration_s is not None:
             self.dataset = shortened_dataset(self.dataset, self.max_duration_s)
-        has_random = any(r.excitation == "random" for r in self.dataset.runs)
+        has_random = any(r.excitation in BROADBAND for r in self.dataset.runs)
         kind = likelihood or default_kind(self.dataset)
         if kind not in KINDS:
             raise ParameterError("likelihood", " or ".join(f'"{k}"' for k in KINDS), kind)
@@ -159,11 +167,16 @@ class LikelihoodBuilder:
             raise ParameterError("dataset", "a data set read from disk (with a path) to "
                                  "ship the loop to worker processes")
         st["dataset"] = str(path)
+        st["noise_record"] = self.dataset.meta.get("noise")  # estimated once, re-applied
         return st
 
     def __setstate__(self, st):
         st = dict(st)
         st["dataset"] = load_dataset(st["dataset"])
+        rec = st.pop("noise_record", None)
+        if rec is not None:
+            from sim.measure.data_noise import apply_noise
+            st["dataset"] = apply_noise(st["dataset"], rec)
         if st.get("max_duration_s") is not None:  # re-cut in the worker (same view)
             st["dataset"] = shortened_dataset(st["dataset"], st["max_duration_s"])
         self.__dict__.update(st)

@@ -76,7 +76,7 @@ def completed_force(lik, t, kl, cl, r: int, n_iter: int):
     with np.errstate(all="ignore"):
         amp = np.where(W > 0, np.abs(run.m1 - kl[:, None] / w**2), 0.0)
     tol = lik.quasi_static_tol * np.sqrt(2 * n) * np.sqrt(
-        run.sigma_f**2 + (W * run.sigma_a * amp) ** 2 + 1e-300)
+        run.sigma_f**2 + W**2 * run.accel_noise_power(w) * amp**2 + 1e-300)
     A = np.zeros((t.shape[0], m))  # DCT-II coefficients of x_s
     step = np.zeros_like(A)
     err = np.full(t.shape[0], np.inf)

@@ -15,6 +15,7 @@ from scipy import fft as sfft
 from scipy.signal.windows import tukey
 
 from sim.errors import DatasetFormatError, ParameterError
+from sim.measure.band_motion import ORDER
 from sim.measure.motion import motion_estimate, passed_noise_fraction
 from sim.measure.restoring_force import (
     RestoringForce,
@@ -25,7 +26,7 @@ from sim.measure.restoring_force import (
     component_signals,
     restoring_force_from_run,
 )
-from sim.measure.rf_dataset import component_edge_s, sensor_noise
+from sim.measure.rf_dataset import component_edge_s, motion_sensor, sensor_noise, steady_run
 
 __all__ = ["RFRun", "rf_runs_from_dataset", "run_label"]
 
@@ -48,6 +49,9 @@ class RFRun:
             displacement noise (m, component).
         raw: the record the law is driven by below and above the band (component: the
             displacement's motion estimate, s.d.o.f.: the force f1).
+        motion_order: s.d.o.f.: the derivative order of x that m1's motion sensor
+            measures (2 acceleration, 1 velocity, 0 displacement); sigma_a is in its unit.
+        periodic: the run is whole steady periods (multisine): plain DFT, no taper.
         x_gain: component tests: the Wiener gain (n // 2 + 1,) of the displacement's
             motion estimate (:func:`sim.measure.motion.motion_gain`; None:
             the measured displacement drives the law).
@@ -63,6 +67,14 @@ class RFRun:
     sigma_x: float = 0.0
     raw: np.ndarray | None = None
     x_gain: np.ndarray | None = None
+    motion_order: int = 2
+    periodic: bool = False
+
+    def accel_noise_power(self, om):
+        """Per-bin power (m/s^2)^2 of m1's acceleration noise at angular frequencies om:
+        sigma_a^2 w^(2 (2 - e)), e the motion sensor's order (acceleration 2, velocity 1,
+        displacement 0; :mod:`sim.measure.band_motion`)."""
+        return self.sigma_a**2 * np.asarray(om, float) ** (2 * (2 - self.motion_order))
 
 
 @numba.njit(parallel=True, error_model="numpy", cache=False)
@@ -70,7 +82,8 @@ def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2
                gx, block_of, out):
     """Fused block log-likelihood: per set and bin R = G - (k XW + c VW + Gx),
     K = k + i w c + Kx, S (module doc; component: sx2 gx[i] the displacement noise
-    left in the motion estimate), out[set, block] += -log(pi S) - |R|^2 / S."""
+    left in the motion estimate; sa2[i] m1's acceleration noise power per bin),
+    out[set, block] += -log(pi S) - |R|^2 / S."""
     N, nb = out.shape[0], G.shape[0]
     lpi = math.log(math.pi)
     for j in numba.prange(N):
@@ -88,7 +101,7 @@ def _ll_blocks(G, XW, VW, om, kl, cl, Gx, Kx, extra, sf2, sa2, sb2, sx2, m1, sw2
             else:
                 w2 = om[i] * om[i]
                 d = m1 - kk / w2
-                v = sf2 + sa2 * (d.real**2 + d.imag**2) + sb2 * (kk.real**2 + kk.imag**2) \
+                v = sf2 + sa2[i] * (d.real**2 + d.imag**2) + sb2 * (kk.real**2 + kk.imag**2) \
                     / (w2 * w2)
             v *= sw2
             out[j, block_of[i]] += -lpi - math.log(v) - (r.real**2 + r.imag**2) / v
@@ -180,7 +193,9 @@ class _Prepared:
         self.i0, self.i1 = int(idx[0]), int(idx[-1]) + 1
         nv = self.i1 - self.i0
         self.n, self.nv, self.fs = rf.n, nv, rf.fs_hz
-        self.w = tukey(nv, taper) if taper > 0 else np.ones(nv)
+        self.periodic = run.periodic
+        # whole steady periods: the plain DFT has exact lines (no taper, no leakage)
+        self.w = tukey(nv, taper) if taper > 0 and not run.periodic else np.ones(nv)
         self.sw2 = float(np.sum(self.w**2))
         f = np.fft.rfftfreq(nv, 1.0 / rf.fs_hz)
         lo, hi = rf.band_hz
@@ -197,6 +212,8 @@ class _Prepared:
             np.append(self.starts, self.f.size))
         self.count = np.diff(np.append(self.starts, self.f.size)).astype(float)
         _, self.W2n = band_window(2 * rf.n, rf.fs_hz, rf.band_hz)
+        _, self.Wn = band_window(rf.n, rf.fs_hz, rf.band_hz)
+        self.sa2 = np.ascontiguousarray(run.accel_noise_power(self.om))
         self.G = self.dft(rf.G)
         self.XW = self.dft(self.band(rf.dx))
         self.VW = self.dft(self.band(rf.dv))
@@ -213,6 +230,9 @@ class _Prepared:
         """W applied over the last axis (mirror extension, as the reconstruction)."""
         # the mirrored record's spectrum is real up to a known phase (_mirror_rfft), and
         # W is real: W applied = inverse DCT of (W x DCT), two n-point transforms
+        if self.periodic:  # as the reconstruction: the plain (periodic) DFT
+            return sfft.irfft(sfft.rfft(np.asarray(x, dtype=float), axis=-1, workers=-1)
+                              * self.Wn, self.n, axis=-1, workers=-1)
         D = sfft.dct(np.asarray(x, dtype=float), type=2, axis=-1, workers=-1)
         D *= self.W2n[:self.n]
         return sfft.idct(D, type=2, axis=-1, overwrite_x=True, workers=-1)
@@ -273,7 +293,8 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
         sa = sb = 0.0
     else:
         fsen, sf = sensor("force", "m1")
-        asen, sa = sensor("acceleration", "m1")
+        mot = motion_sensor(dataset, "m1")
+        asen, sa = sensor(mot.quantity if mot is not None else "acceleration", "m1")
         bsen, sb = sensor("acceleration", "base", required=False)
         sx = 0.0
     mass = dataset.rig.m1_kg if m1 is None else m1
@@ -285,7 +306,7 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
         raise DatasetFormatError("dataset.toml", "runs", f"the runs {runs}")
     out, skipped = [], {}
     for i in sel:
-        r = dataset.runs[i]
+        r = steady_run(dataset.runs[i])
         lab = run_label(r, i)
         band = band_hz
         if isinstance(band_hz, str):
@@ -331,7 +352,9 @@ def rf_runs_from_dataset(dataset, *, runs=None, band_hz="auto", auto_snr=30.0, e
             continue
         raw, xg = (r.plus_x(fsen.name), None) if kind != "component" else (dx, gain)
         out.append(RFRun(lab, rf, kind, m1=float(mass or 0.0), sigma_f=sf, sigma_a=sa,
-                         sigma_b=sb, sigma_x=sx, raw=raw, x_gain=xg))
+                         sigma_b=sb, sigma_x=sx, raw=raw, x_gain=xg,
+                         motion_order=2 if asen is None else ORDER[asen.quantity],
+                         periodic=kind != "component" and r.excitation == "multisine"))
     if not out:
         raise DatasetFormatError("dataset.toml", "runs", "at least one run with a usable "
                                  f"restoring-force band (skipped: {skipped})")

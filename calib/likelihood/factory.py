@@ -13,7 +13,12 @@ from sim.errors import DatasetFormatError, ParameterError
 from ..paper import load_dataset
 
 __all__ = ["KINDS", "LOOP_KINDS", "default_kind", "reconstructable", "rf_runs",
-           "rf_selection"]
+           "rf_selection", "prepared", "likelihood_choice", "BROADBAND", "MOTION"]
+
+#: excitations whose runs are broadband (every bin of the band carries the law)
+BROADBAND = ("random", "multisine")
+#: the motion quantities that fix a position (restoring force), in order of preference
+MOTION = ("acceleration", "velocity", "displacement")
 
 #: every likelihood kind ``calibrate`` accepts
 KINDS = ("modal-table", "spectral", "time-domain", "restoring-force")
@@ -26,16 +31,39 @@ def _sensor(ds, quantity, at):
     return next((x for x in ds.sensors if x.quantity == quantity and x.at == at), None)
 
 
+def prepared(dataset):
+    """The data set as every likelihood sees it: loaded, and each undeclared sensor noise
+    estimated from the data (:func:`sim.measure.data_noise.with_data_noise`: between-period
+    for multisine runs, the random-run estimator otherwise; the estimates in
+    ``meta["noise"]``). Idempotent; the last few results are cached by identity."""
+    from sim.measure.data_noise import NOISE_META_KEY, with_data_noise
+
+    ds = load_dataset(dataset)
+    if NOISE_META_KEY in ds.meta or not ds.runs:
+        return ds
+    hit = _CACHE.get(id(ds))
+    if hit is not None and hit[0] is ds:
+        return hit[1]
+    out = with_data_noise(ds)
+    _CACHE[id(ds)] = (ds, out)
+    while len(_CACHE) > 4:
+        _CACHE.pop(next(iter(_CACHE)))
+    return out
+
+
+_CACHE: dict = {}
+
+
 def rf_runs(dataset) -> list:
-    """The runs the restoring-force likelihood is built on: the random runs (broadband:
-    every bin of the pass band carries the law), or, in a component test without any,
+    """The runs the restoring-force likelihood is built on: the random and multisine runs
+    (broadband: every bin of the pass band carries the law), or, in a component test without any,
     all its runs -- a machine test is often fixed-sine or swept only, and with the
     displacement measured (not integrated) the equation error of the force holds under
     any excitation. An s.d.o.f. sine run is not used: its displacement is integrated from
     the acceleration over an automatic band (:func:`~sim.measure.restoring_force.
     auto_band`) chosen for broadband motion, which a sine's few bins do not give."""
     ds = load_dataset(dataset)
-    rnd = [r for r in ds.runs if r.excitation == "random"]
+    rnd = [r for r in ds.runs if r.excitation in BROADBAND]
     return rnd if rnd or ds.rig.kind != "component" else list(ds.runs)
 
 
@@ -43,30 +71,35 @@ def reconstructable(dataset) -> tuple[bool, str]:
     """(True, "") when the isolator force of the data set's runs (:func:`rf_runs`) can be
     reconstructed for the restoring-force likelihood, else (False, why).
 
-    s.d.o.f.: force and acceleration at m1, both with a declared ``noise_rms`` (the
-    likelihood's noise model propagates them; an undeclared one is an error there) and
+    s.d.o.f.: force at m1 and a motion sensor at m1 (acceleration, velocity or
+    displacement, :data:`MOTION`), each with a noise r.m.s. -- declared or estimated from
+    the data (:func:`prepared`; the likelihood's noise model propagates them) -- and
     ``rig.m1_kg``; component: force at m1 and displacement at m1 (or the imposed one at
-    "base") with declared noise; m.d.o.f.: never (the beam motion at the isolator is
+    "base") with a noise r.m.s.; m.d.o.f.: never (the beam motion at the isolator is
     interpolated, and boundary effects need the modal view of the spectral likelihood).
     """
-    ds = load_dataset(dataset)
+    ds = prepared(dataset)
     kind = ds.rig.kind
     if not ds.runs:
         return False, "no runs (table-only data)"
     if not rf_runs(ds):
-        return False, ("no random runs (an s.d.o.f. or m.d.o.f. reconstruction needs "
+        return False, ("no random or multisine runs (an s.d.o.f. reconstruction needs "
                        "broadband motion; sine and sweep runs are used by component tests "
                        "only)")
     if kind == "mdof":
         return False, ("m.d.o.f. rig: the beam's boundary and modes are seen by the "
                        "spectral likelihood")
-    motion = ("acceleration", ("m1",)) if kind == "sdof" else ("displacement", ("m1", "base"))
-    for q, ats in (("force", ("m1",)), motion):
-        sen = next((s for s in (_sensor(ds, q, at) for at in ats) if s is not None), None)
+    noise = ds.meta.get("noise", {})
+    motion = (MOTION, ("m1",)) if kind == "sdof" else (("displacement",), ("m1", "base"))
+    for qs, ats in ((("force",), ("m1",)), motion):
+        sen = next((s for s in (_sensor(ds, q, at) for q in qs for at in ats)
+                    if s is not None), None)
         if sen is None:
-            return False, f"no {q} sensor at {' or '.join(ats)}"
+            return False, f"no {' or '.join(qs)} sensor at {' or '.join(ats)}"
         if sen.noise_rms is None:
-            return False, f"{q} sensor '{sen.name}' has no declared noise_rms"
+            why = (noise.get(sen.name) or {}).get("note") or "not declared"
+            return False, (f"{sen.quantity} sensor '{sen.name}': no noise_rms declared and "
+                           f"none estimated from the data ({why})")
     if kind == "sdof" and ds.rig.m1_kg is None:
         return False, "rig.m1_kg (the isolated mass) is not declared"
     return True, ""
@@ -87,19 +120,49 @@ def default_kind(dataset) -> str:
     Anything else (e.g. an s.d.o.f. data set of sine runs only, no table) is a
     :class:`~sim.errors.DatasetFormatError` saying what each likelihood needs.
     """
-    ds = load_dataset(dataset)
+    ds = prepared(dataset)
     ok, why = reconstructable(ds)
     if ok:
         return "restoring-force"
-    if any(r.excitation == "random" for r in ds.runs):
+    if any(r.excitation in BROADBAND for r in ds.runs):
         return "spectral"
     if ds.modal is not None:
         return "modal-table"
     raise DatasetFormatError(
         str(getattr(ds, "path", None) or ds.name), "runs / modal.csv",
         "data one of the loop's likelihoods can use: runs whose isolator force can be "
-        f"reconstructed (restoring-force; here: {why}), random runs (spectral) or a modal "
-        "table (modal-table)")
+        f"reconstructed (restoring-force; here: {why}), random or multisine runs "
+        "(spectral) or a modal table (modal-table)")
+
+
+def likelihood_choice(dataset, kind: str | None = None) -> dict:
+    """Which likelihood the loop uses and why: ``{kind, reason, unavailable: {kind:
+    reason}}`` (diagnosis.json ``likelihood_choice``, printed by the CLI).
+
+    ``kind``: the kind asked for (None: :func:`default_kind`). ``unavailable`` lists the
+    other loop kinds (:data:`LOOP_KINDS`) this data set cannot feed, each with its reason.
+    """
+    ds = prepared(dataset)
+    ok, why = reconstructable(ds)
+    una = {}
+    if not ok:
+        una["restoring-force"] = why
+    if not any(r.excitation in BROADBAND for r in ds.runs):
+        una["spectral"] = "no random or multisine runs"
+    if ds.modal is None:
+        una["modal-table"] = "no modal table (modal.csv)"
+    if kind is None:
+        kind = default_kind(ds)
+        reason = {"restoring-force": "the default where the isolator force can be "
+                  "reconstructed: an equation error on the force sees even, friction and "
+                  "hysteretic terms",
+                  "spectral": "the default for broadband runs whose isolator force "
+                  "cannot be reconstructed",
+                  "modal-table": "the only likelihood this data set feeds"}[kind]
+    else:
+        reason = "asked for"
+    return {"kind": kind, "reason": reason,
+            "unavailable": {k: v for k, v in una.items() if k != kind}}
 
 
 def rf_selection(dataset, **options) -> tuple[list, dict]:
@@ -129,7 +192,7 @@ def rf_selection(dataset, **options) -> tuple[list, dict]:
 
     from .restoring_force import RestoringForceLikelihood, run_label
 
-    ds = load_dataset(dataset)
+    ds = prepared(dataset)
     ok, why = reconstructable(ds)
     if not ok:
         raise ParameterError("likelihood", "a data set whose isolator force can be "

@@ -399,7 +399,7 @@ class RestoringForceLikelihood(Likelihood):
             v = run.sigma_f**2 + run.sigma_x**2 * p.gx * np.abs(K) ** 2
         else:
             w2 = p.om**2
-            v = (run.sigma_f**2 + run.sigma_a**2 * np.abs(run.m1 - K / w2) ** 2
+            v = (run.sigma_f**2 + p.sa2 * np.abs(run.m1 - K / w2) ** 2
                  + run.sigma_b**2 * np.abs(K) ** 2 / w2**2)
         return p.sw2 * v
 
@@ -436,7 +436,7 @@ class RestoringForceLikelihood(Likelihood):
                 extra = Gx is not None
                 _ll_blocks(p.G, p.XW, p.VW, p.om, np.ascontiguousarray(kl, float),
                            np.ascontiguousarray(cl, float), Gx if extra else empty,
-                           Kx if extra else empty, extra, run.sigma_f**2, run.sigma_a**2,
+                           Kx if extra else empty, extra, run.sigma_f**2, p.sa2,
                            run.sigma_b**2, run.sigma_x**2, run.m1, p.sw2,
                            run.kind == "component", p.gx, p.block_of, o)
                 out[a:a + step, col:col + o.shape[1]] = o

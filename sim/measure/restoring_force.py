@@ -375,33 +375,49 @@ def _valid(n, fs, band, edge_s):
 
 def sdof_restoring_force(force, accel, fs_hz: float, m1: float, *, band_hz=None,
                          noise_force=None, noise_accel=None, edge_s=None,
+                         quantity: str = "acceleration", periodic: bool = False,
                          **info) -> RestoringForce:
     """Restoring force of the s.d.o.f. rig: G = f1 - m1 a1, dx = x1 (rigid base, §4).
 
     Args:
-        force: (n,) drive force f1 on m1 (N). accel: (n,) acceleration of m1 (m/s^2).
+        force: (n,) drive force f1 on m1 (N). accel: (n,) motion of m1 in ``quantity``
+            (acceleration m/s^2 by default; velocity m/s or displacement m:
+            :func:`sim.measure.band_motion.band_motion`).
         fs_hz: sample rate (Hz). m1: isolated mass (kg) -- the dynamic mass m_d of §4.
         band_hz: (f_lo, f_hi) Hz of the band window (module docstring), or "auto"
-            (:func:`auto_band`: where the acceleration PSD exceeds 1000 x its noise PSD;
-            needs noise_accel).
-        noise_force, noise_accel: white-noise r.m.s. of the sensors (N, m/s^2) or None.
-        edge_s: samples within edge_s (s) of either end are not ``valid`` (default 4/f_lo).
+            (:func:`auto_band` on the motion record: where its PSD exceeds 1000 x its
+            noise PSD; needs noise_accel).
+        noise_force, noise_accel: white-noise r.m.s. of the sensors (N, the motion
+            sensor's unit) or None.
+        edge_s: samples within edge_s (s) of either end are not ``valid`` (default 4/f_lo;
+            ``periodic``: 0).
+        periodic: the record is whole steady periods (multisine): plain DFT, exact lines.
         **info: excitation, frequency_hz, level_rms_n, name (stored as given).
     """
+    from .band_motion import band_motion, gains, motion_order
+
     fs = _pos("fs_hz", fs_hz)
     m = _pos("m1", m1)
     f = _rec("force", force)
     a = _rec("accel", accel, f.size)
+    e = motion_order(quantity)
     if isinstance(band_hz, str) and band_hz == "auto":
         band_hz = auto_band(a, fs, noise_accel)
     band = _band(fs, band_hz, f.size)
-    x, v, a_b = band_integrate(a, fs, band)
-    G = band_apply(f, fs, band) - m * a_b
-    g0, g1, g2 = _noise_gains(f.size, fs, band)
+    x, v, a_b = band_motion(a, fs, band, quantity, periodic=periodic)
+    if periodic:
+        _, W = band_window(f.size, fs, band)
+        fb = np.fft.irfft(np.fft.rfft(f) * W, f.size)
+    else:
+        fb = band_apply(f, fs, band)
+    G = fb - m * a_b
+    g = gains(f.size, fs, band)
     sf, sa = _sig("noise_force", noise_force), _sig("noise_accel", noise_accel)
-    return RestoringForce(t=np.arange(f.size) / fs, dx=x, dv=v, G=G, sigma_dx=sa * g2,
-                          sigma_dv=sa * g1, sigma_G=np.sqrt(sf**2 + (m * sa) ** 2) * g0,
-                          valid=_valid(f.size, fs, band, edge_s), fs_hz=fs, band_hz=band,
+    return RestoringForce(t=np.arange(f.size) / fs, dx=x, dv=v, G=G, sigma_dx=sa * g[e],
+                          sigma_dv=sa * g[e - 1],
+                          sigma_G=np.sqrt((sf * g[0]) ** 2 + (m * sa * g[e - 2]) ** 2),
+                          valid=_valid(f.size, fs, band, 0.0 if periodic and edge_s is None
+                                       else edge_s), fs_hz=fs, band_hz=band,
                           kind="sdof", **_info(info))
 
 

@@ -41,7 +41,39 @@ if TYPE_CHECKING:
     from .restoring_force import RestoringForce
 
 __all__ = ["ComponentSignals", "component_signals", "component_edge_s", "lowest_drive_hz",
-           "drive_range_hz", "restoring_force_from_run", "sensor_noise"]
+           "drive_range_hz", "restoring_force_from_run", "sensor_noise", "motion_sensor",
+           "steady_run", "MOTION"]
+
+#: the motion quantities that fix a position, in order of preference (an accelerometer
+#: first: the restoring force needs m1 a1, and the rig's usual sensor)
+MOTION = ("acceleration", "velocity", "displacement")
+
+
+def motion_sensor(dataset, at: str = "m1"):
+    """The first sensor at ``at`` measuring motion, in the order of :data:`MOTION`
+    (acceleration, velocity, displacement), or None."""
+    for q in MOTION:
+        s = _first(dataset, q, at)
+        if s is not None:
+            return s
+    return None
+
+
+def steady_run(run):
+    """A multisine run cut to its steady periods (``transient_periods`` dropped; a view,
+    nothing copied): whole periods, so that the plain DFT has exact lines. Other runs are
+    returned as they are."""
+    if run.excitation != "multisine" or not run.samples_per_period:
+        return run
+    N, tr = int(run.samples_per_period), int(run.transient_periods or 0)
+    P = int(run.periods or run.n_samples // N)
+    a, b = tr * N, P * N
+    if a == 0 and b == run.n_samples:
+        return run
+    return replace(run, data={k: v[a:b] for k, v in run.data.items()},
+                   extra={k: v[a:b] for k, v in run.extra.items()},
+                   t_column=None if run.t_column is None else run.t_column[a:b],
+                   periods=P - tr, transient_periods=0, meta=dict(run.meta))
 
 
 @dataclass(frozen=True)
@@ -195,10 +227,13 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
                              denoise_displacement=True) -> RestoringForce:
     """Reconstruct G, dx, dv of one run of an ``isolator-dataset/1`` data set.
 
-    Sensors used (sign-corrected to +x): sdof -- force at m1, acceleration at m1 (minus a
-    base acceleration if one is declared); mdof -- force and acceleration at m1, every beam
-    acceleration (``beam_at`` selects among them); component -- :func:`component_signals`
-    (dx = x_m1 - x_base, G from the force cell; module docstring). Noise r.m.s. values are
+    Sensors used (sign-corrected to +x): sdof -- force at m1 and the motion of m1
+    (:func:`motion_sensor`: acceleration, else velocity, else displacement; minus a base
+    acceleration if one is declared, accelerometers only); multisine runs are cut to
+    their steady periods (:func:`steady_run`: exact DFT lines, no edge discarded);
+    mdof -- force and acceleration at m1, every beam acceleration (``beam_at`` selects
+    among them); component -- :func:`component_signals` (dx = x_m1 - x_base, G from the
+    force cell; module docstring). Noise r.m.s. values are
     the sensors' ``noise_rms`` (None -> NaN uncertainty). ``meta["sensors"]`` names the
     sensors used.
 
@@ -249,8 +284,15 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
             noise_force=cs.noise_force, noise_displacement=cs.noise_dx,
             meta={"sensors": {"force": cs.force_sensor, "force_sign": cs.force_sign,
                               "dx": cs.dx_sensors}}, **info)
+    run = steady_run(run)
+    periodic = run.excitation == "multisine"
     fsen = _sensor(dataset, run, "force", "m1")
-    asen = _sensor(dataset, run, "acceleration", "m1")
+    asen = (_sensor(dataset, run, "acceleration", "m1") if kind == "mdof"
+            else motion_sensor(dataset, "m1"))
+    if asen is None:
+        raise DatasetFormatError(run.file, "sensors", "a motion sensor (acceleration, "
+                                 "velocity or displacement) at 'm1' for the restoring "
+                                 "force", _have(dataset))
     if isinstance(band_hz, str) and band_hz == "auto":
         if noise_of(asen) is None:
             band_hz = None
@@ -266,10 +308,15 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
                                  "for G = f1 - m1 a1 (or pass m1=)")
     f = run.plus_x(fsen.name)
     a1 = run.plus_x(asen.name)
-    meta = {"sensors": {"force": fsen.name, "accel_m1": asen.name}}
+    meta = {"sensors": {"force": fsen.name, "accel_m1": asen.name,
+                        "motion_quantity": asen.quantity}}
     if kind == "sdof":
         base = _sensor(dataset, run, "acceleration", "base", required=False)
         if base is not None:  # relative motion over a moving base; G still from m1's row
+            if asen.quantity != "acceleration":
+                raise DatasetFormatError(run.file, "sensors", "an acceleration sensor at "
+                                         "'m1' with a base accelerometer (the relative "
+                                         "motion of both)", _have(dataset))
             meta["sensors"]["accel_base"] = base.name
             # the band ("auto" above: from m1's acceleration) is shared by G and dx
             x, v, _ = band_integrate(a1 - run.plus_x(base.name), fs, _band(fs, band_hz))
@@ -280,6 +327,7 @@ def restoring_force_from_run(dataset, run, *, m1=None, band_hz="auto", beam_at="
                            sigma_dv=out.sigma_dv * np.sqrt(2))
         return sdof_restoring_force(f, a1, fs, mass, band_hz=band_hz, edge_s=edge_s,
                                     noise_force=noise_of(fsen), noise_accel=noise_of(asen),
+                                    quantity=asen.quantity, periodic=periodic,
                                     meta=meta, **info)
     beams = [s for s in dataset.sensors if s.quantity == "acceleration" and s.at == "beam"]
     if not beams:
