@@ -232,8 +232,9 @@ def build_series(pb, name: str, options) -> None:
     if name == "restoring-force":
         _build_restoring_force(pb, options)
         return
-    if not any(r.excitation == "random" for r in ds.runs):
-        raise ParameterError("likelihood", f"time-series (random) runs in the data set for "
+    if not any(r.excitation in ("random", "multisine") for r in ds.runs):
+        raise ParameterError("likelihood", f"time-series (random or multisine) runs in the "
+                             f"data set for "
                              f"the {name} likelihood: data set '{ds.name}' has none (table-"
                              f"only data: only --likelihood modal-table applies)", name)
     opts = series_options(spec, name, options)

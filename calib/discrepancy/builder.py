@@ -76,8 +76,9 @@ def strip_model_error(spec) -> ModelSpec:
 
 
 def shortened_dataset(dataset, duration_s: float):
-    """The data set with every random run cut to its first ``duration_s`` seconds (a view
-    in memory: the arrays are slices, nothing is written).
+    """The data set with every random run cut to its first ``duration_s`` seconds, every
+    multisine run to the whole periods covering them (its transient periods and at least
+    two steady ones) (a view in memory: the arrays are slices, nothing is written).
 
     Each cut run keeps its level as declared ``level_rms_n`` (the full record's value):
     the r.m.s. of a shorter record differs slightly, and the levels identify runs in the
@@ -91,6 +92,18 @@ def shortened_dataset(dataset, duration_s: float):
     runs = []
     for r in ds.runs:
         n = int(round(T * r.sample_rate_hz))
+        if r.excitation == "multisine" and r.samples_per_period:
+            # whole periods: the transient ones and at least two steady ones
+            N = int(r.samples_per_period)
+            keep = max(int(r.transient_periods or 0) + 2, math.ceil(n / N))
+            n = keep * N
+            if n < r.n_samples:
+                runs.append(dataclasses.replace(
+                    r, data={k: v[:n] for k, v in r.data.items()},
+                    extra={k: v[:n] for k, v in r.extra.items()},
+                    t_column=None if r.t_column is None else r.t_column[:n], periods=keep,
+                    level_rms_n_declared=r.level_rms_n, meta=dict(r.meta)))
+                continue
         if r.excitation != "random" or n >= r.n_samples:
             runs.append(r)
             continue
@@ -125,7 +138,7 @@ class LikelihoodBuilder:
         if self.max_duration_s is not None:
             self.dataset = shortened_dataset(self.dataset, self.max_duration_s)
         has_random = any(r.excitation in BROADBAND for r in self.dataset.runs)
-        kind = likelihood or default_kind(self.dataset)
+        kind = likelihood or default_kind(self.dataset, options.get("m1"))
         if kind not in KINDS:
             raise ParameterError("likelihood", " or ".join(f'"{k}"' for k in KINDS), kind)
         if kind == "spectral" and not has_random:
@@ -135,7 +148,7 @@ class LikelihoodBuilder:
             raise ParameterError("likelihood", "a data set with a modal table (modal.csv) "
                                  "for the modal-table likelihood", kind)
         if kind == "restoring-force":
-            ok, why = reconstructable(self.dataset)
+            ok, why = reconstructable(self.dataset, options.get("m1"))
             if not ok:
                 raise ParameterError("likelihood", "a data set whose isolator force can be "
                                      f"reconstructed for restoring-force ({why}); use "
@@ -151,7 +164,7 @@ class LikelihoodBuilder:
                 use, self.skipped = rf_selection(self.dataset, **self.options)
                 self._rf_files = {r.file for r in use}
             else:
-                use = [r for r in self.dataset.runs if r.excitation == "random"]
+                use = [r for r in self.dataset.runs if r.excitation in BROADBAND]
             lv = [r.level_rms_n for r in use]
             self.levels = np.array(sorted(set(float(v) for v in lv)))
         else:
@@ -229,7 +242,7 @@ class LikelihoodBuilder:
             runs = None
             if levels is not None:
                 keep = set(self.levels[np.asarray(levels)].tolist())
-                runs = [i for i, r in enumerate(ds.runs) if r.excitation == "random"
+                runs = [i for i, r in enumerate(ds.runs) if r.excitation in BROADBAND
                         and float(r.level_rms_n) in keep]
             lik = SpectralLikelihood.from_dataset(ds, spec.isolator,
                                                   rig_overrides=self._overrides(spec),
@@ -259,7 +272,7 @@ class LikelihoodBuilder:
         if self.kind == "restoring-force":
             return [i for i, r in enumerate(self.dataset.runs) if r.file in self._rf_files
                     and float(r.level_rms_n) in keep]
-        return [i for i, r in enumerate(self.dataset.runs) if r.excitation == "random"
+        return [i for i, r in enumerate(self.dataset.runs) if r.excitation in BROADBAND
                 and float(r.level_rms_n) in keep]
 
     def sine_only(self) -> bool:

@@ -346,7 +346,8 @@ def level_trend(builder, spec, theta_map):
         t = np.array([[vals[n] for n in names]])
         band = tuple(builder.options.get("band_hz_excitation", (0.0, 1024.0)))
         if builder.kind != "modal-table":
-            r = next((r for r in builder.dataset.runs if r.excitation == "random"), None)
+            r = next((r for r in builder.dataset.runs
+                      if r.excitation in ("random", "multisine")), None)
             band = tuple(r.band_hz) if r is not None and r.band_hz is not None else band
         lv = builder.levels[[0, -1]]
         pr = ModalPredictor(rig, spec.isolator, names, spec.rig_free, levels=lv,

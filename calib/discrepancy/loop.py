@@ -98,7 +98,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim.measure.data_noise import noise_report
+
 from ..executors import as_executor
+from ..likelihood.factory import likelihood_choice
 from . import ranking
 from .builder import LikelihoodBuilder, as_spec, normalised_errors, rf_runs, strip_model_error
 from .candidates import Candidate, add_effect, as_candidate, library_candidates, physical_reading
@@ -240,6 +243,10 @@ class Diagnosis:
             "elpd", "heldout_error"}]`` from the baseline on; final_fit: the last model.
         settings: k_se, min_elpd, likelihood kind, levels, seed, drive_range_hz.
         notes: what the data cannot tell apart (:func:`coverage_notes`).
+        likelihood_choice: ``{kind, reason, unavailable: {kind: reason}}``
+            (:func:`calib.likelihood.factory.likelihood_choice`).
+        noise: per sensor ``{rms, method, dof, band_hz, note}``: declared or estimated
+            from the data (:func:`sim.measure.data_noise.noise_report`).
     """
 
     baseline: str
@@ -250,6 +257,8 @@ class Diagnosis:
     final_fit: ModelFit
     settings: dict
     notes: list = field(default_factory=list)
+    likelihood_choice: dict = field(default_factory=dict)
+    noise: dict = field(default_factory=dict)
 
     @property
     def candidates(self) -> list:
@@ -267,6 +276,8 @@ class Diagnosis:
             "final_params": self.final_fit.theta_map,
             "settings": self.settings,
             "notes": list(self.notes),
+            "likelihood_choice": self.likelihood_choice,
+            "noise": self.noise,
         })
 
 
@@ -416,6 +427,15 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     builder = LikelihoodBuilder(dataset, likelihood, **options)
     ex = as_executor(executor)
     say = progress or (lambda s: None)
+    choice = likelihood_choice(builder.dataset, likelihood, options.get("m1"))
+    noise = noise_report(builder.dataset)
+    say(f"likelihood {choice['kind']}: {choice['reason']}")
+    for k, why in choice["unavailable"].items():
+        say(f"  {k} not available: {why}")
+    for k, e in noise.items():
+        if e["method"] != "declared":
+            say(f"noise {k}: " + (f"{e['rms']:.3g} ({e['method']})" if e["rms"] is not None
+                                  else f"not estimated ({e['note']})"))
     for run, why in (getattr(builder, "skipped", {}) or {}).items():
         say(f"run {run} left out of the {builder.kind} likelihood: {why}")
     spec = as_spec(model) if model_error else strip_model_error(model)
@@ -494,7 +514,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         say(f"selected {best.effect}: {best.reading}")
     return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rounds,
                      selected=selected, iterations=iterations, final_fit=current,
-                     notes=notes,
+                     notes=notes, likelihood_choice=choice, noise=noise,
                      settings={"k_se": k_se, "min_elpd": min_elpd,
                                "likelihood": builder.kind,
                                "levels_rms_n": builder.levels.tolist(), "seed": seed,

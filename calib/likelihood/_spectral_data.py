@@ -21,6 +21,7 @@ import numpy as np
 from sim.effects import Isolator
 from sim.errors import DatasetFormatError, ParameterError
 from sim.measure import process_paper_chain
+from sim.measure.rf_dataset import steady_run
 from sim.rigs import MdofRig, SdofRig
 from sim.structure import LinearStructure, sdof_structure
 
@@ -209,21 +210,23 @@ def runs_from_dataset(ds, runs=None, channels=None, periodic=None) -> list[RunDa
     sel = []
     for i, r in enumerate(ds.runs):
         if runs is None:
-            if r.excitation == "random":
+            if r.excitation in ("random", "multisine"):
                 sel.append(i)
         elif i in runs or r.file in runs:
             sel.append(i)
     if not sel:
-        raise DatasetFormatError("dataset.toml", "runs", "at least one random run (or the "
-                                 "runs selected)" if runs is None else f"the runs {runs}")
+        raise DatasetFormatError("dataset.toml", "runs",
+                                 "at least one random or multisine run (or the runs "
+                                 "selected)" if runs is None else f"the runs {runs}")
     out = []
     for i in sel:
-        r = ds.runs[i]
+        r = steady_run(ds.runs[i])  # multisine: its steady periods (whole periods)
         out.append(RunData(label=_label(r, i), fs_hz=r.sample_rate_hz,
                            force=r.plus_x(fsen.name),
                            responses={n: r.plus_x(n) for n in names},
                            level_rms_n=None, band_hz=r.band_hz,
-                           periodic=(r.excitation == "random" and "amplitudes" in r.meta)
+                           periodic=(r.excitation == "multisine" or (
+                               r.excitation == "random" and "amplitudes" in r.meta))
                            if periodic is None else bool(periodic)))
     return out
 

@@ -67,7 +67,7 @@ def rf_runs(dataset) -> list:
     return rnd if rnd or ds.rig.kind != "component" else list(ds.runs)
 
 
-def reconstructable(dataset) -> tuple[bool, str]:
+def reconstructable(dataset, m1=None) -> tuple[bool, str]:
     """(True, "") when the isolator force of the data set's runs (:func:`rf_runs`) can be
     reconstructed for the restoring-force likelihood, else (False, why).
 
@@ -77,6 +77,7 @@ def reconstructable(dataset) -> tuple[bool, str]:
     ``rig.m1_kg``; component: force at m1 and displacement at m1 (or the imposed one at
     "base") with a noise r.m.s.; m.d.o.f.: never (the beam motion at the isolator is
     interpolated, and boundary effects need the modal view of the spectral likelihood).
+    ``m1``: the isolated mass (kg) given for a data set that does not declare it.
     """
     ds = prepared(dataset)
     kind = ds.rig.kind
@@ -100,12 +101,13 @@ def reconstructable(dataset) -> tuple[bool, str]:
             why = (noise.get(sen.name) or {}).get("note") or "not declared"
             return False, (f"{sen.quantity} sensor '{sen.name}': no noise_rms declared and "
                            f"none estimated from the data ({why})")
-    if kind == "sdof" and ds.rig.m1_kg is None:
-        return False, "rig.m1_kg (the isolated mass) is not declared"
+    if kind == "sdof" and ds.rig.m1_kg is None and m1 is None:
+        return False, ("rig.m1_kg (the isolated mass) is not declared (give it: m1=... as "
+                       "a likelihood option)")
     return True, ""
 
 
-def default_kind(dataset) -> str:
+def default_kind(dataset, m1=None) -> str:
     """The likelihood kind ``isocal calibrate`` and the loop use when none is given.
 
     * ``"restoring-force"``: s.d.o.f./component data whose runs (:func:`rf_runs`: the
@@ -117,11 +119,12 @@ def default_kind(dataset) -> str:
       clamp compliance change the beam modes, not the isolator force);
     * ``"modal-table"``: data with a modal table (``modal.csv``) and neither of the above.
 
+    ``m1``: an isolated mass (kg) given for a data set that does not declare it.
     Anything else (e.g. an s.d.o.f. data set of sine runs only, no table) is a
     :class:`~sim.errors.DatasetFormatError` saying what each likelihood needs.
     """
     ds = prepared(dataset)
-    ok, why = reconstructable(ds)
+    ok, why = reconstructable(ds, m1)
     if ok:
         return "restoring-force"
     if any(r.excitation in BROADBAND for r in ds.runs):
@@ -135,7 +138,7 @@ def default_kind(dataset) -> str:
         "(spectral) or a modal table (modal-table)")
 
 
-def likelihood_choice(dataset, kind: str | None = None) -> dict:
+def likelihood_choice(dataset, kind: str | None = None, m1=None) -> dict:
     """Which likelihood the loop uses and why: ``{kind, reason, unavailable: {kind:
     reason}}`` (diagnosis.json ``likelihood_choice``, printed by the CLI).
 
@@ -143,7 +146,7 @@ def likelihood_choice(dataset, kind: str | None = None) -> dict:
     other loop kinds (:data:`LOOP_KINDS`) this data set cannot feed, each with its reason.
     """
     ds = prepared(dataset)
-    ok, why = reconstructable(ds)
+    ok, why = reconstructable(ds, m1)
     una = {}
     if not ok:
         una["restoring-force"] = why
@@ -152,7 +155,7 @@ def likelihood_choice(dataset, kind: str | None = None) -> dict:
     if ds.modal is None:
         una["modal-table"] = "no modal table (modal.csv)"
     if kind is None:
-        kind = default_kind(ds)
+        kind = default_kind(ds, m1)
         reason = {"restoring-force": "the default where the isolator force can be "
                   "reconstructed: an equation error on the force sees even, friction and "
                   "hysteretic terms",
@@ -193,7 +196,7 @@ def rf_selection(dataset, **options) -> tuple[list, dict]:
     from .restoring_force import RestoringForceLikelihood, run_label
 
     ds = prepared(dataset)
-    ok, why = reconstructable(ds)
+    ok, why = reconstructable(ds, options.get("m1"))
     if not ok:
         raise ParameterError("likelihood", "a data set whose isolator force can be "
                              f"reconstructed for restoring-force ({why}); use "
