@@ -10,7 +10,10 @@ diagnosis.json (keys guaranteed; more may be added, never renamed)::
      "iterations": [{"model": SPEC, "error": x, "elpd": x, "heldout_error": x}, ...],
      "rounds": [[candidate, ...], ...],     # every round's ranking
      "settings": {...},
-     "notes": [TEXT, ...]}                  # what the data cannot tell apart
+     "notes": [TEXT, ...],                  # what the data cannot tell apart
+     "likelihood_choice": {"kind": K, "reason": TEXT, "unavailable": {K: TEXT}},
+     "noise": {SENSOR: {"rms": x, "method": M, "dof": x, "band_hz": [lo, hi],
+                        "note": TEXT}}}     # declared or estimated from the data
 
 Each candidate also carries ``"screened"``: true when its evidence comes from the
 loop's screen only (records cut to ``settings.screen.duration_s``; no full fit, never
@@ -178,6 +181,13 @@ def write_html(diagnosis, path) -> Path:
     skipped = "".join(f"<p>Run <b>{e(str(k))}</b> left out: {e(str(v))}.</p>"
                       for k, v in (s.get("skipped_runs") or {}).items())
     skipped += "".join(f"<p><b>Note:</b> {e(str(n))}.</p>" for n in d.get("notes") or [])
+    from ..report import noise_html
+    ch = d.get("likelihood_choice") or {}
+    if ch:
+        skipped += (f"<p>Likelihood <b>{e(str(ch.get('kind')))}</b>: {e(str(ch.get('reason')))}"
+                    + "".join(f"; {e(k)} not available: {e(str(v))}"
+                              for k, v in (ch.get("unavailable") or {}).items()) + ".</p>")
+    skipped += noise_html(d.get("noise"))
     doc = f"""<!DOCTYPE html><html><head><meta charset="utf-8">
 <title>isocal diagnose: {e(str(s.get('dataset', '')))}</title>
 <style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}

@@ -203,6 +203,20 @@ def _g(x):
     return f"{x:.5g}" if isinstance(x, float) else str(x)
 
 
+def noise_html(noise: dict | None) -> str:
+    """The "Sensor noise" section of both reports: per sensor rms, method, dof, band and
+    note (summary.json / diagnosis.json ``noise``: declared or estimated from the data)."""
+    if not noise:
+        return ""
+    rows = [[k, "none" if v.get("rms") is None else _g(float(v["rms"])),
+             v.get("method") or "not estimated",
+             "inf" if v.get("dof") is None else f"{v['dof']:.0f}",
+             "" if v.get("band_hz") is None else "-".join(f"{b:.4g}" for b in v["band_hz"]),
+             v.get("note") or ""] for k, v in noise.items()]
+    return ("<h2 id='noise'>Sensor noise</h2>" + _table(
+        rows, ["sensor", "rms (sensor unit)", "method", "dof", "band (Hz)", "note"]))
+
+
 def write_report(idata, summary: dict, problem, path) -> Path:
     """Write the self-contained HTML report to ``path``; returns the path."""
     path = Path(path)
@@ -253,6 +267,7 @@ Fixed isolator parameters: {html.escape(fixed)}. Rig: {html.escape(rig)}.</p>
 {_table(rows, ['parameter', 'unit', 'median', 'mean', 'sd', '5 %', '95 %', 'R-hat', 'ESS'])}
 <p>From the saved posterior (posterior.nc); R-hat across independent ensembles.</p>
 <h2>Warnings</h2><ul>{wl}</ul>
+{noise_html(summary.get("noise"))}
 <h2>Identifiability at the MAP</h2>
 <p>Rank {idf['rank']} of {idf['n_parameters']}; prior-scaled Fisher eigenvalues
 {', '.join(f'{x:.3g}' for x in idf['eigenvalues_prior_scaled'])}.</p>
