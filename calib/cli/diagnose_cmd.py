@@ -58,6 +58,10 @@ def _run(args) -> int:
                  progress=None if args.quiet else (lambda s: print(s, file=sys.stderr)))
     js, page = write_report(d, args.out)
     print(f"selected: {verdict(d)}")
+    ch = d.likelihood_choice
+    if ch:
+        print(f"likelihood: {ch['kind']} ({ch['reason']})" + "".join(
+            f"; {k} not available: {v}" for k, v in ch["unavailable"].items()))
     for n in d.notes:
         print(f"note: {n}")
     print(f"wrote {js} and {page}")

@@ -50,6 +50,11 @@ def test_component_default_and_posterior_against_truth_and_fisher(component, tmp
     assert s["problem"]["likelihood"] == "restoring-force"
     assert s["problem"]["runs"] and s["problem"]["rig"] == {}
     assert "force-psd" in (out / "report.html").read_text()
+    # declared noise kept and said so (summary.json and the report's noise section)
+    assert s["noise"]["f_cell"] == {"rms": 0.05, "method": "declared", "dof": None,
+                                    "band_hz": None, "note": "noise_rms declared in "
+                                    "dataset.toml"}
+    assert "id='noise'" in (out / "report.html").read_text()
     # analytic Fisher information of G = k X + c V + CN(0, S_k) at the truth
     # (S_k = sw2 (sigma_F^2 + sigma_X^2 g_k |k + i w c|^2) treated as known):
     # I_kk = sum 2 |X|^2 / S, I_cc = sum 2 |V|^2 / S, I_kc = sum 2 Re(X* V) / S
