@@ -16,6 +16,7 @@ from calib.discrepancy.builder import (
 )
 from calib.discrepancy.candidates import add_effect
 from calib.discrepancy.loop import strip_model_error
+from calib.likelihood.factory import prepared
 from sim.errors import DatasetFormatError, ParameterError
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
@@ -61,10 +62,16 @@ def test_mdof_and_undeclared_noise_fall_back_to_spectral(tmp_path):
     # the accelerometer's noise not declared (a data set from another source)
     sensors = tuple(dataclasses.replace(x, noise_rms=None) if x.name == "a1" else x
                     for x in ds.sensors)
-    ds = dataclasses.replace(ds, sensors=sensors)
-    ok, why = reconstructable(ds)
-    assert not ok and "a1" in why and "noise_rms" in why
-    assert default_likelihood(ds) == "spectral"
+    ds2 = dataclasses.replace(ds, sensors=sensors)
+    # estimated from the data (issue 17): restoring-force stays available, and the
+    # estimate is the true (formerly declared) noise within 10 %
+    ok, why = reconstructable(ds2)
+    assert ok, why
+    assert default_likelihood(ds2) == "restoring-force"
+    est = {s.name: s for s in prepared(ds2).sensors}["a1"]
+    true = {s.name: s for s in ds.sensors}["a1"].noise_rms
+    assert est.meta["noise_method"] != "declared"
+    assert abs(est.noise_rms / true - 1) < 0.1
 
 
 def test_restoring_force_builder_leaves_out_noise_dominated_runs(sdof):
@@ -131,8 +138,8 @@ def test_data_no_likelihood_can_use_is_an_error_naming_what_each_needs(tmp_path)
         for x in ds.sensors))
     ok, why = reconstructable(ds)
     assert not ok and "f_cell" in why
-    with pytest.raises(DatasetFormatError, match=r"restoring-force.*f_cell.*random runs "
-                       r"\(spectral\).*modal table"):
+    with pytest.raises(DatasetFormatError, match=r"restoring-force.*f_cell.*random or "
+                       r"multisine runs \(spectral\).*modal table"):
         default_likelihood(ds)
     with pytest.raises(ParameterError, match="modal table"):
         LikelihoodBuilder(ds, "modal-table")
@@ -146,8 +153,8 @@ def test_sdof_sine_only_data_without_a_table_is_refused_with_the_reason(tmp_path
                     "sample_rate_hz": 512.0}]
     ds, _ = simulate_plan(Plan.from_dict(doc), tmp_path / "sdof")
     ok, why = reconstructable(ds)
-    assert not ok and "no random runs" in why and "component" in why
-    with pytest.raises(DatasetFormatError, match="no random runs.*modal table"):
+    assert not ok and "no random or multisine runs" in why and "component" in why
+    with pytest.raises(DatasetFormatError, match="no random or multisine runs.*modal table"):
         default_likelihood(ds)
     with pytest.raises(ParameterError, match="restoring-force"):
         LikelihoodBuilder(ds, "restoring-force")
