@@ -320,7 +320,7 @@ def sindy_probabilities(builder, fit: ModelFit) -> dict:
     from .term_search import term_search
 
     ds = builder.dataset
-    rf = [restoring_force_from_run(ds, r) for r in rf_runs(ds)]
+    rf = [restoring_force_from_run(ds, r, m1=builder.options.get("m1")) for r in rf_runs(ds)]
     spec = fit.spec
     vals = {**dict(spec.fixed_isolator), **fit.theta_map}
     theta = np.array([vals[n] for n in spec.isolator.param_names])
