@@ -6,6 +6,9 @@ c holding the truth and its standardised residuals of unit power."""
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import optimize
@@ -146,3 +149,22 @@ def test_no_estimate_falls_back_with_the_reason(tmp_path):
     ch = factory.likelihood_choice(ds)
     assert ch["kind"] == "spectral" == factory.default_kind(ds)
     assert ch["unavailable"]["restoring-force"] == why
+
+
+def test_silverbox_excerpt_restoring_force_with_m1_given():
+    """The real multisine excerpt (voltages; displacement at m1; no noise, no m1 declared):
+    between-period noise for both channels; restoring-force unavailable for the missing
+    m1 only, and built on all five periodic runs once m1 is given (a model's fixed m1)."""
+    from calib.models import builtin_spec
+    from calib.problem import CalibrationProblem
+
+    path = Path(__file__).resolve().parents[2] / "calib/data/real/silverbox-excerpt"
+    ch = factory.likelihood_choice(path)
+    assert ch["kind"] == "spectral" and "m1" in ch["unavailable"]["restoring-force"]
+    rep = noise_report(factory.prepared(path))
+    assert {v["method"] for v in rep.values()} == {"between-period"}
+    assert factory.likelihood_choice(path, m1=7e-6)["kind"] == "restoring-force"
+    spec = dataclasses.replace(builtin_spec("linear"), rig_overrides={"m1": 7e-6})
+    pb = CalibrationProblem(path, spec, likelihood="restoring-force")
+    runs = pb.inner.runs
+    assert len(runs) == 5 and all(r.periodic and r.motion_order == 0 for r in runs)
