@@ -111,6 +111,10 @@ def _diagnose(args, ds, rig, say, workers, final) -> int:
     js, page = ck.out / "diagnosis.json", ck.out / "report.html"
     if not args.quiet:
         print(f"selected: {verdict(d)}")
+        ch = d.likelihood_choice
+        if ch:
+            print(f"likelihood: {ch['kind']} ({ch['reason']})" + "".join(
+                f"; {k} not available: {v}" for k, v in ch["unavailable"].items()))
         for n in d.notes:
             print(f"note: {n}")
         if ck.reused:

@@ -99,7 +99,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim.errors import ParameterError
+from sim.measure.data_noise import noise_report
 
+from ..likelihood.factory import likelihood_choice
 from ..problem import load_dataset
 from . import ranking
 from ._notes import coverage_notes, sindy_probabilities
@@ -255,6 +257,10 @@ class Diagnosis:
             (``progress``: ``{"stage", "done"}``).
         timings: ``{fit key: (wall s, CPU s)}`` of the fits this call ran (not in the
             JSON document).
+        likelihood_choice: ``{kind, reason, unavailable: {kind: reason}}``
+            (:func:`calib.likelihood.factory.likelihood_choice`).
+        noise: per sensor ``{rms, method, dof, band_hz, note}``: declared or estimated
+            from the data (:func:`sim.measure.data_noise.noise_report`).
     """
 
     baseline: str
@@ -268,6 +274,8 @@ class Diagnosis:
     complete: bool = True
     progress: dict | None = None
     timings: dict = field(default_factory=dict, repr=False)
+    likelihood_choice: dict = field(default_factory=dict)
+    noise: dict = field(default_factory=dict)
 
     @property
     def candidates(self) -> list:
@@ -289,6 +297,8 @@ class Diagnosis:
             # the stage it is in); resume with --resume
             "complete": bool(self.complete),
             "progress": self.progress,
+            "likelihood_choice": self.likelihood_choice,
+            "noise": self.noise,
         })
 
 
@@ -365,7 +375,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                    screen_margin=screen_margin)
     ds = load_dataset(dataset)
     rig_set = dict(rig_overrides or {})
-    if rig_set and (likelihood or default_likelihood(ds)) == "restoring-force":
+    asked = likelihood or default_likelihood(ds, m1=rig_set.get("m1"))
+    if rig_set and asked == "restoring-force":
         other = sorted(set(rig_set) - {"m1"})
         if other:
             raise ParameterError("--set", "m1 only with the restoring-force likelihood "
@@ -378,6 +389,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     user = None if candidates is None else [as_candidate(c, likelihood=lk)
                                             for c in candidates]
     extra = [as_candidate(c, likelihood=lk) for c in extra_candidates]
+    choice = likelihood_choice(builder.dataset, likelihood, options.get("m1"))
+    noise = noise_report(builder.dataset)
     spec = as_spec(model) if model_error else strip_model_error(model)
     if rig_set:
         spec = dataclasses.replace(spec, rig_overrides={**spec.rig_overrides, **rig_set})
@@ -397,6 +410,13 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         executor.warm(Warm(builder, spec))
     for r, why in (getattr(builder, "skipped", {}) or {}).items():
         say(f"run {r} left out of the {builder.kind} likelihood: {why}")
+    say(f"likelihood {choice['kind']}: {choice['reason']}")
+    for k, why in choice["unavailable"].items():
+        say(f"  {k} not available: {why}")
+    for k, e in noise.items():
+        if e["method"] != "declared":
+            say(f"noise {k}: " + (f"{e['rms']:.3g} ({e['method']})" if e["rms"] is not None
+                                  else f"not estimated ({e['note']})"))
     say(f"baseline {spec.name}: fitting ({builder.kind} likelihood, "
         f"{builder.levels.size} levels)")
     current = run.once("baseline", lambda: fit_model(
@@ -428,8 +448,9 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rs,
                          selected=list(selected), iterations=list(iterations),
                          final_fit=current, notes=notes, settings=settings,
-                         complete=complete, progress=None if complete else {
-                             "stage": stage, "done": len(partial)})
+                         likelihood_choice=choice, noise=noise, complete=complete,
+                         progress=None if complete else {"stage": stage,
+                                                         "done": len(partial)})
 
     def write(stage, partial=()):
         if ck is not None:
