@@ -29,12 +29,17 @@ import emcee
 import numpy as np
 from scipy.special import ndtri
 
-__all__ = ["IsocalSamplingWarning", "Diagnostics", "check", "rhat_ensembles", "ess",
+__all__ = ["IsocalSamplingWarning", "IsocalBoundWarning", "Diagnostics", "check",
+           "rhat_ensembles", "ess", "bound_warnings", "BOUND_TOLERANCE",
            "import_arviz"]
 
 
 class IsocalSamplingWarning(UserWarning):
     """A sampling run failed a convergence diagnostic (R-hat, N/tau, ESS, acceptance)."""
+
+
+class IsocalBoundWarning(UserWarning):
+    """A posterior piles against a bound of its prior (:func:`bound_warnings`)."""
 
 
 def import_arviz():
@@ -302,3 +307,51 @@ def check(result, *, rhat_max: float = 1.01, min_tau_multiple: float = 50.0,
         warnings.warn("sampling diagnostics failed:\n  - " + "\n  - ".join(msgs),
                       IsocalSamplingWarning, stacklevel=2)
     return d
+
+
+#: an end counts as reached within this fraction of the prior's central 98 % width
+BOUND_TOLERANCE = 0.01
+
+
+def bound_warnings(space, draws, map_theta=None, *, tol: float = BOUND_TOLERANCE) -> list:
+    """One message per free parameter whose posterior piles against an end of its
+    prior's support (the prior bound or the admissible bound): the MAP or the draws' 1 %
+    (99 %) quantile within ``tol`` x the prior's central 98 % width (log scale for a
+    positive support spanning > 10x) of that end. The zero end of a half-normal scale
+    (a model-error sd that the data do not need) is not a bound.
+
+    Args:
+        space: the :class:`calib.space.ParameterSpace`; draws: (n, n_free) posterior
+            draws (or None); map_theta: (n_free,) the MAP (or None).
+    """
+    out = []
+    x = None if draws is None else np.asarray(draws, float).reshape(-1, space.n_free)
+    for j, (n, p) in enumerate(zip(space.names, space.priors, strict=True)):
+        lo, hi = p.support
+        logs = lo > 0 and np.isfinite(hi) and hi / lo > 10 or (
+            lo > 0 and p.kind in ("lognormal", "log-uniform"))
+        f = np.log if logs else (lambda v: np.asarray(v, float))
+        q = f(p.ppf(np.array([0.01, 0.99])))
+        width = float(q[1] - q[0])
+        if not width > 0:
+            continue
+        pts = []
+        if map_theta is not None:
+            pts.append(("MAP", float(np.asarray(map_theta, float)[j])))
+        if x is not None and x.shape[0]:
+            pts += [("1 % quantile", float(np.quantile(x[:, j], 0.01))),
+                    ("99 % quantile", float(np.quantile(x[:, j], 0.99)))]
+        for end, b in (("lower", lo), ("upper", hi)):
+            if not np.isfinite(b) or (end == "lower" and b == 0 and p.kind == "halfnormal"):
+                continue
+            hit = [(w, v) for w, v in pts if np.isfinite(v)
+                   and abs(float(f(v)) - float(f(b))) <= tol * width]
+            if hit:
+                w, v = hit[0]
+                out.append(f"{n}: the posterior piles against its {end} bound {b:.4g} "
+                           f"({w} {v:.4g}; prior {p.kind}{tuple(float(f'{a:.4g}') for a in p.args)}"
+                           f", support [{lo:.4g}, {hi:.4g}]): the data want a value beyond "
+                           f"it; widen the prior (model spec [free.{n}] or --prior "
+                           f"{n}=KIND:ARGS) or check the units and the data")
+                break
+    return out

@@ -91,6 +91,9 @@ class ModelSpec:
             set's rig (``k_r`` sets k_r0 and k_rL).
         model_error: whether the error scales are in the model.
         likelihood: options of the likelihood (modes, n_elements, band_hz, ...).
+        prior_notes: ``{name: how its prior was derived}`` once the default priors were
+            centred on a data set (:func:`calib.likelihood.data_priors.scale_to_data`).
+        data_scales: that data set's scales (``DataScales.to_dict()``), or None.
     """
 
     name: str
@@ -102,9 +105,11 @@ class ModelSpec:
     likelihood: Mapping[str, object] = field(default_factory=dict)
     source: str = ""
     gamma_ref_m: float | None = None
+    prior_notes: Mapping[str, str] = field(default_factory=dict)
+    data_scales: Mapping[str, object] | None = None
 
     def __post_init__(self):
-        for n in ("fixed_isolator", "rig_overrides", "likelihood"):
+        for n in ("fixed_isolator", "rig_overrides", "likelihood", "prior_notes"):
             object.__setattr__(self, n, MappingProxyType(dict(getattr(self, n))))
         object.__setattr__(self, "free", tuple(self.free))
         names = [f.param.name for f in self.free]
@@ -156,8 +161,12 @@ class ModelSpec:
                 "equation": self.isolator.equation,
                 "free": {f.param.name: {"role": f.role, "unit": f.param.unit,
                                         "prior": str(f.param.prior),
-                                        "bounds": [str(b) for b in f.param.bounds]}
+                                        "bounds": [str(b) for b in f.param.bounds],
+                                        "prior_source": self.prior_notes.get(
+                                            f.param.name, "library default (not scaled "
+                                            "to the data)")}
                          for f in self.free},
+                "data_scales": None if self.data_scales is None else dict(self.data_scales),
                 "fixed_isolator": dict(self.fixed_isolator),
                 "rig_overrides": dict(self.rig_overrides), "model_error": self.model_error,
                 "gamma_ref_m": self.gamma_ref_m,

@@ -15,6 +15,10 @@ log-uniform     (lo, hi), 0 < lo       1 / (x ln(hi / lo)) on [lo, hi]
 normal          (mu, sd)               N(mu, sd^2) on the real line
 truncnormal     (mu, sd, lo, hi)       N(mu, sd^2) renormalised on [lo, hi]
 halfnormal      (sd,)                  2 N(0, sd^2) on [0, inf): noise scales
+lognormal       (median, gsd)          ln x ~ N(ln median, ln(gsd)^2), gsd > 1 (the
+                or (median, gsd,       factor of one sd); the 4-argument form is
+                lo, hi)                truncated to [lo, hi], 0 < lo < hi: the
+                                       data-scaled defaults (sim.effects.scaling)
 ==============  =====================  ===========================================
 
 A prior may be *truncated* further to a parameter's physically admissible ``bounds``
@@ -49,9 +53,13 @@ PRIOR_KINDS: dict[str, str] = {
     "halfnormal": "halfnormal",
     "half-normal": "halfnormal",
     "half_normal": "halfnormal",
+    "lognormal": "lognormal",
+    "log-normal": "lognormal",
+    "log_normal": "lognormal",
 }
 
-_N_ARGS = {"uniform": 2, "log-uniform": 2, "normal": 2, "truncnormal": 4, "halfnormal": 1}
+_N_ARGS = {"uniform": (2,), "log-uniform": (2,), "normal": (2,), "truncnormal": (4,),
+           "halfnormal": (1,), "lognormal": (2, 4)}
 _MIN_MASS = 1e-12
 
 
@@ -168,6 +176,7 @@ _KERNELS = {  # log density up to a constant, on the support
     "normal": lambda x, a: -0.5 * ((x - a[0]) / a[1]) ** 2,
     "truncnormal": lambda x, a: -0.5 * ((x - a[0]) / a[1]) ** 2,
     "halfnormal": lambda x, a: -0.5 * (x / a[0]) ** 2,
+    "lognormal": lambda x, a: -np.log(x) - 0.5 * (np.log(x / a[0]) / math.log(a[1])) ** 2,
 }
 
 
@@ -195,10 +204,10 @@ def make_prior(name: str, prior: Prior, bounds=None, strict=(False, False)) -> D
 
 def _frozen(name: str, kind: str, args: tuple[float, ...]):
     """Validate ``args`` of ``kind``; return (frozen scipy distribution, natural support)."""
-    n = _N_ARGS[kind]
-    if len(args) != n:
-        raise ParameterError(f"{name} (prior args)", f"{n} arguments for a {kind} prior",
-                             args)
+    ns = _N_ARGS[kind]
+    if len(args) not in ns:
+        raise ParameterError(f"{name} (prior args)", " or ".join(map(str, ns))
+                             + f" arguments for a {kind} prior", args)
     if any(math.isnan(a) for a in args):
         raise ParameterError(f"{name} (prior args)", "numbers, not NaN", args)
     if kind in ("uniform", "log-uniform"):
@@ -222,6 +231,19 @@ def _frozen(name: str, kind: str, args: tuple[float, ...]):
         if not hi > lo:
             raise ParameterError(f"{name} (prior args)", "(mu, sd, lo, hi) with hi > lo", args)
         return stats.truncnorm((lo - mu) / sd, (hi - mu) / sd, loc=mu, scale=sd), (lo, hi)
+    if kind == "lognormal":
+        med, gsd = args[:2]
+        if not (math.isfinite(med) and med > 0 and math.isfinite(gsd) and gsd > 1):
+            raise ParameterError(f"{name} (prior args)", "a median > 0 and a geometric sd "
+                                 "factor gsd > 1 for a lognormal prior", args)
+        d = stats.lognorm(s=math.log(gsd), scale=med)
+        if len(args) == 2:
+            return d, (0.0, math.inf)
+        lo, hi = args[2:]
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+            raise ParameterError(f"{name} (prior args)", "(median, gsd, lo, hi) with "
+                                 "0 <= lo < hi finite for a truncated lognormal prior", args)
+        return d, (lo, hi)
     (sd,) = args
     if not (math.isfinite(sd) and sd > 0):
         raise ParameterError(f"{name} (prior args)", "sd > 0 for a halfnormal prior", args)

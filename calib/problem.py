@@ -51,8 +51,9 @@ from sim.dataset import rig_from_dataset
 from sim.errors import IsocalError, ParameterError
 from sim.rigs import MdofRig
 
-from .diagnostics import check, import_arviz
+from .diagnostics import IsocalBoundWarning, bound_warnings, check, import_arviz
 from .identifiability import IsocalIdentifiabilityWarning, fisher_identifiability
+from .likelihood.data_priors import scale_to_data
 from .likelihood.factory import KINDS, default_kind
 from .likelihood.modal_table import (
     RIG_ALIASES,
@@ -98,7 +99,8 @@ class CalibrationProblem:
         if likelihood not in LIKELIHOODS:
             raise ParameterError("likelihood", "one of " + ", ".join(LIKELIHOODS), likelihood)
         self.dataset = load_dataset(dataset)
-        self.spec: ModelSpec = resolve_model(model_spec)
+        # default priors centred on this data set's scales (stated in summary.json)
+        self.spec: ModelSpec = scale_to_data(resolve_model(model_spec), self.dataset)
         self.likelihood_name = likelihood
         if likelihood != "modal-table":
             from ._series import build_series
@@ -411,6 +413,12 @@ def calibrate(problem: CalibrationProblem, out_dir, seed=0, *, n_walkers=None,
         "wall_time_s": time.perf_counter() - t0,
         "files": {"posterior": "posterior.nc", "summary": "summary.json"},
     }
+    draws = np.stack([np.asarray(idata.posterior[n].values).ravel() for n in space.names],
+                     axis=-1)
+    bounds = bound_warnings(space, draws, m.theta)
+    for w in bounds:  # said out loud: the CLI prints every warning as a WARNING line
+        warnings.warn(w, IsocalBoundWarning, stacklevel=2)
+    summary["warnings"] = bounds
     paths = {"posterior": str(nc), "summary": str(out / "summary.json")}
     if report:
         from .report import write_report

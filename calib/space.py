@@ -121,7 +121,7 @@ class ParameterSpace:
         """Joint log prior density, theta (..., n_free) -> (...,); -inf outside support."""
         theta = self._check(theta)
         if self._lp is not None:  # all columns at once (a sampler calls this per step)
-            lo, hi, olo, ohi, const, qi, mu, sd, li = self._lp
+            lo, hi, olo, ohi, const, qi, mu, sd, li, gi, gmu, gsd = self._lp
             inside = (np.where(olo, theta > lo, theta >= lo)
                       & np.where(ohi, theta < hi, theta <= hi))  # False for NaN
             vals = np.broadcast_to(const, theta.shape).copy()
@@ -130,6 +130,9 @@ class ParameterSpace:
                     vals[..., qi] += -0.5 * ((theta[..., qi] - mu) / sd) ** 2
                 if li.size:
                     vals[..., li] += -np.log(theta[..., li])
+                if gi.size:
+                    lg = np.log(theta[..., gi])
+                    vals[..., gi] += -lg - 0.5 * ((lg - gmu) / gsd) ** 2
             vals = np.where(inside & ~np.isnan(vals), vals, -np.inf)
             return np.sum(vals, axis=-1)
         out = np.zeros(theta.shape[:-1])
@@ -219,7 +222,7 @@ def _vector_prior(priors):
     quad, logk = ("normal", "truncnormal", "halfnormal"), ("log-uniform",)
     need = ("support", "_open", "_const", "_log_mass", "kind", "args")
     if not all(type(p) is Distribution and all(hasattr(p, a) for a in need)
-               and p.kind in quad + logk + ("uniform",) for p in priors):
+               and p.kind in quad + logk + ("uniform", "lognormal") for p in priors):
         return None
     lo = np.array([p.support[0] for p in priors], float)
     hi = np.array([p.support[1] for p in priors], float)
@@ -232,7 +235,10 @@ def _vector_prior(priors):
     sd = np.array([priors[j].args[0] if priors[j].kind == "halfnormal"
                    else priors[j].args[1] for j in qi], float)
     li = np.array([j for j, p in enumerate(priors) if p.kind in logk], np.intp)
-    return lo, hi, olo, ohi, const, qi, mu, sd, li
+    gi = np.array([j for j, p in enumerate(priors) if p.kind == "lognormal"], np.intp)
+    gmu = np.array([math.log(priors[j].args[0]) for j in gi], float)
+    gsd = np.array([math.log(priors[j].args[1]) for j in gi], float)
+    return lo, hi, olo, ohi, const, qi, mu, sd, li, gi, gmu, gsd
 
 
 def _parse_free(item) -> tuple[str, str, Distribution]:

@@ -127,8 +127,9 @@ def _run(args) -> int:
                         n_steps=args.steps, progress=not args.quiet,
                         report=not args.no_report, n_starts=args.map_starts,
                         moves=args.moves)
-    for w in wl:
-        print(f"warning: {w.message}", file=sys.stderr)
+    for w in wl:  # a posterior against a prior bound is a finding said out loud
+        loud = getattr(w.category, "__name__", "") == "IsocalBoundWarning"
+        print(f"{'WARNING' if loud else 'warning'}: {w.message}", file=sys.stderr)
     print(f"{'parameter':<18}{'unit':<10}{'median':>12}{'5 %':>12}{'95 %':>12}"
           f"{'R-hat':>8}{'ESS':>8}")
     for n, p in res.summary["parameters"].items():

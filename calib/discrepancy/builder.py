@@ -181,8 +181,10 @@ class LikelihoodBuilder:
         if self.max_duration_s is not None:  # a cut of the cut view: the shorter one
             duration_s = min(float(duration_s), self.max_duration_s)
         # the in-memory data set (a view, no re-reading); pickled by path + the cut
-        return LikelihoodBuilder(self.dataset, self.kind, max_duration_s=duration_s,
-                                 **self.options)
+        short = LikelihoodBuilder(self.dataset, self.kind, max_duration_s=duration_s,
+                                  **self.options)
+        short._scales = self.scales  # the same priors on the cut records as on the full
+        return short
 
     def record_seconds(self) -> list:
         """Record length (s) of every random run the likelihoods use."""
@@ -201,9 +203,26 @@ class LikelihoodBuilder:
                 over[t] = v
         return over
 
+    @property
+    def scales(self):
+        """The data set's linear scales (``sim.measure.linear_scales.DataScales`` or
+        None), computed once; every spec's default priors are centred on them."""
+        if "_scales" not in self.__dict__:
+            from ..likelihood.data_priors import data_scales
+            self._scales = data_scales(self.dataset)
+        return self._scales
+
+    def scaled(self, spec: ModelSpec) -> ModelSpec:
+        """``spec`` with its default priors centred on the data
+        (:func:`calib.likelihood.data_priors.scale_to_data`; as ``calibrate``)."""
+        from ..likelihood.data_priors import scale_to_data
+        return scale_to_data(spec, self.dataset, self.scales)
+
     def __call__(self, spec: ModelSpec, levels=None):
-        """(likelihood, space) of ``spec`` on all levels or the level indices given."""
+        """(likelihood, space) of ``spec`` on all levels or the level indices given
+        (default priors centred on the data: :meth:`scaled`)."""
         ds = self.dataset
+        spec = self.scaled(spec)
         if self.kind == "restoring-force":
             return self._restoring_force(spec, levels)
         if self.kind == "spectral":

@@ -214,7 +214,7 @@ def write_report(idata, summary: dict, problem, path) -> Path:
     d = summary["diagnostics"]
     idf = summary["identifiability"]
     pb = summary["problem"]
-    warn = d["warnings"] + idf["warnings"]
+    warn = list(summary.get("warnings", [])) + d["warnings"] + idf["warnings"]
     wl = "".join(f"<li>{html.escape(w)}</li>" for w in warn) or "<li>none</li>"
     drows = [[k, _g(v)] for k, v in d.items() if not isinstance(v, dict | list)]
     irows = [[n, _g(idf["relative_sd"][n]), _g(idf["info_ratio"][n])]

@@ -192,6 +192,18 @@ class Effect(abc.ABC):  # noqa: B024 (abstract hooks live in the subclasses)
     def n_params(self) -> int:
         return len(self.params)
 
+    def scaled_prior(self, name: str, scales) -> Prior | None:
+        """The default prior of parameter ``name`` centred on the data's scales
+        (``scales``: ``sim.measure.linear_scales.DataScales``; rules in
+        :mod:`sim.effects.scaling`), or None to keep the library prior ``Param.prior``.
+        An element family overrides this hook to scale its own parameters."""
+        from .scaling import scaled_prior
+
+        digits = "".join(ch for ch in name if ch.isdigit())
+        n_br = sum(1 for p in self.params if p.name.startswith("tau_p"))
+        idx = int(digits) - 1 if name.startswith("tau_p") and digits else 0
+        return scaled_prior(self.name, name, scales, index=idx, n_branches=max(n_br, 1))
+
     def default_theta(self) -> np.ndarray:
         """The default parameter vector, shape (n_params,) (SI units)."""
         return np.array([p.default for p in self.params], dtype=float)

@@ -1,0 +1,89 @@
+"""Default priors centred on the data: a model spec's library-default priors replaced by
+the effects' data-scaled ones (``Effect.scaled_prior``, rules in ``sim.effects.scaling``)
+at the data set's linear scales (``sim.measure.linear_scales.data_scales``).
+
+Only a parameter whose prior is still the library's default is rescaled (the effect's
+``Param.prior``, or Eq. 8's raw-gamma prior of the built-in ``paper`` spec); a prior the
+user wrote in a model spec or passed with ``--prior`` is kept. Every rescaled prior is
+stated (``ModelSpec.prior_notes`` -> summary.json ``problem.model.free[*].prior_source``,
+``data_scales``). The built-in ``paper`` spec's eps_gamma reference deflection becomes
+the data's largest r.m.s. deflection (eps_gamma ~ normal(0, 0.5) is then a power-law
+term of up to ~0.5 k_d at the largest measured deflection, whatever the units).
+A spec already scaled (``data_scales`` set) is returned unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from sim.effects import Param, Prior
+from sim.measure.linear_scales import DataScales, data_scales
+
+from ..models import FreeParam, ModelSpec
+
+__all__ = ["scale_to_data", "DataScales", "data_scales", "GAMMA_DEFAULT_PRIORS"]
+
+#: raw Eq. 8 gamma priors the built-in specs use (treated as library defaults)
+GAMMA_DEFAULT_PRIORS = (Prior("normal", (0.0, 1e10)),)
+
+
+def _owners(iso):
+    """{flat name: (element, the element's own parameter name)}."""
+    out = {}
+    for e, sl in zip(iso.elements, iso.param_slices, strict=True):
+        for p0, p in zip(e.params, iso.params[sl], strict=True):
+            out[p.name] = (e, p0)
+    return out
+
+
+def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) -> ModelSpec:
+    """``spec`` with its default isolator priors centred on ``dataset`` (module doc).
+
+    Args:
+        spec: a :class:`ModelSpec`; dataset: a :class:`sim.dataset.Dataset`.
+        scales: precomputed :class:`DataScales` (default: computed from ``dataset``).
+
+    Returns the spec unchanged when it is already scaled or the data set gives no
+    scales (m.d.o.f. rig, no force/motion pair; then every prior_source says so).
+    """
+    if spec.data_scales is not None:
+        return spec
+    s = scales if scales is not None else data_scales(dataset)
+    if s is None:
+        why = ("library default: the data set gives no linear scales ("
+               + ("m.d.o.f. rig" if dataset.rig.kind == "mdof" else
+                  "no force and motion records at m1 and no modal table with m1") + ")")
+        notes = {f.param.name: why for f in spec.free if f.role == "isolator"}
+        return dataclasses.replace(spec, prior_notes={**notes, **spec.prior_notes},
+                                   data_scales={"method": why})
+    own = _owners(spec.isolator)
+    free, notes = [], dict(spec.prior_notes)
+    for f in spec.free:
+        p = f.param
+        if f.role != "isolator" or p.name not in own:
+            free.append(f)
+            continue
+        e, p0 = own[p.name]
+        default = p.prior == p0.prior or (p0.name == "gamma" and p.prior
+                                          in GAMMA_DEFAULT_PRIORS)
+        new = e.scaled_prior(p0.name, s) if default else None
+        if new is None:
+            notes.setdefault(p.name, "library default (dimensionless or not data-scaled)"
+                             if default else "user-given prior (kept)")
+            free.append(f)
+            continue
+        free.append(FreeParam(Param(p.name, p.unit, p.doc, p.default, p.bounds, new,
+                                    p.strict, p.allow_inf), f.role))
+        notes[p.name] = (f"{new}: data-scaled ({e.name}.{p0.name}, rules in "
+                         "sim.effects.scaling) from k_d, c, x_rms, v_rms, F_rms, band of "
+                         "data_scales")
+    ref = spec.gamma_ref_m
+    if ref is not None and spec.source.startswith("builtin:"):
+        ref = s.x_rms
+        for f in free:
+            if f.param.name.startswith("eps_gamma"):
+                notes[f.param.name] = (f"{f.param.prior}: relative power-law stiffness at "
+                                       f"x_ref = {ref:.4g} m, the data's largest r.m.s. "
+                                       "deflection")
+    return dataclasses.replace(spec, free=tuple(free), prior_notes=notes,
+                               data_scales=s.to_dict(), gamma_ref_m=ref)

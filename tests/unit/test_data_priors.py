@@ -1,0 +1,159 @@
+"""Default priors from the data (issue 17 item 3): the linear scales of a data set
+(sim.measure.linear_scales), the log-normal prior kind, the effects' data-scaled priors
+(sim.effects.scaling via Effect.scaled_prior), calib.likelihood.data_priors and the
+bound warning (calib.diagnostics.bound_warnings).
+
+Truth comes from the virtual-rig plans written here (a linear s.d.o.f. rig at the paper's
+and at 100x its stiffness and damping, m1 declared or not, and a component test).
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from calib.diagnostics import bound_warnings
+from calib.discrepancy.builder import LikelihoodBuilder
+from calib.discrepancy.candidates import add_effect
+from calib.likelihood.data_priors import scale_to_data
+from calib.models import builtin_spec, parse_model_spec
+from calib.priors import make_prior
+from calib.space import ParameterSpace
+from sim.effects import Param, Prior
+from sim.measure.linear_scales import data_scales
+from sim.virtual_rig import simulate_plan
+
+M1 = 1.33
+
+
+def _sdof_plan(k, c, name):
+    fs = 2048.0 if k < 1e6 else 8192.0
+    lv = k / 81e3  # the same deflections at every stiffness
+    return {"name": name, "seed": 3,
+            "rig": {"kind": "sdof", "m1_kg": M1, "isolator": {"name": "linear"}},
+            "isolator": {"effects": ["linear_spring", "viscous_damper"],
+                         "params": {"k_d": k, "c": c}},
+            "sensors": [{"name": "f1", "quantity": "force", "at": "m1",
+                         "noise_rms": 1e-3 * lv},
+                        {"name": "a1", "quantity": "acceleration", "at": "m1",
+                         "noise_rms": 2e-3}],
+            "runs": [{"type": "random", "levels": [0.1 * lv, 1.0 * lv], "duration_s": 4.0,
+                      "sample_rate_hz": fs, "band_hz": [0.0, 0.45 * fs]}]}
+
+
+COMPONENT = {
+    "name": "component", "seed": 9,
+    "rig": {"kind": "component", "isolator": {"name": "damper"}},
+    "isolator": {"effects": ["linear_spring", "viscous_damper"],
+                 "params": {"k_d": 7.8e3, "c": 4.8e3}},
+    "sensors": [{"name": "x", "quantity": "displacement", "at": "base", "noise_rms": 1e-7},
+                {"name": "f", "quantity": "force", "at": "m1", "noise_rms": 1e-2}],
+    "runs": [{"type": "random", "levels": [1e-4, 1e-3], "band_hz": [1.0, 100.0],
+              "duration_s": 4.0, "sample_rate_hz": 2048.0}],
+}
+
+
+@pytest.fixture(scope="module")
+def sets(tmp_path_factory):
+    d = tmp_path_factory.mktemp("scales")
+    out = {}
+    for key, (k, c) in {"paper": (81e3, 44.6), "x100": (8.1e6, 4.46e3)}.items():
+        out[key] = simulate_plan(_sdof_plan(k, c, key), d / key)[0]
+    out["component"] = simulate_plan(COMPONENT, d / "component")[0]
+    return out
+
+
+@pytest.mark.parametrize("key,k,c", [("paper", 81e3, 44.6), ("x100", 8.1e6, 4.46e3)])
+def test_linear_scales_of_an_sdof_rig_at_two_scales(sets, key, k, c):
+    s = data_scales(sets[key])
+    # the dynamic-stiffness fit: k within 5 %, c within 20 % (Welch leakage at resonance
+    # biases the damping of a lightly damped mode upwards), a prior centre, not a result
+    assert s.k_d == pytest.approx(k, rel=0.05)
+    assert s.c == pytest.approx(c, rel=0.2)
+    assert not s.m1_fitted and s.m1 == M1
+    # the r.m.s. deflection at the highest level: white force F over the band on the
+    # linear oscillator, x^2 = G0 / (4 k c) with G0 = F^2 / B (B the force band); the
+    # fitted c's bias enters as c^-1/2, 4 s records: within 25 %
+    ds = sets[key]
+    run = max(ds.runs, key=lambda r: r.level_rms_n)
+    F = run.level_rms_n
+    x_th = math.sqrt(F ** 2 / run.band_hz[1] / (4 * k * c))
+    assert s.x_rms == pytest.approx(x_th, rel=0.25)
+
+
+def test_unknown_m1_is_fitted_by_the_mass_line(sets):
+    ds = sets["x100"]
+    ds = dataclasses.replace(ds, rig=dataclasses.replace(ds.rig, m1_kg=None))
+    s = data_scales(ds)
+    assert s.m1_fitted and s.m1 == pytest.approx(M1, rel=0.05)
+    assert s.k_d == pytest.approx(8.1e6, rel=0.05)
+
+
+def test_component_scales_from_the_dynamic_stiffness(sets):
+    s = data_scales(sets["component"])
+    # c w / k = 4 .. 390 in the band: the real part (k) is a small part of |G / dx|, so
+    # a prior centre within a factor 1.5, c within 10 %
+    assert 7.8e3 / 1.5 < s.k_d < 7.8e3 * 1.5
+    assert s.c == pytest.approx(4.8e3, rel=0.1)
+    assert s.m1 is None
+
+
+def test_lognormal_prior_is_normalised_and_truncated():
+    d = make_prior("c", Prior("lognormal", (50.0, 2.0)))
+    assert float(d.ppf(0.5)) == pytest.approx(50.0, rel=1e-9)
+    # one sd of log x is a factor gsd: 84.13 % quantile at 100
+    assert float(d.ppf(0.841344746)) == pytest.approx(100.0, rel=1e-6)
+    t = make_prior("c", Prior("lognormal", (50.0, 100.0, 0.05, 5e4)))
+    x = np.geomspace(0.05, 5e4, 200001)
+    p = np.exp(t.logpdf(x))
+    assert np.trapezoid(p, x) == pytest.approx(1.0, rel=1e-3)
+    assert t.logpdf(0.04) == -np.inf and t.logpdf(6e4) == -np.inf
+    # the vectorised joint prior of a space equals the per-parameter densities
+    sp = ParameterSpace([Param("c", "N s/m", "", 50.0, (0, math.inf),
+                               Prior("lognormal", (50.0, 100.0, 0.05, 5e4)))])
+    v = np.array([[0.1], [50.0], [4e4]])
+    assert np.allclose(sp.log_prior(v), t.logpdf(v[:, 0]))
+
+
+def test_scaled_spec_contains_the_truth_at_100x(sets):
+    spec = scale_to_data(builtin_spec("linear"), sets["x100"])
+    pri = {f.param.name: f.param.prior for f in spec.free}
+    for n, true in (("k_d", 8.1e6), ("c", 4.46e3)):
+        assert pri[n].kind == "lognormal"
+        med, gsd, lo, hi = pri[n].args
+        assert lo < true < hi and abs(math.log(true / med)) < math.log(gsd)
+        assert "data-scaled" in spec.prior_notes[n]
+    # the library default would have put both outside: k_d <= 1e6, c <= 1e3
+    assert spec.describe()["free"]["k_d"]["prior_source"].startswith("lognormal")
+    assert scale_to_data(spec, sets["x100"]) is spec  # idempotent
+
+
+def test_user_prior_is_kept_and_candidates_scale_the_same_way(sets):
+    doc = {"model": {"builtin": "linear"},
+           "free": {"c": {"prior": "lognormal", "args": [50.0, 2.0]}}}
+    spec = scale_to_data(parse_model_spec(doc), sets["x100"])
+    pri = {f.param.name: f.param.prior for f in spec.free}
+    assert pri["c"] == Prior("lognormal", (50.0, 2.0))
+    assert "user-given" in spec.prior_notes["c"]
+    b = LikelihoodBuilder.__new__(LikelihoodBuilder)  # the loop's path: builder.scaled
+    b.dataset = sets["x100"]
+    s = b.scales
+    aug = b.scaled(add_effect(builtin_spec("linear", model_error=False),
+                              "coulomb_friction"))
+    pri = {f.param.name: f.param.prior for f in aug.free}
+    assert pri["F_c"].args[0] == pytest.approx(0.1 * s.f_rms)
+    assert pri["k_d"].args[0] == pytest.approx(s.k_d)
+
+
+def test_bound_warning_says_which_parameter_and_which_end():
+    p = Param("c", "N s/m", "", 10.0, (0.0, math.inf), Prior("log-uniform", (1.0, 1e3)))
+    q = Param("sigma", "1", "", 0.1, (0.0, math.inf), Prior("halfnormal", (1.0,)))
+    sp = ParameterSpace([p, q])
+    rng = np.random.default_rng(0)
+    at = np.column_stack([1e3 - rng.uniform(0, 1.0, 4000), rng.uniform(0, 1e-3, 4000)])
+    w = bound_warnings(sp, at, at[0])
+    assert len(w) == 1 and w[0].startswith("c:") and "upper bound 1000" in w[0]
+    inside = np.column_stack([rng.lognormal(math.log(30), 0.1, 4000),
+                              rng.uniform(0.1, 0.2, 4000)])
+    assert bound_warnings(sp, inside, inside[0]) == []
