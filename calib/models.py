@@ -361,6 +361,7 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     if not isinstance(free_doc, Mapping) or not isinstance(fixed_doc, Mapping):
         raise ParameterError(_key(src, "free/fixed"), "tables")
     free: list[FreeParam] = []
+    notes: dict[str, str] = {}  # priors the user wrote: never rescaled to the data
     for n, d in free_doc.items():
         where = f"free.{n}"
         if n in fixed_doc:
@@ -368,6 +369,8 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
         if n in iso_params:
             p = iso_params[n]
             pr = _prior(src, where, d) if isinstance(d, Mapping) and d else p.prior
+            if isinstance(d, Mapping) and "prior" in d:
+                notes[n] = f"user-given prior ({_key(src, where)})"
             free.append(FreeParam(Param(n, p.unit, p.doc, p.default,
                                         _bounds(src, where, d, p.bounds), pr, p.strict,
                                         p.allow_inf), "isolator"))
@@ -446,7 +449,7 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     name = str(model.get("name", Path(source).stem if source else "model"))
     spec = ModelSpec(name=name, isolator=iso, free=tuple(free), fixed_isolator=fixed_iso,
                      rig_overrides=rig, model_error=enabled, likelihood=lik,
-                     source=source or "toml", gamma_ref_m=ref)
+                     source=source or "toml", gamma_ref_m=ref, prior_notes=notes)
     try:
         spec.space()
     except ParameterError as e:  # prior vs bounds, say which file

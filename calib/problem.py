@@ -118,6 +118,12 @@ class CalibrationProblem:
                 if k != "m1":
                     _reject(k, kind)
         iso_kd = self.spec.fixed_isolator.get("k_d")
+        if iso_kd is None and "k_d" in self.spec.free_names:
+            # a free k_d: the rig's own value is only a placeholder (the isolator's k_d
+            # is sampled), so a data set that does not declare it needs none
+            iso_kd = (self.dataset.rig.isolator.stiffness_n_per_m
+                      if getattr(self.dataset.rig.isolator, "stiffness_n_per_m", None)
+                      else (self.spec.data_scales or {}).get("k_d"))
         try:
             self.rig = rig_from_dataset(self.dataset, **({"k_d": iso_kd} if iso_kd else {}),
                                         **over)

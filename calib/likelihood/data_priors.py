@@ -4,7 +4,7 @@ at the data set's linear scales (``sim.measure.linear_scales.data_scales``).
 
 Only a parameter whose prior is still the library's default is rescaled (the effect's
 ``Param.prior``, or Eq. 8's raw-gamma prior of the built-in ``paper`` spec); a prior the
-user wrote in a model spec or passed with ``--prior`` is kept. Every rescaled prior is
+user wrote in a model spec (``ModelSpec.prior_notes`` names it) is kept. Every rescaled prior is
 stated (``ModelSpec.prior_notes`` -> summary.json ``problem.model.free[*].prior_source``,
 ``data_scales``). The built-in ``paper`` spec's eps_gamma reference deflection becomes
 the data's largest r.m.s. deflection (eps_gamma ~ normal(0, 0.5) is then a power-law
@@ -64,8 +64,8 @@ def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) ->
             free.append(f)
             continue
         e, p0 = own[p.name]
-        default = p.prior == p0.prior or (p0.name == "gamma" and p.prior
-                                          in GAMMA_DEFAULT_PRIORS)
+        default = p.name not in spec.prior_notes and (
+            p.prior == p0.prior or (p0.name == "gamma" and p.prior in GAMMA_DEFAULT_PRIORS))
         new = e.scaled_prior(p0.name, s) if default else None
         if new is None:
             notes.setdefault(p.name, "library default (dimensionless or not data-scaled)"

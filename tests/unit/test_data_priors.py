@@ -9,11 +9,12 @@ and at 100x its stiffness and damping, m1 declared or not, and a component test)
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
 
-from calib.diagnostics import bound_warnings
+from calib.diagnostics import IsocalBoundWarning, bound_warnings
 from calib.discrepancy.builder import LikelihoodBuilder
 from calib.discrepancy.candidates import add_effect
 from calib.likelihood.data_priors import scale_to_data
@@ -157,3 +158,53 @@ def test_bound_warning_says_which_parameter_and_which_end():
     inside = np.column_stack([rng.lognormal(math.log(30), 0.1, 4000),
                               rng.uniform(0.1, 0.2, 4000)])
     assert bound_warnings(sp, inside, inside[0]) == []
+
+
+def _table_x100():
+    """Table 2 of the paper (bundled sdof-isolator-1) with the isolator 100x stiffer and
+    more damped: f_n x 10, zeta unchanged, levels x 100 (the same deflections)."""
+    from calib.paper import load_dataset
+    from sim.dataset.records import ModalTable
+
+    ds = load_dataset("sdof-isolator-1")
+    t = ds.modal
+    t2 = ModalTable(level_rms_n=np.asarray(t.level_rms_n) * 100, mode=t.mode,
+                    frequency_hz=np.asarray(t.frequency_hz) * 10,
+                    damping_ratio=t.damping_ratio, frequency_sd_hz=None,
+                    damping_ratio_sd=None)
+    iso = dataclasses.replace(ds.rig.isolator, stiffness_n_per_m=None)
+    return dataclasses.replace(ds, modal=t2, rig=dataclasses.replace(ds.rig, isolator=iso))
+
+
+def test_calibrate_at_100x_with_default_priors_is_inside_and_warns_with_old_ones(tmp_path):
+    from calib.problem import CalibrationProblem, calibrate
+
+    ds = _table_x100()
+    f = np.asarray(ds.modal.frequency_hz)
+    z = np.asarray(ds.modal.damping_ratio)
+    k_lo, k_hi = M1 * (2 * np.pi * f.min()) ** 2, M1 * (2 * np.pi * f.max()) ** 2
+    c_lo = 2 * z.min() * np.sqrt(k_lo * M1)
+    c_hi = 2 * z.max() * np.sqrt(k_hi * M1)
+    with pytest.warns(UserWarning):  # a short run: the N/tau diagnostic fails, said so
+        r = calibrate(CalibrationProblem(ds, "linear", band_hz=[0.0, 4096.0]),
+                      tmp_path / "new", seed=1, n_steps=300)
+    p = r.summary["parameters"]
+    assert r.summary["warnings"] == []
+    # the effective k_d, c lie in the range the table's levels imply (m1 (2 pi f)^2,
+    # 2 zeta sqrt(k m1)), far above the library priors' 1e6 N/m and 1e3 N s/m bounds
+    assert k_lo < p["k_d"]["q05"] and p["k_d"]["q95"] < k_hi
+    assert c_lo < p["c"]["q05"] and p["c"]["q95"] < c_hi
+    free = r.summary["problem"]["model"]["free"]
+    assert "data-scaled" in free["k_d"]["prior_source"]
+    # the paper isolator's priors, given explicitly (kept): k_d piles against 1e6, said
+    doc = {"model": {"builtin": "linear"},
+           "free": {"k_d": {"prior": "log-uniform", "args": [1e3, 1e6]}}}
+    with warnings.catch_warnings(record=True) as wl:
+        warnings.simplefilter("always")
+        r = calibrate(CalibrationProblem(ds, parse_model_spec(doc), band_hz=[0.0, 4096.0]),
+                      tmp_path / "old", seed=1, n_steps=300)
+    loud = [str(w.message) for w in wl if w.category is IsocalBoundWarning]
+    assert loud and loud[0].startswith("k_d: the posterior piles against its upper bound")
+    assert any(w.startswith("k_d:") for w in r.summary["warnings"])
+    html = (tmp_path / "old" / "report.html").read_text()
+    assert "piles against" in html and "<li>none</li>" not in html.split("Warnings")[1]

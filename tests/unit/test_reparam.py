@@ -74,7 +74,8 @@ def test_problem_pivots_are_linear_rms_deflections_and_k_eq():
     for F, s in ((LEVELS[0], T.sigma_lo_m), (LEVELS[-1], T.sigma_hi_m)):
         assert s == pytest.approx(math.sqrt(F * F / 1024.0 / (4 * k * c)), rel=1e-3)
     kd, a, eps = 8.1e4, 2.0, 0.04
-    gamma = eps * kd / 1e-5 ** (a - 1)
+    # eps_gamma's reference deflection: the data's largest r.m.s. deflection (data priors)
+    gamma = eps * kd / pb.spec.gamma_ref_m ** (a - 1)
     z = T.to_sampling(np.array([kd, 44.7, a, eps]))
     coef = math.sqrt(2) ** (a + 1) * math.gamma(a / 2 + 1) / math.sqrt(math.pi)
     assert z[0] == pytest.approx(kd - gamma * coef * T.sigma_lo_m ** (a - 1), rel=1e-12)
