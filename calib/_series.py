@@ -196,6 +196,19 @@ class SeriesLikelihood(Likelihood):
         return self.inner.obs_shapes()
 
 
+def free_rig_placeholders(spec, ds) -> dict:
+    """{rig name: the prior median} of the free rig parameters the data set does not
+    give (an undeclared m1 made free): the base rig needs a value, the sampler replaces
+    it, so ``[free.m1]`` works as the error advice says."""
+    from .priors import make_prior
+    out = {}
+    for f in spec.free:
+        if f.role == "rig" and f.param.name == "m1" and ds.rig.m1_kg is None:
+            d = make_prior("m1", f.param.prior, f.param.bounds)
+            out["m1"] = float(d.ppf(0.5))
+    return out
+
+
 def _rig(pb, reduction):
     from .likelihood.spectral import rig_of_dataset
     ds, spec = pb.dataset, pb.spec
@@ -208,6 +221,7 @@ def _rig(pb, reduction):
             if k != "m1":
                 raise ParameterError(k, "a parameter of the sdof rig (m1 only; the isolator "
                                      "owns k_d and c)")
+    over = {**free_rig_placeholders(pb.spec, ds), **over}
     try:
         rig = rig_of_dataset(ds, over, reduction=reduction)
     except ParameterError as e:

@@ -112,6 +112,8 @@ class CalibrationProblem:
         for n, v in self.spec.rig_overrides.items():
             for t in RIG_ALIASES.get(n, (n,)):
                 over[t] = v
+        from ._series import free_rig_placeholders
+        over = {**free_rig_placeholders(self.spec, self.dataset), **over}
         kind = self.dataset.rig.kind
         if kind == "sdof":
             for k in over:

@@ -197,7 +197,8 @@ class LikelihoodBuilder:
         return np.arange(0, n, 2), np.arange(1, n, 2)
 
     def _overrides(self, spec):
-        over = {}
+        from .._series import free_rig_placeholders
+        over = free_rig_placeholders(spec, self.dataset)  # an undeclared, free m1
         for n, v in spec.rig_overrides.items():
             for t in RIG_ALIASES.get(n, (n,)):
                 over[t] = v

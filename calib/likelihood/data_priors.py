@@ -9,12 +9,15 @@ stated (``ModelSpec.prior_notes`` -> summary.json ``problem.model.free[*].prior_
 ``data_scales``). The built-in ``paper`` spec's eps_gamma reference deflection becomes
 the data's largest r.m.s. deflection (eps_gamma ~ normal(0, 0.5) is then a power-law
 term of up to ~0.5 k_d at the largest measured deflection, whatever the units).
+An s.d.o.f. data set without ``rig.m1_kg`` gets m1 as a free rig parameter centred on
+the fit's mass line (unless the spec fixes or frees m1 itself).
 A spec already scaled (``data_scales`` set) is returned unchanged.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from sim.effects import Param, Prior
 from sim.measure.linear_scales import DataScales, data_scales
@@ -25,6 +28,9 @@ __all__ = ["scale_to_data", "DataScales", "data_scales", "GAMMA_DEFAULT_PRIORS"]
 
 #: raw Eq. 8 gamma priors the built-in specs use (treated as library defaults)
 GAMMA_DEFAULT_PRIORS = (Prior("normal", (0.0, 1e10)),)
+#: geometric sd of an undeclared m1's prior around the mass-line estimate (a factor 10:
+#: the fit is typically within a few %, the prior only has to contain it)
+M1_GSD = 10.0
 
 
 def _owners(iso):
@@ -77,6 +83,17 @@ def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) ->
         notes[p.name] = (f"{new}: data-scaled ({e.name}.{p0.name}, rules in "
                          "sim.effects.scaling) from k_d, c, x_rms, v_rms, F_rms, band of "
                          "data_scales")
+    named = set(spec.rig_overrides) | {f.param.name for f in spec.free if f.role == "rig"}
+    if (dataset.rig.kind == "sdof" and dataset.rig.m1_kg is None and s.m1_fitted
+            and "m1" not in named):
+        # an undeclared m1: free, centred on the accelerance mass line of the fit
+        pr = Prior("lognormal", (s.m1, M1_GSD, s.m1 / 1e3, s.m1 * 1e3))
+        err = [f for f in free if f.role == "error"]
+        free = [f for f in free if f.role != "error"] + [FreeParam(Param(
+            "m1", "kg", "isolated mass (not declared by the data set)", s.m1,
+            (0.0, math.inf), pr, (True, False)), "rig")] + err
+        notes["m1"] = (f"{pr}: rig.m1_kg not declared; free, centred on the mass line "
+                       f"m = {s.m1:.4g} kg of the dynamic-stiffness fit (data_scales)")
     ref = spec.gamma_ref_m
     if ref is not None and spec.source.startswith("builtin:"):
         ref = s.x_rms

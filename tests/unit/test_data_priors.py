@@ -208,3 +208,29 @@ def test_calibrate_at_100x_with_default_priors_is_inside_and_warns_with_old_ones
     assert any(w.startswith("k_d:") for w in r.summary["warnings"])
     html = (tmp_path / "old" / "report.html").read_text()
     assert "piles against" in html and "<li>none</li>" not in html.split("Warnings")[1]
+
+
+def test_undeclared_m1_is_free_and_every_advised_fix_works(sets):
+    from calib.problem import CalibrationProblem
+
+    ds = sets["x100"]
+    ds = dataclasses.replace(ds, rig=dataclasses.replace(ds.rig, m1_kg=None))
+    lin = {"model": {"builtin": "linear"}}
+    advised = {"default": lin, "fixed": {**lin, "fixed": {"m1": M1}},
+               "free": {**lin, "free": {"m1": {"prior": "lognormal", "args": [1.0, 10.0]}}}}
+    for how, doc in advised.items():
+        pb = CalibrationProblem(ds, parse_model_spec(doc), likelihood="spectral",
+                                nperseg=4096, band_hz=[5.0, 2000.0])
+        names = pb.space.names
+        assert ("m1" in names) == (how != "fixed"), how
+        if how == "default":  # centred on the mass line, stated
+            pr = pb.space.priors[names.index("m1")]
+            assert abs(math.log(M1 / pr.args[0])) < 0.05
+            assert "mass line" in pb.spec.prior_notes["m1"]
+        if "m1" in names:  # the data see m1: the truth beats a 1.5x heavier mass
+            th = {"k_d": 8.1e6, "c": 4.46e3, "m1": M1}
+            t = np.array([[th[n] for n in names]])
+            t2 = t.copy()
+            t2[0, names.index("m1")] *= 1.5
+            lp = pb.log_post.evaluate(np.vstack([t, t2]))[0]
+            assert np.isfinite(lp[0]) and lp[0] > lp[1] + 10
