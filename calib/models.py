@@ -30,6 +30,7 @@ set (``sim.dataset.rig_from_dataset``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -46,6 +47,7 @@ from .priors import PRIOR_KINDS, make_prior
 from .space import ParameterSpace
 
 __all__ = ["ModelSpec", "FreeParam", "BUILTIN_MODELS", "builtin_spec", "load_model_spec",
+           "with_prior_overrides", "parse_prior_option", "param_owners",
            "parse_model_spec", "resolve_model", "RIG_PARAMETERS", "DEFAULT_ERROR_PRIORS",
            "EPS_PRIOR", "isolator_params"]
 
@@ -94,6 +96,9 @@ class ModelSpec:
         prior_notes: ``{name: how its prior was derived}`` once the default priors were
             centred on a data set (:func:`calib.likelihood.data_priors.scale_to_data`).
         data_scales: that data set's scales (``DataScales.to_dict()``), or None.
+        prior_overrides: ``{"name" or "effect.name": Prior}`` the user's priors (model
+            spec ``[priors]``, CLI ``--prior``), applied to the model's parameters and to
+            every candidate effect the loop adds (:func:`with_prior_overrides`).
     """
 
     name: str
@@ -107,9 +112,11 @@ class ModelSpec:
     gamma_ref_m: float | None = None
     prior_notes: Mapping[str, str] = field(default_factory=dict)
     data_scales: Mapping[str, object] | None = None
+    prior_overrides: Mapping[str, Prior] = field(default_factory=dict)
 
     def __post_init__(self):
-        for n in ("fixed_isolator", "rig_overrides", "likelihood", "prior_notes"):
+        for n in ("fixed_isolator", "rig_overrides", "likelihood", "prior_notes",
+                  "prior_overrides"):
             object.__setattr__(self, n, MappingProxyType(dict(getattr(self, n))))
         object.__setattr__(self, "free", tuple(self.free))
         names = [f.param.name for f in self.free]
@@ -332,7 +339,7 @@ def _effects(src, doc) -> Isolator:
 def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     """Parse the TOML document of a model spec (see docs/model-spec.md)."""
     src = source
-    known = {"model", "free", "fixed", "model_error", "likelihood"}
+    known = {"model", "free", "fixed", "model_error", "likelihood", "priors"}
     for k in doc:
         if k not in known:
             raise ParameterError(_key(src, k), "one of the tables " + ", ".join(sorted(known)))
@@ -450,8 +457,95 @@ def parse_model_spec(doc: Mapping, source: str = "") -> ModelSpec:
     spec = ModelSpec(name=name, isolator=iso, free=tuple(free), fixed_isolator=fixed_iso,
                      rig_overrides=rig, model_error=enabled, likelihood=lik,
                      source=source or "toml", gamma_ref_m=ref, prior_notes=notes)
+    pri_doc = doc.get("priors", {})
+    if not isinstance(pri_doc, Mapping):
+        raise ParameterError(_key(src, "priors"), 'a table {"effect.parameter" = {prior = '
+                             '"lognormal", args = [...]}}', pri_doc)
+    if pri_doc:
+        spec = with_prior_overrides(spec, {k: _prior(src, f"priors.{k}", v)
+                                           for k, v in pri_doc.items()})
     try:
         spec.space()
     except ParameterError as e:  # prior vs bounds, say which file
         raise ParameterError(_key(src, f"free.{e.name}"), e.expected, e.got) from None
     return spec
+
+
+# user prior overrides -------------------------------------------------------------------
+def param_owners(iso: Isolator) -> dict:
+    """{flat parameter name: (element, the element's own Param)} of an isolator."""
+    out = {}
+    for e, sl in zip(iso.elements, iso.param_slices, strict=True):
+        for p0, p in zip(e.params, iso.params[sl], strict=True):
+            out[p.name] = (e, p0)
+    return out
+
+
+def parse_prior_option(text: str, where: str = "--prior") -> tuple[str, Prior]:
+    """``"NAME=KIND:A,B[,LO,HI]"`` (NAME a parameter, or ``effect.parameter`` for a
+    candidate, e.g. ``coulomb_friction.F_c=lognormal:50,2``) -> (NAME, Prior)."""
+    t = str(text)
+    name, eq, rest = t.partition("=")
+    kind, colon, args = rest.partition(":")
+    if not (eq and colon and name.strip() and kind.strip()):
+        raise ParameterError(where, "NAME=KIND:ARGS, e.g. coulomb_friction.F_c="
+                             "lognormal:50,2 (kinds: " + ", ".join(sorted(set(PRIOR_KINDS)))
+                             + ")", t)
+    try:
+        vals = [float(a) for a in args.split(",") if a.strip()]
+    except ValueError:
+        raise ParameterError(where, "comma-separated numbers after KIND:", t) from None
+    k = PRIOR_KINDS.get(kind.strip().lower())
+    if k is None:
+        raise ParameterError(where, "a prior kind: " + ", ".join(sorted(set(PRIOR_KINDS))),
+                             kind)
+    pr = Prior(k, tuple(vals))
+    try:
+        make_prior(name.strip(), pr)
+    except ParameterError as e:
+        raise ParameterError(f"{where} {name.strip()}", e.expected, e.got) from None
+    return name.strip(), pr
+
+
+def with_prior_overrides(spec: ModelSpec, overrides=None) -> ModelSpec:
+    """``spec`` with user priors: ``overrides`` ``{"name" | "effect.name": Prior}``
+    (added to ``spec.prior_overrides``) applied to every free parameter they name; a
+    key naming an effect not in the model is kept for the loop's candidates. Applied
+    priors are marked user-given (never rescaled to the data).
+
+    Raises:
+        ParameterError: a key that names neither a free parameter of the model nor
+            ``effect.parameter`` of a registered effect; a prior without mass inside the
+            parameter's bounds.
+    """
+    over = {**dict(spec.prior_overrides), **dict(overrides or {})}
+    if not over:
+        return spec
+    own = param_owners(spec.isolator)
+    names = {f.param.name for f in spec.free}
+    for key in over:
+        eff, dot, pn = key.rpartition(".")
+        ok = key in names if not dot else (
+            eff in EFFECTS and pn in {p.name for p in EFFECTS[eff]().params})
+        if not ok:
+            raise ParameterError(f"--prior {key}", "a free parameter of the model ("
+                                 + ", ".join(sorted(names)) + ") or effect.parameter of an "
+                                 "effect (" + ", ".join(EFFECTS) + ")", key)
+    free, notes = [], dict(spec.prior_notes)
+    for f in spec.free:
+        p = f.param
+        e = own.get(p.name)
+        key = p.name if p.name in over else (f"{e[0].name}.{e[1].name}" if e else None)
+        if key not in over:
+            free.append(f)
+            continue
+        pr = over[key]
+        try:
+            make_prior(p.name, pr, p.bounds, p.strict)
+        except ParameterError as err:
+            raise ParameterError(f"--prior {key}", err.expected, err.got) from None
+        free.append(FreeParam(Param(p.name, p.unit, p.doc, p.default, p.bounds, pr,
+                                    p.strict, p.allow_inf), f.role))
+        notes[p.name] = f"user-given prior ({key} = {pr})"
+    return dataclasses.replace(spec, free=tuple(free), prior_notes=notes,
+                               prior_overrides=over)

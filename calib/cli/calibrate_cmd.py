@@ -3,7 +3,8 @@
 ``isocal calibrate DATASET --model SPEC --out DIR [--likelihood {modal-table,spectral,
 time-domain,restoring-force}] [--frf-method {linearized,simulated}] [--band-hz LO HI]
 [--bin-stride N] [--oversample N] [--decimate N] [--block-s S] [--map-starts N] [--seed N]
-[--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--no-report] [--quiet]``
+[--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--prior NAME=KIND:ARGS ...]
+[--no-report] [--quiet]``
 
 * --likelihood: default as ``isocal diagnose`` (:func:`calib.likelihood.factory.
   default_kind`): ``restoring-force`` when the isolator force of the runs can be
@@ -86,6 +87,12 @@ def register(sub) -> None:
                         "+ 0.2 stretch) or laplace-t (the same with the proposal fixed at "
                         "the Laplace fit at the MAP: the shortest runs on near-Gaussian "
                         "posteriors, e.g. time-domain)")
+    p.add_argument("--prior", action="append", default=[], metavar="NAME=KIND:ARGS",
+                   help="a prior replacing the default (repeatable): NAME=KIND:ARGS, NAME a "
+                   "parameter or effect.parameter of a candidate, KIND uniform, "
+                   "log-uniform, normal, truncnormal, halfnormal or lognormal (median, gsd"
+                   "[, lo, hi]), e.g. --prior coulomb_friction.F_c=lognormal:50,2 "
+                   "(docs/model-spec.md)")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_run)
@@ -116,7 +123,12 @@ def _run(args) -> int:
         used = [k for k, v in flags.items() if v is not None]
         raise ParameterError("--" + used[0].replace("_", "-"), "--likelihood spectral or "
                              "time-domain (not an option of modal-table)")
-    pb = CalibrationProblem(ds, args.model, likelihood=lik, **opts)
+    model = args.model
+    if args.prior:
+        from calib.models import parse_prior_option, resolve_model, with_prior_overrides
+        model = with_prior_overrides(resolve_model(model),
+                                     dict(parse_prior_option(t) for t in args.prior))
+    pb = CalibrationProblem(ds, model, likelihood=lik, **opts)
     print(f"isocal calibrate: {pb.dataset.name} ({pb.dataset.rig.kind}), model "
           f"{pb.spec.name}: free {', '.join(pb.space.names)}; {pb.likelihood.n_obs} "
           f"observations; likelihood {lik}; {pb.predictor.method}", file=sys.stderr)

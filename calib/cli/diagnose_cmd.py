@@ -22,6 +22,12 @@ def register(sub) -> None:
     p.add_argument("--model", default="linear",
                    help="baseline: built-in 'linear' or 'paper', or a TOML model spec")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--prior", action="append", default=[], metavar="NAME=KIND:ARGS",
+                   help="a prior replacing the default (repeatable): NAME=KIND:ARGS, NAME a "
+                   "parameter or effect.parameter of a candidate, KIND uniform, "
+                   "log-uniform, normal, truncnormal, halfnormal or lognormal (median, gsd"
+                   "[, lo, hi]), e.g. --prior coulomb_friction.F_c=lognormal:50,2 "
+                   "(docs/model-spec.md)")
     p.add_argument("--likelihood", choices=("restoring-force", "spectral", "modal-table"),
                    default=None,
                    help="default: restoring-force for s.d.o.f./component random runs (a "
@@ -50,7 +56,13 @@ def _run(args) -> int:
     from calib.discrepancy.loop import diagnose
     from calib.discrepancy.report import verdict, write_report
 
-    d = diagnose(args.dataset, args.model, candidates=args.candidates,
+    model = args.model
+    if args.prior:
+        from calib.discrepancy.builder import as_spec
+        from calib.models import parse_prior_option, with_prior_overrides
+        model = with_prior_overrides(as_spec(model),
+                                     dict(parse_prior_option(t) for t in args.prior))
+    d = diagnose(args.dataset, model, candidates=args.candidates,
                  likelihood=args.likelihood,
                  k_se=ranking.K_SE if args.k_se is None else args.k_se,
                  max_iterations=args.max_iterations, seed=args.seed,

@@ -63,7 +63,7 @@ from sim.effects import (
 from sim.errors import ParameterError
 
 from ..likelihood.factory import LOOP_KINDS
-from ..models import FreeParam, ModelSpec, resolve_model
+from ..models import FreeParam, ModelSpec, resolve_model, with_prior_overrides
 
 __all__ = ["Candidate", "FAMILY_READING", "NOT_LINEARISABLE", "TERM_EFFECTS",
            "LIKELIHOOD_KINDS", "add_effect", "as_candidate", "evaluability",
@@ -321,8 +321,11 @@ def add_effect(spec, candidate) -> ModelSpec:
                  for p in cand.effect.params]
     err = [f for f in free if f.role == "error"]
     rest = [f for f in free if f.role != "error"]
-    return dataclasses.replace(spec, name=f"{spec.name} + {cand.name}", isolator=iso,
-                               free=tuple(rest + err))
+    # data_scales=None: the builder centres the new parameters on the data as well
+    out = dataclasses.replace(spec, name=f"{spec.name} + {cand.name}", isolator=iso,
+                              free=tuple(rest + err), data_scales=None)
+    # the user's priors for this candidate (model spec [priors], --prior effect.name)
+    return with_prior_overrides(out) if spec.prior_overrides else out
 
 
 #: calibration prior of raw Eq. 8 gamma (N/m^alpha) for a PowerLawStiffness candidate

@@ -22,7 +22,7 @@ import math
 from sim.effects import Param, Prior
 from sim.measure.linear_scales import DataScales, data_scales
 
-from ..models import FreeParam, ModelSpec
+from ..models import FreeParam, ModelSpec, param_owners
 
 __all__ = ["scale_to_data", "DataScales", "data_scales", "GAMMA_DEFAULT_PRIORS"]
 
@@ -31,15 +31,6 @@ GAMMA_DEFAULT_PRIORS = (Prior("normal", (0.0, 1e10)),)
 #: geometric sd of an undeclared m1's prior around the mass-line estimate (a factor 10:
 #: the fit is typically within a few %, the prior only has to contain it)
 M1_GSD = 10.0
-
-
-def _owners(iso):
-    """{flat name: (element, the element's own parameter name)}."""
-    out = {}
-    for e, sl in zip(iso.elements, iso.param_slices, strict=True):
-        for p0, p in zip(e.params, iso.params[sl], strict=True):
-            out[p.name] = (e, p0)
-    return out
 
 
 def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) -> ModelSpec:
@@ -62,7 +53,7 @@ def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) ->
         notes = {f.param.name: why for f in spec.free if f.role == "isolator"}
         return dataclasses.replace(spec, prior_notes={**notes, **spec.prior_notes},
                                    data_scales={"method": why})
-    own = _owners(spec.isolator)
+    own = param_owners(spec.isolator)
     free, notes = [], dict(spec.prior_notes)
     for f in spec.free:
         p = f.param

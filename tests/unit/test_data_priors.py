@@ -234,3 +234,25 @@ def test_undeclared_m1_is_free_and_every_advised_fix_works(sets):
             t2[0, names.index("m1")] *= 1.5
             lp = pb.log_post.evaluate(np.vstack([t, t2]))[0]
             assert np.isfinite(lp[0]) and lp[0] > lp[1] + 10
+
+
+def test_prior_overrides_from_the_cli_text_and_a_spec_table_reach_candidates(sets):
+    from calib.models import parse_prior_option, with_prior_overrides
+
+    key, pr = parse_prior_option("coulomb_friction.F_c=lognormal:50,2")
+    assert key == "coulomb_friction.F_c" and pr == Prior("lognormal", (50.0, 2.0))
+    base = with_prior_overrides(builtin_spec("linear", model_error=False),
+                                {key: pr, "c": Prior("lognormal", (10.0, 3.0))})
+    aug = scale_to_data(add_effect(base, "coulomb_friction"), sets["x100"])
+    pri = {f.param.name: f.param.prior for f in aug.free}
+    assert pri["F_c"] == pr and pri["c"] == Prior("lognormal", (10.0, 3.0))
+    assert pri["k_d"].kind == "lognormal" and pri["k_d"].args[1] == 100.0  # data-scaled
+    doc = {"model": {"builtin": "linear"},
+           "priors": {"coulomb_friction.F_c": {"prior": "lognormal", "args": [50, 2]}}}
+    spec = parse_model_spec(doc)
+    aug = add_effect(spec, "coulomb_friction")
+    assert {f.param.name: f.param.prior for f in aug.free}["F_c"] == pr
+    with pytest.raises(Exception, match="effect.parameter"):
+        with_prior_overrides(spec, {"nonsense.F_c": pr})
+    with pytest.raises(Exception, match="NAME=KIND:ARGS"):
+        parse_prior_option("F_c lognormal 50 2")
