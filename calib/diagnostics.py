@@ -30,7 +30,7 @@ import numpy as np
 from scipy.special import ndtri
 
 __all__ = ["IsocalSamplingWarning", "IsocalBoundWarning", "Diagnostics", "check",
-           "rhat_ensembles", "ess", "bound_warnings", "BOUND_TOLERANCE",
+           "rhat_ensembles", "ess", "bound_warnings", "bound_hits", "BOUND_TOLERANCE",
            "import_arviz"]
 
 
@@ -313,16 +313,20 @@ def check(result, *, rhat_max: float = 1.01, min_tau_multiple: float = 50.0,
 BOUND_TOLERANCE = 0.01
 
 
-def bound_warnings(space, draws, map_theta=None, *, tol: float = BOUND_TOLERANCE) -> list:
-    """One message per free parameter whose posterior piles against an end of its
-    prior's support (the prior bound or the admissible bound): the MAP or the draws' 1 %
-    (99 %) quantile within ``tol`` x the prior's central 98 % width (log scale for a
-    positive support spanning > 10x) of that end. The zero end of a half-normal scale
-    (a model-error sd that the data do not need) is not a bound.
+def bound_hits(space, draws, map_theta=None, *, tol: float = BOUND_TOLERANCE) -> list:
+    """The free parameters whose posterior piles against an end of its prior's support
+    (the prior bound or the admissible bound): the MAP or the draws' 1 % (99 %) quantile
+    within ``tol`` x the prior's central 98 % width (log scale for a positive support
+    spanning > 10x, or a log-uniform / lognormal prior) of that end. The zero end of a
+    half-normal scale (a model-error sd that the data do not need) is not a bound.
 
     Args:
         space: the :class:`calib.space.ParameterSpace`; draws: (n, n_free) posterior
             draws (or None); map_theta: (n_free,) the MAP (or None).
+
+    Returns:
+        [{"name", "end" ("lower" | "upper"), "bound", "value", "message"}], one per
+        parameter at most (:func:`bound_warnings` gives the messages).
     """
     out = []
     x = None if draws is None else np.asarray(draws, float).reshape(-1, space.n_free)
@@ -348,10 +352,18 @@ def bound_warnings(space, draws, map_theta=None, *, tol: float = BOUND_TOLERANCE
                    and abs(float(f(v)) - float(f(b))) <= tol * width]
             if hit:
                 w, v = hit[0]
-                out.append(f"{n}: the posterior piles against its {end} bound {b:.4g} "
-                           f"({w} {v:.4g}; prior {p.kind}{tuple(float(f'{a:.4g}') for a in p.args)}"
-                           f", support [{lo:.4g}, {hi:.4g}]): the data want a value beyond "
-                           f"it; widen the prior (model spec [free.{n}] or --prior "
-                           f"{n}=KIND:ARGS) or check the units and the data")
+                args = tuple(float(f"{a:.4g}") for a in p.args)
+                msg = (f"{n}: the posterior piles against its {end} bound {b:.4g} ({w} "
+                       f"{v:.4g}; prior {p.kind}{args}, support [{lo:.4g}, {hi:.4g}]): "
+                       f"the data want a value beyond it; widen the prior (model spec "
+                       f"[free.{n}] or --prior {n}=KIND:ARGS) or check the units and the "
+                       "data")
+                out.append({"name": n, "end": end, "bound": float(b), "value": v,
+                            "message": msg})
                 break
     return out
+
+
+def bound_warnings(space, draws, map_theta=None, *, tol: float = BOUND_TOLERANCE) -> list:
+    """The messages of :func:`bound_hits` (one line per parameter against a bound)."""
+    return [h["message"] for h in bound_hits(space, draws, map_theta, tol=tol)]

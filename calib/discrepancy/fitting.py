@@ -26,8 +26,9 @@ import numpy as np
 
 from sim.errors import ParameterError
 
-from ..diagnostics import import_arviz
+from ..diagnostics import bound_hits, import_arviz
 from ..laplace import BIG, TargetZ, hessian, newton
+from ..likelihood.data_priors import widen_priors
 from ..likelihood.modal_table import ModalPredictor
 from ..models import ModelSpec, resolve_model
 from ..posterior import LogPosterior
@@ -248,7 +249,7 @@ def _proposal(tz, zmap, H, rng, n_draws, n_max, n_min, df=5.0, lp_map=None):
 def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rng=0,
               n_draws: int = 400, n_proposal: int = 2000, n_starts: int = 6,
               n_screen: int = 256, n_keep: int = 2,
-              n_proposal_min: int = 400) -> ModelFit:
+              n_proposal_min: int = 400, widen: bool = True) -> ModelFit:
     """Calibrate ``spec``: MAP, Laplace + importance sampling, LOO, errors (module doc).
 
     Args:
@@ -261,8 +262,15 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
         rng: seed. n_draws: posterior draws kept; n_proposal: most importance-sampling
             draws; n_proposal_min: the first batch (more only when the weights are poor,
             :func:`_proposal`).
+        widen: a posterior against a prior bound (:func:`calib.diagnostics.bound_hits`)
+            is refitted once with that bound moved x100
+            (:func:`calib.likelihood.data_priors.widen_priors`) from the MAP; an end that
+            cannot move (the parameter's admissible bound) is said.
+            ``info["bounds"]``: {"hits": first fit's messages, "widened", "cannot_widen",
+            "remaining": messages after the refit} (empty lists when nothing hit).
     """
     spec = resolve_model(spec)
+    scaled = builder.scaled(spec) if hasattr(builder, "scaled") else spec
     rng = np.random.default_rng(rng)
     lik, space = builder(spec)
     lp = LogPosterior(space, lik)
@@ -310,11 +318,29 @@ def fit_model(builder: LikelihoodBuilder, spec, *, start: dict | None = None, rn
     full = space.full_theta(tmap[None])
     perm = [space.order.index(n) for n in lik.param_names]
     errs = normalised_errors(lik, full[:, perm])
-    return ModelFit(spec, space.names, dict(zip(space.names, tmap.tolist(), strict=True)),
+    hits = bound_hits(space, theta, tmap)
+    bounds = {"hits": [h["message"] for h in hits], "widened": {}, "cannot_widen": {},
+              "remaining": [h["message"] for h in hits]}
+    if hits and widen:
+        wide, widened, cannot = widen_priors(scaled, hits)
+        bounds.update(widened=widened, cannot_widen=cannot)
+        if widened:  # refit once from this MAP with the bounds moved
+            refit = fit_model(builder, wide, start=dict(zip(space.names, tmap.tolist(),
+                                                            strict=True)),
+                              rng=rng, n_draws=n_draws, n_proposal=n_proposal,
+                              n_starts=n_starts, n_screen=n_screen, n_keep=n_keep,
+                              n_proposal_min=n_proposal_min, widen=False)
+            bounds["remaining"] = refit.info["bounds"]["hits"]
+            refit.info["bounds"] = bounds
+            return refit
+    return ModelFit(scaled, space.names,
+                    dict(zip(space.names, tmap.tolist(), strict=True)),
                     theta, ranking.loo(ll), errs, float(khat),
                     {"is_ess": ess, "n_obs": int(lik.n_obs), "log_post_map": -best.f,
                      "obs_sizes": [math.prod(v) for v in lik.obs_shapes().values()],
-                     "n_proposal": int(n_prop)})
+                     "n_proposal": int(n_prop), "bounds": bounds,
+                     "priors": {n: str(pr.to_prior()) for n, pr in
+                                zip(space.names, space.priors, strict=True)}})
 
 
 def heldout_error(builder, spec, theta_map) -> float | None:

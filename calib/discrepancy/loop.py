@@ -150,6 +150,9 @@ class CandidateResult:
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
              if f.name != "fit"}
+        if self.fit is not None:  # posterior against a bound: said, widened (fit_model)
+            d["bounds"] = self.fit.info.get("bounds")
+            d["priors"] = self.fit.info.get("priors")
         return _jsonable(d)
 
 
@@ -265,6 +268,11 @@ class Diagnosis:
             "rounds": [[c.to_dict() for c in r] for r in self.rounds],
             "baseline_params": self.baseline_fit.theta_map,
             "final_params": self.final_fit.theta_map,
+            # priors (data-scaled: docs/model-spec.md) and bound findings per fit
+            "baseline_priors": self.baseline_fit.info.get("priors"),
+            "baseline_bounds": self.baseline_fit.info.get("bounds"),
+            "final_bounds": self.final_fit.info.get("bounds"),
+            "data_scales": getattr(self.baseline_fit.spec, "data_scales", None),
             "settings": self.settings,
             "notes": list(self.notes),
         })

@@ -24,13 +24,16 @@ from sim.measure.linear_scales import DataScales, data_scales
 
 from ..models import FreeParam, ModelSpec, param_owners
 
-__all__ = ["scale_to_data", "DataScales", "data_scales", "GAMMA_DEFAULT_PRIORS"]
+__all__ = ["scale_to_data", "widen_priors", "DataScales", "data_scales",
+           "GAMMA_DEFAULT_PRIORS", "WIDEN_FACTOR"]
 
 #: raw Eq. 8 gamma priors the built-in specs use (treated as library defaults)
 GAMMA_DEFAULT_PRIORS = (Prior("normal", (0.0, 1e10)),)
 #: geometric sd of an undeclared m1's prior around the mass-line estimate (a factor 10:
 #: the fit is typically within a few %, the prior only has to contain it)
 M1_GSD = 10.0
+#: a prior bound a posterior piles against is moved by this factor (once)
+WIDEN_FACTOR = 100.0
 
 
 def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) -> ModelSpec:
@@ -95,3 +98,48 @@ def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) ->
                                        "deflection")
     return dataclasses.replace(spec, free=tuple(free), prior_notes=notes,
                                data_scales=s.to_dict(), gamma_ref_m=ref)
+
+
+def widen_priors(spec: ModelSpec, hits, factor: float = WIDEN_FACTOR):
+    """``spec`` with each prior bound in ``hits`` (``calib.diagnostics.bound_hits``)
+    moved ``factor`` x outwards: a positive end multiplied / divided (log-uniform,
+    truncated lognormal, positive uniform ends), a signed uniform / truncnormal end
+    moved by (factor - 1) x the support width.
+
+    Returns:
+        (spec, widened {name: [old prior, new prior]}, cannot {name: why}): an end that
+        is the parameter's admissible bound (``Param.bounds``: physics, e.g. alpha > 1,
+        c >= 0) or of a prior without a bound argument (normal, halfnormal) cannot move.
+    """
+    by = {h["name"]: h for h in hits}
+    free, widened, cannot, notes = [], {}, {}, dict(spec.prior_notes)
+    for f in spec.free:
+        p, h = f.param, by.get(f.param.name)
+        if h is None:
+            free.append(f)
+            continue
+        pr, b, up = p.prior, h["bound"], h["end"] == "upper"
+        adm = p.bounds[1] if up else p.bounds[0]
+        args = list(pr.args)
+        idx = {"lognormal": (2, 3), "log-uniform": (0, 1), "uniform": (0, 1),
+               "truncnormal": (2, 3)}.get(pr.kind)
+        if b == adm or idx is None or len(args) <= idx[1]:
+            cannot[p.name] = ("its admissible bound (the parameter's physics)" if b == adm
+                              else f"a {pr.kind} prior has no bound to move") + f" {b:.4g}"
+            free.append(f)
+            continue
+        i = idx[1] if up else idx[0]
+        lo, hi = args[idx[0]], args[idx[1]]
+        if pr.kind in ("lognormal", "log-uniform") or (lo > 0 and hi > 0):
+            args[i] = args[i] * factor if up else args[i] / factor
+        else:
+            args[i] = args[i] + (factor - 1) * (hi - lo) * (1 if up else -1)
+        if not up and p.bounds[0] > -math.inf:
+            args[i] = max(args[i], p.bounds[0])
+        new = Prior(pr.kind, tuple(args))
+        widened[p.name] = [str(pr), str(new)]
+        notes[p.name] = f"{new}: widened x{factor:g} at the {h['end']} bound (was {pr})"
+        free.append(FreeParam(Param(p.name, p.unit, p.doc, p.default, p.bounds, new,
+                                    p.strict, p.allow_inf), f.role))
+    return (dataclasses.replace(spec, free=tuple(free), prior_notes=notes), widened,
+            cannot)

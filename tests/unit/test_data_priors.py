@@ -256,3 +256,33 @@ def test_prior_overrides_from_the_cli_text_and_a_spec_table_reach_candidates(set
         with_prior_overrides(spec, {"nonsense.F_c": pr})
     with pytest.raises(Exception, match="NAME=KIND:ARGS"):
         parse_prior_option("F_c lognormal 50 2")
+
+
+def test_loop_fit_against_a_bound_is_widened_and_refitted():
+    from calib.discrepancy.fitting import fit_model
+    from calib.likelihood.data_priors import widen_priors
+
+    ds = _table_x100()
+    f = np.asarray(ds.modal.frequency_hz)
+    k_lo, k_hi = M1 * (2 * np.pi * f.min()) ** 2, M1 * (2 * np.pi * f.max()) ** 2
+    b = LikelihoodBuilder(ds, "modal-table", band_hz=[0.0, 4096.0])
+    doc = {"model": {"builtin": "linear"}, "model_error": {"enabled": False},
+           "free": {"k_d": {"prior": "log-uniform", "args": [1e3, 1e6]},
+                    "c": {"prior": "log-uniform", "args": [1.0, 1e4]}}}
+    fit = fit_model(b, parse_model_spec(doc), rng=0, n_draws=200, n_proposal=800,
+                    n_proposal_min=400)
+    bd = fit.info["bounds"]
+    assert bd["hits"] and bd["hits"][0].startswith("k_d:")
+    assert bd["widened"]["k_d"][1] == str(Prior("log-uniform", (1e3, 1e8)))
+    assert bd["remaining"] == []
+    assert k_lo < fit.theta_map["k_d"] < k_hi  # the refit reaches the data's range
+    # an end that is the parameter's admissible bound cannot move, and says so
+    spec = parse_model_spec({"model": {"builtin": "paper"}})
+    hit = [{"name": "alpha", "end": "lower", "bound": 1.0, "value": 1.0, "message": ""}]
+    alpha = next(f.param for f in spec.free if f.param.name == "alpha")
+    spec = dataclasses.replace(spec, free=tuple(
+        dataclasses.replace(f, param=dataclasses.replace(
+            alpha, prior=Prior("uniform", (1.0, 3.5)))) if f.param.name == "alpha" else f
+        for f in spec.free))
+    _, widened, cannot = widen_priors(spec, hit)
+    assert not widened and "admissible" in cannot["alpha"]
