@@ -72,5 +72,14 @@ def _run(args) -> int:
     print(f"selected: {verdict(d)}")
     for n in d.notes:
         print(f"note: {n}")
+    for label, fit in (("baseline", d.baseline_fit), ("final", d.final_fit)):
+        b = fit.info.get("bounds") or {}
+        for k, v in b.get("widened", {}).items():
+            print(f"WARNING: {label} fit: {k} was against a prior bound; refitted with "
+                  f"{v[1]} (was {v[0]})", file=sys.stderr)
+        for k, v in b.get("cannot_widen", {}).items():
+            print(f"WARNING: {label} fit: {k} is against {v}; not widened", file=sys.stderr)
+        for m in b.get("remaining", []):
+            print(f"WARNING: {label} fit: {m}", file=sys.stderr)
     print(f"wrote {js} and {page}")
     return 0
