@@ -140,7 +140,10 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
         starts = space.to_unconstrained(cand)
     else:
         n_starts = int(n_starts)
-        cand = space.sample_prior(20 * n_starts, rng)
+        # the prior medians first: default priors are centred on the data's own scales
+        # (calib.likelihood.data_priors), so this is the start "from the data"
+        med = np.array([float(p.ppf(np.array([0.5]))[0]) for p in space.priors])[None]
+        cand = np.vstack([med, space.sample_prior(20 * n_starts - 1, rng)])
         finite = np.isfinite(log_post.evaluate(cand)[0])
         pick = np.concatenate([np.flatnonzero(finite), np.flatnonzero(~finite)])[:n_starts]
         starts = space.to_unconstrained(cand[pick])
@@ -162,8 +165,16 @@ def find_map(log_post: LogPosterior, space: ParameterSpace | None = None, rng=No
     z = np.array([r[0] for r in res])
     f = np.array([r[1] for r in res])
     if not np.any(f < _BIG):
-        raise SamplingError("find_map: no start reached a finite log posterior",
-                            partial=space.from_unconstrained(starts))
+        med = ", ".join(f"{n} = {float(p.ppf(np.array([0.5]))[0]):.4g}"
+                        for n, p in zip(space.names, space.priors, strict=True))
+        raise SamplingError(
+            f"find_map: no start reached a finite log posterior ({len(starts)} starts; "
+            f"prior medians {med}): the model cannot be evaluated "
+            "anywhere its priors put mass. Set what the data set does not fix: narrow "
+            "or move the priors (model spec [free.NAME] prior/bounds, or --prior "
+            "NAME=KIND:ARGS) around values you know, or fix a parameter ([fixed] NAME = "
+            "value; on the m.d.o.f. rig e.g. zeta_beam, I2, k_r)",
+            partial=space.from_unconstrained(starts))
     i = int(np.argmin(f))
     thetas = space.from_unconstrained(z)
     return MapResult(theta=thetas[i], log_prob=-f[i], starts=thetas,
