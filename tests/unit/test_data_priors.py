@@ -10,10 +10,12 @@ and at 100x its stiffness and damping, m1 declared or not, and a component test)
 import dataclasses
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import calib
 from calib.diagnostics import IsocalBoundWarning, bound_warnings
 from calib.discrepancy.builder import LikelihoodBuilder
 from calib.discrepancy.candidates import add_effect
@@ -286,3 +288,19 @@ def test_loop_fit_against_a_bound_is_widened_and_refitted():
         for f in spec.free))
     _, widened, cannot = widen_priors(spec, hit)
     assert not widened and "admissible" in cannot["alpha"]
+
+
+def test_multisine_circuit_in_volts_gets_its_own_scales():
+    """The bundled Silverbox excerpt (an electronic Duffing oscillator, voltages as force
+    and motion, m1 unknown): the BLA fit gives k_d ~ 1 V/V (the issue's least-squares
+    value, "true ~ 1 V/V"), 1e3 below the library prior's floor, and a fitted mass."""
+    from calib.paper import load_dataset
+
+    ds = load_dataset(str(Path(calib.__file__).parent / "data/real/silverbox-excerpt"))
+    s = data_scales(ds)
+    assert 0.5 < s.k_d < 2.0 and s.m1_fitted and s.m1 > 0
+    spec = scale_to_data(builtin_spec("paper", gamma_ref_m=None), ds)
+    names = {f.param.name: f for f in spec.free}
+    assert "m1" in names and names["m1"].role == "rig"
+    lo, hi = names["k_d"].param.prior.args[2:]
+    assert lo < 1.0 < hi
