@@ -53,7 +53,7 @@ COMPONENT = {
     "sensors": [{"name": "x", "quantity": "displacement", "at": "base", "noise_rms": 1e-7},
                 {"name": "f", "quantity": "force", "at": "m1", "noise_rms": 1e-2}],
     "runs": [{"type": "random", "levels": [1e-4, 1e-3], "band_hz": [1.0, 100.0],
-              "duration_s": 4.0, "sample_rate_hz": 2048.0}],
+              "duration_s": 8.0, "sample_rate_hz": 1024.0}],
 }
 
 
@@ -304,3 +304,18 @@ def test_multisine_circuit_in_volts_gets_its_own_scales():
     assert "m1" in names and names["m1"].role == "rig"
     lo, hi = names["k_d"].param.prior.args[2:]
     assert lo < 1.0 < hi
+
+
+def test_component_damper_at_4800_ns_per_m_calibrates_inside_default_priors(sets):
+    """The issue's damper (least squares c ~ 4800 N s/m, k_d ~ 7.8e3 N/m; the library
+    prior's c <= 1000) on the virtual component rig: the loop's fit with the default
+    (data-scaled) priors has no bound finding and its 5-95 % interval holds the truth."""
+    from calib.discrepancy.fitting import fit_model
+
+    b = LikelihoodBuilder(sets["component"])
+    fit = fit_model(b, builtin_spec("linear", model_error=False), rng=0, n_draws=200,
+                    n_proposal=800, n_proposal_min=400)
+    assert fit.info["bounds"]["hits"] == []
+    q = np.quantile(fit.draws, [0.05, 0.95], axis=0)
+    for j, (n, true) in enumerate((("k_d", 7.8e3), ("c", 4.8e3))):
+        assert fit.names[j] == n and q[0, j] < true < q[1, j]
