@@ -128,7 +128,9 @@ class ModelSpec:
     def __reduce__(self):  # mapping proxies do not pickle (process pools, Dask)
         return (type(self), (self.name, self.isolator, self.free, dict(self.fixed_isolator),
                              dict(self.rig_overrides), self.model_error, dict(self.likelihood),
-                             self.source, self.gamma_ref_m))
+                             self.source, self.gamma_ref_m, dict(self.prior_notes),
+                             None if self.data_scales is None else dict(self.data_scales),
+                             dict(self.prior_overrides)))
 
     @property
     def isolator_names(self) -> tuple[str, ...]:

@@ -319,3 +319,16 @@ def test_component_damper_at_4800_ns_per_m_calibrates_inside_default_priors(sets
     q = np.quantile(fit.draws, [0.05, 0.95], axis=0)
     for j, (n, true) in enumerate((("k_d", 7.8e3), ("c", 4.8e3))):
         assert fit.names[j] == n and q[0, j] < true < q[1, j]
+
+
+def test_a_scaled_spec_pickles_with_its_priors_and_notes(sets):
+    import pickle
+
+    from calib.models import with_prior_overrides
+
+    s = with_prior_overrides(builtin_spec("linear"), {"coulomb_friction.F_c":
+                                                      Prior("lognormal", (1.0, 2.0))})
+    s = scale_to_data(s, sets["x100"])
+    t = pickle.loads(pickle.dumps(s))  # process pools ship specs to workers
+    assert t.prior_notes == s.prior_notes and t.data_scales == s.data_scales
+    assert t.prior_overrides == s.prior_overrides and t.free == s.free
