@@ -100,7 +100,8 @@ class CalibrationProblem:
             raise ParameterError("likelihood", "one of " + ", ".join(LIKELIHOODS), likelihood)
         self.dataset = load_dataset(dataset)
         # default priors centred on this data set's scales (stated in summary.json)
-        self.spec: ModelSpec = scale_to_data(resolve_model(model_spec), self.dataset)
+        self.spec: ModelSpec = scale_to_data(resolve_model(model_spec), self.dataset,
+                                             free_m1=likelihood != "restoring-force")
         self.likelihood_name = likelihood
         if likelihood != "modal-table":
             from ._series import build_series

@@ -217,7 +217,8 @@ class LikelihoodBuilder:
         """``spec`` with its default priors centred on the data
         (:func:`calib.likelihood.data_priors.scale_to_data`; as ``calibrate``)."""
         from ..likelihood.data_priors import scale_to_data
-        return scale_to_data(spec, self.dataset, self.scales)
+        return scale_to_data(spec, self.dataset, self.scales,
+                             free_m1=self.kind != "restoring-force")
 
     def __call__(self, spec: ModelSpec, levels=None):
         """(likelihood, space) of ``spec`` on all levels or the level indices given

@@ -36,12 +36,15 @@ M1_GSD = 10.0
 WIDEN_FACTOR = 100.0
 
 
-def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) -> ModelSpec:
+def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None, *,
+                  free_m1: bool = True) -> ModelSpec:
     """``spec`` with its default isolator priors centred on ``dataset`` (module doc).
 
     Args:
         spec: a :class:`ModelSpec`; dataset: a :class:`sim.dataset.Dataset`.
         scales: precomputed :class:`DataScales` (default: computed from ``dataset``).
+        free_m1: free an undeclared m1 (False for a likelihood without rig parameters,
+            the restoring force, which takes m1 as an option instead).
 
     Returns the spec unchanged when it is already scaled or the data set gives no
     scales (m.d.o.f. rig, no force/motion pair; then every prior_source says so).
@@ -78,7 +81,8 @@ def scale_to_data(spec: ModelSpec, dataset, scales: DataScales | None = None) ->
                          "sim.effects.scaling) from k_d, c, x_rms, v_rms, F_rms, band of "
                          "data_scales")
     named = set(spec.rig_overrides) | {f.param.name for f in spec.free if f.role == "rig"}
-    if (dataset.rig.kind == "sdof" and dataset.rig.m1_kg is None and s.m1_fitted
+    if (free_m1 and dataset.rig.kind == "sdof" and dataset.rig.m1_kg is None
+            and s.m1_fitted
             and "m1" not in named):
         # an undeclared m1: free, centred on the accelerance mass line of the fit
         pr = Prior("lognormal", (s.m1, M1_GSD, s.m1 / 1e3, s.m1 * 1e3))
