@@ -50,8 +50,9 @@ from sim.errors import IsocalError, ParameterError
 from sim.measure.data_noise import noise_report
 from sim.rigs import MdofRig
 
-from .diagnostics import check, import_arviz
+from .diagnostics import IsocalBoundWarning, bound_warnings, check, import_arviz
 from .identifiability import IsocalIdentifiabilityWarning, fisher_identifiability
+from .likelihood.data_priors import scale_to_data
 from .likelihood.factory import KINDS, default_kind, prepared
 from .likelihood.modal_table import (
     RIG_ALIASES,
@@ -99,7 +100,9 @@ class CalibrationProblem:
             raise ParameterError("likelihood", "one of " + ", ".join(LIKELIHOODS), likelihood)
         # undeclared sensor noise estimated from the data (summary.json "noise")
         self.dataset = prepared(dataset)
-        self.spec: ModelSpec = resolve_model(model_spec)
+        # default priors centred on this data set's scales (stated in summary.json)
+        self.spec: ModelSpec = scale_to_data(resolve_model(model_spec), self.dataset,
+                                             free_m1=likelihood != "restoring-force")
         self.likelihood_name = likelihood
         if likelihood != "modal-table":
             from ._series import build_series
@@ -111,12 +114,20 @@ class CalibrationProblem:
         for n, v in self.spec.rig_overrides.items():
             for t in RIG_ALIASES.get(n, (n,)):
                 over[t] = v
+        from ._series import free_rig_placeholders
+        over = {**free_rig_placeholders(self.spec, self.dataset), **over}
         kind = self.dataset.rig.kind
         if kind == "sdof":
             for k in over:
                 if k != "m1":
                     _reject(k, kind)
         iso_kd = self.spec.fixed_isolator.get("k_d")
+        if iso_kd is None and "k_d" in self.spec.free_names:
+            # a free k_d: the rig's own value is only a placeholder (the isolator's k_d
+            # is sampled), so a data set that does not declare it needs none
+            iso_kd = (self.dataset.rig.isolator.stiffness_n_per_m
+                      if getattr(self.dataset.rig.isolator, "stiffness_n_per_m", None)
+                      else (self.spec.data_scales or {}).get("k_d"))
         try:
             self.rig = rig_from_dataset(self.dataset, **({"k_d": iso_kd} if iso_kd else {}),
                                         **over)
@@ -461,6 +472,12 @@ def _calibrate(problem, oset, seed, *, n_walkers, n_ensembles, max_steps, n_step
         "files": {"posterior": "posterior.nc", "summary": "summary.json",
                   "manifest": MANIFEST, **({"checkpoint": ck.name} if checkpoint else {})},
     }
+    draws = np.stack([np.asarray(idata.posterior[n].values).ravel() for n in space.names],
+                     axis=-1)
+    bounds = bound_warnings(space, draws, m.theta)
+    for w in bounds:  # said out loud: the CLI prints every warning as a WARNING line
+        warnings.warn(w, IsocalBoundWarning, stacklevel=2)
+    summary["warnings"] = bounds
     paths = {"posterior": str(out / "posterior.nc"), "summary": str(out / "summary.json")}
     if report:
         from .report import write_report

@@ -4,7 +4,7 @@
 time-domain,restoring-force}] [--frf-method {linearized,simulated}] [--band-hz LO HI]
 [--bin-stride N] [--oversample N] [--decimate N] [--block-s S] [--map-starts N] [--seed N]
 [--walkers N] [--ensembles N] [--max-steps N] [--steps N] [--workers N] [--resume]
-[--keep-all] [--no-report] [--quiet]``
+[--keep-all] [--prior NAME=KIND:ARGS ...] [--no-report] [--quiet]``
 
 * --likelihood: default as ``isocal diagnose`` (:func:`calib.likelihood.factory.
   default_kind`): ``restoring-force`` when the isolator force of the runs can be
@@ -106,6 +106,12 @@ def register(sub) -> None:
     p.add_argument("--keep-all", action="store_true",
                    help="posterior.nc with everything: float64, every draw's pointwise "
                    "log-likelihood per observable (default: lean, <= 20 MB)")
+    p.add_argument("--prior", action="append", default=[], metavar="NAME=KIND:ARGS",
+                   help="a prior replacing the default (repeatable): NAME=KIND:ARGS, NAME a "
+                   "parameter or effect.parameter of a candidate, KIND uniform, "
+                   "log-uniform, normal, truncnormal, halfnormal or lognormal (median, gsd"
+                   "[, lo, hi]), e.g. --prior coulomb_friction.F_c=lognormal:50,2 "
+                   "(docs/model-spec.md)")
     p.add_argument("--no-report", action="store_true", help="skip report.html")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_run)
@@ -138,7 +144,12 @@ def _run(args) -> int:
         used = [k for k, v in flags.items() if v is not None]
         raise ParameterError("--" + used[0].replace("_", "-"), "--likelihood spectral or "
                              "time-domain (not an option of modal-table)")
-    pb = CalibrationProblem(ds, args.model, likelihood=lik, **opts)
+    model = args.model
+    if args.prior:
+        from calib.models import parse_prior_option, resolve_model, with_prior_overrides
+        model = with_prior_overrides(resolve_model(model),
+                                     dict(parse_prior_option(t) for t in args.prior))
+    pb = CalibrationProblem(ds, model, likelihood=lik, **opts)
     print(f"isocal calibrate: {pb.dataset.name} ({pb.dataset.rig.kind}), model "
           f"{pb.spec.name}: free {', '.join(pb.space.names)}; {pb.likelihood.n_obs} "
           f"observations; likelihood {lik}; {pb.predictor.method}", file=sys.stderr)
@@ -157,8 +168,9 @@ def _run(args) -> int:
             raise KeyboardInterrupt(
                 f"checkpoint kept in {ck}; continue with --resume" if os.path.isfile(ck)
                 else "nothing written") from None
-    for w in wl:
-        print(f"warning: {w.message}", file=sys.stderr)
+    for w in wl:  # a posterior against a prior bound is a finding said out loud
+        loud = getattr(w.category, "__name__", "") == "IsocalBoundWarning"
+        print(f"{'WARNING' if loud else 'warning'}: {w.message}", file=sys.stderr)
     print(f"{'parameter':<18}{'unit':<10}{'median':>12}{'5 %':>12}{'95 %':>12}"
           f"{'R-hat':>8}{'ESS':>8}")
     for n, p in res.summary["parameters"].items():

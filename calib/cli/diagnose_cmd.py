@@ -28,6 +28,12 @@ def register(sub) -> None:
     p.add_argument("--model", default="linear",
                    help="baseline: built-in 'linear' or 'paper', or a TOML model spec")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--prior", action="append", default=[], metavar="NAME=KIND:ARGS",
+                   help="a prior replacing the default (repeatable): NAME=KIND:ARGS, NAME a "
+                   "parameter or effect.parameter of a candidate, KIND uniform, "
+                   "log-uniform, normal, truncnormal, halfnormal or lognormal (median, gsd"
+                   "[, lo, hi]), e.g. --prior coulomb_friction.F_c=lognormal:50,2 "
+                   "(docs/model-spec.md)")
     p.add_argument("--likelihood", choices=("restoring-force", "spectral", "modal-table"),
                    default=None,
                    help="default: restoring-force for s.d.o.f./component random runs (a "
@@ -86,16 +92,24 @@ def _run(args) -> int:
 
 
 def _diagnose(args, ds, rig, say, workers, final) -> int:
+    import sys
+
     from calib.discrepancy import ranking
     from calib.discrepancy.checkpoint import Checkpoint
     from calib.discrepancy.loop import diagnose
     from calib.discrepancy.report import verdict
     from calib.executors import LazyPoolExecutor
 
+    model = args.model
+    if args.prior:  # checked here, before any fit
+        from calib.discrepancy.builder import as_spec
+        from calib.models import parse_prior_option, with_prior_overrides
+        model = with_prior_overrides(as_spec(model),
+                                     dict(parse_prior_option(t) for t in args.prior))
     ck = Checkpoint(args.out, resume=args.resume, final=final)
     ex = LazyPoolExecutor(workers)
     try:
-        d = diagnose(ds, args.model, candidates=args.candidates,
+        d = diagnose(ds, model, candidates=args.candidates,
                      likelihood=args.likelihood,
                      k_se=ranking.K_SE if args.k_se is None else args.k_se,
                      max_iterations=args.max_iterations, seed=args.seed,
@@ -109,6 +123,15 @@ def _diagnose(args, ds, rig, say, workers, final) -> int:
     finally:
         ex.close()
     js, page = ck.out / "diagnosis.json", ck.out / "report.html"
+    for label, fit in (("baseline", d.baseline_fit), ("final", d.final_fit)):
+        b = fit.info.get("bounds") or {}  # a fit against a prior bound is said out loud
+        for k, v in b.get("widened", {}).items():
+            print(f"WARNING: {label} fit: {k} was against a prior bound; refitted with "
+                  f"{v[1]} (was {v[0]})", file=sys.stderr)
+        for k, v in b.get("cannot_widen", {}).items():
+            print(f"WARNING: {label} fit: {k} is against {v}; not widened", file=sys.stderr)
+        for m in b.get("remaining", []):
+            print(f"WARNING: {label} fit: {m}", file=sys.stderr)
     if not args.quiet:
         print(f"selected: {verdict(d)}")
         ch = d.likelihood_choice
