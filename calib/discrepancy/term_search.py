@@ -196,6 +196,9 @@ class TermSearch:
             part that accompanies the selected terms).
         n_samples, n_bootstrap, block_s: data and ensemble sizes.
         excluded: names of runs left out as noise-dominated (``max_noise_ratio``).
+        method: "stability" (default: :mod:`.term_stability`) or "bootstrap" (STLSQ on
+            the time samples with a moving-block bootstrap, this module's doc).
+        block_hz: stability: width of a whitening/resampling block of DFT lines (Hz).
     """
 
     ranked: tuple[TermResult, ...]
@@ -210,6 +213,8 @@ class TermSearch:
     n_bootstrap: int
     block_s: float
     excluded: tuple[str, ...] = ()
+    method: str = "bootstrap"
+    block_hz: float | None = None
 
     @property
     def best(self) -> TermResult | None:
@@ -405,7 +410,9 @@ def _project(F, Z):
 def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
                 threshold: float = 0.003, inclusion_threshold: float = 0.8,
                 n_bootstrap: int = 40, block_s: float | None = None,
-                max_noise_ratio: float = 0.05,
+                max_noise_ratio: float = 0.05, method: str = "stability",
+                n_pairs: int = 25, block_lines: int = 16, chi2_min: float = 25.0,
+                min_gain: float = 0.1,
                 rng: np.random.Generator | int | None = 0) -> TermSearch:
     """Rank candidate terms for the force the calibrated model is missing (module doc).
 
@@ -428,6 +435,12 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
             left out (errors in dx bias every coefficient by ~ -(sigma_dx/x_rms)^2, a
             different amount per level, which mimics non-linear terms); their names are
             in ``TermSearch.excluded``. Runs of unknown noise are kept.
+        method: "stability" (default): stability selection on the whitened
+            frequency-domain equation error (:mod:`.term_stability`; ``n_pairs``,
+            ``block_lines``, ``chi2_min``, ``min_gain`` are its settings, ``threshold``,
+            ``n_bootstrap``, ``block_s`` are not used); "bootstrap": the STLSQ +
+            moving-block bootstrap of this module's doc (kept for comparison: on long,
+            high-SNR records it gives P ~ 1 to nearly every term).
         rng: seed or Generator.
 
     Returns:
@@ -468,6 +481,8 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
     if int(n_bootstrap) != n_bootstrap or n_bootstrap < 10:
         raise ParameterError("n_bootstrap", "an integer >= 10", n_bootstrap)
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    if method not in ("stability", "bootstrap"):
+        raise ParameterError("method", '"stability" or "bootstrap"', method)
 
     dx, dv = _pooled(runs)
     x_s, v_s = float(np.sqrt(np.mean(dx**2))), float(np.sqrt(np.mean(dv**2)))
@@ -475,8 +490,8 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
         raise ParameterError("samples", "runs with non-zero motion dx, dv")
     f_ref = v_s / (2 * np.pi * x_s)
     terms = candidate_terms(x_s, v_s) if terms is None else tuple(terms)
-    F = np.column_stack([np.concatenate([_banded_feature(t, r)[r.valid] for r in runs])
-                         for t in terms])
+    feats = [np.column_stack([_banded_feature(t, r) for t in terms]) for r in runs]
+    F = np.vstack([f[r.valid] for f, r in zip(feats, runs, strict=True)])
     G = np.concatenate([r.G[r.valid] for r in runs])
     res = np.concatenate([(r.G - g)[r.valid] for r, g in zip(runs, G_model, strict=True)])
     s_G = float(np.sqrt(np.mean(G**2)))
@@ -490,6 +505,12 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
     # same least-squares problems as QR on the (n, p) rows, at one weighted product
     # per resample (n = 655,360 samples: ~40x faster). Columns are scaled to unit r.m.s.
     # first (no change to the solutions; keeps the Gram matrix well conditioned).
+    if method == "stability":
+        return _stability_result(runs, G_model, terms, feats, res, G, F, Z, s_G, excluded,
+                                 gen,
+                                 inclusion_threshold, dict(
+                                     n_pairs=int(n_pairs), block_lines=int(block_lines),
+                                     chi2_min=float(chi2_min), min_gain=float(min_gain)))
     A = np.column_stack([Z, F, res])
     s_A = np.sqrt(np.mean(A**2, axis=0))
     s_A[s_A == 0] = 1.0
@@ -556,3 +577,41 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
                       explained_share=float(explained),
                       linear_correction=(float(lin[0]), float(lin[1])), n_samples=int(n),
                       n_bootstrap=int(n_bootstrap), block_s=blk / fs, excluded=excluded)
+
+
+def _stability_result(runs, G_model, terms, feats, res, G, F, Z, s_G, excluded, gen, p_sel,
+                      kw):
+    """:class:`TermSearch` from :func:`.term_stability.stability_fit`."""
+    from .term_stability import stability_fit
+
+    out = stability_fit(runs, [r.G - g for r, g in zip(runs, G_model, strict=True)], terms,
+                        feats=feats, rng=gen, **kw)
+    p_term, p_fam, coef = out["p_term"], out["p_family"], out["coef_full"]
+    sc_f = np.sqrt(np.mean(_project(F, Z) ** 2, axis=0))
+    lin, *_ = np.linalg.lstsq(Z, res - F @ coef, rcond=None)
+    den = float(np.sum(_project(res[:, None], Z) ** 2))
+    fitted = F @ coef + Z @ lin
+    explained = 0.0 if den == 0 else 1.0 - float(np.sum((res - fitted) ** 2)) / den
+    results, size = [], []
+    for j, t in enumerate(terms):
+        d = out["coef_draws"][out["picked"][:, j], j]
+        lo, hi = (np.quantile(d, [0.05, 0.95]) if d.size else (0.0, 0.0))
+        results.append(TermResult(term=t, inclusion_probability=float(p_term[j]),
+                                  family_probability=p_fam[t.family],
+                                  coefficient=float(coef[j]),
+                                  scaled_coefficient=float(coef[j] * sc_f[j] / s_G),
+                                  coefficient_interval=(float(lo), float(hi))))
+        size.append(abs(float(np.median(out["coef_draws"][:, j]))) * sc_f[j])
+    order = sorted(range(len(terms)), key=lambda j: (-p_term[j], -size[j]))
+    ranked = tuple(results[j] for j in order)
+    fams = dict(sorted(p_fam.items(), key=lambda kv: -kv[1]))
+    r0 = runs[0]
+    return TermSearch(ranked=ranked, families=fams,
+                      selected=tuple(r for r in ranked if r.inclusion_probability >= p_sel),
+                      threshold=kw["min_gain"], inclusion_threshold=float(p_sel),
+                      residual_share=float(np.sqrt(np.mean(res**2)) / s_G),
+                      explained_share=float(explained),
+                      linear_correction=(float(lin[0]), float(lin[1])),
+                      n_samples=int(G.size), n_bootstrap=2 * kw["n_pairs"], block_s=0.0,
+                      excluded=excluded, method="stability",
+                      block_hz=kw["block_lines"] * r0.fs_hz / int(r0.valid.sum()))

@@ -120,7 +120,7 @@ def _forward(S, terms, chi2_min, min_gain):
 
 
 def stability_fit(runs, res_list, terms, *, n_pairs=25, block_lines=16, chi2_min=25.0,
-                  min_gain=0.1, rng=None):
+                  min_gain=0.1, feats=None, rng=None):
     """Inclusion probabilities by stability selection (module doc).
 
     Args:
@@ -128,6 +128,7 @@ def stability_fit(runs, res_list, terms, *, n_pairs=25, block_lines=16, chi2_min
         terms: CandidateTerm library. n_pairs: complementary halvings (2 fits each).
         block_lines: DFT lines per whitening/resampling block.
         chi2_min, min_gain: the selection rule's significance and materiality.
+        feats: per run, the (n, p) band-windowed features (computed when None).
         rng: numpy Generator.
 
     Returns:
@@ -135,7 +136,9 @@ def stability_fit(runs, res_list, terms, *, n_pairs=25, block_lines=16, chi2_min
         squares on the full-data selection, 0 off it), "coef_draws" (2 n_pairs, p),
         "chi2_explained" (full library, whitened), "n_rows", "n_blocks".
     """
-    feats = [np.column_stack([_banded_feature(t, r) for t in terms]) for r in runs]
+    if feats is None:
+        feats = [np.column_stack([_banded_feature(t, r) for t in terms])
+                 for r in runs]
     X, bid, nb = _spectral_rows(runs, res_list, feats, block_lines)
     p = len(terms)
     s = np.sqrt(np.mean(X**2, axis=0))
