@@ -68,7 +68,7 @@ from ..models import FreeParam, ModelSpec, resolve_model
 __all__ = ["Candidate", "FAMILY_READING", "NOT_LINEARISABLE", "TERM_EFFECTS",
            "LIKELIHOOD_KINDS", "add_effect", "as_candidate", "evaluability",
            "library_candidates", "candidates_from_terms", "physical_reading", "spec_label",
-           "GAMMA_PRIOR"]
+           "GAMMA_PRIOR", "sindy_order", "SINDY_PRUNE"]
 
 #: family of each registry effect -> one-line physical reading of what it does
 FAMILY_READING: dict[str, tuple[str, str]] = {
@@ -286,6 +286,43 @@ def candidates_from_terms(terms, *, min_probability: float = 0.5,
     return [Candidate(n, EFFECTS[n](), n, *evaluability(EFFECTS[n](), likelihood),
                       source="sindy", meta={"inclusion_probability": best[n]})
             for n in order]
+
+
+#: (P_low, P_high) of :func:`sindy_order`'s pruning rule
+SINDY_PRUNE = (0.3, 0.8)
+
+
+def sindy_order(cands, sindy_p, *, prune: bool = True, p_low: float = SINDY_PRUNE[0],
+                p_high: float = SINDY_PRUNE[1]) -> list[Candidate]:
+    """Order (and prune) candidates by the term search's inclusion probabilities.
+
+    Rule: candidates are ordered by P (``sindy_p``: {effect: P}, the loop's
+    :func:`calib.discrepancy._notes.sindy_probabilities`) best first; candidates the term
+    library does not cover (no P, e.g. clamp_compliance) come after those with P > p_low
+    and before those with P <= p_low. With ``prune`` and a confident proposal (some
+    candidate with P >= p_high), each candidate with P <= p_low is kept on its row but
+    not fitted: ``evaluable=False`` with the reason (P values given). Without a confident
+    proposal (the null, an effect outside the library) nothing is pruned. A failed term
+    search (``{"error": ...}``) or no probabilities leave the list as it is.
+    """
+    cands = list(cands)
+    p = {k: float(v) for k, v in (sindy_p or {}).items() if isinstance(v, float)}
+    if not p:
+        return cands
+
+    def key(c):
+        v = p.get(c.name)
+        return (1, 0.0) if v is None else ((0, -v) if v > p_low else (2, -v))
+
+    out = sorted(cands, key=key)
+    top = max((p[c.name] for c in cands if c.name in p and c.evaluable), default=0.0)
+    if not prune or top < p_high:
+        return out
+    best = next(c.name for c in out if p.get(c.name) == top)
+    return [dataclasses.replace(c, evaluable=False, source=c.source, reason=(
+        f"pruned by the term search: P = {p[c.name]:.2f} <= {p_low:g} while {best} has "
+        f"P = {top:.2f} (diagnose(sindy_prune=False) fits it)"))
+        if c.evaluable and c.name in p and p[c.name] <= p_low else c for c in out]
 
 
 def add_effect(spec, candidate) -> ModelSpec:

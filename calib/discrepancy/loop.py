@@ -111,7 +111,14 @@ from .builder import (
     normalised_errors,
     strip_model_error,
 )
-from .candidates import Candidate, add_effect, as_candidate, library_candidates, physical_reading
+from .candidates import (
+    Candidate,
+    add_effect,
+    as_candidate,
+    library_candidates,
+    physical_reading,
+    sindy_order,
+)
 from .checkpoint import Runner
 from .fitting import ModelFit, fit_model, heldout_error, level_trend
 from .screen import ScreenSettings
@@ -313,7 +320,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
              model_error: bool = False, sindy: bool | None = None, executor=None,
              progress=None, screen: bool = True, screen_duration_s: float = 8.0,
              screen_keep: int = 3, screen_margin: float = 2.0,
-             rig_overrides: dict | None = None, checkpoint=None,
+             rig_overrides: dict | None = None, checkpoint=None, sindy_prune: bool = True,
              **options) -> Diagnosis:
     """Run the discrepancy loop (module docstring) on a data set.
 
@@ -336,6 +343,9 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
             when the data set has random runs and the model no free rig parameter); its
             inclusion probabilities are reported per candidate and effects it proposes
             (P >= 0.5) that are not in the candidate list are added.
+        sindy_prune: in round 1, candidates are ordered by those probabilities and, when
+            one has P >= 0.8, those with P <= 0.3 are not fitted (reported with the
+            reason; :func:`calib.discrepancy.candidates.sindy_order`).
         model_error: keep the spec's model-error scales (modal-table likelihood only;
             for table data whose misfit no candidate brings to the printed rounding,
             e.g. the paper's Tables 2-3). Default False (module docstring).
@@ -482,6 +492,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         cands += [as_candidate(k, source="sindy", likelihood=lk) for k in proposed
                   if k not in names and k not in selected
                   and k not in {as_candidate(e).name for e in current.spec.isolator.elements}]
+        cands = sindy_order(cands, sindy_p, prune=sindy_prune and it == 0)
         if not cands:
             break
 
