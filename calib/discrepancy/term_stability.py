@@ -36,18 +36,22 @@ from sim.errors import ParameterError
 
 from .term_search import _banded_feature
 
-__all__ = ["stability_fit"]
+__all__ = ["MIN_BLOCKS", "stability_fit"]
+
+#: fewest coherent blocks the halvings need (each half >= 4 independent blocks)
+MIN_BLOCKS = 8
 
 
-def _spectral_rows(runs, res_list, feats, block_lines):
+def _spectral_rows(runs, res_list, feats, block_lines, Gs):
     """Per run: Hann-tapered DFT of [dx, dv, features, r] over the valid segment, the
-    in-band lines as real rows (Re, Im); returns rows (m, p+3) and each row's block id."""
+    in-band lines as real rows (Re, Im); returns rows (m, p+4: dx, dv, features, r, G),
+    each row's block id and the number of blocks."""
     rows, blocks = [], []
     b0 = 0
-    for r, res, F in zip(runs, res_list, feats, strict=True):
+    for r, res, F, G in zip(runs, res_list, feats, Gs, strict=True):
         idx = np.flatnonzero(r.valid)
         seg = slice(idx[0], idx[-1] + 1)
-        A = np.column_stack([r.dx[seg], r.dv[seg], F[seg], res[seg]])
+        A = np.column_stack([r.dx[seg], r.dv[seg], F[seg], res[seg], G[seg]])
         n = A.shape[0]
         w = np.hanning(n)
         S = np.fft.rfft(A * w[:, None], axis=0)
@@ -66,6 +70,24 @@ def _spectral_rows(runs, res_list, feats, block_lines):
     if not rows:
         raise ParameterError("samples", f"runs with >= {2 * block_lines} DFT lines in band")
     return np.vstack(rows), np.concatenate(blocks), b0
+
+
+def _coherent_blocks(X, g, bid, nb, gmin):
+    """Blocks whose force the motion predicts: gamma^2 = 1 - RSS / |G|^2 >= gmin, RSS of
+    the block's own least squares of G - (the full library's non-linear part, fitted on
+    all rows) on (dx, dv) (a complex stiffness K(w) per block). Returns the kept rows'
+    mask and the number of blocks dropped."""
+    beta, *_ = np.linalg.lstsq(X[:, :-1], X[:, -1], rcond=None)
+    g0, g = g, g - X[:, 2:-1] @ beta[2:]
+    keep = np.zeros(nb, dtype=bool)
+    for b in range(nb):
+        m = bid == b
+        A = X[m, :2]
+        y = g[m]
+        c, *_ = np.linalg.lstsq(A, y, rcond=None)
+        den = float(g0[m] @ g0[m])
+        keep[b] = den > 0 and 1.0 - float(np.sum((y - A @ c) ** 2)) / den >= gmin
+    return keep[bid], int(nb - keep.sum())
 
 
 def _grams(X, bid, nb):
@@ -120,7 +142,7 @@ def _forward(S, terms, chi2_min, min_gain):
 
 
 def stability_fit(runs, res_list, terms, *, n_pairs=25, block_lines=16, chi2_min=25.0,
-                  min_gain=0.1, feats=None, rng=None):
+                  min_gain=0.1, min_coherence=0.9, feats=None, rng=None):
     """Inclusion probabilities by stability selection (module doc).
 
     Args:
@@ -139,8 +161,22 @@ def stability_fit(runs, res_list, terms, *, n_pairs=25, block_lines=16, chi2_min
     if feats is None:
         feats = [np.column_stack([_banded_feature(t, r) for t in terms])
                  for r in runs]
-    X, bid, nb = _spectral_rows(runs, res_list, feats, block_lines)
+    X, bid, nb = _spectral_rows(runs, res_list, feats, block_lines, [r.G for r in runs])
     p = len(terms)
+    g, X = X[:, -1], X[:, :-1]
+    n_dropped = 0
+    if min_coherence > 0:
+        m, n_dropped = _coherent_blocks(X, g, bid, nb, min_coherence)
+        if not m.any():
+            raise ParameterError("samples", f"a band where the motion predicts the force "
+                                 f"linearly (coherence >= {min_coherence}) in some block")
+        _, bid = np.unique(bid[m], return_inverse=True)
+        X, nb = X[m], int(bid.max()) + 1
+    if nb < MIN_BLOCKS:
+        raise ParameterError("samples", f"random-excitation runs with >= {MIN_BLOCKS} "
+                             f"blocks of {block_lines} DFT lines in band where the motion "
+                             f"predicts the force (got {nb}; fixed-sine records carry their"
+                             " evidence in a few lines: term_search(method='bootstrap'))")
     s = np.sqrt(np.mean(X**2, axis=0))
     s[s == 0] = 1.0
     X = X / s
@@ -175,4 +211,4 @@ def stability_fit(runs, res_list, terms, *, n_pairs=25, block_lines=16, chi2_min
              for f in fams}
     return {"p_term": picked.mean(axis=0), "p_family": p_fam, "coef_full": coef * unit,
             "coef_draws": draws * unit, "picked": picked, "chi2_explained": chi2_lib,
-            "n_rows": int(X.shape[0]), "n_blocks": int(nb)}
+            "n_rows": int(X.shape[0]), "n_blocks": int(nb), "n_dropped": n_dropped}

@@ -13,6 +13,7 @@ from scipy.signal.windows import tukey
 from calib.likelihood._rf_motion import denoise, motion_gain, passed_noise_fraction
 from calib.likelihood.restoring_force import RestoringForceLikelihood
 from sim.effects import LinearSpring, Maxwell, PowerLawStiffness, ViscousDamper
+from sim.errors import ParameterError
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
 
@@ -138,22 +139,19 @@ def test_sindy_at_the_truth_sees_no_rate_dependence_in_the_motion_estimate(null_
                                                                            denoised):
     """The term search's residual force at the true parameters: along the motion estimate
     it is the force cell's noise; along the record the displacement noise through K looks
-    like a rate-dependent force (errors in variables) to the time-domain bootstrap search,
-    while the whitened stability search (the default) does not select it (P <= 0.5: the
-    evidence sits in the block of the drive line, so only one half of a pair has it)."""
+    like a rate-dependent force (errors in variables) to the time-domain bootstrap search.
+    The stability search (the default) refuses these fixed-sine records: their evidence
+    sits in the drive's few lines, too few blocks to halve."""
     from calib.discrepancy.restoring_force import restoring_force_from_run
     from calib.discrepancy.term_search import term_search
 
     ds, plan = null_sine
     rf = [restoring_force_from_run(ds, r, denoise_displacement=denoised) for r in ds.runs]
     rate = {"maxwell", "prony_series", "fractional_kelvin_voigt"}
-    for method in ("bootstrap", "stability"):
-        ts = term_search(rf, isolator=plan.isolator, theta=plan.theta, method=method)
-        p = max([t.inclusion_probability for t in ts.ranked if rate & set(t.effects)],
-                default=0.0)
-        if denoised:
-            assert p < 0.5, (method, p)
-        elif method == "bootstrap":
-            assert p > 0.5
-        else:  # evidence in the drive's block only: one of each complementary pair
-            assert p <= 0.5 and not ts.selected, p
+    ts = term_search(rf, isolator=plan.isolator, theta=plan.theta, method="bootstrap")
+    p = max([t.inclusion_probability for t in ts.ranked if rate & set(t.effects)],
+            default=0.0)
+    assert (p < 0.5) if denoised else (p > 0.5)
+    # fixed-sine records: too few blocks of DFT lines for the stability search
+    with pytest.raises(ParameterError, match="method='bootstrap'"):
+        term_search(rf, isolator=plan.isolator, theta=plan.theta)
