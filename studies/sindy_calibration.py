@@ -33,22 +33,39 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from calib.discrepancy.term_search import FAMILY_EFFECTS  # noqa: E402
+
 PLANS = ROOT / "studies" / "plans"
 #: plan slug -> true registry effect (None: the null plan); the s.d.o.f. plans only
 EFFECTS = {"none": None, "coulomb_friction": "coulomb_friction",
            "cubic_damping": "cubic_damping", "maxwell": "maxwell",
            "polynomial_stiffness": "polynomial_stiffness", "bouc_wen": "bouc_wen"}
+#: two hidden effects at once (plan a + plan b's effect)
+PAIRS = ("coulomb_friction+cubic_damping", "maxwell+polynomial_stiffness")
+
+
+def _plan(slug: str) -> dict:
+    """The plan of ``slug``; "a+b": plan a with plan b's hidden effect added."""
+    parts = slug.split("+")
+    doc = tomllib.loads((PLANS / f"hidden_{parts[0]}.toml").read_text())
+    for other in parts[1:]:
+        o = tomllib.loads((PLANS / f"hidden_{other}.toml").read_text())
+        doc["isolator"]["effects"] += [e for e in o["isolator"]["effects"]
+                                       if e not in doc["isolator"]["effects"]]
+        doc["isolator"]["params"].update(o["isolator"]["params"])
+        doc["name"] += "+" + other
+    return doc
 
 
 def cell(slug: str, seed: int, duration_s: float, undeclared: bool = False) -> dict:
     """Simulate one plan at one seed and run the term search: the families' P."""
     from calib.discrepancy.builder import rf_runs
     from calib.discrepancy.restoring_force import restoring_force_from_run
-    from calib.discrepancy.term_search import FAMILY_EFFECTS, term_search
+    from calib.discrepancy.term_search import term_search
     from sim.dataset import read_dataset
     from sim.virtual_rig import Plan, simulate_plan
 
-    doc = tomllib.loads((PLANS / f"hidden_{slug}.toml").read_text())
+    doc = _plan(slug)
     doc["seed"] = int(seed)
     for r in doc["runs"]:
         r["duration_s"] = float(duration_s)
@@ -63,9 +80,9 @@ def cell(slug: str, seed: int, duration_s: float, undeclared: bool = False) -> d
         rf = [restoring_force_from_run(ds, r) for r in rf_runs(ds)]
     t1 = time.time()
     ts = term_search(rf, rng=seed)
-    true = EFFECTS[slug]
+    true = [e for e in slug.split("+") if EFFECTS[e] is not None]
     fams = {f: float(p) for f, p in ts.families.items()}
-    truef = [f for f in fams if true is not None and true in FAMILY_EFFECTS[f]]
+    truef = [f for f in fams if any(e in FAMILY_EFFECTS[f] for e in true)]
     return {"effect": slug, "seed": int(seed), "families": fams, "true_families": truef,
             "best": ts.best.term.name if ts.best else None, "excluded": list(ts.excluded),
             "simulate_s": t1 - t0, "search_s": time.time() - t1}
@@ -73,14 +90,17 @@ def cell(slug: str, seed: int, duration_s: float, undeclared: bool = False) -> d
 
 def passes(row: dict, p_true: float, p_absent: float) -> bool:
     fams, truef = row["families"], row["true_families"]
-    ok_true = not truef or max(fams[f] for f in truef) >= p_true
+    eff = [e for e in row["effect"].split("+") if EFFECTS[e] is not None]
+    # every true effect: one of its families at >= p_true
+    ok_true = all(max(fams[f] for f in truef if e in FAMILY_EFFECTS[f]) >= p_true
+                  for e in eff)
     ok_abs = all(p <= p_absent for f, p in fams.items() if f not in truef)
     return ok_true and ok_abs
 
 
 def table(rows: list, p_true: float, p_absent: float) -> str:
     out = [f"{'effect':22s} {'pass':>6s}  true-family P (per seed)        largest absent P"]
-    for slug in EFFECTS:
+    for slug in (*EFFECTS, *PAIRS):
         rs = [r for r in rows if r["effect"] == slug]
         if not rs:
             continue
@@ -106,7 +126,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--first-seed", type=int, default=1)
-    ap.add_argument("--effects", nargs="*", default=list(EFFECTS), choices=list(EFFECTS))
+    ap.add_argument("--effects", nargs="*", default=[*EFFECTS, *PAIRS],
+                    choices=[*EFFECTS, *PAIRS])
     ap.add_argument("--duration", type=float, default=8.0, help="record length (s)")
     ap.add_argument("--p-true", type=float, default=0.8)
     ap.add_argument("--p-absent", type=float, default=0.3)

@@ -48,7 +48,8 @@ def sindy_probabilities(builder, fit: ModelFit) -> dict:
     (:func:`calib.discrepancy.term_search.term_search`) on the restoring forces of the
     random runs (or of every run when there are none: :func:`.builder.rf_runs`), with the
     calibrated model ``fit`` as baseline: ``{effect: P}``.
-    Requires run data and a model without free rig parameters."""
+    Requires run data and a model without free rig parameters. The term search is the
+    default stability selection (docs/term-search.md); it refuses fixed-sine records."""
     from .restoring_force import restoring_force_from_run
     from .term_search import term_search
 

@@ -46,7 +46,11 @@ term carries and one threshold (``threshold``, default 0.3 %) serves terms that 
 orders of magnitude in SI units. Sparse fit: sequentially thresholded least squares,
 ``pysindy.STLSQ`` (unbiased refit on the support).
 
-Inclusion probabilities. Residual forces are autocorrelated, so the ensemble is a *moving
+Default method: ``method="stability"`` -- stability selection on the whitened
+frequency-domain equation error (:mod:`.term_stability`, docs/term-search.md); the
+time-domain STLSQ + block bootstrap described below is ``method="bootstrap"``.
+
+Bootstrap probabilities. Residual forces are autocorrelated, so the ensemble is a *moving
 block bootstrap* over blocks of ``block_s`` seconds (default 8 periods of f_ref), with a
 seeded ``numpy.random.Generator`` -- ``pysindy.EnsembleOptimizer``'s bagging resamples
 single samples (i.i.d.) with the global NumPy RNG, which would overstate the evidence for
