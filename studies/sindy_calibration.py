@@ -57,7 +57,8 @@ def _plan(slug: str) -> dict:
     return doc
 
 
-def cell(slug: str, seed: int, duration_s: float, undeclared: bool = False) -> dict:
+def cell(slug: str, seed: int, duration_s: float, undeclared: bool = False,
+         min_gain: float = 0.1) -> dict:
     """Simulate one plan at one seed and run the term search: the families' P."""
     from calib.discrepancy.builder import rf_runs
     from calib.discrepancy.restoring_force import restoring_force_from_run
@@ -79,7 +80,7 @@ def cell(slug: str, seed: int, duration_s: float, undeclared: bool = False) -> d
                 dataclasses.replace(x, noise_rms=None) for x in ds.sensors))
         rf = [restoring_force_from_run(ds, r) for r in rf_runs(ds)]
     t1 = time.time()
-    ts = term_search(rf, rng=seed)
+    ts = term_search(rf, rng=seed, min_gain=min_gain)
     true = [e for e in slug.split("+") if EFFECTS[e] is not None]
     fams = {f: float(p) for f, p in ts.families.items()}
     truef = [f for f in fams if any(e in FAMILY_EFFECTS[f] for e in true)]
@@ -90,26 +91,29 @@ def cell(slug: str, seed: int, duration_s: float, undeclared: bool = False) -> d
 
 def passes(row: dict, p_true: float, p_absent: float) -> bool:
     fams, truef = row["families"], row["true_families"]
-    eff = [e for e in row["effect"].split("+") if EFFECTS[e] is not None]
-    # every true effect: one of its families at >= p_true
-    ok_true = all(max(fams[f] for f in truef if e in FAMILY_EFFECTS[f]) >= p_true
-                  for e in eff)
+    ok_true = not truef or _p_true(row) >= p_true  # every true effect
     ok_abs = all(p <= p_absent for f, p in fams.items() if f not in truef)
     return ok_true and ok_abs
 
 
+def _p_true(row: dict) -> float:
+    """The weakest true effect's P (its best family)."""
+    eff = [e for e in row["effect"].split("+") if EFFECTS[e] is not None]
+    return min(max(row["families"][f] for f in row["true_families"] if e in FAMILY_EFFECTS[f])
+               for e in eff)
+
+
 def table(rows: list, p_true: float, p_absent: float) -> str:
-    out = [f"{'effect':22s} {'pass':>6s}  true-family P (per seed)        largest absent P"]
+    out = [f"{'effect':30s} {'pass':>6s}  true P (weakest, per seed)      largest absent P"]
     for slug in (*EFFECTS, *PAIRS):
         rs = [r for r in rows if r["effect"] == slug]
         if not rs:
             continue
         n = sum(passes(r, p_true, p_absent) for r in rs)
-        tp = " ".join(f"{max(r['families'][f] for f in r['true_families']):.2f}"
-                      if r["true_families"] else "  - " for r in rs)
+        tp = " ".join(f"{_p_true(r):.2f}" if r["true_families"] else "  - " for r in rs)
         ab = " ".join(f"{max(p for f, p in r['families'].items() if f not in tf):.2f}"
                       for r in rs for tf in [r["true_families"]])
-        out.append(f"{slug:22s} {n:2d}/{len(rs):<3d}  {tp:30s}  {ab}")
+        out.append(f"{slug:30s} {n:2d}/{len(rs):<3d}  {tp:30s}  {ab}")
     tot = sum(passes(r, p_true, p_absent) for r in rows)
     out.append(f"cells passing (true >= {p_true}, absent <= {p_absent}): {tot}/{len(rows)}")
     null = [max(r["families"].values()) for r in rows if r["effect"] == "none"]
@@ -133,13 +137,15 @@ def main(argv=None) -> int:
     ap.add_argument("--p-absent", type=float, default=0.3)
     ap.add_argument("--undeclared", action="store_true",
                     help="the data set does not declare the sensors' noise")
+    ap.add_argument("--min-gain", type=float, default=0.1,
+                    help="term_search's materiality share (its default 0.1)")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
     rows = []
     t0 = time.time()
     jobs = [(e, s) for s in range(a.first_seed, a.first_seed + a.seeds) for e in a.effects]
     for i, (e, s) in enumerate(jobs):
-        r = cell(e, s, a.duration, a.undeclared)
+        r = cell(e, s, a.duration, a.undeclared, a.min_gain)
         rows.append(r)
         fam = " ".join(f"{f[:6]} {p:.2f}" for f, p in r["families"].items() if p > 0)
         print(f"[{i + 1}/{len(jobs)} {time.time() - t0:.0f}s] {e} seed {s}: "

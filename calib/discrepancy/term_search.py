@@ -414,7 +414,7 @@ def _project(F, Z):
 def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
                 threshold: float = 0.003, inclusion_threshold: float = 0.8,
                 n_bootstrap: int = 40, block_s: float | None = None,
-                max_noise_ratio: float = 0.05, method: str = "stability",
+                max_noise_ratio: float | None = None, method: str = "stability",
                 n_pairs: int = 25, block_lines: int = 16, chi2_min: float = 25.0,
                 min_gain: float = 0.1,
                 rng: np.random.Generator | int | None = 0) -> TermSearch:
@@ -438,7 +438,9 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
         max_noise_ratio: runs whose displacement noise sigma_dx / x_rms exceeds this are
             left out (errors in dx bias every coefficient by ~ -(sigma_dx/x_rms)^2, a
             different amount per level, which mimics non-linear terms); their names are
-            in ``TermSearch.excluded``. Runs of unknown noise are kept.
+            in ``TermSearch.excluded``. Runs of unknown noise are kept. Default None:
+            0.05 for "bootstrap"; no limit for "stability", whose coherence screen drops
+            the noise-dominated blocks and keeps a noisy run's good lines.
         method: "stability" (default): stability selection on the whitened
             frequency-domain equation error (:mod:`.term_stability`; ``n_pairs``,
             ``block_lines``, ``chi2_min``, ``min_gain`` are its settings, ``threshold``,
@@ -451,6 +453,8 @@ def term_search(samples, *, isolator=None, theta=None, G_model=None, terms=None,
         :class:`TermSearch`.
     """
     runs = _runs(samples)
+    if max_noise_ratio is None:  # the stability search drops incoherent blocks itself
+        max_noise_ratio = math.inf if method == "stability" else 0.05
     excluded = tuple(r.name or f"run {i}" for i, r in enumerate(runs)
                      if r.noise_ratio > max_noise_ratio)
     keep = [i for i, r in enumerate(runs) if not r.noise_ratio > max_noise_ratio]
