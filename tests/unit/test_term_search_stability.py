@@ -5,7 +5,9 @@ Synthetic component-type runs: a random resonance-shaped motion built in the fre
 domain, a known force law along it, white or coloured sensor noise. Assertions: a cubic
 stiffness gives its family P >= 0.8 and the friction / damping / hysteresis /
 viscoelastic families P <= 0.3; a linear isolator (the null) gives every family
-P <= 0.3, also with coloured force noise much larger than white (the whitening).
+P <= 0.3, also with coloured force noise much larger than white (the whitening) and
+on an s.d.o.f. reconstruction whose dx is noise-dominated at low frequencies (the
+coherence screen; without it a Maxwell branch reaches P >= 0.8).
 """
 
 from __future__ import annotations
@@ -118,3 +120,41 @@ def test_sindy_order_prunes_only_with_a_confident_proposal():
     assert all(c.evaluable for c in sindy_order(cands, weak))
     assert all(c.evaluable for c in sindy_order(cands, p, prune=False))
     assert sindy_order(cands, {"error": "x"}) == cands
+
+
+def _sdof_runs(seed, sigma_a=0.05):
+    """s.d.o.f.-rig reconstruction (G = F - m1 a, dx from a) of a linear isolator, the
+    accelerometer noise undeclared and the wide default band: at the low levels dx is
+    mostly integrated noise at low frequencies (errors in variables, shared with G)."""
+    from calib.discrepancy.restoring_force import sdof_restoring_force
+
+    g = np.random.default_rng(seed)
+    out = []
+    for lev in LEVELS:
+        x, v = _motion(lev, g)
+        n = x.size
+        w = 2 * np.pi * np.fft.rfftfreq(n, 1 / FS)
+        a = np.fft.irfft(-(w**2) * np.fft.rfft(x), n)
+        F = M1 * a + linear(x, v)
+        out.append(sdof_restoring_force(F + 2e-3 * g.standard_normal(n),
+                                        a + sigma_a * g.standard_normal(n), FS, M1,
+                                        band_hz=(2.0, 200.0)))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_errors_in_variables_screened_by_coherence(seed):
+    from calib.discrepancy.term_search import _pooled, candidate_terms, fit_linear_baseline
+    from calib.discrepancy.term_stability import stability_fit
+
+    runs = _sdof_runs(seed)
+    ts = term_search(runs, rng=seed)
+    assert max(ts.families.values()) <= 0.3, ts.families
+    # without the coherence screen the attenuated low-frequency stiffness is a "certain"
+    # Maxwell branch: the failure the screen removes
+    k, c = fit_linear_baseline(runs)
+    dx, dv = _pooled(runs)
+    terms = candidate_terms(np.sqrt(np.mean(dx**2)), np.sqrt(np.mean(dv**2)))
+    off = stability_fit(runs, [r.G - k * r.dx - c * r.dv for r in runs], terms,
+                        min_coherence=0.0, rng=np.random.default_rng(seed))
+    assert off["p_family"]["viscoelastic"] >= 0.8
