@@ -321,7 +321,8 @@ def sindy_order(cands, sindy_p, *, prune: bool = True, p_low: float = SINDY_PRUN
     best = next(c.name for c in out if p.get(c.name) == top)
     return [dataclasses.replace(c, evaluable=False, source=c.source, reason=(
         f"pruned by the term search: P = {p[c.name]:.2f} <= {p_low:g} while {best} has "
-        f"P = {top:.2f} (diagnose(sindy_prune=False) fits it)"))
+        f"P = {top:.2f} (fitted with diagnose(sindy_prune=False) or isocal diagnose "
+        "--no-sindy)"))
         if c.evaluable and c.name in p and p[c.name] <= p_low else c for c in out]
 
 

@@ -493,6 +493,9 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
                   if k not in names and k not in selected
                   and k not in {as_candidate(e).name for e in current.spec.isolator.elements}]
         cands = sindy_order(cands, sindy_p, prune=sindy_prune and it == 0)
+        pruned = [c.name for c in cands if c.reason.startswith("pruned by the term")]
+        if pruned:
+            say(f"{key}: not fitted, term search P <= 0.3: {', '.join(pruned)}")
         if not cands:
             break
 
