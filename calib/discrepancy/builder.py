@@ -307,7 +307,7 @@ class LikelihoodBuilder:
 
     def drive_range_hz(self):
         """(lowest, highest) drive frequency (Hz) declared by the runs the likelihood uses
-        (:func:`._rf_from_run.drive_range_hz`); None for table data or when one of them
+        (:func:`sim.measure.rf_dataset.drive_range_hz`); None for table data or when one of them
         declares none."""
         if self.kind == "modal-table":
             return None

@@ -219,7 +219,7 @@ class RestoringForceLikelihood(Likelihood):
             band_hz: (f_lo, f_hi) Hz for every run, or "auto" (module doc).
             auto_snr: PSD ratio of the automatic band (s.d.o.f.; default 30).
             edge_s: discarded ends (s), default 4 / f_lo; component tests two periods of
-                the slowest declared drive (``_rf_from_run.component_edge_s``).
+                the slowest declared drive (``sim.measure.rf_dataset.component_edge_s``).
             m1: isolated mass (kg), default the data set's ``rig.m1_kg``.
             noise_rms: ``{sensor name: r.m.s.}`` supplying / overriding declared noise.
             denoise_displacement: component tests: drive the law with the motion

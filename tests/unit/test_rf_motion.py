@@ -12,6 +12,7 @@ from scipy.signal.windows import tukey
 
 from calib.likelihood.restoring_force import RestoringForceLikelihood
 from sim.effects import LinearSpring, Maxwell, PowerLawStiffness, ViscousDamper
+from sim.errors import ParameterError
 from sim.measure.motion import denoise, motion_gain, passed_noise_fraction
 from sim.virtual_rig import simulate_plan
 from sim.virtual_rig.plan import Plan
@@ -138,14 +139,19 @@ def test_sindy_at_the_truth_sees_no_rate_dependence_in_the_motion_estimate(null_
                                                                            denoised):
     """The term search's residual force at the true parameters: along the motion estimate
     it is the force cell's noise; along the record the displacement noise through K looks
-    like a rate-dependent force (errors in variables)."""
+    like a rate-dependent force (errors in variables) to the time-domain bootstrap search.
+    The stability search (the default) refuses these fixed-sine records: their evidence
+    sits in the drive's few lines, too few blocks to halve."""
     from calib.discrepancy.term_search import term_search
     from sim.measure.restoring_force import restoring_force_from_run
 
     ds, plan = null_sine
     rf = [restoring_force_from_run(ds, r, denoise_displacement=denoised) for r in ds.runs]
-    ts = term_search(rf, isolator=plan.isolator, theta=plan.theta)
     rate = {"maxwell", "prony_series", "fractional_kelvin_voigt"}
+    ts = term_search(rf, isolator=plan.isolator, theta=plan.theta, method="bootstrap")
     p = max([t.inclusion_probability for t in ts.ranked if rate & set(t.effects)],
             default=0.0)
     assert (p < 0.5) if denoised else (p > 0.5)
+    # fixed-sine records: too few blocks of DFT lines for the stability search
+    with pytest.raises(ParameterError, match="method='bootstrap'"):
+        term_search(rf, isolator=plan.isolator, theta=plan.theta)
