@@ -60,5 +60,9 @@ def _run(args) -> int:
     print(f"selected: {verdict(d)}")
     for n in d.notes:
         print(f"note: {n}")
+    for t in d.ties:
+        print(f"tie (round {t['round']}): {' and '.join(t['models'])} explain the same "
+              f"signature ({t['gap']:.1f} +- {t['se']:.1f} apart); separate by "
+              f"{t['separate_by']}")
     print(f"wrote {js} and {page}")
     return 0

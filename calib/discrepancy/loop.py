@@ -99,7 +99,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..executors import as_executor
-from . import ranking
+from . import ranking, selection
 from .builder import LikelihoodBuilder, as_spec, normalised_errors, rf_runs, strip_model_error
 from .candidates import Candidate, add_effect, as_candidate, library_candidates, physical_reading
 from .fitting import ModelFit, fit_model, heldout_error, level_trend
@@ -119,7 +119,9 @@ class CandidateResult:
     ``screen_delta_elpd`` +- ``screen_delta_elpd_se``: the screened evidence of every
     candidate that went through a screen (NaN otherwise). ``run_gains``: sine-only data,
     the ELPD gain per run (the significance rule's alternative to k se:
-    :func:`calib.discrepancy.ranking.significant`).
+    :func:`calib.discrepancy.ranking.significant`). ``status``: "ok", "unreliable" (LOO
+    not usable: :mod:`calib.discrepancy.selection`), "failed" (its fit raised: ``reason``),
+    "not evaluable", "screened out"; ``selection``: the numbers of the selection rules.
     """
 
     effect: str
@@ -145,6 +147,8 @@ class CandidateResult:
     screen_delta_elpd: float = float("nan")
     screen_delta_elpd_se: float = float("nan")
     run_gains: list | None = None
+    status: str = "ok"
+    selection: dict = field(default_factory=dict)
     fit: ModelFit | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
@@ -182,10 +186,16 @@ class _EvalCandidate:
         start = self.starts.get(as_candidate(cand).name)
         if start is not None:  # only then: without a screen the call is as it was
             kw["start"] = start
-        return evaluate_candidate(self.builder, self.current, cand, k_se=self.k_se,
-                                  min_elpd=self.min_elpd, seed=self.seed,
-                                  n_draws=self.n_draws, heldout_before=self.heldout_before,
-                                  n_proposal=self.n_proposal, **kw)
+        try:
+            return evaluate_candidate(self.builder, self.current, cand, k_se=self.k_se,
+                                      min_elpd=self.min_elpd, seed=self.seed,
+                                      n_draws=self.n_draws,
+                                      heldout_before=self.heldout_before,
+                                      n_proposal=self.n_proposal, **kw)
+        except Exception as e:  # noqa: BLE001 - a failing candidate never stops the loop
+            c = as_candidate(cand)
+            return CandidateResult(c.name, c.family, False, status="failed",
+                                   reason=f"{type(e).__name__}: {e}")
 
 
 def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
@@ -208,7 +218,17 @@ def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
                         rng=seed, n_draws=n_draws, n_proposal=n_proposal)
     except Exception as e:  # noqa: BLE001 - a candidate that cannot be fitted is a finding
         res.evaluable, res.reason = False, f"{type(e).__name__}: {e}"
+        res.status = "failed"
         return res
+    try:
+        return _rank_against(builder, current, cand, spec, fit, res, k_se, min_elpd)
+    except Exception as e:  # noqa: BLE001 - an exception after its fit: reported, too
+        res.evaluable, res.status = False, "failed"
+        res.reason = f"{type(e).__name__}: {e}"
+        return res
+
+
+def _rank_against(builder, current, cand, spec, fit, res, k_se, min_elpd):
     d, se = ranking.delta_elpd(current.loo, fit.loo)
     res.delta_elpd, res.delta_elpd_se = d, se
     res.error_after, res.errors_after = fit.error, fit.errors
@@ -222,8 +242,14 @@ def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
     res.pareto_k_bad = fit.loo.n_bad_k
     if builder.sine_only():
         res.run_gains = ranking.run_gains(current.loo, fit.loo, fit.info["obs_sizes"])
-    res.significant = ranking.significant(d, se, current.error, fit.error, k=k_se,
-                                          min_elpd=min_elpd, gains=res.run_gains)
+    res.selection = selection.decide(
+        d, se, error_before=current.error, error_after=fit.error,
+        errors_before=current.errors, heldout_before=res.heldout_before,
+        heldout_after=res.heldout_after, p=len(fit.names) - len(current.names),
+        n_eff=fit.info.get("n_obs", fit.loo.pointwise.size), base_k=current.loo.pareto_k,
+        cand_k=fit.loo.pareto_k, k=k_se, min_elpd=min_elpd, gains=res.run_gains)
+    res.significant, res.status = res.selection["significant"], res.selection["status"]
+    res.reason = "; ".join(x for x in (res.reason, res.selection["reason"]) if x)
     res.fit = fit
     return res
 
@@ -240,6 +266,8 @@ class Diagnosis:
             "elpd", "heldout_error"}]`` from the baseline on; final_fit: the last model.
         settings: k_se, min_elpd, likelihood kind, levels, seed, drive_range_hz.
         notes: what the data cannot tell apart (:func:`coverage_notes`).
+        ties: per round, the top candidates within 2 paired se of the best
+            (:func:`calib.discrepancy.selection.find_ties`), with ``round`` (1-based).
     """
 
     baseline: str
@@ -250,6 +278,7 @@ class Diagnosis:
     final_fit: ModelFit
     settings: dict
     notes: list = field(default_factory=list)
+    ties: list = field(default_factory=list)
 
     @property
     def candidates(self) -> list:
@@ -267,6 +296,7 @@ class Diagnosis:
             "final_params": self.final_fit.theta_map,
             "settings": self.settings,
             "notes": list(self.notes),
+            "ties": list(self.ties),
         })
 
 
@@ -324,6 +354,11 @@ def sindy_probabilities(builder, fit: ModelFit) -> dict:
 def _rank(results):
     """Fully fitted (best first), then screened-out (by screened delta), then the rest:
     only a fully fitted candidate can rank first and be selected."""
+    for r in results:
+        if r.screened:
+            r.status = "screened out"
+        elif not r.evaluable and r.status == "ok":
+            r.status = "not evaluable"
     ev = [r for r in results if r.evaluable and not r.screened]
     ev.sort(key=lambda r: -r.delta_elpd)
     sc = [r for r in results if r.evaluable and r.screened]
@@ -426,7 +461,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     ho = heldout_error(builder, spec, current.theta_map)
     iterations = [{"model": spec.name, "error": current.error, "elpd": current.elpd,
                    "heldout_error": ho}]
-    rounds, selected = [], []
+    rounds, selected, ties = [], [], []
     kind = builder.dataset.rig.kind
     span = builder.drive_range_hz()
     notes = coverage_notes(spec, span, library_candidates(spec, kind, likelihood=builder.kind))
@@ -478,11 +513,18 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
             p = sindy_p.get(r.effect)
             r.sindy_probability = p if isinstance(p, float) else None
         rounds.append(res)
+        ties += [{"round": len(rounds), **t} for t in selection.find_ties(res)]
         for r in res:
             if r.evaluable:
                 say(f"  {r.effect:24s} dELPD {r.delta_elpd:9.1f} +- {r.delta_elpd_se:6.1f}"
                     f"  error {r.error_before:.3g} -> {r.error_after:.3g}"
                     f"{'  *' if r.significant else ''}")
+            elif r.status == "failed":
+                say(f"  {r.effect:24s} failed: {r.reason}")
+        for t in ties:
+            if t["round"] == len(rounds):
+                say(f"tie: {' and '.join(t['models'])} within {t['gap']:.1f} +- "
+                    f"{t['se']:.1f}; separate by {t['separate_by']}")
         best = res[0] if res and res[0].evaluable else None
         if best is None or not best.significant:
             break
@@ -494,7 +536,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         say(f"selected {best.effect}: {best.reading}")
     return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rounds,
                      selected=selected, iterations=iterations, final_fit=current,
-                     notes=notes,
+                     notes=notes, ties=ties,
                      settings={"k_se": k_se, "min_elpd": min_elpd,
                                "likelihood": builder.kind,
                                "levels_rms_n": builder.levels.tolist(), "seed": seed,

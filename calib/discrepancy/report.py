@@ -17,6 +17,11 @@ loop's screen only (records cut to ``settings.screen.duration_s``; no full fit, 
 selected, ``reason`` = "screened out: ..."), and ``screen_delta_elpd`` +-
 ``screen_delta_elpd_se``, its screened evidence (null without a screen).
 
+Each candidate also carries ``"status"`` ("ok", "unreliable", "failed", "not evaluable",
+"screened out") and ``"selection"``, the numbers of the selection rules
+(:mod:`calib.discrepancy.selection`); the document has ``"ties"``: ``[{"round",
+"models", "gap", "se", "separate_by"}]``, the top candidates within 2 paired se.
+
 ``notes`` (:func:`calib.discrepancy.loop.coverage_notes`): e.g. every run at one drive
 frequency, where a Maxwell branch is indistinguishable from k_d and c; ``settings``
 then carries ``drive_range_hz``, the declared drive frequencies' (lowest, highest).
