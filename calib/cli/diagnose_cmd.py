@@ -64,5 +64,10 @@ def _run(args) -> int:
         print(f"tie (round {t['round']}): {' and '.join(t['models'])} explain the same "
               f"signature ({t['gap']:.1f} +- {t['se']:.1f} apart); separate by "
               f"{t['separate_by']}")
+        for o in t.get("by_observable") or []:
+            if abs(o["gap"]) > 2 * o["se"]:
+                lead = t["models"][0] if o["gap"] > 0 else t["models"][1]
+                print(f"  {o['observable']}: {lead} fits better "
+                      f"({abs(o['gap']):.1f} +- {o['se']:.1f})")
     print(f"wrote {js} and {page}")
     return 0

@@ -246,8 +246,8 @@ def _rank_against(builder, current, cand, spec, fit, res, k_se, min_elpd):
         d, se, error_before=current.error, error_after=fit.error,
         errors_before=current.errors, heldout_before=res.heldout_before,
         heldout_after=res.heldout_after, p=len(fit.names) - len(current.names),
-        n_eff=fit.info.get("n_obs", fit.loo.pointwise.size), base_k=current.loo.pareto_k,
-        cand_k=fit.loo.pareto_k, k=k_se, min_elpd=min_elpd, gains=res.run_gains)
+        n_eff=fit.info.get("n_obs", fit.loo.pointwise.size), pareto_k=fit.loo.pareto_k,
+        k=k_se, min_elpd=min_elpd, gains=res.run_gains)
     res.significant, res.status = res.selection["significant"], res.selection["status"]
     res.reason = "; ".join(x for x in (res.reason, res.selection["reason"]) if x)
     res.fit = fit

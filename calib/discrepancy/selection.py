@@ -7,8 +7,8 @@
 * **Model-error allowance** (:func:`error_allowance`, :func:`scaled_evidence`): when every
   observable misfits above the noise (smallest error > 1.2) the evidence is judged on
   the noise scaled by that error (min_elpd bites): a flat misfit buys no element.
-* **Sound importance weights** (:func:`loo_reliable`): > 1 % of the points with Pareto
-  k > 0.7: no LOO evidence; the held-out error (K-fold by levels) decides, else
+* **Sound importance weights** (:func:`loo_reliable`): > 1 % of the candidate's points
+  with Pareto k > 0.7: no LOO evidence; the held-out error (K-fold by levels) decides, else
   "unreliable". **Ties** (:func:`find_ties`): top two within 2 paired se.
 """
 
@@ -117,8 +117,8 @@ def scaled_evidence(d: float, se: float, s2: float, p: float) -> tuple[float, fl
 
 
 def loo_reliable(*pareto_k, max_fraction: float = BAD_K_FRACTION) -> tuple[bool, float]:
-    """(ok, fraction): the fraction of points where any of the models' PSIS Pareto k is
-    above :data:`BAD_K`; ok when it is at most ``max_fraction``."""
+    """(ok, fraction): the fraction of points where any of the given pointwise PSIS Pareto
+    k arrays is above :data:`BAD_K`; ok when it is at most ``max_fraction``."""
     ks = [np.asarray(k, float) for k in pareto_k if k is not None]
     if not ks:
         return True, 0.0
@@ -130,10 +130,12 @@ def loo_reliable(*pareto_k, max_fraction: float = BAD_K_FRACTION) -> tuple[bool,
 
 
 def decide(d: float, se: float, *, error_before, error_after, errors_before: dict,
-           heldout_before, heldout_after, p: int, n_eff: int, base_k=None, cand_k=None,
+           heldout_before, heldout_after, p: int, n_eff: int, pareto_k=None,
            k: float = ranking.K_SE, min_elpd: float = ranking.MIN_ELPD,
            gains=None) -> dict:
-    """The full selection rule (module docstring) for one candidate.
+    """The full selection rule (module docstring) for one candidate; ``pareto_k``: the
+    candidate's pointwise PSIS Pareto k (the current model's may be poor where it misfits
+    -- that is what a candidate is for -- and a large gain is then still a gain).
 
     Returns ``{"significant", "status" ("ok" / "unreliable"), "reason", "allowance",
     "delta_elpd_scaled", "delta_elpd_se_scaled", "error_fall", "heldout_fall",
@@ -142,7 +144,7 @@ def decide(d: float, se: float, *, error_before, error_after, errors_before: dic
     ds, ses = scaled_evidence(d, se, s2, p)
     g = None if gains is None else [scaled_evidence(x, 0.0, s2, p / len(gains))[0]
                                     for x in gains]
-    ok_k, frac = loo_reliable(base_k, cand_k)
+    ok_k, frac = loo_reliable(pareto_k)
     mat, why = material(error_before, error_after, heldout_before, heldout_after, p, n_eff)
     out = {"allowance": s2, "delta_elpd_scaled": ds, "delta_elpd_se_scaled": ses,
            "error_fall": relative_fall(error_before, error_after),
@@ -200,12 +202,30 @@ def _separates(a: str, b: str) -> str:
             "thinnest (lowest level, band edges) or test there")
 
 
+def _by_observable(best_fit, other_fit) -> list:
+    """Paired gap best - other per observable (run / channel) with its se: where the data
+    already lean one way (labels: the observables of the fit's errors when they match)."""
+    sizes = list((getattr(best_fit, "info", None) or {}).get("obs_sizes") or [])
+    d = best_fit.loo.pointwise - other_fit.loo.pointwise
+    if not sizes or sum(sizes) != d.size:
+        return []  # advisory: no split rather than a failed round
+    labels = [n for n in (getattr(best_fit, "errors", None) or {}) if n != "all"]
+    if len(labels) != len(sizes):
+        labels = [f"observable {i + 1}" for i in range(len(sizes))]
+    edges = np.cumsum([0] + [int(n) for n in sizes])
+    return [{"observable": str(lab), "gap": float(np.sum(d[a:b])),
+             "se": float(math.sqrt((b - a) * np.var(d[a:b])))}
+            for lab, a, b in zip(labels, edges[:-1], edges[1:], strict=True)]
+
+
 def find_ties(results, k: float = TIE_SE) -> list:
     """Tied top candidates of one ranked round: the best fully fitted candidate and each
     other fully fitted one within ``k`` paired se of it (``ranking.delta_elpd`` between
     their two fits), reported only when the best is significant.
 
-    Returns ``[{"models": [best, other], "gap": d, "se": se, "separate_by": text}]``."""
+    Returns ``[{"models": [best, other], "gap": d, "se": se, "separate_by": text,
+    "by_observable": [{"observable", "gap", "se"}]}]`` (the paired gap per run/channel:
+    where the data already lean one way, i.e. where more data would separate them)."""
     fitted = [r for r in results if r.evaluable and not r.screened
               and getattr(r, "fit", None) is not None and math.isfinite(r.delta_elpd)]
     if len(fitted) < 2 or not fitted[0].significant:
@@ -216,5 +236,6 @@ def find_ties(results, k: float = TIE_SE) -> list:
         gap, gse = ranking.delta_elpd(r.fit.loo, best.fit.loo)
         if gap <= k * gse:
             out.append({"models": [best.effect, r.effect], "gap": gap, "se": gse,
-                        "separate_by": _separates(best.family, r.family)})
+                        "separate_by": _separates(best.family, r.family),
+                        "by_observable": _by_observable(best.fit, r.fit)})
     return out

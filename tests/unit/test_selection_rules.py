@@ -178,7 +178,7 @@ def test_unreliable_loo_is_judged_on_the_heldout_error_or_reported():
     assert selection.loo_reliable(k, bad) == (False, pytest.approx(0.06))
     assert selection.loo_reliable(k, k)[0]
     kw = dict(error_before=2.0, error_after=1.2, errors_before={"all": 2.0}, p=2,
-              n_eff=n, base_k=k, cand_k=bad)
+              n_eff=n, pareto_k=bad)
     out = selection.decide(500.0, 20.0, heldout_before=None, heldout_after=None, **kw)
     assert out["status"] == "unreliable" and not out["significant"]
     assert "no held-out" in out["reason"]
@@ -187,7 +187,7 @@ def test_unreliable_loo_is_judged_on_the_heldout_error_or_reported():
     out = selection.decide(500.0, 20.0, heldout_before=2.1, heldout_after=2.095, **kw)
     assert not out["significant"]
     # the same evidence with sound weights: the usual rule
-    kw["cand_k"] = k
+    kw["pareto_k"] = k
     assert selection.decide(500.0, 20.0, heldout_before=None, heldout_after=None,
                             **kw)["status"] == "ok"
 
@@ -211,8 +211,11 @@ class _Row:
     def __init__(self, effect, family, pointwise, base, significant=True):
         self.effect, self.family, self.evaluable, self.screened = effect, family, True, False
         self.significant = significant
+        half = pointwise.size // 2
         self.fit = type("F", (), {"loo": LooResult(pointwise.sum(), 0, pointwise,
-                                                   np.zeros_like(pointwise), 1)})()
+                                                   np.zeros_like(pointwise), 1),
+                                  "info": {"obs_sizes": [half, pointwise.size - half]},
+                                  "errors": {"all": 1.0, "low": 1.0, "high": 1.0}})()
         self.delta_elpd = float(np.sum(pointwise - base))
 
 
@@ -220,7 +223,9 @@ def test_ties_within_two_paired_se_with_what_separates_them():
     rng = np.random.default_rng(4)
     base = rng.normal(-1, 0.1, 500)
     a = base + 0.2 + rng.normal(0, 0.05, 500)
-    b = a + rng.normal(0, 0.05, 500)        # same gain: within noise of a
+    b = a + rng.normal(0, 0.05, 500)        # same gain: within noise of a ...
+    b[250:] += 0.02                         # ... but better on the "high" observable
+    b[:250] -= 0.02                         # and worse on the "low" one
     c = base + 0.05 + rng.normal(0, 0.05, 500)  # far below
     rows = sorted([_Row("power_law_stiffness", "power_law_stiffness", a, base),
                    _Row("bouc_wen", "bouc_wen", b, base), _Row("cubic_damping",
@@ -228,6 +233,13 @@ def test_ties_within_two_paired_se_with_what_separates_them():
     t = selection.find_ties(rows)
     assert len(t) == 1 and set(t[0]["models"]) == {"power_law_stiffness", "bouc_wen"}
     assert t[0]["gap"] <= 2 * t[0]["se"] and "loop area" in t[0]["separate_by"]
+    by = {o["observable"]: o for o in t[0]["by_observable"]}
+    assert sum(o["gap"] for o in by.values()) == pytest.approx(t[0]["gap"])
+    # bouc_wen (b) leads on "high" by 250 x 0.02 = 5 (se ~ sqrt(250 * 2) 0.05 ~ 1.1),
+    # the power law on "low" by as much: the per-observable gaps show where they differ
+    sign = 1 if t[0]["models"][0] == "bouc_wen" else -1
+    assert sign * by["high"]["gap"] > 3 * by["high"]["se"]
+    assert -sign * by["low"]["gap"] > 3 * by["low"]["se"]
     for r in rows:
         r.significant = False
     assert selection.find_ties(rows) == []  # nothing adopted: no tie to report
@@ -278,3 +290,8 @@ def test_failing_candidate_is_reported_and_the_loop_goes_on(poly, monkeypatch):
     sel = rows["polynomial_stiffness"]["selection"]
     assert sel["material"] and sel["error_fall"] > sel["threshold"]
     assert isinstance(d.to_dict()["ties"], list)
+    # the tie record on real fits (forced: any gap counts): per-run gaps sum to the gap
+    t = selection.find_ties(d.rounds[0], k=1e12)
+    assert [x["models"] for x in t] == [["polynomial_stiffness", "quadratic_damping"]]
+    by = t[0]["by_observable"]
+    assert len(by) >= 2 and sum(o["gap"] for o in by) == pytest.approx(t[0]["gap"])
