@@ -295,3 +295,28 @@ def test_failing_candidate_is_reported_and_the_loop_goes_on(poly, monkeypatch):
     assert [x["models"] for x in t] == [["polynomial_stiffness", "quadratic_damping"]]
     by = t[0]["by_observable"]
     assert len(by) >= 2 and sum(o["gap"] for o in by) == pytest.approx(t[0]["gap"])
+
+
+def test_cli_prints_ties_and_where_they_differ(monkeypatch, capsys, tmp_path):
+    import argparse
+    from types import SimpleNamespace
+
+    from calib.cli import diagnose_cmd
+    from calib.discrepancy import loop, report
+
+    tie = {"round": 1, "models": ["power_law_stiffness", "bouc_wen"], "gap": 1.0, "se": 2.0,
+           "separate_by": "the loop area at the lowest level",
+           "by_observable": [{"observable": "run1", "gap": -5.0, "se": 1.0},
+                             {"observable": "run2", "gap": 1.0, "se": 1.0}]}
+    fake = SimpleNamespace(notes=[], ties=[tie])
+    monkeypatch.setattr(loop, "diagnose", lambda *a, **k: fake)
+    monkeypatch.setattr(report, "write_report", lambda d, out: ("j.json", "r.html"))
+    monkeypatch.setattr(report, "verdict", lambda d: "power_law_stiffness")
+    p = argparse.ArgumentParser()
+    diagnose_cmd.register(p.add_subparsers())
+    args = p.parse_args(["diagnose", str(tmp_path), "--out", str(tmp_path / "o"), "--quiet"])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert "tie (round 1): power_law_stiffness and bouc_wen" in out
+    assert "loop area" in out and "run1: bouc_wen fits better (5.0 +- 1.0)" in out
+    assert "run2:" not in out  # within 2 se: no lean
