@@ -241,7 +241,9 @@ def write_html(diagnosis, path, curves=None, curves_note: str = "") -> Path:
             "<td>{} → {}</td><td>{}</td><td>{}</td><td>{}</td></tr>".format(
                 ' style="color:#777"' if c.get("screened") else "",
                 i, e(c["effect"]), " ✔" if c.get("significant") else
-                (" (screened out)" if c.get("screened") else ""),
+                (" (screened out)" if c.get("screened") else
+                 f" ({c['status']})" if c.get("status") in ("failed", "unreliable")
+                 else ""),
                 _f(c.get("delta_elpd"), "{:.1f}"), _f(c.get("delta_elpd_se"), "{:.1f}"),
                 _f(c.get("error_before")), _f(c.get("error_after")),
                 _f(c.get("heldout_before")), _f(c.get("heldout_after")),

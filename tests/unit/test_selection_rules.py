@@ -320,3 +320,19 @@ def test_cli_prints_ties_and_where_they_differ(monkeypatch, capsys, tmp_path):
     assert "tie (round 1): power_law_stiffness and bouc_wen" in out
     assert "loop area" in out and "run1: bouc_wen fits better (5.0 +- 1.0)" in out
     assert "run2:" not in out  # within 2 se: no lean
+
+
+def test_report_rows_show_failed_and_unreliable(tmp_path):
+    from calib.discrepancy.report import write_html
+
+    d = {"baseline": "linear", "selected": [],
+         "iterations": [{"model": "linear", "error": 1.5, "elpd": 0.0}],
+         "candidates": [
+             {"effect": "bouc_wen", "evaluable": True, "status": "unreliable",
+              "delta_elpd": 5.0, "delta_elpd_se": 0.9, "error_after": 1.5,
+              "reason": "LOO unreliable (6.0 % of points Pareto k > 0.7)"},
+             {"effect": "cubic_damping", "evaluable": False, "status": "failed",
+              "reason": "RuntimeError: boom in its fit"}]}
+    page = write_html(d, tmp_path / "r.html").read_text()
+    assert "bouc_wen</b> (unreliable)" in page and "cubic_damping</b> (failed)" in page
+    assert "boom in its fit" in page and "Pareto k" in page
