@@ -29,8 +29,9 @@
    of physical reading from the fitted trend.
 4. **Iterate**: the best candidate is adopted when significant (``ranking.significant``:
    delta > k se -- sine-only data: or a gain > min_elpd in every run --, delta >
-   min_elpd, error falls); repeat until nothing is significant or
-   ``max_iterations``.
+   min_elpd, error falls) and passes :mod:`calib.discrepancy.selection` (a material
+   error fall, sound Pareto k, a model-error allowance for a flat misfit); repeat until
+   nothing is significant or ``max_iterations``.
 5. **Two-stage evaluation** (``screen=True``, default; successive halving,
    :mod:`calib.discrepancy.screen`). Stage 1 fits the current model and every candidate
    (MAP + Laplace + LOO, 200 draws, no held-out refit) on the random runs cut in memory
