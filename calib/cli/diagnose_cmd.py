@@ -140,7 +140,26 @@ def _diagnose(args, ds, rig, say, workers, final) -> int:
                 f"; {k} not available: {v}" for k, v in ch["unavailable"].items()))
         for n in d.notes:
             print(f"note: {n}")
+        for line in tie_lines(d.ties):
+            print(line)
         if ck.reused:
             print(f"resumed: {len(ck.reused)} stored results reused")
         print(f"wrote {js} and {page}")
     return 0
+
+
+def tie_lines(ties) -> list[str]:
+    """The lines ``isocal diagnose`` prints for the tied candidates of a diagnosis
+    (``Diagnosis.ties``): the pair, their gap, what would separate them, and the runs
+    whose paired gap exceeds 2 se (where the data already favour one)."""
+    out = []
+    for t in ties:
+        out.append(f"tie (round {t['round']}): {' and '.join(t['models'])} explain the same "
+                   f"signature ({t['gap']:.1f} +- {t['se']:.1f} apart); separate by "
+                   f"{t['separate_by']}")
+        for o in t.get("by_observable") or []:
+            if abs(o["gap"]) > 2 * o["se"]:
+                lead = t["models"][0] if o["gap"] > 0 else t["models"][1]
+                out.append(f"  {o['observable']}: {lead} fits better "
+                           f"({abs(o['gap']):.1f} +- {o['se']:.1f})")
+    return out

@@ -29,8 +29,9 @@
    of physical reading from the fitted trend.
 4. **Iterate**: the best candidate is adopted when significant (``ranking.significant``:
    delta > k se -- sine-only data: or a gain > min_elpd in every run --, delta >
-   min_elpd, error falls); repeat until nothing is significant or
-   ``max_iterations``.
+   min_elpd, error falls) and passes :mod:`calib.discrepancy.selection` (a material
+   error fall, sound Pareto k, a model-error allowance for a flat misfit); repeat until
+   nothing is significant or ``max_iterations``.
 5. **Two-stage evaluation** (``screen=True``, default; successive halving,
    :mod:`calib.discrepancy.screen`). Stage 1 fits the current model and every candidate
    (MAP + Laplace + LOO, 200 draws, no held-out refit) on the random runs cut in memory
@@ -103,7 +104,7 @@ from sim.measure.data_noise import noise_report
 
 from ..likelihood.factory import likelihood_choice
 from ..problem import load_dataset
-from . import ranking
+from . import ranking, selection
 from ._notes import coverage_notes, sindy_probabilities
 from ._stages import Warm, check_numbers, describe, evaluate_all, fingerprint, two_stage
 from .builder import (
@@ -139,7 +140,9 @@ class CandidateResult:
     ``screen_delta_elpd`` +- ``screen_delta_elpd_se``: the screened evidence of every
     candidate that went through a screen (NaN otherwise). ``run_gains``: sine-only data,
     the ELPD gain per run (the significance rule's alternative to k se:
-    :func:`calib.discrepancy.ranking.significant`).
+    :func:`calib.discrepancy.ranking.significant`). ``status``: "ok", "unreliable" (LOO
+    not usable: :mod:`calib.discrepancy.selection`), "failed" (its fit raised: ``reason``),
+    "not evaluable", "screened out"; ``selection``: the numbers of the selection rules.
     """
 
     effect: str
@@ -165,6 +168,8 @@ class CandidateResult:
     screen_delta_elpd: float = float("nan")
     screen_delta_elpd_se: float = float("nan")
     run_gains: list | None = None
+    status: str = "ok"
+    selection: dict = field(default_factory=dict)
     fit: ModelFit | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
@@ -205,10 +210,16 @@ class _EvalCandidate:
         start = self.starts.get(as_candidate(cand).name)
         if start is not None:  # only then: without a screen the call is as it was
             kw["start"] = start
-        return evaluate_candidate(self.builder, self.current, cand, k_se=self.k_se,
-                                  min_elpd=self.min_elpd, seed=self.seed,
-                                  n_draws=self.n_draws, heldout_before=self.heldout_before,
-                                  n_proposal=self.n_proposal, **kw)
+        try:
+            return evaluate_candidate(self.builder, self.current, cand, k_se=self.k_se,
+                                      min_elpd=self.min_elpd, seed=self.seed,
+                                      n_draws=self.n_draws,
+                                      heldout_before=self.heldout_before,
+                                      n_proposal=self.n_proposal, **kw)
+        except Exception as e:  # noqa: BLE001 - a failing candidate never stops the loop
+            c = as_candidate(cand)
+            return CandidateResult(c.name, c.family, False, status="failed",
+                                   reason=f"{type(e).__name__}: {e}")
 
 
 def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
@@ -231,7 +242,17 @@ def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
                         rng=seed, n_draws=n_draws, n_proposal=n_proposal)
     except Exception as e:  # noqa: BLE001 - a candidate that cannot be fitted is a finding
         res.evaluable, res.reason = False, f"{type(e).__name__}: {e}"
+        res.status = "failed"
         return res
+    try:
+        return _rank_against(builder, current, cand, spec, fit, res, k_se, min_elpd)
+    except Exception as e:  # noqa: BLE001 - an exception after its fit: reported, too
+        res.evaluable, res.status = False, "failed"
+        res.reason = f"{type(e).__name__}: {e}"
+        return res
+
+
+def _rank_against(builder, current, cand, spec, fit, res, k_se, min_elpd):
     d, se = ranking.delta_elpd(current.loo, fit.loo)
     res.delta_elpd, res.delta_elpd_se = d, se
     res.error_after, res.errors_after = fit.error, fit.errors
@@ -245,8 +266,14 @@ def evaluate_candidate(builder, current: ModelFit, cand, *, k_se=ranking.K_SE,
     res.pareto_k_bad = fit.loo.n_bad_k
     if builder.sine_only():
         res.run_gains = ranking.run_gains(current.loo, fit.loo, fit.info["obs_sizes"])
-    res.significant = ranking.significant(d, se, current.error, fit.error, k=k_se,
-                                          min_elpd=min_elpd, gains=res.run_gains)
+    res.selection = selection.decide(
+        d, se, error_before=current.error, error_after=fit.error,
+        errors_before=current.errors, heldout_before=res.heldout_before,
+        heldout_after=res.heldout_after, p=len(fit.names) - len(current.names),
+        n_eff=fit.info.get("n_obs", fit.loo.pointwise.size), pareto_k=fit.loo.pareto_k,
+        k=k_se, min_elpd=min_elpd, gains=res.run_gains)
+    res.significant, res.status = res.selection["significant"], res.selection["status"]
+    res.reason = "; ".join(x for x in (res.reason, res.selection["reason"]) if x)
     res.fit = fit
     return res
 
@@ -271,6 +298,8 @@ class Diagnosis:
             (:func:`calib.likelihood.factory.likelihood_choice`).
         noise: per sensor ``{rms, method, dof, band_hz, note}``: declared or estimated
             from the data (:func:`sim.measure.data_noise.noise_report`).
+        ties: per round, the top candidates within 2 paired se of the best
+            (:func:`calib.discrepancy.selection.find_ties`), with ``round`` (1-based).
     """
 
     baseline: str
@@ -286,6 +315,7 @@ class Diagnosis:
     timings: dict = field(default_factory=dict, repr=False)
     likelihood_choice: dict = field(default_factory=dict)
     noise: dict = field(default_factory=dict)
+    ties: list = field(default_factory=list)
 
     @property
     def candidates(self) -> list:
@@ -314,6 +344,7 @@ class Diagnosis:
             "progress": self.progress,
             "likelihood_choice": self.likelihood_choice,
             "noise": self.noise,
+            "ties": list(self.ties),
         })
 
 
@@ -324,6 +355,11 @@ def _fmt(x) -> str:
 def _rank(results):
     """Fully fitted (best first), then screened-out (by screened delta), then the rest:
     only a fully fitted candidate can rank first and be selected."""
+    for r in results:
+        if r.screened:
+            r.status = "screened out"
+        elif not r.evaluable and r.status == "ok":
+            r.status = "not evaluable"
     ev = [r for r in results if r.evaluable and not r.screened]
     ev.sort(key=lambda r: -r.delta_elpd)
     sc = [r for r in results if r.evaluable and r.screened]
@@ -444,7 +480,7 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
     say(f"baseline {spec.name}: error {current.error:.3g}, elpd {current.elpd:.1f}")
     iterations = [{"model": spec.name, "error": current.error, "elpd": current.elpd,
                    "heldout_error": None}]
-    rounds, selected = [], []
+    rounds, selected, ties = [], [], []
     kind = builder.dataset.rig.kind
     span = builder.drive_range_hz()
     notes = coverage_notes(spec, span, library_candidates(spec, kind, likelihood=lk))
@@ -466,7 +502,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         return Diagnosis(baseline=spec.name, baseline_fit=base_fit, rounds=rs,
                          selected=list(selected), iterations=list(iterations),
                          final_fit=current, notes=notes, settings=settings,
-                         likelihood_choice=choice, noise=noise, complete=complete,
+                         likelihood_choice=choice, noise=noise, ties=list(ties),
+                         complete=complete,
                          progress=None if complete else {"stage": stage,
                                                          "done": len(partial)})
 
@@ -547,9 +584,16 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
             p = sindy_p.get(r.effect)
             r.sindy_probability = p if isinstance(p, float) else None
         rounds.append(res)
+        ties += [{"round": len(rounds), **t} for t in selection.find_ties(res)]
         for r in res:
             if r.evaluable:
                 say(f"  {r.effect:24s} {describe(r)}")
+            elif r.status == "failed":
+                say(f"  {r.effect:24s} failed: {r.reason}")
+        for t in ties:
+            if t["round"] == len(rounds):
+                say(f"tie: {' and '.join(t['models'])} within {t['gap']:.1f} +- "
+                    f"{t['se']:.1f}; separate by {t['separate_by']}")
         best = res[0] if res and res[0].evaluable else None
         if best is None or not best.significant:
             break

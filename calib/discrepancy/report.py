@@ -20,6 +20,11 @@ loop's screen only (records cut to ``settings.screen.duration_s``; no full fit, 
 selected, ``reason`` = "screened out: ..."), and ``screen_delta_elpd`` +-
 ``screen_delta_elpd_se``, its screened evidence (null without a screen).
 
+Each candidate also carries ``"status"`` ("ok", "unreliable", "failed", "not evaluable",
+"screened out") and ``"selection"``, the numbers of the selection rules
+(:mod:`calib.discrepancy.selection`); the document has ``"ties"``: ``[{"round",
+"models", "gap", "se", "separate_by"}]``, the top candidates within 2 paired se.
+
 ``notes`` (:func:`calib.discrepancy.loop.coverage_notes`): e.g. every run at one drive
 frequency, where a Maxwell branch is indistinguishable from k_d and c; ``settings``
 then carries ``drive_range_hz``, the declared drive frequencies' (lowest, highest).
@@ -239,7 +244,9 @@ def write_html(diagnosis, path, curves=None, curves_note: str = "") -> Path:
             "<td>{} → {}</td><td>{}</td><td>{}</td><td>{}</td></tr>".format(
                 ' style="color:#777"' if c.get("screened") else "",
                 i, e(c["effect"]), " ✔" if c.get("significant") else
-                (" (screened out)" if c.get("screened") else ""),
+                (" (screened out)" if c.get("screened") else
+                 f" ({c['status']})" if c.get("status") in ("failed", "unreliable")
+                 else ""),
                 _f(c.get("delta_elpd"), "{:.1f}"), _f(c.get("delta_elpd_se"), "{:.1f}"),
                 _f(c.get("error_before")), _f(c.get("error_after")),
                 _f(c.get("heldout_before")), _f(c.get("heldout_after")),
