@@ -28,7 +28,7 @@ def test_diagnose_displacement_multisine_undeclared_noise(tmp_path, capsys):
     simulate_plan(plan, tmp_path / "ds")
     out = tmp_path / "out"
     rc = main(["diagnose", str(tmp_path / "ds"), "--out", str(out), "--candidates",
-               "polynomial_stiffness", "--max-iterations", "1", "--no-screen", "--quiet"])
+               "polynomial_stiffness", "--max-iterations", "1", "--no-screen"])
     assert rc == 0
     printed = capsys.readouterr().out
     assert "likelihood: restoring-force" in printed
