@@ -477,7 +477,6 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         builder, spec, rng=seed, n_draws=n_draws, n_proposal=n_proposal,
         n_starts=n_starts))
     base_fit = current
-    say(f"baseline {spec.name}: error {current.error:.3g}, elpd {current.elpd:.1f}")
     iterations = [{"model": spec.name, "error": current.error, "elpd": current.elpd,
                    "heldout_error": None}]
     rounds, selected, ties = [], [], []
@@ -511,7 +510,8 @@ def diagnose(dataset, model="linear", *, candidates=None, extra_candidates=(),
         if ck is not None:
             ck.write(snapshot(stage, partial))
 
-    write("baseline fitted")
+    write("baseline fitted")  # on disk before it is reported
+    say(f"baseline {spec.name}: error {current.error:.3g}, elpd {current.elpd:.1f}")
     ho = run.once("baseline-heldout", lambda: heldout_error(builder, spec,
                                                              current.theta_map))
     iterations[0]["heldout_error"] = ho

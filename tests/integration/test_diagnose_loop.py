@@ -106,7 +106,7 @@ def test_cli_writes_stable_json_and_html(tmp_path):
     assert "http:" not in page and "https:" not in page
     # one committed output set: its manifest lists both files with their hashes
     man = verify_set(out, names=("diagnosis.json", "report.html"))
-    assert man["seed"] == 0 and "diagnose" in man["command"]
+    assert man["seed"] == 0 and man["command"].startswith("isocal")
     # a second writer on the same --out is refused before any fit, the set unchanged
     fd = os.open(out / ".lock", os.O_RDWR)  # as another isocal process holds it
     fcntl.flock(fd, fcntl.LOCK_EX)

@@ -74,9 +74,12 @@ def test_batch_rows_equal_single_simulations_and_keep_status_codes():
     G, st, nv = component_force_batch(iso, T, dx, dv, FS, substeps=3)
     for j in range(3):
         s = simulate_component(iso, T[j], dx, FS, dv=dv, substeps=3)
-        # same loop; the single path re-evaluates dv from its spline (rounding)
-        np.testing.assert_allclose(G[j], s.G, rtol=1e-12, atol=1e-12 * np.abs(s.G).max())
+        # same loop; the single path re-evaluates dv from its spline (rounding); a
+        # diverging row (the stiff one) amplifies rounding by ~1e6 a step (FMA
+        # contraction differs between compiled variants), so its values are no result
         assert st[j] == s.status and nv[j] == s.n_valid
+        if st[j] == Status.OK:
+            np.testing.assert_allclose(G[j], s.G, rtol=1e-12, atol=1e-12 * np.abs(s.G).max())
     assert st[0] == st[2] == Status.OK
     # from z0 = 0 the finite-difference check has no state scale: DIVERGED first
     assert st[1] in (Status.UNSTABLE_STEP, Status.DIVERGED) and 0 < nv[1] < dx.size
@@ -110,6 +113,6 @@ def test_band_window_in_dct_form_equals_the_mirrored_fft_definition():
     n = 4096
     x = np.random.default_rng(1).standard_normal((2, n))
     _, W2n = band_window(2 * n, FS, (16.0, 200.0))
-    got = _Prepared.band(types.SimpleNamespace(n=n, W2n=W2n), x)
+    got = _Prepared.band(types.SimpleNamespace(n=n, W2n=W2n, periodic=False), x)
     ref = band_apply(x, FS, (16.0, 200.0))
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
