@@ -316,17 +316,10 @@ def band_integrate(a, fs_hz: float, band_hz=None) -> tuple[np.ndarray, np.ndarra
 
 def _noise_gains(n: int, fs: float, band) -> tuple[float, float, float]:
     """sqrt(mean_k |W|^2 / w^(2p)) for p = 0, 1, 2 over the two-sided DFT bins."""
-    f, W = band_window(n, fs, band)
-    w = 2 * np.pi * f
-    mult = np.full(f.size, 2.0)
-    mult[0] = 1.0
-    if n % 2 == 0:
-        mult[-1] = 1.0
-    w[0] = 1.0
-    out = []
-    for p in (0, 1, 2):
-        out.append(float(np.sqrt(np.sum(mult * W**2 / w ** (2 * p)) / n)))
-    return tuple(out)
+    from .band_motion import gains  # band_motion imports this module
+
+    g = gains(n, fs, band)
+    return g[0], g[1], g[2]
 
 
 def _sig(name, s):
