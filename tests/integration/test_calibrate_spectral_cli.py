@@ -189,13 +189,15 @@ def test_time_domain_noise_prior_and_map(dataset, tmp_path):
 
 
 def test_eps_gamma_columns_reach_the_likelihood_as_gamma():
-    """With the built-in paper model (gamma_ref_m = 10 um) the spectral problem samples
-    eps_gamma; its log-likelihood equals the FRF likelihood's at gamma = eps k_d /
-    x_ref^(alpha - 1) (docs/model-spec.md)."""
+    """With the built-in paper model the spectral problem samples eps_gamma; its
+    log-likelihood equals the FRF likelihood's at gamma = eps k_d / x_ref^(alpha - 1)
+    (docs/model-spec.md; x_ref = the spec's gamma_ref_m, from the data's deflections)."""
     pb = CalibrationProblem("hidden-maxwell", "paper", likelihood="spectral")
     assert pb.space.names == ("k_d", "c", "alpha", "eps_gamma")
     th = np.array([[5e4, 30.0, 2.0, 0.01], [5e4, 30.0, 2.5, -0.02]])
-    g = th[:, 3] * th[:, 0] / 1e-5 ** (th[:, 2] - 1.0)
+    x_ref = pb.spec.gamma_ref_m
+    assert 1e-7 < x_ref < 1e-3  # m: the data's largest r.m.s. deflection
+    g = th[:, 3] * th[:, 0] / x_ref ** (th[:, 2] - 1.0)
     phys = np.column_stack([th[:, :3], g])
     a = pb.likelihood.log_likelihood(th)
     b = pb.inner.log_likelihood(phys)
