@@ -179,7 +179,7 @@ def _rf_curves(builder, fits, n_draws, rng):
                     "zeta_hi": []} for m in fits}
     levels = []
     component = any(r.kind == "component" for r in lik0.runs)
-    for run, p in zip(lik0.runs, lik0._prep, strict=True):
+    for run, p in zip(lik0.runs, lik0.prepared_runs, strict=True):
         name = f"G_{run.label}"
         flat = np.flatnonzero(p.w >= 1.0 - 1e-12)
         if flat.size < 8:
@@ -268,7 +268,7 @@ def _spectral_curves(builder, fits):
     runs = []
     for r, (run, sp) in enumerate(zip(lik0.runs, lik0.spectra, strict=True)):
         for c, ch in enumerate(lik0.channels):
-            name = lik0._names[r][c]
+            name = lik0.observable_names[r][c]
             model = {m: H[name][0] for m, (H, _) in per_model.items()}
             resid = {m: z[name][0] for m, (_, z) in per_model.items()}
             z2 = {m: np.abs(v) ** 2 for m, v in resid.items()}

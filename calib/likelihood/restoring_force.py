@@ -206,6 +206,11 @@ class RestoringForceLikelihood(Likelihood):
         self._names = [f"G_{r.label}" for r in self.runs]
         self.skipped: dict[str, str] = {}
 
+    @property
+    def prepared_runs(self) -> list:
+        """Per-run constants (bins, band weights, measured spectra), one per run."""
+        return self._prep
+
     # construction --------------------------------------------------------------------
     @classmethod
     def from_dataset(cls, dataset, isolator, *, runs=None, band_hz="auto",

@@ -215,6 +215,11 @@ class SpectralLikelihood(Likelihood):
         self._names = [[f"H_{ch.name}_{r.label}" for ch in self.channels] for r in self.runs]
         self._grids = self._common_grids()
 
+    @property
+    def observable_names(self) -> list:
+        """``[run][channel]`` observable names (``H_<channel>_<run>``)."""
+        return self._names
+
     @classmethod
     def from_dataset(cls, dataset, isolator, *, rig=None, rig_overrides=None, rig_params=(),
                      runs=None, channels=None, n_elements: int = 4, reduction="rotations",
